@@ -15,7 +15,7 @@ packages=(
   libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
   libspdlog-dev libtomlplusplus-dev libsqlite3-dev
   libgtest-dev libgmock-dev
-  nlohmann-json3-dev libpng-dev
+  nlohmann-json3-dev libpng-dev libssl-dev openssl
   python3 python3-grpcio python3-protobuf python3-pytest
   chromium
 )

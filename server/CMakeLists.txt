@@ -19,6 +19,8 @@ add_custom_command(
 
 configure_file(version.h.in ${CMAKE_CURRENT_BINARY_DIR}/generated/version.h @ONLY)
 
+find_package(OpenSSL REQUIRED)  # TLS of the HTTP API (Boost.Asio's ssl) and checking certificate files
+
 # The engine adapters (maps, events, conversion, services), without main().
 add_library(semmap_server
   event_log.cpp
@@ -32,6 +34,7 @@ add_library(semmap_server
   grpc_server.cpp
   http_routes.cpp
   http_server.cpp
+  tls.cpp
   semmap_server.cpp
   ${CMAKE_CURRENT_BINARY_DIR}/generated/web_assets.cpp
 )
@@ -39,7 +42,7 @@ add_library(semmap::server ALIAS semmap_server)
 target_include_directories(semmap_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
 target_link_libraries(semmap_server
   PUBLIC semmap::core semmap::storage semmap::proto semmap_server_config spdlog::spdlog
-  PRIVATE gRPC::grpc++_reflection Boost::boost Threads::Threads semmap_warnings)
+  PRIVATE gRPC::grpc++_reflection Boost::boost OpenSSL::SSL OpenSSL::Crypto Threads::Threads semmap_warnings)
 
 add_executable(semmapd main.cpp)
 target_link_libraries(semmapd PRIVATE semmap_server semmap_warnings)

@@ -287,7 +287,15 @@ void visitParams(Config& c, Visit&& visit) {
 
   table = "auth";
   param("allow_insecure_remote", c.auth.allow_insecure_remote,
-        "serve non-loopback addresses without [auth.tokens] (anyone who can connect may read and change maps)");
+        "serve non-loopback addresses without [auth.tokens] or tls.client_ca_file (anyone who can connect may read "
+        "and change maps)");
+
+  table = "tls";
+  param("cert_file", c.tls.cert_file,
+        "PEM certificate chain (leaf first) that both APIs serve over TLS; \"\" = plaintext");
+  param("key_file", c.tls.key_file, "PEM private key of tls.cert_file (unencrypted; keep it readable by semmapd only)");
+  param("client_ca_file", c.tls.client_ca_file,
+        "PEM CA certificates; set: every client must present a certificate they signed (mutual TLS)");
 
   auto& m = c.mapper;
   table = "mapper.limits";
@@ -727,7 +735,20 @@ bool isLoopback(const std::string& address) {
   return host == "localhost" || host == "::1" || host.starts_with("127.");
 }
 
-Status checkAuth(const AuthConfig& auth, const std::string& grpc_address, const std::string& http_address) {
+Status checkTls(const TlsConfig& tls) {
+  if (tls.cert_file.empty() != tls.key_file.empty()) {
+    return Status::InvalidArgument(std::string(tls.cert_file.empty() ? "tls.cert_file" : "tls.key_file") +
+                                   " is empty: give both tls.cert_file and tls.key_file, or neither (plaintext)");
+  }
+  if (!tls.client_ca_file.empty() && !tls.enabled()) {
+    return Status::InvalidArgument(
+        "tls.client_ca_file needs tls.cert_file and tls.key_file: client certificates are checked over TLS only");
+  }
+  return Status::Ok();
+}
+
+Status checkAuth(const AuthConfig& auth, const TlsConfig& tls, const std::string& grpc_address,
+                 const std::string& http_address) {
   std::set<std::string> secrets;
   for (const AuthToken& t : auth.tokens) {
     const std::string key = std::string(kTokensTable) + "." + t.name;
@@ -739,13 +760,15 @@ Status checkAuth(const AuthConfig& auth, const std::string& grpc_address, const 
     if (t.roles.empty()) return Status::InvalidArgument(key + ".roles: give at least one of read, ingest, admin");
     if (!secrets.insert(t.token).second) return Status::InvalidArgument(key + ": the same token is given twice");
   }
-  if (!auth.tokens.empty() || auth.allow_insecure_remote) return Status::Ok();
+  // Client certificates identify clients as well as tokens do.
+  if (!auth.tokens.empty() || !tls.client_ca_file.empty() || auth.allow_insecure_remote) return Status::Ok();
   for (const auto& [key, address] : {std::pair<const char*, std::string>{"server.grpc_address", grpc_address},
                                      {"server.http_address", http_address}}) {
     if (address == "off" || isLoopback(address)) continue;
     return Status::InvalidArgument(std::string(key) + ": " + address +
-                                   " is reachable from other machines, and no [auth.tokens] are configured: anyone "
-                                   "who can connect could read and change the maps. Configure tokens (see "
+                                   " is reachable from other machines, and no [auth.tokens] (or tls.client_ca_file) "
+                                   "are configured: anyone who can connect could read and change the maps. "
+                                   "Configure tokens (see "
                                    "docs/OPERATIONS.md), listen on 127.0.0.1, or set auth.allow_insecure_remote = "
                                    "true on a network you trust");
   }
@@ -860,7 +883,8 @@ Status ServerConfig::validate() const {
   SEMMAP_RETURN_IF_ERROR(checkNonZero(commit_batch_frames, "server.commit_batch_frames"));
   SEMMAP_RETURN_IF_ERROR(checkNonZero(change_log_retention, "server.change_log_retention"));
   if (http_address != "off") SEMMAP_RETURN_IF_ERROR(checkAddress(http_address, "server.http_address", 8080));
-  SEMMAP_RETURN_IF_ERROR(checkAuth(auth, grpc_address, http_address));
+  SEMMAP_RETURN_IF_ERROR(checkTls(tls));
+  SEMMAP_RETURN_IF_ERROR(checkAuth(auth, tls, grpc_address, http_address));
   SEMMAP_RETURN_IF_ERROR(checkNonZero(query_limits.max_labels, "query_limits.max_labels"));
   SEMMAP_RETURN_IF_ERROR(checkNonZero(query_limits.max_ids, "query_limits.max_ids"));
   SEMMAP_RETURN_IF_ERROR(checkNonZero(query_limits.max_region_vertices, "query_limits.max_region_vertices"));

@@ -77,6 +77,15 @@ struct QueryLimits {
   bool operator==(const QueryLimits&) const = default;
 };
 
+// TLS for both APIs (gRPC and HTTP), from PEM files. All empty: plaintext.
+struct TlsConfig {
+  std::string cert_file;       // the server's certificate chain, leaf first
+  std::string key_file;        // its private key (unencrypted PEM)
+  std::string client_ca_file;  // set: clients must present a certificate signed by these CAs (mutual TLS)
+  bool enabled() const { return !cert_file.empty(); }
+  bool operator==(const TlsConfig&) const = default;
+};
+
 struct ServerConfig {
   static constexpr const char* kDefaultGrpcAddress = "127.0.0.1:50051";  // loopback: safe without tokens
   static constexpr const char* kDefaultLogLevel = "info";                // trace, debug, info, warn, error, off
@@ -113,6 +122,7 @@ struct ServerConfig {
   double sse_keepalive_s = kDefaultSseKeepaliveS;
 
   AuthConfig auth;
+  TlsConfig tls;
   QueryLimits query_limits;
   MapperConfig mapper;  // every map's engine parameters
   OnConfig on;          // the "on" query
@@ -121,8 +131,9 @@ struct ServerConfig {
   std::optional<LabelTable> label_table;
 
   // Checks the server fields (address HOST:PORT with port 0..65535, where 0
-  // picks a free port; a known log level; sizes and times > 0), the tokens
-  // (and that without tokens both APIs listen on loopback only, unless
+  // picks a free port; a known log level; sizes and times > 0), the TLS file
+  // names (certificate and key together), the tokens (and that without tokens
+  // or client certificates both APIs listen on loopback only, unless
   // auth.allow_insecure_remote), then every engine component; the message
   // starts with the failing key path, e.g. "mapper.preprocess: voxel_leaf_m
   // must be > 0".

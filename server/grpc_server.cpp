@@ -23,16 +23,26 @@ namespace {
 
 int millis(double seconds) { return static_cast<int>(seconds * 1000.0); }
 
+std::shared_ptr<grpc::ServerCredentials> credentials(const TlsMaterial* tls) {
+  if (!tls) return grpc::InsecureServerCredentials();
+  grpc::SslServerCredentialsOptions options(tls->client_ca_pem.empty()
+                                                ? GRPC_SSL_DONT_REQUEST_CLIENT_CERTIFICATE
+                                                : GRPC_SSL_REQUEST_AND_REQUIRE_CLIENT_CERTIFICATE_AND_VERIFY);
+  options.pem_root_certs = tls->client_ca_pem;
+  options.pem_key_cert_pairs.push_back({tls->private_key_pem, tls->cert_chain_pem});
+  return grpc::SslServerCredentials(options);
+}
+
 }  // namespace
 
-StatusOr<std::unique_ptr<GrpcServer>> GrpcServer::start(ServiceContext context) {
+StatusOr<std::unique_ptr<GrpcServer>> GrpcServer::start(ServiceContext context, const TlsMaterial* tls) {
   const ServerConfig& config = context.config;
   auto state = std::make_unique<State>(context);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   int port = 0;
-  builder.AddListeningPort(config.grpc_address, grpc::InsecureServerCredentials(), &port);
+  builder.AddListeningPort(config.grpc_address, credentials(tls), &port);
   builder.SetMaxReceiveMessageSize(static_cast<int>(config.max_message_bytes));
   builder.SetMaxSendMessageSize(static_cast<int>(config.max_message_bytes));
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, millis(config.keepalive_time_s));

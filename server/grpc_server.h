@@ -7,13 +7,15 @@
 #include <string>
 
 #include "services.h"
+#include "tls.h"
 
 namespace semmap::server {
 
 class GrpcServer {
  public:
-  // Binds `context.config.grpc_address` and serves on gRPC's threads.
-  static StatusOr<std::unique_ptr<GrpcServer>> start(ServiceContext context);
+  // Binds `context.config.grpc_address` and serves on gRPC's threads, over
+  // TLS when `tls` is set.
+  static StatusOr<std::unique_ptr<GrpcServer>> start(ServiceContext context, const TlsMaterial* tls);
   ~GrpcServer();  // stop(0) if not done
 
   // "127.0.0.1:50051", with the port actually bound (for port 0).

@@ -4,8 +4,10 @@
 
 #include <atomic>
 #include <boost/asio.hpp>
+#include <boost/asio/ssl.hpp>
 #include <boost/beast/core.hpp>
 #include <boost/beast/http.hpp>
+#include <boost/beast/ssl.hpp>
 #include <chrono>
 #include <optional>
 #include <thread>
@@ -18,9 +20,15 @@ namespace beast = boost::beast;
 namespace http = beast::http;
 namespace net = boost::asio;
 using tcp = net::ip::tcp;
+using TlsStream = beast::ssl_stream<beast::tcp_stream>;
+
+template <typename Stream>
+constexpr bool kIsTls = std::is_same_v<Stream, TlsStream>;
 
 // A keep-alive connection that sends nothing for this long is closed.
 constexpr std::chrono::seconds kIdleTimeout{60};
+// A client that has not completed (or closed) its TLS handshake by then is dropped.
+constexpr std::chrono::seconds kTlsHandshakeTimeout{10};
 constexpr std::size_t kMaxHeaderBytes = 16 * 1024;
 constexpr std::size_t kEventsPerWrite = 256;
 
@@ -31,24 +39,25 @@ struct Shared {
   std::atomic<int> event_streams{0};
 };
 
-// One map's change events as Server-Sent Events on a socket that has left
-// the HTTP session. Runs on the socket's strand; the map's writer and the
-// shutdown reach it through Wakers that post to that strand.
-class EventStream : public std::enable_shared_from_this<EventStream> {
+// One map's change events as Server-Sent Events on a connection that has
+// left the HTTP session. Runs on the connection's strand; the map's writer
+// and the shutdown reach it through Wakers that post to that strand.
+template <typename Stream>  // beast::tcp_stream or TlsStream
+class EventStream : public std::enable_shared_from_this<EventStream<Stream>> {
  public:
-  EventStream(tcp::socket socket, WatchStart start, Shared& shared)
-      : socket_(std::move(socket)),
-        keepalive_(socket_.get_executor()),
+  EventStream(Stream stream, WatchStart start, Shared& shared)
+      : stream_(std::move(stream)),
+        keepalive_(stream_.get_executor()),
         shared_(shared),
         map_(std::move(start.map)),
         filter_(std::move(start.filter)),
         next_after_(start.after_version) {}
 
   void begin() {
-    const std::weak_ptr<EventStream> weak = weak_from_this();
+    const std::weak_ptr<EventStream> weak = this->weak_from_this();
     const auto on_strand = [weak](void (EventStream::*action)()) {
       return [weak, action] {
-        if (auto self = weak.lock()) net::post(self->socket_.get_executor(), [self, action] { (*self.*action)(); });
+        if (auto self = weak.lock()) net::post(self->stream_.get_executor(), [self, action] { (*self.*action)(); });
       };
     };
     waker_ = std::make_shared<Waker>(on_strand(&EventStream::pump));
@@ -73,16 +82,17 @@ class EventStream : public std::enable_shared_from_this<EventStream> {
   // Reads (and ignores) whatever the client sends: the read fails when it
   // hangs up, which ends the stream at once instead of at the next write.
   void watchForHangUp() {
-    socket_.async_read_some(net::buffer(discard_), [self = shared_from_this()](beast::error_code ec, std::size_t) {
-      if (ec) return self->close();
-      self->watchForHangUp();
-    });
+    stream_.async_read_some(net::buffer(discard_),
+                            [self = this->shared_from_this()](beast::error_code ec, std::size_t) {
+                              if (ec) return self->close();
+                              self->watchForHangUp();
+                            });
   }
 
   void scheduleKeepalive() {
-    keepalive_.expires_after(std::chrono::milliseconds(
-        static_cast<long long>(shared_.context.config.sse_keepalive_s * 1000.0)));
-    keepalive_.async_wait([self = shared_from_this()](beast::error_code ec) {
+    keepalive_.expires_after(
+        std::chrono::milliseconds(static_cast<long long>(shared_.context.config.sse_keepalive_s * 1000.0)));
+    keepalive_.async_wait([self = this->shared_from_this()](beast::error_code ec) {
       if (ec || self->closed_) return;
       if (!self->writing_) {
         self->pending_ = ": keepalive\n\n";
@@ -134,11 +144,12 @@ class EventStream : public std::enable_shared_from_this<EventStream> {
 
   void write() {
     writing_ = true;
-    net::async_write(socket_, net::buffer(pending_), [self = shared_from_this()](beast::error_code ec, std::size_t) {
-      self->writing_ = false;
-      if (ec || self->ending_) return self->close();
-      self->pump();
-    });
+    net::async_write(stream_, net::buffer(pending_),
+                     [self = this->shared_from_this()](beast::error_code ec, std::size_t) {
+                       self->writing_ = false;
+                       if (ec || self->ending_) return self->close();
+                       self->pump();
+                     });
   }
 
   void close() {
@@ -151,12 +162,15 @@ class EventStream : public std::enable_shared_from_this<EventStream> {
     shared_.context.metrics.streamClosed("http");
     --shared_.event_streams;
     keepalive_.cancel();
+    // Over TLS this skips close_notify: the last event has been written, and
+    // a client that hung up would not answer it.
     beast::error_code ignored;
-    socket_.shutdown(tcp::socket::shutdown_both, ignored);
-    socket_.close(ignored);
+    tcp::socket& socket = beast::get_lowest_layer(stream_).socket();
+    socket.shutdown(tcp::socket::shutdown_both, ignored);
+    socket.close(ignored);
   }
 
-  tcp::socket socket_;
+  Stream stream_;
   net::steady_timer keepalive_;
   Shared& shared_;
   std::shared_ptr<LiveMap> map_;
@@ -171,33 +185,52 @@ class EventStream : public std::enable_shared_from_this<EventStream> {
   bool closed_ = false;
 };
 
-// One HTTP/1.1 connection: request, response, and again while the client
-// keeps it alive.
-class Session : public std::enable_shared_from_this<Session> {
+// One HTTP/1.1 connection (after the TLS handshake, over TLS): request,
+// response, and again while the client keeps it alive.
+template <typename Stream>  // beast::tcp_stream or TlsStream
+class Session : public std::enable_shared_from_this<Session<Stream>> {
  public:
-  Session(tcp::socket socket, Shared& shared) : stream_(std::move(socket)), shared_(shared) {}
+  template <typename... TlsContext>
+  Session(tcp::socket socket, Shared& shared, TlsContext&... tls)
+      : stream_(std::move(socket), tls...), shared_(shared) {}
 
+  void start() {
+    if constexpr (kIsTls<Stream>) {
+      beast::get_lowest_layer(stream_).expires_after(kTlsHandshakeTimeout);
+      stream_.async_handshake(net::ssl::stream_base::server, [self = this->shared_from_this()](beast::error_code ec) {
+        // Plaintext to an HTTPS port, an untrusted
+        // client certificate, a scanner: not ours to log loudly.
+        if (ec) return spdlog::debug("http: TLS handshake failed: {}", ec.message());
+        self->read();
+      });
+    } else {
+      read();
+    }
+  }
+
+ private:
   void read() {
     parser_.emplace();
     parser_->header_limit(kMaxHeaderBytes);
     parser_->body_limit(shared_.context.config.max_message_bytes);
-    stream_.expires_after(kIdleTimeout);
-    http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&Session::onRead, shared_from_this()));
+    beast::get_lowest_layer(stream_).expires_after(kIdleTimeout);
+    http::async_read(stream_, buffer_, *parser_, beast::bind_front_handler(&Session::onRead, this->shared_from_this()));
   }
 
- private:
   void onRead(beast::error_code ec, std::size_t) {
-    if (ec == http::error::end_of_stream || ec == beast::error::timeout || ec == net::error::operation_aborted) {
+    if (ec == http::error::end_of_stream || ec == beast::error::timeout || ec == net::error::operation_aborted ||
+        ec == net::ssl::error::stream_truncated) {
       return close();
     }
     if (ec == http::error::body_limit || ec == http::error::header_limit) {
-      return reply(errorResponse(Status::ResourceExhausted(
-                       ec == http::error::body_limit
-                           ? "the request body is larger than server.max_message_bytes (" +
-                                 std::to_string(shared_.context.config.max_message_bytes) + " bytes)"
-                           : "the request headers are larger than " + std::to_string(kMaxHeaderBytes) + " bytes"),
-                       413),
-                   false);
+      return reply(
+          errorResponse(Status::ResourceExhausted(
+                            ec == http::error::body_limit
+                                ? "the request body is larger than server.max_message_bytes (" +
+                                      std::to_string(shared_.context.config.max_message_bytes) + " bytes)"
+                                : "the request headers are larger than " + std::to_string(kMaxHeaderBytes) + " bytes"),
+                        413),
+          false);
     }
     if (ec) {
       if (ec == net::error::eof || ec == net::error::connection_reset) return close();
@@ -216,8 +249,8 @@ class Session : public std::enable_shared_from_this<Session> {
     HttpResult result = shared_.context.routes.handle(r);
     if (auto* events = std::get_if<EventStreamRequest>(&result)) {
       shared_.context.metrics.countHttpResponse(200);
-      stream_.expires_never();
-      auto stream = std::make_shared<EventStream>(stream_.release_socket(), std::move(events->start), shared_);
+      beast::get_lowest_layer(stream_).expires_never();
+      auto stream = std::make_shared<EventStream<Stream>>(std::move(stream_), std::move(events->start), shared_);
       stream->begin();
       return;
     }
@@ -237,7 +270,7 @@ class Session : public std::enable_shared_from_this<Session> {
     response_.body() = std::move(r.body);
     response_.prepare_payload();
     if (head_) response_.body().clear();  // Content-Length stays that of the GET
-    http::async_write(stream_, response_, beast::bind_front_handler(&Session::onWrite, shared_from_this()));
+    http::async_write(stream_, response_, beast::bind_front_handler(&Session::onWrite, this->shared_from_this()));
   }
 
   void onWrite(beast::error_code ec, std::size_t) {
@@ -246,11 +279,16 @@ class Session : public std::enable_shared_from_this<Session> {
   }
 
   void close() {
-    beast::error_code ignored;
-    stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+    if constexpr (kIsTls<Stream>) {
+      beast::get_lowest_layer(stream_).expires_after(kTlsHandshakeTimeout);
+      stream_.async_shutdown([self = this->shared_from_this()](beast::error_code) {});
+    } else {
+      beast::error_code ignored;
+      stream_.socket().shutdown(tcp::socket::shutdown_send, ignored);
+    }
   }
 
-  beast::tcp_stream stream_;
+  Stream stream_;
   Shared& shared_;
   beast::flat_buffer buffer_;
   std::optional<http::request_parser<http::string_body>> parser_;
@@ -287,7 +325,11 @@ struct HttpServer::State {
     acceptor.async_accept(net::make_strand(io), [this](beast::error_code ec, tcp::socket socket) {
       if (ec == net::error::operation_aborted || !acceptor.is_open()) return;
       if (!ec) {
-        std::make_shared<Session>(std::move(socket), shared)->read();
+        if (shared.context.tls) {
+          std::make_shared<Session<TlsStream>>(std::move(socket), shared, *shared.context.tls)->start();
+        } else {
+          std::make_shared<Session<beast::tcp_stream>>(std::move(socket), shared)->start();
+        }
       } else {
         spdlog::warn("http: accept failed: {}", ec.message());
       }
@@ -337,7 +379,8 @@ void HttpServer::stop(double grace_s) {
   if (s.stopped) return;
   s.stopped = true;
   stopAccepting();
-  const auto deadline = std::chrono::steady_clock::now() + std::chrono::milliseconds(static_cast<long long>(grace_s * 1000));
+  const auto deadline =
+      std::chrono::steady_clock::now() + std::chrono::milliseconds(static_cast<long long>(grace_s * 1000));
   while (s.shared.event_streams > 0 && std::chrono::steady_clock::now() < deadline) {
     std::this_thread::sleep_for(std::chrono::milliseconds(10));
   }

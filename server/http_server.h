@@ -1,4 +1,5 @@
-// semmapd's HTTP server: Boost.Beast on its own Asio threads, serving
+// semmapd's HTTP server (HTTPS with a TLS context): Boost.Beast on its own
+// Asio threads, serving
 // HttpRoutes (the JSON API and the dashboard) with keep-alive, and
 // Server-Sent Event streams of a map's change events. Everything is
 // asynchronous: an open event stream holds a socket and a subscription, no
@@ -11,6 +12,10 @@
 #include "http_routes.h"
 #include "services.h"
 
+namespace boost::asio::ssl {
+class context;
+}  // namespace boost::asio::ssl
+
 namespace semmap::server {
 
 class HttpServer {
@@ -20,6 +25,7 @@ class HttpServer {
     OpenStreams& streams;  // event streams register here, so shutdown ends them
     Metrics& metrics;
     const ServerConfig& config;
+    std::shared_ptr<boost::asio::ssl::context> tls;  // set: HTTPS only (makeServerSslContext)
   };
 
   // Binds `config.http_address` and serves on `config.http_threads` threads.

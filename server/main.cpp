@@ -69,11 +69,12 @@ int main(int argc, char** argv) {
     spdlog::critical("cannot start: {}", semmapd.status().message());
     return 1;
   }
-  spdlog::info("semmapd {} listening grpc={} http={} default_map={} queue_capacity={} max_message_bytes={}",
-               server::kVersion, (*semmapd)->grpcAddress(), (*semmapd)->httpAddress(), config.default_map,
+  const char* tls = !config.tls.enabled() ? "off" : config.tls.client_ca_file.empty() ? "on" : "mutual";
+  spdlog::info("semmapd {} listening grpc={} http={} tls={} default_map={} queue_capacity={} max_message_bytes={}",
+               server::kVersion, (*semmapd)->grpcAddress(), (*semmapd)->httpAddress(), tls, config.default_map,
                config.queue_capacity, config.max_message_bytes);
   if ((*semmapd)->httpAddress() != "off") {
-    spdlog::info("dashboard: http://{}/", (*semmapd)->httpAddress());
+    spdlog::info("dashboard: {}://{}/", config.tls.enabled() ? "https" : "http", (*semmapd)->httpAddress());
   }
 
   const int signal = waitForSignal();

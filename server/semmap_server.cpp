@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <mutex>
+#include <optional>
 
 #include "grpc_server.h"
 #include "http_server.h"
@@ -59,16 +60,24 @@ StatusOr<std::unique_ptr<SemmapServer>> SemmapServer::start(const ServerConfig& 
   } else {
     spdlog::warn("no database (server.db_path is empty): maps live in memory and are lost at exit");
   }
+  std::optional<TlsMaterial> tls;
+  if (config.tls.enabled()) {
+    SEMMAP_ASSIGN_OR_RETURN(tls, loadTls(config.tls));
+  }
   auto state = std::make_unique<State>(config, store);
   SEMMAP_RETURN_IF_ERROR(state->maps.loadStored());
   if (!state->maps.get(config.default_map).ok()) {
     StatusOr<std::shared_ptr<LiveMap>> default_map = state->maps.create(config.default_map);
     if (!default_map.ok()) return default_map.status();
   }
-  SEMMAP_ASSIGN_OR_RETURN(state->grpc, GrpcServer::start(state->serviceContext()));
+  SEMMAP_ASSIGN_OR_RETURN(state->grpc, GrpcServer::start(state->serviceContext(), tls ? &*tls : nullptr));
   if (config.http_address != "off") {
+    std::shared_ptr<boost::asio::ssl::context> ssl;
+    if (tls) {
+      SEMMAP_ASSIGN_OR_RETURN(ssl, makeServerSslContext(*tls));
+    }
     SEMMAP_ASSIGN_OR_RETURN(state->http,
-                            HttpServer::start({state->routes, state->streams, state->metrics, state->config}));
+                            HttpServer::start({state->routes, state->streams, state->metrics, state->config, ssl}));
     state->http_address = state->http->address();
   }
   return std::unique_ptr<SemmapServer>(new SemmapServer(std::move(state)));

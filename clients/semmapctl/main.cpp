@@ -157,7 +157,7 @@ int main(int raw_argc, char** raw_argv) {
   int i = 1;
   for (; i + 1 < raw_argc; i += 2) {
     const std::string arg = raw_argv[i];
-    if (arg != "--server" && arg != "--map" && arg != "--token") break;
+    if (arg != "--server" && arg != "--map" && arg != "--token" && !arg.starts_with("--tls-")) break;
     globals.push_back(raw_argv[i]);
     globals.push_back(raw_argv[i + 1]);
   }

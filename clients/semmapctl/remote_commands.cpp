@@ -18,7 +18,9 @@ namespace semmap::tools {
 
 const char* const kRemoteUsage = R"(commands for a running semmapd (global options: --server HOST:PORT, default
 127.0.0.1:50051; --map NAME, default: the server's default map "default"; --token TOKEN, or the
-environment variable SEMMAP_TOKEN, for a server with access control):
+environment variable SEMMAP_TOKEN, for a server with access control; for a server with TLS:
+--tls-ca FILE, the CA certificate(s) that signed the server's, and for mutual TLS --tls-cert FILE
+--tls-key FILE, this client's certificate and key):
   semmapctl replay DIR [--robot ID] [--rate HZ] [--window N] [--detections FILE] [--max-frames N]
                  [--first K] [--every N] [--quiet]
       Streams a dataset folder to the server (depth PNGs as they are), as fast
@@ -47,14 +49,14 @@ environment variable SEMMAP_TOKEN, for a server with access control):
 
 namespace {
 
-const std::set<std::string> kGlobalOptions = {"--server", "--map", "--token"};
+const std::set<std::string> kGlobalOptions = {"--server", "--map", "--token", "--tls-ca", "--tls-cert", "--tls-key"};
 
 std::set<std::string> with(std::set<std::string> extra) {
   extra.insert(kGlobalOptions.begin(), kGlobalOptions.end());
   return extra;
 }
 
-client::Client connect(const Args& args) {
+StatusOr<client::Client> connect(const Args& args) {
   client::ClientOptions options;
   options.server = args.get("--server", client::ClientOptions::kDefaultServer);
   options.map = args.get("--map");
@@ -62,6 +64,10 @@ client::Client connect(const Args& args) {
   // environment.
   const char* from_environment = std::getenv("SEMMAP_TOKEN");
   options.token = args.get("--token", from_environment ? from_environment : "");
+  if (args.has("--tls-ca") || args.has("--tls-cert") || args.has("--tls-key")) {
+    SEMMAP_RETURN_IF_ERROR(
+        client::useTlsFiles(options, args.get("--tls-ca"), args.get("--tls-cert"), args.get("--tls-key")));
+  }
   return client::Client(options);
 }
 
@@ -155,7 +161,9 @@ int runReplayRemote(int argc, char** argv) {
   if (options.stride == 0) return fail(Status::InvalidArgument("--every needs at least 1"));
   auto dataset = loadDataset(args->positional[0], args->get("--detections"));
   if (!dataset.ok()) return fail(dataset.status());
-  const client::Client client = connect(*args);
+  auto connected = connect(*args);
+  if (!connected.ok()) return fail(connected.status());
+  const client::Client& client = *connected;
   if (Status up = client.waitForServer(5.0); !up.ok()) return fail(up);
 
   const bool quiet = args->flags.count("--quiet") > 0;
@@ -177,12 +185,13 @@ int runReplayRemote(int argc, char** argv) {
   auto summary = replayToServer(*dataset, client, options);
   if (!summary.ok()) return fail(summary.status());
   auto info = client.getMap(options.map);
-  std::printf("replayed %zu frames in %.1f s (%.1f frames/s): %zu applied, %zu rejected; map '%s' now has %llu objects "
-              "at version %llu\n",
-              summary->frames_sent, summary->seconds, summary->seconds > 0 ? summary->frames_sent / summary->seconds : 0,
-              summary->applied, summary->rejected, info.ok() ? info->name().c_str() : options.map.c_str(),
-              info.ok() ? static_cast<unsigned long long>(info->object_count()) : 0ULL,
-              static_cast<unsigned long long>(summary->map_version));
+  std::printf(
+      "replayed %zu frames in %.1f s (%.1f frames/s): %zu applied, %zu rejected; map '%s' now has %llu objects "
+      "at version %llu\n",
+      summary->frames_sent, summary->seconds, summary->seconds > 0 ? summary->frames_sent / summary->seconds : 0,
+      summary->applied, summary->rejected, info.ok() ? info->name().c_str() : options.map.c_str(),
+      info.ok() ? static_cast<unsigned long long>(info->object_count()) : 0ULL,
+      static_cast<unsigned long long>(summary->map_version));
   if (!summary->timings.empty()) {
     double total_ms = 0.0, decode_ms = 0.0, commit_ms = 0.0;
     for (const v1::StageTimings& t : summary->timings) {
@@ -214,7 +223,9 @@ int runObjects(int argc, char** argv) {
     if (!n.ok()) return fail(n.status());
     filter.set_limit(static_cast<std::uint32_t>(*n));
   }
-  auto response = connect(*args).listObjects(filter);
+  auto connected = connect(*args);
+  if (!connected.ok()) return fail(connected.status());
+  auto response = connected->listObjects(filter);
   if (!response.ok()) return fail(response.status());
   return printObjects(response->objects(), args->flags.count("--json") > 0);
 }
@@ -227,10 +238,12 @@ int runGet(int argc, char** argv) {
   if (!id.ok()) return fail(id.status());
   std::vector<v1::Representation> what;
   if (args->flags.count("--cloud")) {
-    what = {v1::REPRESENTATION_POLYGON,  v1::REPRESENTATION_OBB,        v1::REPRESENTATION_CENTROIDS,
-            v1::REPRESENTATION_Z_RANGE,  v1::REPRESENTATION_LIKELIHOOD, v1::REPRESENTATION_POINT_CLOUD};
+    what = {v1::REPRESENTATION_POLYGON, v1::REPRESENTATION_OBB,        v1::REPRESENTATION_CENTROIDS,
+            v1::REPRESENTATION_Z_RANGE, v1::REPRESENTATION_LIKELIHOOD, v1::REPRESENTATION_POINT_CLOUD};
   }
-  auto object = connect(*args).getObject(*id, what);
+  auto connected = connect(*args);
+  if (!connected.ok()) return fail(connected.status());
+  auto object = connected->getObject(*id, what);
   if (!object.ok()) return fail(object.status());
   if (args->flags.count("--json")) {
     printJson(toJson(*object));
@@ -268,7 +281,9 @@ int runNearest(int argc, char** argv) {
   if (!k.ok()) return fail(k.status());
   const v1::ObjectFilter filter =
       client::labelFilter(args->positional.empty() ? std::vector<std::string>{} : splitLabels(args->positional[0]));
-  auto response = connect(*args).nearest(*x, *y, static_cast<std::uint32_t>(*k), filter);
+  auto connected = connect(*args);
+  if (!connected.ok()) return fail(connected.status());
+  auto response = connected->nearest(*x, *y, static_cast<std::uint32_t>(*k), filter);
   if (!response.ok()) return fail(response.status());
   if (args->flags.count("--json")) {
     printJson(toJson(*response));
@@ -289,8 +304,10 @@ int runNear(int argc, char** argv) {
   }
   auto within = parseNumber(args->get("--within"), "--within");
   if (!within.ok()) return fail(within.status());
-  auto response = connect(*args).near(client::labelFilter(splitLabels(args->positional[0])),
-                                      client::labelFilter(splitLabels(args->get("--to"))), *within);
+  auto connected = connect(*args);
+  if (!connected.ok()) return fail(connected.status());
+  auto response = connected->near(client::labelFilter(splitLabels(args->positional[0])),
+                                  client::labelFilter(splitLabels(args->get("--to"))), *within);
   if (!response.ok()) return fail(response.status());
   return printPairs(*response, "near", "distance", args->flags.count("--json") > 0);
 }
@@ -310,7 +327,9 @@ int runOn(int argc, char** argv) {
   } else {
     support = client::labelFilter(splitLabels(s));
   }
-  auto response = connect(*args).on(subject, support);
+  auto connected = connect(*args);
+  if (!connected.ok()) return fail(connected.status());
+  auto response = connected->on(subject, support);
   if (!response.ok()) return fail(response.status());
   return printPairs(*response, "on", "gap", args->flags.count("--json") > 0);
 }
@@ -345,7 +364,9 @@ int runWatch(int argc, char** argv) {
     limit = *n;
   }
   const bool json = args->flags.count("--json") > 0;
-  const Status ended = connect(*args).watch(request, [&](const v1::ChangeEvent& e) {
+  auto connected = connect(*args);
+  if (!connected.ok()) return fail(connected.status());
+  const Status ended = connected->watch(request, [&](const v1::ChangeEvent& e) {
     printEvent(e, json);
     std::fflush(stdout);
     return limit == 0 || ++seen < limit;
@@ -365,7 +386,9 @@ int runChanges(int argc, char** argv) {
     if (!n.ok()) return fail(n.status());
     filter.set_limit(static_cast<std::uint32_t>(*n));
   }
-  const client::Client client = connect(*args);
+  auto connected = connect(*args);
+  if (!connected.ok()) return fail(connected.status());
+  const client::Client& client = *connected;
   StatusOr<v1::ListChangesResponse> changes = Status::Internal("unreachable");
   if (args->has("--after-version")) {
     auto v = parseCount(args->get("--after-version"), "--after-version");
@@ -389,7 +412,9 @@ int runChanges(int argc, char** argv) {
 int runRobots(int argc, char** argv) {
   auto args = parseArgs(argc, argv, 2, with({}), {"--json"});
   if (!args.ok()) return fail(args.status());
-  auto info = connect(*args).getMap(args->get("--map"));
+  auto connected = connect(*args);
+  if (!connected.ok()) return fail(connected.status());
+  auto info = connected->getMap(args->get("--map"));
   if (!info.ok()) return fail(info.status());
   if (args->flags.count("--json")) {
     nlohmann::json array = nlohmann::json::array();
@@ -414,14 +439,18 @@ int runExport(int argc, char** argv) {
   if (!args->has("--out")) return fail(Status::InvalidArgument("export needs --out FILE"));
   const std::string format = args->get("--format", "geojson");
   if (format == "sqlite") {
-    auto bytes = connect(*args).backupDatabase(args->get("--out"));
+    auto connected = connect(*args);
+    if (!connected.ok()) return fail(connected.status());
+    auto bytes = connected->backupDatabase(args->get("--out"));
     if (!bytes.ok()) return fail(bytes.status());
     std::printf("backed up the server's database (%llu bytes, every map) to %s\n",
                 static_cast<unsigned long long>(*bytes), args->get("--out").c_str());
     return 0;
   }
   if (format != "geojson") return fail(Status::InvalidArgument("export --format: geojson or sqlite"));
-  auto response = connect(*args).exportMap(args->get("--map"));
+  auto connected = connect(*args);
+  if (!connected.ok()) return fail(connected.status());
+  auto response = connected->exportMap(args->get("--map"));
   if (!response.ok()) return fail(response.status());
   Status written = storage::writeJsonFile(args->get("--out"), nlohmann::json::parse(response->geojson()));
   if (!written.ok()) return fail(written);
@@ -433,7 +462,9 @@ int runExport(int argc, char** argv) {
 int runMaps(int argc, char** argv) {
   auto args = parseArgs(argc, argv, 2, with({}), {"--json"});
   if (!args.ok()) return fail(args.status());
-  const client::Client client = connect(*args);
+  auto connected = connect(*args);
+  if (!connected.ok()) return fail(connected.status());
+  const client::Client& client = *connected;
   const std::string command = argv[1];
   if (command == "create-map" || command == "delete-map") {
     if (args->positional.size() != 1) return fail(Status::InvalidArgument(command + " needs one map name"));
@@ -465,9 +496,9 @@ int runMaps(int argc, char** argv) {
 }  // namespace
 
 bool isRemoteCommand(const std::string& command) {
-  static const std::set<std::string> kCommands = {"replay", "objects", "get",    "nearest",    "near",      "on",
-                                                  "watch",  "export",  "maps",   "create-map", "delete-map",
-                                                  "changes", "robots"};
+  static const std::set<std::string> kCommands = {"replay",     "objects", "get",    "nearest", "near",
+                                                  "on",         "watch",   "export", "maps",    "create-map",
+                                                  "delete-map", "changes", "robots"};
   return kCommands.count(command) > 0;
 }
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 import http.client
 import json
 import socket
+import ssl
 import time
 from dataclasses import dataclass, field
 from typing import Any, Dict, List, Optional, Tuple
@@ -24,13 +25,21 @@ class Response:
 
 
 class Http:
-    def __init__(self, address: str) -> None:
+    """HTTP, or HTTPS with an `ssl.SSLContext` (`tls`)."""
+
+    def __init__(self, address: str, tls: Optional[ssl.SSLContext] = None) -> None:
         self.host, port = address.rsplit(":", 1)
         self.port = int(port)
+        self.tls = tls
+
+    def connection(self) -> http.client.HTTPConnection:
+        if self.tls is not None:
+            return http.client.HTTPSConnection(self.host, self.port, timeout=60, context=self.tls)
+        return http.client.HTTPConnection(self.host, self.port, timeout=60)
 
     def request(self, method: str, path: str, body: Optional[Any] = None, headers: Optional[Dict[str, str]] = None,
                 raw_body: Optional[bytes] = None) -> Response:
-        connection = http.client.HTTPConnection(self.host, self.port, timeout=60)
+        connection = self.connection()
         try:
             data = raw_body if raw_body is not None else (json.dumps(body).encode() if body is not None else None)
             connection.request(method, path, body=data, headers=headers or {})
@@ -73,6 +82,8 @@ class EventStream:
         # A plain socket: http.client drops its socket for close-delimited
         # bodies, and an event stream is one.
         self.sock = socket.create_connection((http_.host, http_.port), timeout=30)
+        if http_.tls is not None:
+            self.sock = http_.tls.wrap_socket(self.sock, server_hostname=http_.host)
         request = f"GET {path} HTTP/1.1\r\nHost: {http_.host}\r\nAccept: text/event-stream\r\n"
         if last_event_id is not None:
             request += f"Last-Event-ID: {last_event_id}\r\n"

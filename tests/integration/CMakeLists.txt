@@ -57,6 +57,17 @@ target_compile_definitions(semmap_test_server PRIVATE ${integration_defs}
 add_dependencies(semmap_test_server semmapd)
 gtest_discover_tests(semmap_test_server DISCOVERY_TIMEOUT 60 PROPERTIES LABELS integration TIMEOUT 300)
 
+# semmapd over TLS (certificates made for the run by tests/support/make_test_certs.sh).
+add_executable(semmap_test_tls test_tls.cpp)
+target_link_libraries(semmap_test_tls PRIVATE semmap::client semmap_test_server_process GTest::gtest_main GTest::gmock
+  semmap_warnings)
+target_compile_definitions(semmap_test_tls PRIVATE
+  SEMMAP_SEMMAPD="$<TARGET_FILE:semmapd>"
+  SEMMAP_MAKE_TEST_CERTS="${PROJECT_SOURCE_DIR}/tests/support/make_test_certs.sh"
+  SEMMAP_TEST_OUTPUT_DIR="${CMAKE_CURRENT_BINARY_DIR}/tls-out")
+add_dependencies(semmap_test_tls semmapd)
+gtest_discover_tests(semmap_test_tls DISCOVERY_TIMEOUT 60 PROPERTIES LABELS integration TIMEOUT 120)
+
 # semmapd and semmapctl as a user runs them.
 add_test(NAME semmapctl_server
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_server.sh $<TARGET_FILE:semmapd> $<TARGET_FILE:semmapctl>

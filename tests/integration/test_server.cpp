@@ -757,7 +757,7 @@ TEST(ServerStart, ANetworkAddressWithoutTokensIsRefusedUnlessAllowed) {
   const auto [code, log] = ts::ServerProcess::run(SEMMAP_SEMMAPD, {"--grpc", "0.0.0.0:0", "--db", dir + "/a.db"},
                                                   dir + "/refused.log");
   EXPECT_EQ(code, 2);
-  EXPECT_THAT(log, HasSubstr("0.0.0.0:0 is reachable from other machines, and no [auth.tokens] are configured"));
+  EXPECT_THAT(log, HasSubstr("0.0.0.0:0 is reachable from other machines, and no [auth.tokens] (or tls.client_ca_file) are configured"));
   auto allowed = ts::ServerProcess::start(SEMMAP_SEMMAPD, {"--grpc", "0.0.0.0:0", "--auth.allow_insecure_remote=true",
                                                            "--db", dir + "/b.db"},
                                           dir + "/allowed.log");

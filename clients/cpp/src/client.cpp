@@ -7,6 +7,32 @@
 
 namespace semmap::client {
 
+namespace {
+
+Status readFile(const std::string& path, const char* what, std::string& out) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return Status::InvalidArgument(std::string(what) + ": cannot read '" + path + "'");
+  out.assign(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+  return Status::Ok();
+}
+
+}  // namespace
+
+Status useTlsFiles(ClientOptions& options, const std::string& ca_file, const std::string& cert_file,
+                   const std::string& key_file) {
+  if (cert_file.empty() != key_file.empty()) {
+    return Status::InvalidArgument(
+        "a client certificate needs its key and a key its certificate: give both or neither");
+  }
+  ClientOptions next = options;
+  next.tls = true;
+  if (!ca_file.empty()) SEMMAP_RETURN_IF_ERROR(readFile(ca_file, "TLS CA file", next.tls_root_certs_pem));
+  if (!cert_file.empty()) SEMMAP_RETURN_IF_ERROR(readFile(cert_file, "TLS certificate file", next.tls_cert_chain_pem));
+  if (!key_file.empty()) SEMMAP_RETURN_IF_ERROR(readFile(key_file, "TLS key file", next.tls_private_key_pem));
+  options = std::move(next);
+  return Status::Ok();
+}
+
 Status fromGrpc(const grpc::Status& s, const std::string& server) {
   switch (s.error_code()) {
     case grpc::StatusCode::OK:
@@ -85,7 +111,15 @@ Client::Client(ClientOptions options) : options_(std::move(options)) {
   grpc::ChannelArguments args;
   args.SetMaxReceiveMessageSize(static_cast<int>(options_.max_message_bytes));
   args.SetMaxSendMessageSize(static_cast<int>(options_.max_message_bytes));
-  channel_ = grpc::CreateCustomChannel(options_.server, grpc::InsecureChannelCredentials(), args);
+  std::shared_ptr<grpc::ChannelCredentials> credentials = grpc::InsecureChannelCredentials();
+  if (options_.tls) {
+    grpc::SslCredentialsOptions tls;
+    tls.pem_root_certs = options_.tls_root_certs_pem;
+    tls.pem_cert_chain = options_.tls_cert_chain_pem;
+    tls.pem_private_key = options_.tls_private_key_pem;
+    credentials = grpc::SslCredentials(tls);
+  }
+  channel_ = grpc::CreateCustomChannel(options_.server, credentials, args);
   ingest_ = v1::IngestService::NewStub(channel_);
   query_ = v1::QueryService::NewStub(channel_);
   maps_ = v1::MapService::NewStub(channel_);
@@ -107,8 +141,7 @@ void Client::prepare(grpc::ClientContext& context) const {
 
 namespace {
 
-void setRepresentations(const std::vector<v1::Representation>& from,
-                        google::protobuf::RepeatedField<int>* to) {
+void setRepresentations(const std::vector<v1::Representation>& from, google::protobuf::RepeatedField<int>* to) {
   for (v1::Representation r : from) to->Add(r);
 }
 
@@ -128,8 +161,7 @@ StatusOr<v1::ListObjectsResponse> Client::listObjects(const v1::ObjectFilter& fi
   return response;
 }
 
-StatusOr<v1::Object> Client::getObject(std::uint64_t id,
-                                       const std::vector<v1::Representation>& representations) const {
+StatusOr<v1::Object> Client::getObject(std::uint64_t id, const std::vector<v1::Representation>& representations) const {
   v1::GetObjectRequest request;
   request.set_map(options_.map);
   request.set_id(id);
@@ -332,7 +364,8 @@ StatusOr<std::uint64_t> Client::backupDatabase(const std::string& path) const {
 }
 
 Status Client::waitForServer(double timeout_s) const {
-  const auto deadline = std::chrono::system_clock::now() + std::chrono::milliseconds(static_cast<long>(timeout_s * 1000));
+  const auto deadline =
+      std::chrono::system_clock::now() + std::chrono::milliseconds(static_cast<long>(timeout_s * 1000));
   if (channel_->WaitForConnected(deadline)) return Status::Ok();
   return Status::Unavailable("cannot reach semmapd at " + options_.server + " within " + std::to_string(timeout_s) +
                              " s; is it running (semmapd --grpc " + options_.server + ")?");

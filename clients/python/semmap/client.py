@@ -110,6 +110,12 @@ class Client:
     (:meth:`watch`, :meth:`ingest`) have no deadline. The channel connects
     lazily: an unreachable server shows as :class:`semmap.errors.Unavailable`
     on the first call, or use :meth:`wait_for_server`.
+
+    For a server with TLS (``tls.cert_file``) pass ``tls=True`` and, unless
+    its certificate comes from a CA the system trusts, ``root_certificates``
+    (PEM bytes of the CA). A server that requires client certificates
+    (``tls.client_ca_file``) also wants ``certificate_chain`` and
+    ``private_key`` (PEM bytes). Any of the three implies ``tls=True``.
     """
 
     def __init__(
@@ -121,18 +127,26 @@ class Client:
         max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
         robot_id: str = DEFAULT_ROBOT_ID,
         token: Optional[str] = None,
+        tls: bool = False,
+        root_certificates: Optional[bytes] = None,
+        certificate_chain: Optional[bytes] = None,
+        private_key: Optional[bytes] = None,
     ) -> None:
         self.address = address
         self.map = map
         self.timeout_s = timeout_s
         self.robot_id = robot_id
-        self._channel = grpc.insecure_channel(
-            address,
-            options=[
-                ("grpc.max_send_message_length", max_message_bytes),
-                ("grpc.max_receive_message_length", max_message_bytes),
-            ],
-        )
+        if (certificate_chain is None) != (private_key is None):
+            raise ValueError("a client certificate needs its private key and a key its certificate: give both or neither")
+        options = [
+            ("grpc.max_send_message_length", max_message_bytes),
+            ("grpc.max_receive_message_length", max_message_bytes),
+        ]
+        if tls or root_certificates is not None or certificate_chain is not None:
+            credentials = grpc.ssl_channel_credentials(root_certificates, private_key, certificate_chain)
+            self._channel = grpc.secure_channel(address, credentials, options=options)
+        else:
+            self._channel = grpc.insecure_channel(address, options=options)
         # A server with access control wants a bearer token on every call.
         token = token if token is not None else os.environ.get("SEMMAP_TOKEN")
         if token:

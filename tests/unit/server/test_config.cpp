@@ -183,15 +183,16 @@ TEST(ConfigTable, NamesAreUniqueAndCoverEveryComponent) {
   for (const char* section :
        {"server.", "mapper.limits.", "mapper.preprocess.", "mapper.preprocess.planes.", "mapper.preprocess.outliers.",
         "mapper.clustering.", "mapper.assignment.", "mapper.association.", "mapper.evidence.", "mapper.refinement.",
-        "mapper.refinement.clustering.", "mapper.existence.", "mapper.visibility.", "on."}) {
+        "mapper.refinement.clustering.", "mapper.existence.", "mapper.visibility.", "on.", "tls."}) {
     EXPECT_TRUE(std::any_of(names.begin(), names.end(), [&](const std::string& n) { return n.starts_with(section); }))
         << "no parameter in " << section;
   }
   // Every field of the engine structs MapperConfig holds, counted from the
   // headers: limits 4, preprocess 3 + planes 12 + outliers 3, clustering 3,
   // assignment 3, association 1, evidence 3, refinement 2 + clustering 3,
-  // existence 4, visibility 3; plus server 16, query limits 4, auth 1 and on 2.
-  EXPECT_EQ(params.size(), 4u + 18u + 3u + 3u + 1u + 3u + 5u + 4u + 3u + 16u + 4u + 1u + 2u);
+  // existence 4, visibility 3; plus server 16, query limits 4, auth 1, tls 3
+  // and on 2.
+  EXPECT_EQ(params.size(), 4u + 18u + 3u + 3u + 1u + 3u + 5u + 4u + 3u + 16u + 4u + 1u + 3u + 2u);
 }
 
 // Setting each parameter through the file changes exactly its own value: no
@@ -721,6 +722,30 @@ TEST(ConfigAuth, WithoutTokensOnlyLoopbackIsServedUnlessAllowed) {
   EXPECT_FALSE(parse({"--grpc", "0.0.0.0:50051", "--http", "off"}).ok());
   EXPECT_TRUE(parse({"--grpc", "127.0.0.1:50051", "--http", "off"}).ok());
   EXPECT_TRUE(parse({"--grpc", "0.0.0.0:50051", "--http", "0.0.0.0:8080", "--auth.allow_insecure_remote=true"}).ok());
+}
+
+// The files themselves are read (and the key checked against the
+// certificate) when semmapd starts: tests/integration/test_tls.cpp.
+TEST(ConfigTls, CertificateAndKeyComeTogether) {
+  EXPECT_TRUE(parse({}).ok());
+  EXPECT_FALSE(parse({}).value().config.tls.enabled());
+  const auto both = parse({"--tls.cert_file=/etc/semmap/cert.pem", "--tls.key_file=/etc/semmap/key.pem"});
+  ASSERT_TRUE(both.ok()) << both.status().message();
+  EXPECT_TRUE(both->config.tls.enabled());
+  EXPECT_THAT(parseError({"--tls.cert_file=/etc/semmap/cert.pem"}),
+              HasSubstr("tls.key_file is empty: give both tls.cert_file and tls.key_file, or neither"));
+  EXPECT_THAT(parseError({"--tls.key_file=/etc/semmap/key.pem"}), HasSubstr("tls.cert_file is empty"));
+  EXPECT_THAT(parseError({"--tls.client_ca_file=/etc/semmap/ca.pem"}),
+              HasSubstr("tls.client_ca_file needs tls.cert_file and tls.key_file"));
+}
+
+// Client certificates identify clients, so a server that requires them may
+// listen on any address without tokens.
+TEST(ConfigTls, MutualTlsAllowsRemoteAddressesWithoutTokens) {
+  EXPECT_FALSE(parse({"--grpc", "0.0.0.0:50051", "--http", "off", "--tls.cert_file=c.pem", "--tls.key_file=k.pem"}).ok());
+  EXPECT_TRUE(parse({"--grpc", "0.0.0.0:50051", "--http", "0.0.0.0:8080", "--tls.cert_file=c.pem",
+                     "--tls.key_file=k.pem", "--tls.client_ca_file=ca.pem"})
+                  .ok());
 }
 
 }  // namespace

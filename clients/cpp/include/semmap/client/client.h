@@ -36,7 +36,18 @@ struct ClientOptions {
   double timeout_s = kDefaultTimeoutS;
   std::size_t max_message_bytes = kDefaultMaxMessageBytes;
   std::string token;  // sent as "authorization: Bearer TOKEN" when not empty
+  // TLS, for a server with tls.cert_file. Empty root certificates: the
+  // system's trusted CAs.
+  bool tls = false;
+  std::string tls_root_certs_pem;   // the CA certificate(s) that signed the server's certificate
+  std::string tls_cert_chain_pem;   // this client's certificate, for a server with tls.client_ca_file
+  std::string tls_private_key_pem;  // and its key
 };
+
+// Turns TLS on in `options` with the PEM files given (an empty path leaves
+// that part out); the error names the file that cannot be read.
+Status useTlsFiles(ClientOptions& options, const std::string& ca_file, const std::string& cert_file,
+                   const std::string& key_file);
 
 // A grpc::Status as a semmap::Status; UNAVAILABLE messages say which server
 // could not be reached.
