@@ -2,7 +2,8 @@
 # End-to-end test of the web dashboard: starts semmapd (gRPC and HTTP on free loopback
 # ports, a fresh database in OUT_DIR), opens the dashboard in headless Chromium, replays the
 # sample into the server while the page is open, and checks the page against the HTTP API
-# (dashboard_test.mjs says what exactly). Screenshots and semmapd's log go to OUT_DIR.
+# (dashboard_test.mjs says what exactly). Then the same against a semmapd with tokens and
+# TLS (dashboard_secure_test.mjs). Screenshots and semmapd's logs go to OUT_DIR.
 #
 #   tests/web/run_dashboard_test.sh SEMMAPD SEMMAPCTL SAMPLE_DIR OUT_DIR
 #
@@ -64,6 +65,34 @@ echo "dashboard_e2e: semmapd pid $semmapd_pid, grpc=$grpc_address http=$http_add
 status=0
 node "$here/dashboard_test.mjs" --url "http://$http_address/" --grpc "$grpc_address" \
   --semmapctl "$semmapctl" --sample "$sample" --out "$out" || status=$?
+if [[ $status -ne 0 ]]; then
+  echo "dashboard_e2e: the last lines of semmapd's log ($log):" >&2
+  tail -n 15 "$log" >&2
+  exit "$status"
+fi
+stop_semmapd
+
+# A semmapd with access control and TLS: tokens in a config file, certificates made for the run.
+"$here/../support/make_test_certs.sh" "$out/certs"
+read_token=dashboard-read-0123456789
+ingest_token=robot-ingest-0123456789
+cat > "$out/secure.toml" << EOF
+[auth.tokens]
+dashboard = { token = "$read_token", roles = ["read"] }
+robot = { token = "$ingest_token", roles = ["ingest"] }
+
+[tls]
+cert_file = "$out/certs/server.pem"
+key_file = "$out/certs/server.key"
+EOF
+rm -f "$out"/secure.db "$out"/secure.db-wal "$out"/secure.db-shm
+log=$out/semmapd-secure.log
+start_semmapd "$log" --config "$out/secure.toml" --grpc 127.0.0.1:0 --http 127.0.0.1:0 --db "$out/secure.db" ||
+  fail "semmapd with tokens and TLS did not start (see $log)"
+echo "dashboard_e2e: secure semmapd pid $semmapd_pid, grpc=$semmapd_grpc https=$semmapd_http, log $log"
+node "$here/dashboard_secure_test.mjs" --url "https://$semmapd_http/" --grpc "$semmapd_grpc" \
+  --semmapctl "$semmapctl" --sample "$sample" --ca "$out/certs/ca.pem" \
+  --read-token "$read_token" --ingest-token "$ingest_token" --out "$out" || status=$?
 if [[ $status -ne 0 ]]; then
   echo "dashboard_e2e: the last lines of semmapd's log ($log):" >&2
   tail -n 15 "$log" >&2

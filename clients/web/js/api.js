@@ -55,7 +55,8 @@ function askForToken(reason) {
 async function getJson(path, params, mayAskForToken = true) {
   const url = buildUrl(path, params);
   const headers = { Accept: 'application/json' };
-  if (storedToken()) headers.Authorization = `Bearer ${storedToken()}`;
+  const sentToken = storedToken();
+  if (sentToken) headers.Authorization = `Bearer ${sentToken}`;
   let response;
   try {
     response = await fetch(url, { headers });
@@ -66,7 +67,10 @@ async function getJson(path, params, mayAskForToken = true) {
   if (!response.ok) {
     // The server's error body: {"error": {"code", "status", "message"}}.
     const message = body?.error?.message ?? `HTTP ${response.status} from ${url.pathname}`;
-    if (response.status === 401 && mayAskForToken && (await askForToken(message))) {
+    // Calls sent before a token was entered come back refused too: they try
+    // the new token rather than asking again.
+    if (response.status === 401 && mayAskForToken &&
+        (storedToken() !== sentToken || (await askForToken(message)))) {
       return getJson(path, params, false);
     }
     throw new ApiError(response.status, message);
