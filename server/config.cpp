@@ -278,6 +278,9 @@ void visitParams(Config& c, Visit&& visit) {
   param("http_address", c.http_address, "HTTP/JSON API and dashboard listen address HOST:PORT, or \"off\"");
   param("http_threads", c.http_threads, "threads serving HTTP (asynchronous: open event streams hold none)");
   param("sse_keepalive_s", c.sse_keepalive_s, "send a comment on idle Server-Sent Event streams this often, seconds");
+  param("max_maps", c.max_maps, "most maps the server holds; creating more is RESOURCE_EXHAUSTED (stored maps load)");
+  param("create_maps_on_ingest", c.create_maps_on_ingest,
+        "a frame naming a map that does not exist creates it; false: NOT_FOUND (a typo cannot start a new map)");
 
   table = "query_limits";
   param("max_labels", c.query_limits.max_labels, "most query terms (labels) in one filter");
@@ -891,6 +894,7 @@ Status ServerConfig::validate() const {
   SEMMAP_RETURN_IF_ERROR(checkNonZero(query_limits.max_term_length, "query_limits.max_term_length"));
   SEMMAP_RETURN_IF_ERROR(checkNonZero(http_threads, "server.http_threads"));
   SEMMAP_RETURN_IF_ERROR(checkPositive(sse_keepalive_s, "server.sse_keepalive_s"));
+  SEMMAP_RETURN_IF_ERROR(checkNonZero(max_maps, "server.max_maps"));
 
   const MapperConfig& m = mapper;
   SEMMAP_RETURN_IF_ERROR(atKey(m.limits.validate(), "mapper.limits"));

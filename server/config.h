@@ -103,6 +103,8 @@ struct ServerConfig {
   static constexpr const char* kDefaultHttpAddress = "127.0.0.1:8080";  // the HTTP/JSON API and dashboard; "off" = none
   static constexpr std::size_t kDefaultHttpThreads = 2;  // asynchronous: open event streams hold no thread
   static constexpr double kDefaultSseKeepaliveS = 15.0;  // comment lines keep idle event streams open through proxies
+  static constexpr std::size_t kDefaultMaxMaps = 256;    // each map has a writer thread and a frame queue
+  static constexpr bool kDefaultCreateMapsOnIngest = true;  // issue 3: a frame's map is created on first use
 
   std::string grpc_address = kDefaultGrpcAddress;
   std::string log_level = kDefaultLogLevel;
@@ -120,6 +122,8 @@ struct ServerConfig {
   std::string http_address = kDefaultHttpAddress;
   std::size_t http_threads = kDefaultHttpThreads;
   double sse_keepalive_s = kDefaultSseKeepaliveS;
+  std::size_t max_maps = kDefaultMaxMaps;
+  bool create_maps_on_ingest = kDefaultCreateMapsOnIngest;
 
   AuthConfig auth;
   TlsConfig tls;

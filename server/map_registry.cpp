@@ -19,8 +19,9 @@ Status validateMapName(const std::string& name) {
   return Status::Ok();
 }
 
-MapRegistry::MapRegistry(MapperConfig config, LiveMapOptions options, std::shared_ptr<storage::MapStore> store)
-    : config_(std::move(config)), options_(std::move(options)), store_(std::move(store)) {}
+MapRegistry::MapRegistry(MapperConfig config, LiveMapOptions options, std::shared_ptr<storage::MapStore> store,
+                         MapRegistryLimits limits)
+    : config_(std::move(config)), options_(std::move(options)), store_(std::move(store)), limits_(limits) {}
 
 Status MapRegistry::loadStored() {
   if (!store_) return Status::Ok();
@@ -49,6 +50,11 @@ MapRegistry::~MapRegistry() { closeAll(Status::Unavailable("the server is shutti
 StatusOr<std::shared_ptr<LiveMap>> MapRegistry::createLocked(const std::string& name) {
   SEMMAP_RETURN_IF_ERROR(validateMapName(name));
   if (closed_) return Status::Unavailable("the server is shutting down");
+  if (maps_.size() >= limits_.max_maps) {
+    return Status::ResourceExhausted("cannot create map '" + name + "': the server holds " +
+                                     std::to_string(maps_.size()) + " maps, its limit server.max_maps; delete one or "
+                                     "raise the limit");
+  }
   StatusOr<std::shared_ptr<LiveMap>> map = LiveMap::create(name, config_, options_, store_);
   if (!map.ok()) return map.status();
   maps_.emplace(name, *map);
@@ -62,19 +68,29 @@ StatusOr<std::shared_ptr<LiveMap>> MapRegistry::create(const std::string& name) 
   return createLocked(name);
 }
 
-StatusOr<std::shared_ptr<LiveMap>> MapRegistry::get(const std::string& name) const {
-  std::lock_guard lock(mutex_);
-  auto it = maps_.find(name);
-  if (it != maps_.end()) return it->second;
+Status MapRegistry::notFoundLocked(const std::string& name) const {
   std::string known;
   for (const auto& [n, m] : maps_) known += (known.empty() ? "" : ", ") + n;
   return Status::NotFound("map '" + name + "' does not exist (maps: " + (known.empty() ? "none" : known) + ")");
 }
 
-StatusOr<std::shared_ptr<LiveMap>> MapRegistry::getOrCreate(const std::string& name) {
+StatusOr<std::shared_ptr<LiveMap>> MapRegistry::get(const std::string& name) const {
   std::lock_guard lock(mutex_);
   auto it = maps_.find(name);
   if (it != maps_.end()) return it->second;
+  return notFoundLocked(name);
+}
+
+StatusOr<std::shared_ptr<LiveMap>> MapRegistry::getOrCreateForIngest(const std::string& name) {
+  std::lock_guard lock(mutex_);
+  auto it = maps_.find(name);
+  if (it != maps_.end()) return it->second;
+  if (!limits_.create_maps_on_ingest) {
+    SEMMAP_RETURN_IF_ERROR(validateMapName(name));
+    return Status::NotFound(notFoundLocked(name).message() +
+                            "; this server creates maps only on request (server.create_maps_on_ingest = false): "
+                            "semmapctl create-map " + name);
+  }
   return createLocked(name);
 }
 

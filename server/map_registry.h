@@ -17,10 +17,17 @@ inline constexpr std::size_t kMaxMapNameLength = 64;
 // 1-64 characters of [A-Za-z0-9_.-]: names appear in URLs, logs and files.
 Status validateMapName(const std::string& name);
 
+struct MapRegistryLimits {
+  static constexpr std::size_t kDefaultMaxMaps = 256;  // each map has a writer thread and a queue
+  std::size_t max_maps = kDefaultMaxMaps;  // creating more is RESOURCE_EXHAUSTED (stored maps always load)
+  bool create_maps_on_ingest = true;       // false: a frame for an unknown map is NOT_FOUND
+};
+
 class MapRegistry {
  public:
   // `store` null: maps live in memory only.
-  MapRegistry(MapperConfig config, LiveMapOptions options, std::shared_ptr<storage::MapStore> store = nullptr);
+  MapRegistry(MapperConfig config, LiveMapOptions options, std::shared_ptr<storage::MapStore> store = nullptr,
+              MapRegistryLimits limits = {});
   ~MapRegistry();  // closes every map
 
   // Serves every map of the database (objects, counters, recent changes);
@@ -31,8 +38,9 @@ class MapRegistry {
   StatusOr<std::shared_ptr<LiveMap>> create(const std::string& name);
   // NOT_FOUND naming the existing maps.
   StatusOr<std::shared_ptr<LiveMap>> get(const std::string& name) const;
-  // Frames may name a map that does not exist yet: it is created.
-  StatusOr<std::shared_ptr<LiveMap>> getOrCreate(const std::string& name);
+  // Frames may name a map that does not exist yet: it is created, unless
+  // the limits say not to (then NOT_FOUND saying how to create it).
+  StatusOr<std::shared_ptr<LiveMap>> getOrCreateForIngest(const std::string& name);
   // Removes the map (from the database too), answers its queued frames and
   // ends its watchers with NOT_FOUND.
   Status remove(const std::string& name);
@@ -43,10 +51,12 @@ class MapRegistry {
 
  private:
   StatusOr<std::shared_ptr<LiveMap>> createLocked(const std::string& name);
+  Status notFoundLocked(const std::string& name) const;
 
   const MapperConfig config_;
   const LiveMapOptions options_;
   const std::shared_ptr<storage::MapStore> store_;
+  const MapRegistryLimits limits_;
   mutable std::mutex mutex_;  // guards maps_ and closed_
   std::map<std::string, std::shared_ptr<LiveMap>> maps_;
   bool closed_ = false;

@@ -28,7 +28,7 @@ struct SemmapServer::State {
         maps(c.mapper,
              LiveMapOptions{c.queue_capacity, c.watch_history_events, c.commit_batch_frames, toToml(c),
                             queueFullPolicy(c.queue_full_policy)},
-             store),
+             store, MapRegistryLimits{c.max_maps, c.create_maps_on_ingest}),
         api(maps, config),
         auth(config.auth.tokens),
         routes(api, maps, metrics, auth, [this] { return !streams.stopping(); }) {}

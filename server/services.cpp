@@ -105,7 +105,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
     StatusOr<std::string> map_name = mapNameFromProto(wire.map(), context_.config.default_map);
     if (!map_name.ok()) return answerAndReadNext(std::move(reply), map_name.status());
     reply.set_map(*map_name);
-    StatusOr<std::shared_ptr<LiveMap>> map = context_.maps.getOrCreate(*map_name);
+    StatusOr<std::shared_ptr<LiveMap>> map = context_.maps.getOrCreateForIngest(*map_name);
     if (!map.ok()) return answerAndReadNext(std::move(reply), map.status());
     StatusOr<Frame> frame = frameFromProto(wire, (*map)->config().limits);
     FrameJob job;

@@ -312,6 +312,28 @@ TEST_F(Server, ABadFrameGetsInvalidArgumentAndTheStreamGoesOn) {
   for (const v1::Object& o : objects->objects()) EXPECT_LE(o.likelihood().hits(), 2u);
 }
 
+// With server.create_maps_on_ingest = false a frame for a map that does not
+// exist (a typo) is NOT_FOUND instead of starting a new map; server.max_maps
+// bounds the maps (and writer threads) that frames or clients can create.
+TEST_F(Server, UnknownMapsAndTooManyMapsAreRefusedWhenConfigured) {
+  startServer({"--server.create_maps_on_ingest=false", "--server.max_maps=2"});
+  const KitchenScene k;
+  std::vector<v1::Frame> frames = k.frames(2, "", "robot-a", 1);
+  frames[1].set_map("kitchn");
+  const auto replies = ingest(frames);
+  ASSERT_EQ(replies.size(), 2u);
+  EXPECT_EQ(replies.at(1).status().code(), v1::FrameStatus::OK);
+  EXPECT_EQ(replies.at(2).status().code(), v1::FrameStatus::NOT_FOUND);
+  EXPECT_THAT(replies.at(2).status().message(), HasSubstr("map 'kitchn' does not exist (maps: default)"));
+  ASSERT_TRUE(client_->createMap("kitchen").ok());
+  const auto third = client_->createMap("attic");
+  EXPECT_EQ(third.status().code(), StatusCode::kResourceExhausted);
+  EXPECT_THAT(third.status().message(), HasSubstr("server.max_maps"));
+  auto maps = client_->listMaps();
+  ASSERT_TRUE(maps.ok());
+  EXPECT_EQ(maps->maps_size(), 2);
+}
+
 // Every kind of bad frame is refused with INVALID_ARGUMENT naming the field,
 // a stream cut off halfway does no harm, and afterwards the map is exactly
 // what the good frames made it.

@@ -312,7 +312,7 @@ TEST(MapRegistry, CreatesFindsListsAndRemovesMapsByValidatedName) {
   MapRegistry maps(MapperConfig{}, LiveMapOptions{});
   ASSERT_TRUE(maps.create("lab").ok());
   EXPECT_EQ(maps.create("lab").status().code(), StatusCode::kAlreadyExists);
-  ASSERT_TRUE(maps.getOrCreate("kitchen-2").ok());
+  ASSERT_TRUE(maps.getOrCreateForIngest("kitchen-2").ok());
   EXPECT_EQ(maps.get("attic").status().code(), StatusCode::kNotFound);
   EXPECT_THAT(maps.get("attic").status().message(), HasSubstr("(maps: kitchen-2, lab)"));
   EXPECT_EQ(maps.create("").status().code(), StatusCode::kInvalidArgument);
@@ -323,6 +323,24 @@ TEST(MapRegistry, CreatesFindsListsAndRemovesMapsByValidatedName) {
   ASSERT_TRUE(maps.remove("lab").ok());
   EXPECT_EQ(maps.remove("lab").code(), StatusCode::kNotFound);
   EXPECT_EQ(maps.list().size(), 1u);
+}
+
+TEST(MapRegistry, LimitsTheNumberOfMapsAndMayRefuseUnknownMapsOnIngest) {
+  MapRegistry maps(MapperConfig{}, LiveMapOptions{}, nullptr, {.max_maps = 2, .create_maps_on_ingest = false});
+  ASSERT_TRUE(maps.create("lab").ok());
+  const auto unknown = maps.getOrCreateForIngest("labb");
+  EXPECT_EQ(unknown.status().code(), StatusCode::kNotFound);
+  EXPECT_THAT(unknown.status().message(), HasSubstr("map 'labb' does not exist (maps: lab)"));
+  EXPECT_THAT(unknown.status().message(), HasSubstr("semmapctl create-map labb"));
+  EXPECT_EQ(maps.getOrCreateForIngest("a/b").status().code(), StatusCode::kInvalidArgument);
+  ASSERT_TRUE(maps.getOrCreateForIngest("lab").ok());
+  ASSERT_TRUE(maps.create("kitchen").ok());
+  const auto third = maps.create("attic");
+  EXPECT_EQ(third.status().code(), StatusCode::kResourceExhausted);
+  EXPECT_THAT(third.status().message(), HasSubstr("server.max_maps"));
+  ASSERT_TRUE(maps.remove("kitchen").ok());
+  EXPECT_TRUE(maps.create("attic").ok()) << "deleting a map makes room";
+  EXPECT_EQ(maps.list().size(), 2u);
 }
 
 }  // namespace
