@@ -14,6 +14,7 @@ add_library(semmap_core
   src/object_map.cpp
   src/refinement.cpp
   src/cloud_filters.cpp
+  src/point_grid.cpp
   src/evidence.cpp
   src/mapper.cpp
   src/queries.cpp

@@ -2,11 +2,8 @@
 
 #include <pcl/console/print.h>
 #include <pcl/filters/statistical_outlier_removal.h>
-#include <pcl/filters/voxel_grid.h>
 #include <pcl/sample_consensus/method_types.h>
 #include <pcl/sample_consensus/model_types.h>
-#include <pcl/search/kdtree.h>
-#include <pcl/segmentation/extract_clusters.h>
 #include <pcl/segmentation/sac_segmentation.h>
 
 #include <algorithm>
@@ -15,6 +12,7 @@
 #include <numeric>
 
 #include "pcl_bridge.h"
+#include "point_grid.h"
 #include "semmap/core/geometry2d.h"
 #include "stopwatch.h"
 
@@ -23,18 +21,15 @@ namespace {
 
 using pclb::PclCloud;
 
-PclCloud::Ptr backProject(const Frame& frame, const PreprocessConfig& config) {
+// Valid measurements within range, in the map frame, in image order.
+Cloud backProject(const Frame& frame, const PreprocessConfig& config) {
   const PinholeIntrinsics& k = frame.intrinsics;
   const Eigen::Matrix3f R = frame.T_map_camera.topLeftCorner<3, 3>().cast<float>();
   const Eigen::Vector3f t = frame.T_map_camera.topRightCorner<3, 1>().cast<float>();
   const float min_z = static_cast<float>(config.min_range_m), max_z = static_cast<float>(config.max_range_m);
-  auto cloud = std::make_shared<PclCloud>();
-  cloud->reserve(static_cast<std::size_t>(k.width) * k.height);
+  Cloud cloud;
+  cloud.reserve(static_cast<std::size_t>(k.width) * k.height);
 
-  auto emit = [&](const Eigen::Vector3f& p_camera) {
-    const Eigen::Vector3f p = R * p_camera + t;
-    cloud->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
-  };
   if (std::holds_alternative<DepthImage>(frame.geometry)) {
     const DepthView depth(frame);
     const float inv_fx = static_cast<float>(1.0 / k.fx), inv_fy = static_cast<float>(1.0 / k.fy);
@@ -43,18 +38,17 @@ PclCloud::Ptr backProject(const Frame& frame, const PreprocessConfig& config) {
       for (int u = 0; u < k.width; ++u) {
         const float z = depth.depthAt(u, v);
         if (z < min_z || z > max_z) continue;  // also rejects 0 = no measurement
-        emit({(static_cast<float>(u) - cx) * z * inv_fx, (static_cast<float>(v) - cy) * z * inv_fy, z});
+        const Eigen::Vector3f p_camera((static_cast<float>(u) - cx) * z * inv_fx,
+                                       (static_cast<float>(v) - cy) * z * inv_fy, z);
+        cloud.push_back(R * p_camera + t);
       }
     }
   } else {
     for (const Eigen::Vector3f& p : std::get<OrganizedCloud>(frame.geometry).points_camera) {
       if (!p.allFinite() || p.z() < min_z || p.z() > max_z) continue;
-      emit(p);
+      cloud.push_back(R * p + t);
     }
   }
-  cloud->width = static_cast<std::uint32_t>(cloud->size());
-  cloud->height = 1;
-  cloud->is_dense = true;
   return cloud;
 }
 
@@ -67,22 +61,14 @@ enum class PlaneKind { kFloor, kSupport, kWall };
 // min_piece_fill of its outline belongs to it: a table top or wall split by
 // what stands in front of it stays one surface, while a slice through an
 // object (a backrest at table height) goes back to the object points.
-std::vector<int> surfacePieces(const PclCloud::Ptr& cloud, const pcl::Indices& inliers,
-                               const pcl::ModelCoefficients& plane, const PlaneRemovalConfig& config, int min_points,
-                               double voxel_leaf_m) {
-  auto indices = std::make_shared<pcl::Indices>(inliers);
-  auto tree = std::make_shared<pcl::search::KdTree<pcl::PointXYZ>>();
-  tree->setInputCloud(cloud, indices);
-  pcl::EuclideanClusterExtraction<pcl::PointXYZ> ec;
-  ec.setClusterTolerance(config.component_tolerance_m);
-  ec.setMinClusterSize(std::max(1, config.min_piece_points));
-  ec.setMaxClusterSize(std::numeric_limits<int>::max());
-  ec.setSearchMethod(tree);
-  ec.setInputCloud(cloud);
-  ec.setIndices(indices);
-  std::vector<pcl::PointIndices> pieces;  // largest first
-  ec.extract(pieces);
-  if (pieces.empty() || static_cast<int>(pieces.front().indices.size()) < min_points) return {};
+std::vector<int> surfacePieces(const Cloud& cloud, const pcl::Indices& inliers, const pcl::ModelCoefficients& plane,
+                               const PlaneRemovalConfig& config, int min_points, double voxel_leaf_m) {
+  // Connected pieces on a hash grid (point_grid.h): the same components as
+  // pcl::EuclideanClusterExtraction without building a kd-tree per plane.
+  const std::vector<std::vector<int>> pieces =  // largest first
+      grid::euclideanClusters(cloud, inliers, config.component_tolerance_m, std::max(1, config.min_piece_points),
+                              std::numeric_limits<int>::max());
+  if (pieces.empty() || static_cast<int>(pieces.front().size()) < min_points) return {};
 
   // In-plane 2D axes: xy for a horizontal plane; the horizontal direction
   // along the plane and z for a vertical one.
@@ -97,17 +83,17 @@ std::vector<int> surfacePieces(const PclCloud::Ptr& cloud, const pcl::Indices& i
   std::vector<int> out;
   for (const auto& piece : pieces) {
     std::vector<Point2> in_plane;
-    in_plane.reserve(piece.indices.size());
-    for (int i : piece.indices) {
-      const Eigen::Vector3f p = (*cloud)[i].getVector3fMap();
+    in_plane.reserve(piece.size());
+    for (int i : piece) {
+      const Eigen::Vector3f& p = cloud[static_cast<std::size_t>(i)];
       in_plane.push_back({p.dot(e1), p.dot(e2)});
     }
     const Polygon2 hull = convexHull(in_plane);
     if (minAreaRectangle(hull).width_m < config.min_piece_width_m) continue;
     // A surface fills its outline; a slice through another object (a box's
     // top edge and sides cut by a wall's band) is a sparse frame around it.
-    if (static_cast<double>(piece.indices.size()) * leaf_area < config.min_piece_fill * polygonArea(hull)) continue;
-    out.insert(out.end(), piece.indices.begin(), piece.indices.end());
+    if (static_cast<double>(piece.size()) * leaf_area < config.min_piece_fill * polygonArea(hull)) continue;
+    out.insert(out.end(), piece.begin(), piece.end());
   }
   return out;
 }
@@ -120,9 +106,8 @@ struct PlaneSplit {
 // `candidates` (sorted indices into `cloud`), moving its surface pieces to
 // `floor`, `support` or `wall` (horizontal planes below floor_max_height_m
 // are floor). `candidates` keeps what is left.
-
-void removePlanes(const PclCloud::Ptr& cloud, PlaneKind kind, const PlaneRemovalConfig& config, double voxel_leaf_m,
-                  std::vector<int>& candidates, PlaneSplit& split) {
+void removePlanes(const Cloud& points, const PclCloud::Ptr& cloud, PlaneKind kind, const PlaneRemovalConfig& config,
+                  double voxel_leaf_m, std::vector<int>& candidates, PlaneSplit& split) {
   const bool horizontal = kind != PlaneKind::kWall;
   pcl::SACSegmentation<pcl::PointXYZ> seg;
   seg.setOptimizeCoefficients(true);
@@ -157,7 +142,7 @@ void removePlanes(const PclCloud::Ptr& cloud, PlaneKind kind, const PlaneRemoval
       target = is_floor ? &split.floor : &split.support;
       surface_min = is_floor ? config.min_floor_points : config.min_support_points;
     }
-    std::vector<int> removed = surfacePieces(cloud, inliers.indices, coefficients, config, surface_min, voxel_leaf_m);
+    std::vector<int> removed = surfacePieces(points, inliers.indices, coefficients, config, surface_min, voxel_leaf_m);
     if (removed.empty()) break;  // the dominant plane is only scattered pieces: nothing planar is left
     std::sort(removed.begin(), removed.end());
     target->insert(target->end(), removed.begin(), removed.end());
@@ -209,18 +194,14 @@ StatusOr<PreprocessedFrame> preprocess(const Frame& frame, const PreprocessConfi
   std::call_once(quiet_pcl, [] { pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS); });
   PreprocessedFrame out;
   Stopwatch watch;
-  PclCloud::Ptr cloud = backProject(frame, config);
-  out.input_points = cloud->size();
+  const Cloud cloud = backProject(frame, config);
+  out.input_points = cloud.size();
   out.timings.transform_ms = watch.lapMs();
 
-  auto voxels = std::make_shared<PclCloud>();
-  if (!cloud->empty()) {
-    pcl::VoxelGrid<pcl::PointXYZ> grid;
-    const float leaf = static_cast<float>(config.voxel_leaf_m);
-    grid.setLeafSize(leaf, leaf, leaf);
-    grid.setInputCloud(cloud);
-    grid.filter(*voxels);
-  }
+  // Hash over voxel coordinates (point_grid.h): pcl::VoxelGrid's voxels and
+  // centroids without sorting every point.
+  const Cloud voxel_points = grid::voxelCentroids(cloud, config.voxel_leaf_m);
+  const PclCloud::Ptr voxels = pclb::toPcl(voxel_points);  // for PCL's RANSAC
   out.voxel_points = voxels->size();
   out.timings.voxel_ms = watch.lapMs();
 
@@ -233,11 +214,11 @@ StatusOr<PreprocessedFrame> preprocess(const Frame& frame, const PreprocessConfi
     ((*voxels)[i].z < config.planes.floor_max_height_m ? low : rest).push_back(i);
   }
   if (!voxels->empty()) {
-    removePlanes(voxels, PlaneKind::kFloor, config.planes, config.voxel_leaf_m, low, split);
+    removePlanes(voxel_points, voxels, PlaneKind::kFloor, config.planes, config.voxel_leaf_m, low, split);
     rest.insert(rest.end(), low.begin(), low.end());
     std::sort(rest.begin(), rest.end());
-    removePlanes(voxels, PlaneKind::kSupport, config.planes, config.voxel_leaf_m, rest, split);
-    removePlanes(voxels, PlaneKind::kWall, config.planes, config.voxel_leaf_m, rest, split);
+    removePlanes(voxel_points, voxels, PlaneKind::kSupport, config.planes, config.voxel_leaf_m, rest, split);
+    removePlanes(voxel_points, voxels, PlaneKind::kWall, config.planes, config.voxel_leaf_m, rest, split);
   }
   out.floor_points = split.floor.size();
   out.wall_points = split.wall.size();

@@ -1,11 +1,8 @@
 #include "semmap/core/segmentation.h"
 
-#include <pcl/search/kdtree.h>
-#include <pcl/segmentation/extract_clusters.h>
+#include <numeric>
 
-#include <algorithm>
-
-#include "pcl_bridge.h"
+#include "point_grid.h"
 
 namespace semmap {
 
@@ -18,29 +15,13 @@ Status ClusterConfig::validate() const {
 }
 
 Clusters findClusters(const Cloud& points, const ClusterConfig& config) {
-  Clusters out;
-  if (static_cast<int>(points.size()) < config.min_points) return out;
-  const auto cloud = pclb::toPcl(points);
-  auto tree = std::make_shared<pcl::search::KdTree<pcl::PointXYZ>>();
-  tree->setInputCloud(cloud);
-  pcl::EuclideanClusterExtraction<pcl::PointXYZ> ec;
-  ec.setClusterTolerance(config.tolerance_m);
-  ec.setMinClusterSize(config.min_points);
-  ec.setMaxClusterSize(config.max_points);
-  ec.setSearchMethod(tree);
-  ec.setInputCloud(cloud);
-  std::vector<pcl::PointIndices> found;
-  ec.extract(found);
-  out.reserve(found.size());
-  for (auto& c : found) {
-    std::sort(c.indices.begin(), c.indices.end());
-    out.emplace_back(c.indices.begin(), c.indices.end());
-  }
-  std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) {
-    if (a.size() != b.size()) return a.size() > b.size();
-    return a.front() < b.front();
-  });
-  return out;
+  if (static_cast<int>(points.size()) < config.min_points) return {};
+  std::vector<int> all(points.size());
+  std::iota(all.begin(), all.end(), 0);
+  // Connected components on a hash grid of cells of edge tolerance_m: the
+  // same clusters as pcl::EuclideanClusterExtraction over a kd-tree (unit
+  // test), without building the tree (issue 7: 39 ms of a frame with PCL).
+  return grid::euclideanClusters(points, all, config.tolerance_m, config.min_points, config.max_points);
 }
 
 }  // namespace semmap

@@ -15,3 +15,11 @@ semmap_unit_test(assignment_shapes core/test_assignment_shapes.cpp)
 semmap_unit_test(mapper core/test_mapper.cpp)
 semmap_unit_test(queries core/test_queries.cpp)
 semmap_unit_test(evidence_refinement core/test_evidence_refinement.cpp)
+
+# The hash-grid components against the PCL components they replace: the only
+# unit test that links PCL and sees core's private headers.
+semmap_unit_test(point_grid core/test_point_grid.cpp)
+target_include_directories(semmap_test_point_grid PRIVATE ${PROJECT_SOURCE_DIR}/core/src)
+target_include_directories(semmap_test_point_grid SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+target_link_libraries(semmap_test_point_grid PRIVATE ${PCL_LIBRARIES})
+target_compile_definitions(semmap_test_point_grid PRIVATE ${PCL_DEFINITIONS})

@@ -1,4 +1,6 @@
-// Stage 3: geometric segmentation by Euclidean cluster extraction (PCL).
+// Stage 3: geometric segmentation by Euclidean cluster extraction (connected
+// components of "closer than tolerance_m", as PCL's EuclideanClusterExtraction
+// computes them, on a hash grid instead of a kd-tree).
 #pragma once
 
 #include <vector>

@@ -1,0 +1,292 @@
+#include "point_grid.h"
+
+#include <algorithm>
+#include <array>
+#include <numeric>
+
+namespace semmap::grid {
+namespace {
+
+std::size_t powerOfTwoAtLeast(std::size_t n) {
+  std::size_t p = 16;
+  while (p < n) p <<= 1;
+  return p;
+}
+
+Cell offset(const Cell& c, int dx, int dy, int dz) { return {c.x + dx, c.y + dy, c.z + dz}; }
+
+// The 13 neighbour offsets that come after (0, 0, 0) in (z, y, x) order:
+// visiting only these from every cell visits every pair of adjacent cells once.
+constexpr std::array<std::array<int, 3>, 13> kForwardOffsets = {{{1, 0, 0},
+                                                                 {-1, 1, 0},
+                                                                 {0, 1, 0},
+                                                                 {1, 1, 0},
+                                                                 {-1, -1, 1},
+                                                                 {0, -1, 1},
+                                                                 {1, -1, 1},
+                                                                 {-1, 0, 1},
+                                                                 {0, 0, 1},
+                                                                 {1, 0, 1},
+                                                                 {-1, 1, 1},
+                                                                 {0, 1, 1},
+                                                                 {1, 1, 1}}};
+
+}  // namespace
+
+CellTable::CellTable(std::size_t expected_cells)
+    : table_(powerOfTwoAtLeast(2 * expected_cells), kEmpty), mask_(table_.size() - 1) {
+  cells_.reserve(expected_cells);
+}
+
+std::uint32_t CellTable::findOrInsert(const Cell& c) {
+  std::size_t i = hash(c) & mask_;
+  while (true) {
+    const std::uint32_t slot = table_[i];
+    if (slot == kEmpty) break;
+    if (cells_[slot] == c) return slot;
+    i = (i + 1) & mask_;
+  }
+  const auto slot = static_cast<std::uint32_t>(cells_.size());
+  table_[i] = slot;
+  cells_.push_back(c);
+  if (2 * cells_.size() > table_.size()) grow();
+  return slot;
+}
+
+std::uint32_t CellTable::find(const Cell& c) const {
+  std::size_t i = hash(c) & mask_;
+  while (true) {
+    const std::uint32_t slot = table_[i];
+    if (slot == kEmpty || cells_[slot] == c) return slot;
+    i = (i + 1) & mask_;
+  }
+}
+
+void CellTable::grow() {
+  table_.assign(table_.size() * 2, kEmpty);
+  mask_ = table_.size() - 1;
+  for (std::uint32_t slot = 0; slot < cells_.size(); ++slot) {
+    std::size_t i = hash(cells_[slot]) & mask_;
+    while (table_[i] != kEmpty) i = (i + 1) & mask_;
+    table_[i] = slot;
+  }
+}
+
+CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const int> ids, float cell_size_m)
+    : cell_size_(cell_size_m), inverse_size_(1.0f / cell_size_m), table_(ids.size() / 4 + 16) {
+  std::vector<std::uint32_t> slot_of(ids.size());
+  std::uint32_t last = CellTable::kEmpty;
+  Cell last_cell;
+  for (std::size_t n = 0; n < ids.size(); ++n) {
+    const Cell c = cellOf(points[static_cast<std::size_t>(ids[n])], inverse_size_);
+    // Neighbouring ids are often in the same cell (image rows, voxel order).
+    if (last == CellTable::kEmpty || !(c == last_cell)) {
+      last = table_.findOrInsert(c);
+      last_cell = c;
+    }
+    slot_of[n] = last;
+  }
+  begin_.assign(table_.size() + 1, 0);
+  for (std::uint32_t s : slot_of) ++begin_[s + 1];
+  std::partial_sum(begin_.begin(), begin_.end(), begin_.begin());
+  std::vector<std::uint32_t> fill(begin_.begin(), begin_.end() - 1);
+  members_.resize(ids.size());
+  points_.resize(ids.size());
+  for (std::size_t n = 0; n < ids.size(); ++n) {
+    const std::uint32_t position = fill[slot_of[n]]++;
+    members_[position] = ids[n];
+    points_[position] = points[static_cast<std::size_t>(ids[n])];
+  }
+  if (table_.size() > 0) {
+    min_ = max_ = table_.cells().front();
+    for (const Cell& c : table_.cells()) {
+      min_ = {std::min(min_.x, c.x), std::min(min_.y, c.y), std::min(min_.z, c.z)};
+      max_ = {std::max(max_.x, c.x), std::max(max_.y, c.y), std::max(max_.z, c.z)};
+    }
+  }
+}
+
+Cloud voxelCentroids(std::span<const Eigen::Vector3f> points, double leaf_m) {
+  if (points.empty()) return {};
+  const float inverse_leaf = 1.0f / static_cast<float>(leaf_m);
+  CellTable table(points.size() / 8 + 16);
+  std::vector<Eigen::Vector3d> sums;
+  std::vector<std::uint32_t> counts;
+  sums.reserve(points.size() / 8 + 16);
+  counts.reserve(points.size() / 8 + 16);
+  std::uint32_t last = CellTable::kEmpty;
+  Cell last_cell;
+  for (const Eigen::Vector3f& p : points) {
+    const Cell c = cellOf(p, inverse_leaf);
+    // Consecutive pixels of an image row mostly fall into the same voxel:
+    // only a change of voxel needs the hash table.
+    if (last == CellTable::kEmpty || !(c == last_cell)) {
+      last = table.findOrInsert(c);
+      last_cell = c;
+      if (last == sums.size()) {
+        sums.emplace_back(Eigen::Vector3d::Zero());
+        counts.push_back(0);
+      }
+    }
+    sums[last] += p.cast<double>();
+    ++counts[last];
+  }
+  std::vector<std::uint32_t> order(table.size());
+  std::iota(order.begin(), order.end(), 0u);
+  const std::vector<Cell>& cells = table.cells();
+  std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return cellLess(cells[a], cells[b]); });
+  Cloud out;
+  out.reserve(order.size());
+  for (std::uint32_t s : order) out.push_back((sums[s] / static_cast<double>(counts[s])).cast<float>());
+  return out;
+}
+
+std::vector<std::vector<int>> euclideanClusters(std::span<const Eigen::Vector3f> points, std::span<const int> ids,
+                                                double tolerance_m, int min_points, int max_points) {
+  std::vector<std::vector<int>> out;
+  if (ids.empty()) return out;
+  // Cells of edge = tolerance: every neighbour of a point is in its own or
+  // one of the 26 adjacent cells.
+  const CellIndex index(points, ids, static_cast<float>(tolerance_m));
+  // kd-tree radius search (FLANN) counts neighbours strictly inside the radius.
+  const float tolerance2 = static_cast<float>(tolerance_m * tolerance_m);
+  std::vector<std::uint32_t> parent(index.memberCount());
+  std::iota(parent.begin(), parent.end(), 0u);
+  auto root = [&](std::uint32_t i) {
+    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+    return i;
+  };
+  auto join = [&](std::uint32_t a, std::uint32_t b) {
+    a = root(a);
+    b = root(b);
+    if (a != b) parent[std::max(a, b)] = std::min(a, b);
+  };
+  for (std::size_t s = 0; s < index.cellCount(); ++s) {
+    const std::uint32_t b0 = index.begin(s), e0 = index.end(s);
+    for (std::uint32_t a = b0; a < e0; ++a) {
+      for (std::uint32_t b = a + 1; b < e0; ++b) {
+        if ((index.pointAt(a) - index.pointAt(b)).squaredNorm() < tolerance2) join(a, b);
+      }
+    }
+    const Cell& c = index.cell(s);
+    for (const auto& o : kForwardOffsets) {
+      const std::uint32_t t = index.slotOf(offset(c, o[0], o[1], o[2]));
+      if (t == CellTable::kEmpty) continue;
+      const std::uint32_t b1 = index.begin(t), e1 = index.end(t);
+      for (std::uint32_t a = b0; a < e0; ++a) {
+        const Eigen::Vector3f& pa = index.pointAt(a);
+        for (std::uint32_t b = b1; b < e1; ++b) {
+          if ((pa - index.pointAt(b)).squaredNorm() < tolerance2) join(a, b);
+        }
+      }
+    }
+  }
+  // Group positions by root.
+  std::vector<int> group_of(parent.size(), -1);
+  std::vector<std::vector<int>> groups;
+  for (std::uint32_t i = 0; i < parent.size(); ++i) {
+    const std::uint32_t r = root(i);
+    if (group_of[r] < 0) {
+      group_of[r] = static_cast<int>(groups.size());
+      groups.emplace_back();
+    }
+    groups[static_cast<std::size_t>(group_of[r])].push_back(index.idAt(i));
+  }
+  for (auto& g : groups) {
+    const int size = static_cast<int>(g.size());
+    if (size < min_points || size > max_points) continue;
+    std::sort(g.begin(), g.end());
+    out.push_back(std::move(g));
+  }
+  std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) {
+    if (a.size() != b.size()) return a.size() > b.size();
+    return a.front() < b.front();
+  });
+  return out;
+}
+
+std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> points, std::span<const int> query_ids,
+                                          int k, double cell_size_m) {
+  std::vector<float> out(query_ids.size(), 0.0f);
+  if (query_ids.empty() || static_cast<int>(points.size()) <= k) return out;
+  std::vector<int> all(points.size());
+  std::iota(all.begin(), all.end(), 0);
+  const CellIndex index(points, all, static_cast<float>(cell_size_m));
+  const double cell = index.cellSize();
+  // The query's position in `out` by point id (-1: not a query).
+  std::vector<int> query_of(points.size(), -1);
+  for (std::size_t q = 0; q < query_ids.size(); ++q) query_of[static_cast<std::size_t>(query_ids[q])] = static_cast<int>(q);
+  const int span_cells =
+      std::max({index.maxCell().x - index.minCell().x, index.maxCell().y - index.minCell().y,
+                index.maxCell().z - index.minCell().z});
+
+  std::vector<float> d2;
+  // Squared distances from p to every point in the (2r+1)^3 block of cells
+  // around c; true when no point outside the block can be among the k + 1
+  // nearest (p lies in c, so everything outside is at least r cells away),
+  // or the block covers every cell.
+  auto gather = [&](const Eigen::Vector3f& p, const Cell& c, int r) {
+    d2.clear();
+    for (int dz = -r; dz <= r; ++dz) {
+      for (int dy = -r; dy <= r; ++dy) {
+        for (int dx = -r; dx <= r; ++dx) {
+          const std::uint32_t t = index.slotOf(offset(c, dx, dy, dz));
+          if (t == CellTable::kEmpty) continue;
+          for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) d2.push_back((p - index.pointAt(b)).squaredNorm());
+        }
+      }
+    }
+    if (static_cast<int>(d2.size()) <= k) return r > span_cells;
+    std::nth_element(d2.begin(), d2.begin() + k, d2.end());
+    return r > span_cells || std::sqrt(static_cast<double>(d2[static_cast<std::size_t>(k)])) <= r * cell;
+  };
+
+  // The 27-cell block is shared by every query of a cell: gather its
+  // points once per cell.
+  Cloud block;
+  for (std::size_t s = 0; s < index.cellCount(); ++s) {
+    bool has_query = false;
+    for (std::uint32_t a = index.begin(s); a < index.end(s) && !has_query; ++a) has_query = query_of[index.idAt(a)] >= 0;
+    if (!has_query) continue;
+    const Cell& c = index.cell(s);
+    block.clear();
+    for (int dz = -1; dz <= 1; ++dz) {
+      for (int dy = -1; dy <= 1; ++dy) {
+        for (int dx = -1; dx <= 1; ++dx) {
+          const std::uint32_t t = index.slotOf(offset(c, dx, dy, dz));
+          if (t == CellTable::kEmpty) continue;
+          for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) block.push_back(index.pointAt(b));
+        }
+      }
+    }
+    for (std::uint32_t a = index.begin(s); a < index.end(s); ++a) {
+      const int q = query_of[index.idAt(a)];
+      if (q < 0) continue;
+      const Eigen::Vector3f& p = index.pointAt(a);
+      d2.resize(block.size());
+      for (std::size_t b = 0; b < block.size(); ++b) d2[b] = (p - block[b]).squaredNorm();
+      bool exact = false;
+      if (static_cast<int>(d2.size()) > k) {
+        std::nth_element(d2.begin(), d2.begin() + k, d2.end());
+        exact = 1 > span_cells || std::sqrt(static_cast<double>(d2[static_cast<std::size_t>(k)])) <= cell;
+      } else {
+        exact = 1 > span_cells;
+      }
+      for (int r = 2; !exact; ++r) exact = gather(p, c, r);
+      // The k + 1 nearest include the query itself (distance 0), which PCL
+      // drops as its first result: sum the k + 1 and take the smallest off.
+      const std::size_t n = std::min<std::size_t>(static_cast<std::size_t>(k) + 1, d2.size());
+      double sum = 0.0;
+      float smallest = d2.empty() ? 0.0f : d2[0];
+      for (std::size_t i = 0; i < n; ++i) {
+        sum += std::sqrt(static_cast<double>(d2[i]));
+        smallest = std::min(smallest, d2[i]);
+      }
+      sum -= std::sqrt(static_cast<double>(smallest));
+      out[static_cast<std::size_t>(q)] = static_cast<float>(sum / k);
+    }
+  }
+  return out;
+}
+
+}  // namespace semmap::grid

@@ -1,0 +1,130 @@
+// Private: uniform grids over point clouds, the neighbourhood structure the
+// preprocessing and clustering stages use instead of kd-trees. A cloud from
+// a depth image sampled on a voxel lattice has about one point per voxel, so
+// a hash over grid cells finds every neighbour within a radius by looking at
+// a fixed block of cells; no tree has to be built or walked.
+//
+// Cell coordinates are full int32 per axis (no packing), so there is no
+// range limit short of 2^31 cells. Not thread-safe per object; pure
+// functions are thread-safe for distinct inputs.
+#pragma once
+
+#include <Eigen/Core>
+#include <cmath>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include "semmap/core/types.h"
+
+namespace semmap::grid {
+
+struct Cell {
+  std::int32_t x = 0, y = 0, z = 0;
+  friend bool operator==(const Cell&, const Cell&) = default;
+};
+
+// z, then y, then x: the order of PCL VoxelGrid's voxel index (x fastest),
+// so that our voxel order equals PCL's and results stay comparable.
+inline bool cellLess(const Cell& a, const Cell& b) {
+  if (a.z != b.z) return a.z < b.z;
+  if (a.y != b.y) return a.y < b.y;
+  return a.x < b.x;
+}
+
+// floor(p * inverse_size) per axis, as PCL's VoxelGrid computes its voxel
+// coordinates (float multiply by the inverse leaf), so that voxel
+// membership is the same.
+inline Cell cellOf(const Eigen::Vector3f& p, float inverse_size) {
+  return {static_cast<std::int32_t>(std::floor(p.x() * inverse_size)),
+          static_cast<std::int32_t>(std::floor(p.y() * inverse_size)),
+          static_cast<std::int32_t>(std::floor(p.z() * inverse_size))};
+}
+
+// Open-addressing hash map Cell -> dense slot number (0, 1, 2 ... in order of
+// insertion). Linear probing; grows at half load.
+class CellTable {
+ public:
+  static constexpr std::uint32_t kEmpty = 0xffffffffu;
+
+  explicit CellTable(std::size_t expected_cells = 1024);
+  // The slot of `c`, inserting it with the next slot number if absent.
+  std::uint32_t findOrInsert(const Cell& c);
+  // The slot of `c` or kEmpty.
+  std::uint32_t find(const Cell& c) const;
+  std::size_t size() const { return cells_.size(); }
+  const std::vector<Cell>& cells() const { return cells_; }  // by slot
+
+ private:
+  static std::size_t hash(const Cell& c) {
+    // Multiplicative mix of the three coordinates (large odd constants), good
+    // enough for the linear probing of lattice coordinates.
+    std::uint64_t h = static_cast<std::uint32_t>(c.x) * 0x9E3779B97F4A7C15ull;
+    h ^= static_cast<std::uint32_t>(c.y) * 0xC2B2AE3D27D4EB4Full;
+    h ^= static_cast<std::uint32_t>(c.z) * 0x165667B19E3779F9ull;
+    return static_cast<std::size_t>(h ^ (h >> 29));
+  }
+  void grow();
+
+  std::vector<std::uint32_t> table_;  // slot or kEmpty, size a power of two
+  std::vector<Cell> cells_;           // by slot
+  std::size_t mask_ = 0;
+};
+
+// The points of a subset of a cloud bucketed by cell of a given size: each
+// occupied cell's points are contiguous (counting sort, O(n)).
+class CellIndex {
+ public:
+  // `ids` index into `points`; they are kept in their order inside a cell.
+  CellIndex(std::span<const Eigen::Vector3f> points, std::span<const int> ids, float cell_size_m);
+
+  float cellSize() const { return cell_size_; }
+  std::size_t cellCount() const { return table_.size(); }
+  const Cell& cell(std::size_t slot) const { return table_.cells()[slot]; }
+  // Members are numbered by position 0..n-1, grouped by slot: slot s holds
+  // positions begin(s)..end(s)-1.
+  std::uint32_t begin(std::size_t slot) const { return begin_[slot]; }
+  std::uint32_t end(std::size_t slot) const { return begin_[slot + 1]; }
+  int idAt(std::uint32_t position) const { return members_[position]; }
+  // The member's point, stored contiguously by position for cache locality.
+  const Eigen::Vector3f& pointAt(std::uint32_t position) const { return points_[position]; }
+  std::size_t memberCount() const { return members_.size(); }
+  // The slot of a cell, or CellTable::kEmpty.
+  std::uint32_t slotOf(const Cell& c) const { return table_.find(c); }
+  Cell cellOfPoint(const Eigen::Vector3f& p) const { return cellOf(p, inverse_size_); }
+  // Bounding box of the occupied cells.
+  const Cell& minCell() const { return min_; }
+  const Cell& maxCell() const { return max_; }
+
+ private:
+  float cell_size_, inverse_size_;
+  CellTable table_;
+  std::vector<int> members_;           // ids grouped by slot
+  Cloud points_;                       // points by position
+  std::vector<std::uint32_t> begin_;   // slot -> first member; size cells + 1
+  Cell min_, max_;
+};
+
+// One point per occupied voxel of edge `leaf_m`, the centroid of its points,
+// voxels in PCL VoxelGrid's order (z, y, x of the voxel coordinates): the
+// same voxels and (up to float rounding) the same centroids as
+// pcl::VoxelGrid with default settings.
+Cloud voxelCentroids(std::span<const Eigen::Vector3f> points, double leaf_m);
+
+// Connected components of the graph "distance < tolerance_m" over
+// points[ids] (what pcl::EuclideanClusterExtraction computes with a
+// kd-tree): components with min_points..max_points points, each as
+// ascending indices into `points`, largest first, ties by smallest index.
+std::vector<std::vector<int>> euclideanClusters(std::span<const Eigen::Vector3f> points, std::span<const int> ids,
+                                                double tolerance_m, int min_points, int max_points);
+
+// For every query id, the mean distance to its k nearest other points of
+// the whole of `points` (what pcl::StatisticalOutlierRemoval computes with a
+// kd-tree over its input cloud, also when it filters only some indices),
+// exact: the search widens its block of cells until no point outside can be
+// nearer. `cell_size_m` only affects speed; about the k-th neighbour
+// distance is best. Requires points.size() > k.
+std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> points, std::span<const int> query_ids,
+                                          int k, double cell_size_m);
+
+}  // namespace semmap::grid

@@ -1,0 +1,170 @@
+// The hash-grid replacements of PCL components (core/src/point_grid.h) give
+// what the PCL components give: voxel centroids as pcl::VoxelGrid, clusters
+// as pcl::EuclideanClusterExtraction, mean k-nearest-neighbour distances as
+// pcl::StatisticalOutlierRemoval uses them. Random clouds of several
+// densities (uniform noise, clumps, a noisy plane), fixed seeds.
+#include <gtest/gtest.h>
+#include <pcl/filters/statistical_outlier_removal.h>
+#include <pcl/filters/voxel_grid.h>
+#include <pcl/point_cloud.h>
+#include <pcl/point_types.h>
+#include <pcl/search/kdtree.h>
+#include <pcl/segmentation/extract_clusters.h>
+
+#include <algorithm>
+#include <map>
+#include <numeric>
+#include <random>
+
+#include "point_grid.h"
+#include "semmap/core/cloud_filters.h"
+#include "semmap/core/segmentation.h"
+
+namespace semmap {
+namespace {
+
+using PclCloud = pcl::PointCloud<pcl::PointXYZ>;
+
+// Clumps of points around random centres, uniform background noise and a
+// noisy horizontal plane: the kinds of structure a depth frame has.
+Cloud randomScene(unsigned seed, int clumps, int points_per_clump, double clump_sigma_m, int noise_points) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<float> box(-1.0f, 1.0f);
+  std::normal_distribution<float> spread(0.0f, static_cast<float>(clump_sigma_m));
+  Cloud out;
+  for (int c = 0; c < clumps; ++c) {
+    const Eigen::Vector3f centre(box(rng), box(rng), box(rng));
+    for (int i = 0; i < points_per_clump; ++i) out.push_back(centre + Eigen::Vector3f(spread(rng), spread(rng), spread(rng)));
+  }
+  for (int i = 0; i < noise_points; ++i) out.emplace_back(box(rng), box(rng), box(rng));
+  std::normal_distribution<float> plane_noise(0.0f, 0.005f);
+  for (int i = 0; i < 3000; ++i) out.emplace_back(box(rng), box(rng), -0.5f + plane_noise(rng));
+  return out;
+}
+
+PclCloud::Ptr toPcl(const Cloud& in) {
+  auto out = std::make_shared<PclCloud>();
+  for (const auto& p : in) out->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
+  return out;
+}
+
+std::vector<std::vector<int>> pclClusters(const Cloud& points, double tolerance, int min_points, int max_points) {
+  const auto cloud = toPcl(points);
+  auto tree = std::make_shared<pcl::search::KdTree<pcl::PointXYZ>>();
+  tree->setInputCloud(cloud);
+  pcl::EuclideanClusterExtraction<pcl::PointXYZ> ec;
+  ec.setClusterTolerance(tolerance);
+  ec.setMinClusterSize(min_points);
+  ec.setMaxClusterSize(max_points);
+  ec.setSearchMethod(tree);
+  ec.setInputCloud(cloud);
+  std::vector<pcl::PointIndices> found;
+  ec.extract(found);
+  std::vector<std::vector<int>> out;
+  for (auto& c : found) {
+    std::sort(c.indices.begin(), c.indices.end());
+    out.emplace_back(c.indices.begin(), c.indices.end());
+  }
+  std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) {
+    if (a.size() != b.size()) return a.size() > b.size();
+    return a.front() < b.front();
+  });
+  return out;
+}
+
+TEST(PointGrid, ClustersEqualPclEuclideanClusterExtraction) {
+  int compared = 0;
+  for (unsigned seed = 1; seed <= 6; ++seed) {
+    const Cloud points = randomScene(seed, 12, 300, 0.03 * seed, 2000);
+    for (double tolerance : {0.02, 0.03, 0.05}) {
+      ClusterConfig config;
+      config.tolerance_m = tolerance;
+      config.min_points = 5;
+      config.max_points = 5000;
+      const Clusters ours = findClusters(points, config);
+      const auto theirs = pclClusters(points, tolerance, config.min_points, config.max_points);
+      ASSERT_EQ(ours.size(), theirs.size()) << "seed " << seed << ", tolerance " << tolerance;
+      EXPECT_EQ(ours, theirs) << "seed " << seed << ", tolerance " << tolerance;
+      compared += static_cast<int>(ours.size());
+    }
+  }
+  EXPECT_GT(compared, 100) << "the scenes must have many clusters to compare";
+}
+
+TEST(PointGrid, ClustersOfASubsetUseOnlyTheSubset) {
+  // Three points in a row, 2 cm apart: without the middle one the ends are
+  // 4 cm apart, farther than the 3 cm tolerance.
+  const Cloud points = {{0.0f, 0.0f, 0.0f}, {0.02f, 0.0f, 0.0f}, {0.04f, 0.0f, 0.0f}};
+  const std::vector<int> all = {0, 1, 2}, ends = {0, 2};
+  EXPECT_EQ(grid::euclideanClusters(points, all, 0.03, 1, 10), (std::vector<std::vector<int>>{{0, 1, 2}}));
+  EXPECT_EQ(grid::euclideanClusters(points, ends, 0.03, 1, 10), (std::vector<std::vector<int>>{{0}, {2}}));
+}
+
+TEST(PointGrid, ClustersAboveTheMaximumAreDropped) {
+  const Cloud points = randomScene(3, 2, 400, 0.01, 0);
+  const Clusters theirs = pclClusters(points, 0.03, 1, 350);
+  ClusterConfig config;
+  config.min_points = 1;
+  config.max_points = 350;
+  EXPECT_EQ(findClusters(points, config), theirs);
+}
+
+TEST(PointGrid, VoxelCentroidsEqualPclVoxelGrid) {
+  for (unsigned seed = 1; seed <= 4; ++seed) {
+    const Cloud points = randomScene(seed, 10, 2000, 0.05, 5000);
+    for (double leaf : {0.02, 0.05}) {
+      PclCloud theirs;
+      pcl::VoxelGrid<pcl::PointXYZ> grid;
+      grid.setLeafSize(static_cast<float>(leaf), static_cast<float>(leaf), static_cast<float>(leaf));
+      grid.setInputCloud(toPcl(points));
+      grid.filter(theirs);
+      const Cloud ours = voxelDownsample(points, leaf);
+      ASSERT_EQ(ours.size(), theirs.size()) << "seed " << seed << ", leaf " << leaf;
+      for (std::size_t i = 0; i < ours.size(); ++i) {
+        // Same voxel order; centroids equal up to float summation (PCL sums
+        // in float, we in double).
+        ASSERT_LT((ours[i] - theirs[i].getVector3fMap()).norm(), 1e-5f) << "voxel " << i << ", seed " << seed;
+      }
+    }
+  }
+}
+
+TEST(PointGrid, MeanNeighbourDistancesEqualPclStatisticalOutlierRemoval) {
+  constexpr int kK = 50;
+  for (unsigned seed = 1; seed <= 4; ++seed) {
+    // Voxelize first, as preprocessing does: PCL's kNN over duplicate-free points.
+    const Cloud points = voxelDownsample(randomScene(seed, 8, 1500, 0.04, 1500), 0.02);
+    // Every other point is a query; neighbours come from the whole cloud.
+    std::vector<int> queries;
+    for (int i = 0; i < static_cast<int>(points.size()); i += 2) queries.push_back(i);
+    for (double cell : {0.04, 0.08, 0.2}) {  // cell size changes the speed only
+      const std::vector<float> ours = grid::meanNeighbourDistances(points, queries, kK, cell);
+      // PCL's filter exposes only its decision: compare the kept sets for
+      // the same threshold rule (mean + 1 stddev over the queries).
+      double sum = 0.0, sq = 0.0;
+      for (float d : ours) {
+        sum += d;
+        sq += static_cast<double>(d) * d;
+      }
+      const double n = static_cast<double>(ours.size());
+      const double threshold = sum / n + std::sqrt((sq - sum * sum / n) / (n - 1.0));
+      std::vector<int> kept_ours;
+      for (std::size_t q = 0; q < queries.size(); ++q) {
+        if (ours[q] <= threshold) kept_ours.push_back(queries[q]);
+      }
+      pcl::StatisticalOutlierRemoval<pcl::PointXYZ> sor;
+      sor.setInputCloud(toPcl(points));
+      sor.setIndices(std::make_shared<pcl::Indices>(queries));
+      sor.setMeanK(kK);
+      sor.setStddevMulThresh(1.0);
+      pcl::Indices kept_pcl;
+      sor.filter(kept_pcl);
+      std::sort(kept_pcl.begin(), kept_pcl.end());
+      EXPECT_GT(queries.size() - kept_ours.size(), 10u) << "the scene must have outliers";
+      EXPECT_EQ(kept_ours, std::vector<int>(kept_pcl.begin(), kept_pcl.end())) << "seed " << seed << ", cell " << cell;
+    }
+  }
+}
+
+}  // namespace
+}  // namespace semmap
