@@ -1,15 +1,20 @@
 #include "semmap/core/preprocess.h"
 
+#include <pcl/ModelCoefficients.h>
 #include <pcl/console/print.h>
 #include <pcl/filters/statistical_outlier_removal.h>
 #include <pcl/sample_consensus/method_types.h>
 #include <pcl/sample_consensus/model_types.h>
-#include <pcl/segmentation/sac_segmentation.h>
+#include <pcl/sample_consensus/ransac.h>
+#include <pcl/sample_consensus/sac_model_parallel_plane.h>
+#include <pcl/sample_consensus/sac_model_perpendicular_plane.h>
 
 #include <algorithm>
 #include <cmath>
 #include <mutex>
 #include <numeric>
+#include <optional>
+#include <random>
 
 #include "pcl_bridge.h"
 #include "point_grid.h"
@@ -20,6 +25,10 @@ namespace semmap {
 namespace {
 
 using pclb::PclCloud;
+
+// Seed of the plane fit's random subset of points: fixed, so that the same
+// frame always gives the same planes (as PCL's fixed RANSAC seed).
+constexpr std::uint32_t kPlaneSampleSeed = 12345;
 
 // Valid measurements within range, in the map frame, in image order.
 Cloud backProject(const Frame& frame, const PreprocessConfig& config) {
@@ -102,6 +111,64 @@ struct PlaneSplit {
   std::vector<int> floor, support, wall;
 };
 
+struct FittedPlane {
+  pcl::ModelCoefficients coefficients;  // a, b, c, d
+  pcl::Indices inliers;                 // among all candidates
+};
+
+// The dominant plane among `candidates` (sorted indices into `cloud`) of a
+// PCL plane model constrained to the axis (perpendicular or parallel to z).
+// RANSAC scores its hypotheses on at most config.ransac_sample_points of the
+// candidates (a fixed-seed random subset) and the plane it finds is then
+// refined and its inliers taken among all candidates, as
+// pcl::SACSegmentation with optimized coefficients does on its input: the
+// cost of RANSAC's up to max_iterations inlier counts no longer grows with
+// the number of points.
+template <typename Model>
+std::optional<FittedPlane> fitPlane(const PclCloud::Ptr& cloud, const std::vector<int>& candidates,
+                                    const PlaneRemovalConfig& config) {
+  // random = false: PCL seeds its sample draws with a fixed seed, so the same
+  // frame always gives the same planes and the map is deterministic.
+  auto model = std::make_shared<Model>(cloud, false);
+  model->setAxis(Eigen::Vector3f::UnitZ());
+  model->setEpsAngle(config.axis_tolerance_deg * M_PI / 180.0);
+  const auto sample_size = static_cast<std::size_t>(config.ransac_sample_points);
+  if (sample_size > 0 && candidates.size() > sample_size) {
+    auto sample = std::make_shared<pcl::Indices>();
+    sample->reserve(sample_size);
+    std::mt19937 rng(kPlaneSampleSeed);
+    std::sample(candidates.begin(), candidates.end(), std::back_inserter(*sample), sample_size, rng);
+    model->setIndices(sample);
+  } else {
+    model->setIndices(std::make_shared<pcl::Indices>(candidates));
+  }
+  pcl::RandomSampleConsensus<pcl::PointXYZ> ransac(model, config.distance_threshold_m);
+  ransac.setMaxIterations(config.max_iterations);
+  if (!ransac.computeModel()) return std::nullopt;
+  Eigen::VectorXf coefficients;
+  ransac.getModelCoefficients(coefficients);
+  pcl::Indices inliers;
+  ransac.getInliers(inliers);
+  if (coefficients.size() < 4 || inliers.size() < 3) return std::nullopt;
+
+  // Least-squares refinement on the sample's inliers, then on all the
+  // candidates' inliers of the refined plane (SACSegmentation refines once,
+  // on all its input's inliers; the first round only brings the sample's
+  // plane to where the all-points refinement starts from the same inliers).
+  model->setIndices(std::make_shared<pcl::Indices>(candidates));
+  Eigen::VectorXf refined;
+  for (int round = 0; round < 2; ++round) {
+    model->optimizeModelCoefficients(inliers, coefficients, refined);
+    model->selectWithinDistance(refined, config.distance_threshold_m, inliers);
+    coefficients = refined;
+    if (inliers.size() < 3) return std::nullopt;
+  }
+  FittedPlane out;
+  out.coefficients.values.assign(coefficients.data(), coefficients.data() + coefficients.size());
+  out.inliers = std::move(inliers);
+  return out;
+}
+
 // Repeatedly fits the dominant plane of the kind's orientation among
 // `candidates` (sorted indices into `cloud`), moving its surface pieces to
 // `floor`, `support` or `wall` (horizontal planes below floor_max_height_m
@@ -109,40 +176,29 @@ struct PlaneSplit {
 void removePlanes(const Cloud& points, const PclCloud::Ptr& cloud, PlaneKind kind, const PlaneRemovalConfig& config,
                   double voxel_leaf_m, std::vector<int>& candidates, PlaneSplit& split) {
   const bool horizontal = kind != PlaneKind::kWall;
-  pcl::SACSegmentation<pcl::PointXYZ> seg;
-  seg.setOptimizeCoefficients(true);
-  seg.setModelType(horizontal ? pcl::SACMODEL_PERPENDICULAR_PLANE : pcl::SACMODEL_PARALLEL_PLANE);
-  seg.setAxis(Eigen::Vector3f::UnitZ());
-  seg.setEpsAngle(config.axis_tolerance_deg * M_PI / 180.0);
-  seg.setMethodType(pcl::SAC_RANSAC);
-  seg.setDistanceThreshold(config.distance_threshold_m);
-  seg.setMaxIterations(config.max_iterations);
-  seg.setInputCloud(cloud);
-
   const int min_points = kind == PlaneKind::kFloor     ? config.min_floor_points
                          : kind == PlaneKind::kSupport ? std::min(config.min_floor_points, config.min_support_points)
                                                        : config.min_wall_points;
   for (int plane = 0; plane < config.max_planes; ++plane) {
     if (static_cast<int>(candidates.size()) < min_points) break;
-    seg.setIndices(std::make_shared<pcl::Indices>(candidates));
-    // PCL seeds each RANSAC run with a fixed seed (random_ = false), so the
-    // same frame always gives the same planes and the map is deterministic.
-    pcl::PointIndices inliers;
-    pcl::ModelCoefficients coefficients;
-    seg.segment(inliers, coefficients);
-    if (static_cast<int>(inliers.indices.size()) < min_points || coefficients.values.size() < 4) break;
+    const std::optional<FittedPlane> fitted =
+        horizontal ? fitPlane<pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ>>(cloud, candidates, config)
+                   : fitPlane<pcl::SampleConsensusModelParallelPlane<pcl::PointXYZ>>(cloud, candidates, config);
+    if (!fitted || static_cast<int>(fitted->inliers.size()) < min_points) break;
+    const pcl::Indices& inliers = fitted->inliers;
+    const pcl::ModelCoefficients& coefficients = fitted->coefficients;
 
     std::vector<int>* target = &split.wall;
     int surface_min = min_points;
     if (horizontal) {
       // Plane height from its inliers (robust to the fitted normal's tilt).
       double z_sum = 0.0;
-      for (int i : inliers.indices) z_sum += (*cloud)[i].z;
-      const bool is_floor = z_sum / static_cast<double>(inliers.indices.size()) < config.floor_max_height_m;
+      for (int i : inliers) z_sum += (*cloud)[i].z;
+      const bool is_floor = z_sum / static_cast<double>(inliers.size()) < config.floor_max_height_m;
       target = is_floor ? &split.floor : &split.support;
       surface_min = is_floor ? config.min_floor_points : config.min_support_points;
     }
-    std::vector<int> removed = surfacePieces(points, inliers.indices, coefficients, config, surface_min, voxel_leaf_m);
+    std::vector<int> removed = surfacePieces(points, inliers, coefficients, config, surface_min, voxel_leaf_m);
     if (removed.empty()) break;  // the dominant plane is only scattered pieces: nothing planar is left
     std::sort(removed.begin(), removed.end());
     target->insert(target->end(), removed.begin(), removed.end());
@@ -174,6 +230,9 @@ Status PreprocessConfig::validate() const {
   }
   if (!(planes.component_tolerance_m > 0.0)) {
     return Status::InvalidArgument("preprocess: planes.component_tolerance_m must be > 0");
+  }
+  if (planes.ransac_sample_points < 0 || (planes.ransac_sample_points > 0 && planes.ransac_sample_points < 3)) {
+    return Status::InvalidArgument("preprocess: planes.ransac_sample_points must be 0 (all points) or >= 3");
   }
   if (planes.min_piece_points < 1 || !(planes.min_piece_width_m >= 0.0)) {
     return Status::InvalidArgument("preprocess: planes.min_piece_points must be >= 1, min_piece_width_m >= 0");

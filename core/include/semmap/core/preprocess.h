@@ -22,6 +22,12 @@ struct PlaneRemovalConfig {
   static constexpr int kDefaultMinWallPoints =
       1500;                                    // 0.6 m^2 at 2 cm: a wall or cabinet front, larger than a TV screen
   static constexpr int kDefaultMaxPlanes = 8;  // per orientation and frame
+  // RANSAC scores hypotheses on this many random candidates, then takes the
+  // inliers among all (0 = score on all, as pcl::SACSegmentation). 2000 keep
+  // a plane of 5 % of the points at ~100 +- 10 sample inliers; the smallest
+  // plane that counts (min_floor_points) is still found when it is the
+  // largest left. Issue 7: RANSAC's inlier counts were most of a frame.
+  static constexpr int kDefaultRansacSamplePoints = 2000;
   static constexpr double kDefaultComponentToleranceM = 0.05;  // plane inliers are split into connected pieces
   static constexpr int kDefaultMinPiecePoints = 50;            // 0.02 m^2 at 2 cm
   static constexpr double kDefaultMinPieceWidthM = 0.10;       // thinner pieces are slices of other structures
@@ -35,6 +41,7 @@ struct PlaneRemovalConfig {
   int min_support_points = kDefaultMinSupportPoints;
   int min_wall_points = kDefaultMinWallPoints;
   int max_planes = kDefaultMaxPlanes;
+  int ransac_sample_points = kDefaultRansacSamplePoints;
   // A plane counts when its largest connected piece of inliers has the
   // min_*_points above; then all its pieces with at least min_piece_points,
   // a narrow side of at least min_piece_width_m and voxels filling at least
