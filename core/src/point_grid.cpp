@@ -206,12 +206,17 @@ std::vector<std::vector<int>> euclideanClusters(std::span<const Eigen::Vector3f>
 }
 
 std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> points, std::span<const int> query_ids,
-                                          int k, double cell_size_m) {
+                                          int k, double typical_kth_distance_m) {
   std::vector<float> out(query_ids.size(), 0.0f);
   if (query_ids.empty() || static_cast<int>(points.size()) <= k) return out;
   std::vector<int> all(points.size());
   std::iota(all.begin(), all.end(), 0);
-  const CellIndex index(points, all, static_cast<float>(cell_size_m));
+  // Cells of half the typical k-th neighbour distance and blocks of 5^3
+  // cells around a query's cell: the block reaches at least that distance
+  // in every direction (so it usually settles at once) while holding far
+  // fewer points than 3^3 cells of the full distance would.
+  constexpr int kBaseRadius = 2;
+  const CellIndex index(points, all, static_cast<float>(typical_kth_distance_m / kBaseRadius));
   const double cell = index.cellSize();
   // The query's position in `out` by point id (-1: not a query).
   std::vector<int> query_of(points.size(), -1);
@@ -221,10 +226,27 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
                 index.maxCell().z - index.minCell().z});
 
   std::vector<float> d2;
-  // Squared distances from p to every point in the (2r+1)^3 block of cells
-  // around c; true when no point outside the block can be among the k + 1
-  // nearest (p lies in c, so everything outside is at least r cells away),
-  // or the block covers every cell.
+  // How far p is from the outside of the (2r+1)^3 block of cells around its
+  // cell c: no point outside the block is nearer than that.
+  auto clearance = [&](const Eigen::Vector3f& p, const Cell& c, int r) {
+    const Eigen::Vector3d lo = Eigen::Vector3d(c.x - r, c.y - r, c.z - r) * cell;
+    const Eigen::Vector3d hi = Eigen::Vector3d(c.x + r + 1, c.y + r + 1, c.z + r + 1) * cell;
+    const Eigen::Vector3d q = p.cast<double>();
+    return std::min((q - lo).minCoeff(), (hi - q).minCoeff());
+  };
+  // Whether the k + 1 smallest of d2 (moved to its front) are the k + 1
+  // nearest of all points: the (k+1)-th is no farther than the block's
+  // clearance, or the block covers every occupied cell.
+  auto settled = [&](const Eigen::Vector3f& p, const Cell& c, int r) {
+    if (r > span_cells) {
+      if (static_cast<int>(d2.size()) > k) std::nth_element(d2.begin(), d2.begin() + k, d2.end());
+      return true;
+    }
+    if (static_cast<int>(d2.size()) <= k) return false;
+    std::nth_element(d2.begin(), d2.begin() + k, d2.end());
+    return std::sqrt(static_cast<double>(d2[static_cast<std::size_t>(k)])) <= clearance(p, c, r);
+  };
+  // Squared distances from p to every point in the block of radius r.
   auto gather = [&](const Eigen::Vector3f& p, const Cell& c, int r) {
     d2.clear();
     for (int dz = -r; dz <= r; ++dz) {
@@ -236,13 +258,10 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
         }
       }
     }
-    if (static_cast<int>(d2.size()) <= k) return r > span_cells;
-    std::nth_element(d2.begin(), d2.begin() + k, d2.end());
-    return r > span_cells || std::sqrt(static_cast<double>(d2[static_cast<std::size_t>(k)])) <= r * cell;
   };
 
-  // The 27-cell block is shared by every query of a cell: gather its
-  // points once per cell.
+  // The base block is shared by every query of a cell: gather its points
+  // once per cell.
   Cloud block;
   for (std::size_t s = 0; s < index.cellCount(); ++s) {
     bool has_query = false;
@@ -250,29 +269,44 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
     if (!has_query) continue;
     const Cell& c = index.cell(s);
     block.clear();
-    for (int dz = -1; dz <= 1; ++dz) {
-      for (int dy = -1; dy <= 1; ++dy) {
-        for (int dx = -1; dx <= 1; ++dx) {
+    for (int dz = -kBaseRadius; dz <= kBaseRadius; ++dz) {
+      for (int dy = -kBaseRadius; dy <= kBaseRadius; ++dy) {
+        for (int dx = -kBaseRadius; dx <= kBaseRadius; ++dx) {
           const std::uint32_t t = index.slotOf(offset(c, dx, dy, dz));
           if (t == CellTable::kEmpty) continue;
           for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) block.push_back(index.pointAt(b));
         }
       }
     }
+    // The previous query's (k+1)-th nearest distance bounds this one's by
+    // the triangle inequality (its k + 1 nearest are within that plus the
+    // step between the two): only candidates within the bound need ranking.
+    double previous_radius = -1.0;
+    Eigen::Vector3f previous;
     for (std::uint32_t a = index.begin(s); a < index.end(s); ++a) {
       const int q = query_of[index.idAt(a)];
       if (q < 0) continue;
       const Eigen::Vector3f& p = index.pointAt(a);
-      d2.resize(block.size());
-      for (std::size_t b = 0; b < block.size(); ++b) d2[b] = (p - block[b]).squaredNorm();
-      bool exact = false;
-      if (static_cast<int>(d2.size()) > k) {
-        std::nth_element(d2.begin(), d2.begin() + k, d2.end());
-        exact = 1 > span_cells || std::sqrt(static_cast<double>(d2[static_cast<std::size_t>(k)])) <= cell;
-      } else {
-        exact = 1 > span_cells;
+      d2.clear();
+      if (previous_radius >= 0.0) {
+        const double bound = previous_radius + static_cast<double>((p - previous).norm());
+        const auto bound2 = static_cast<float>(bound * bound * (1.0 + 1e-6));  // float rounding of d2
+        for (const Eigen::Vector3f& b : block) {
+          const float d = (p - b).squaredNorm();
+          if (d <= bound2) d2.push_back(d);
+        }
       }
-      for (int r = 2; !exact; ++r) exact = gather(p, c, r);
+      if (static_cast<int>(d2.size()) <= k) {  // no bound yet, or its points lie outside the block
+        d2.resize(block.size());
+        for (std::size_t b = 0; b < block.size(); ++b) d2[b] = (p - block[b]).squaredNorm();
+      }
+      // Rarely (sparse surroundings, a point near its block's side) the
+      // block is too small: widen it until the result is exact.
+      for (int r = kBaseRadius; !settled(p, c, r);) gather(p, c, ++r);
+      if (static_cast<int>(d2.size()) > k) {
+        previous_radius = std::sqrt(static_cast<double>(d2[static_cast<std::size_t>(k)]));
+        previous = p;
+      }
       // The k + 1 nearest include the query itself (distance 0), which PCL
       // drops as its first result: sum the k + 1 and take the smallest off.
       const std::size_t n = std::min<std::size_t>(static_cast<std::size_t>(k) + 1, d2.size());

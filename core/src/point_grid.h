@@ -35,10 +35,15 @@ inline bool cellLess(const Cell& a, const Cell& b) {
 // floor(p * inverse_size) per axis, as PCL's VoxelGrid computes its voxel
 // coordinates (float multiply by the inverse leaf), so that voxel
 // membership is the same.
+// std::floor is a libm call on baseline x86-64 (no SSE4.1 round): 3 per
+// point were most of the voxel grid's time. Truncate and correct instead;
+// equal to floor for every float in int32 range.
+inline std::int32_t floorToInt(float v) {
+  const auto i = static_cast<std::int32_t>(v);
+  return i - static_cast<std::int32_t>(v < static_cast<float>(i));
+}
 inline Cell cellOf(const Eigen::Vector3f& p, float inverse_size) {
-  return {static_cast<std::int32_t>(std::floor(p.x() * inverse_size)),
-          static_cast<std::int32_t>(std::floor(p.y() * inverse_size)),
-          static_cast<std::int32_t>(std::floor(p.z() * inverse_size))};
+  return {floorToInt(p.x() * inverse_size), floorToInt(p.y() * inverse_size), floorToInt(p.z() * inverse_size)};
 }
 
 // Open-addressing hash map Cell -> dense slot number (0, 1, 2 ... in order of
@@ -57,12 +62,16 @@ class CellTable {
 
  private:
   static std::size_t hash(const Cell& c) {
-    // Multiplicative mix of the three coordinates (large odd constants), good
-    // enough for the linear probing of lattice coordinates.
-    std::uint64_t h = static_cast<std::uint32_t>(c.x) * 0x9E3779B97F4A7C15ull;
-    h ^= static_cast<std::uint32_t>(c.y) * 0xC2B2AE3D27D4EB4Full;
-    h ^= static_cast<std::uint32_t>(c.z) * 0x165667B19E3779F9ull;
-    return static_cast<std::size_t>(h ^ (h >> 29));
+    // The three coordinates combined with large odd multipliers, then
+    // MurmurHash3's 64-bit finalizer, so that the low bits the table uses
+    // depend on every coordinate bit (lattice coordinates are dense).
+    std::uint64_t h = static_cast<std::uint32_t>(c.x) * 0x9E3779B97F4A7C15ull +
+                      static_cast<std::uint32_t>(c.y) * 0xC2B2AE3D27D4EB4Full +
+                      static_cast<std::uint32_t>(c.z) * 0x165667B19E3779F9ull;
+    h ^= h >> 33;
+    h *= 0xff51afd7ed558ccdull;
+    h ^= h >> 33;
+    return static_cast<std::size_t>(h);
   }
   void grow();
 
@@ -122,9 +131,9 @@ std::vector<std::vector<int>> euclideanClusters(std::span<const Eigen::Vector3f>
 // the whole of `points` (what pcl::StatisticalOutlierRemoval computes with a
 // kd-tree over its input cloud, also when it filters only some indices),
 // exact: the search widens its block of cells until no point outside can be
-// nearer. `cell_size_m` only affects speed; about the k-th neighbour
-// distance is best. Requires points.size() > k.
+// nearer. `typical_kth_distance_m` only affects speed (cells are half of it,
+// blocks start 5 cells wide). Requires points.size() > k.
 std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> points, std::span<const int> query_ids,
-                                          int k, double cell_size_m);
+                                          int k, double typical_kth_distance_m);
 
 }  // namespace semmap::grid

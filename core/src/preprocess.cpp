@@ -2,7 +2,6 @@
 
 #include <pcl/ModelCoefficients.h>
 #include <pcl/console/print.h>
-#include <pcl/filters/statistical_outlier_removal.h>
 #include <pcl/sample_consensus/method_types.h>
 #include <pcl/sample_consensus/model_types.h>
 #include <pcl/sample_consensus/ransac.h>
@@ -209,6 +208,34 @@ void removePlanes(const Cloud& points, const PclCloud::Ptr& cloud, PlaneKind kin
   }
 }
 
+// pcl::StatisticalOutlierRemoval's decision on `ids` (ascending indices
+// into `points`): a point goes when its mean distance to its mean_k nearest
+// neighbours (among all voxels, as PCL searches its whole input cloud)
+// exceeds the mean of those distances plus stddev_mul standard deviations.
+// The exact kNN runs on a hash grid (point_grid.h) instead of a kd-tree.
+std::vector<int> statisticalInliers(const Cloud& points, const std::vector<int>& ids, const PreprocessConfig& config) {
+  const int k = config.outliers.mean_k;
+  // The k-th neighbour distance on a surface sampled at the voxel leaf
+  // (k + 1 points on a disc of that radius) sizes the grid; only speed
+  // depends on it.
+  const double kth_distance_m = config.voxel_leaf_m * std::sqrt((k + 1) / M_PI);
+  const std::vector<float> distances = grid::meanNeighbourDistances(points, ids, k, kth_distance_m);
+  double sum = 0.0, sq_sum = 0.0;
+  for (float d : distances) {
+    sum += d;
+    sq_sum += static_cast<double>(d) * d;
+  }
+  const auto n = static_cast<double>(distances.size());
+  const double stddev = std::sqrt((sq_sum - sum * sum / n) / (n - 1.0));
+  const double threshold = sum / n + config.outliers.stddev_mul * stddev;
+  std::vector<int> kept;
+  kept.reserve(ids.size());
+  for (std::size_t i = 0; i < ids.size(); ++i) {
+    if (distances[i] <= threshold) kept.push_back(ids[i]);
+  }
+  return kept;
+}
+
 }  // namespace
 
 Status PreprocessConfig::validate() const {
@@ -286,15 +313,7 @@ StatusOr<PreprocessedFrame> preprocess(const Frame& frame, const PreprocessConfi
   out.timings.planes_ms = watch.lapMs();
 
   if (config.outliers.enabled && static_cast<int>(rest.size()) > config.outliers.mean_k) {
-    pcl::StatisticalOutlierRemoval<pcl::PointXYZ> sor;
-    sor.setInputCloud(voxels);
-    sor.setIndices(std::make_shared<pcl::Indices>(rest));
-    sor.setMeanK(config.outliers.mean_k);
-    sor.setStddevMulThresh(config.outliers.stddev_mul);
-    pcl::Indices kept;
-    sor.filter(kept);
-    std::sort(kept.begin(), kept.end());
-    out.object_points = pclb::fromPcl(*voxels, kept);
+    out.object_points = pclb::fromPcl(*voxels, statisticalInliers(voxel_points, rest, config));
   } else {
     out.object_points = pclb::fromPcl(*voxels, rest);
   }

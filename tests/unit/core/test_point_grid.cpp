@@ -137,8 +137,8 @@ TEST(PointGrid, MeanNeighbourDistancesEqualPclStatisticalOutlierRemoval) {
     // Every other point is a query; neighbours come from the whole cloud.
     std::vector<int> queries;
     for (int i = 0; i < static_cast<int>(points.size()); i += 2) queries.push_back(i);
-    for (double cell : {0.04, 0.08, 0.2}) {  // cell size changes the speed only
-      const std::vector<float> ours = grid::meanNeighbourDistances(points, queries, kK, cell);
+    for (double kth : {0.04, 0.08, 0.2}) {  // the distance hint changes the speed only
+      const std::vector<float> ours = grid::meanNeighbourDistances(points, queries, kK, kth);
       // PCL's filter exposes only its decision: compare the kept sets for
       // the same threshold rule (mean + 1 stddev over the queries).
       double sum = 0.0, sq = 0.0;
@@ -161,7 +161,7 @@ TEST(PointGrid, MeanNeighbourDistancesEqualPclStatisticalOutlierRemoval) {
       sor.filter(kept_pcl);
       std::sort(kept_pcl.begin(), kept_pcl.end());
       EXPECT_GT(queries.size() - kept_ours.size(), 10u) << "the scene must have outliers";
-      EXPECT_EQ(kept_ours, std::vector<int>(kept_pcl.begin(), kept_pcl.end())) << "seed " << seed << ", cell " << cell;
+      EXPECT_EQ(kept_ours, std::vector<int>(kept_pcl.begin(), kept_pcl.end())) << "seed " << seed << ", kth " << kth;
     }
   }
 }

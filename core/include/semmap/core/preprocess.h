@@ -56,7 +56,9 @@ struct PlaneRemovalConfig {
 };
 
 struct OutlierRemovalConfig {
-  static constexpr int kDefaultMeanK = 50;  // PCL StatisticalOutlierRemoval tutorial values
+  // PCL StatisticalOutlierRemoval tutorial values; the filter computes what
+  // PCL's does (exact mean kNN distances), on a hash grid.
+  static constexpr int kDefaultMeanK = 50;
   static constexpr double kDefaultStddevMul = 1.0;
   bool enabled = true;
   int mean_k = kDefaultMeanK;
