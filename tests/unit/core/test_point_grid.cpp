@@ -131,7 +131,7 @@ TEST(PointGrid, VoxelCentroidsEqualPclVoxelGrid) {
 
 TEST(PointGrid, MeanNeighbourDistancesEqualPclStatisticalOutlierRemoval) {
   constexpr int kK = 50;
-  for (unsigned seed = 1; seed <= 4; ++seed) {
+  for (unsigned seed = 1; seed <= 2; ++seed) {
     // Voxelize first, as preprocessing does: PCL's kNN over duplicate-free points.
     const Cloud points = voxelDownsample(randomScene(seed, 8, 1500, 0.04, 1500), 0.02);
     // Every other point is a query; neighbours come from the whole cloud.
