@@ -1,20 +1,22 @@
 #include "semmap/core/preprocess.h"
 
+#include <pcl/ModelCoefficients.h>
 #include <pcl/console/print.h>
-#include <pcl/filters/statistical_outlier_removal.h>
-#include <pcl/filters/voxel_grid.h>
 #include <pcl/sample_consensus/method_types.h>
 #include <pcl/sample_consensus/model_types.h>
-#include <pcl/search/kdtree.h>
-#include <pcl/segmentation/extract_clusters.h>
-#include <pcl/segmentation/sac_segmentation.h>
+#include <pcl/sample_consensus/ransac.h>
+#include <pcl/sample_consensus/sac_model_parallel_plane.h>
+#include <pcl/sample_consensus/sac_model_perpendicular_plane.h>
 
 #include <algorithm>
 #include <cmath>
 #include <mutex>
 #include <numeric>
+#include <optional>
+#include <random>
 
 #include "pcl_bridge.h"
+#include "point_grid.h"
 #include "semmap/core/geometry2d.h"
 #include "stopwatch.h"
 
@@ -23,18 +25,19 @@ namespace {
 
 using pclb::PclCloud;
 
-PclCloud::Ptr backProject(const Frame& frame, const PreprocessConfig& config) {
+// Seed of the plane fit's random subset of points: fixed, so that the same
+// frame always gives the same planes (as PCL's fixed RANSAC seed).
+constexpr std::uint32_t kPlaneSampleSeed = 12345;
+
+// Valid measurements within range, in the map frame, in image order.
+Cloud backProject(const Frame& frame, const PreprocessConfig& config) {
   const PinholeIntrinsics& k = frame.intrinsics;
   const Eigen::Matrix3f R = frame.T_map_camera.topLeftCorner<3, 3>().cast<float>();
   const Eigen::Vector3f t = frame.T_map_camera.topRightCorner<3, 1>().cast<float>();
   const float min_z = static_cast<float>(config.min_range_m), max_z = static_cast<float>(config.max_range_m);
-  auto cloud = std::make_shared<PclCloud>();
-  cloud->reserve(static_cast<std::size_t>(k.width) * k.height);
+  Cloud cloud;
+  cloud.reserve(static_cast<std::size_t>(k.width) * k.height);
 
-  auto emit = [&](const Eigen::Vector3f& p_camera) {
-    const Eigen::Vector3f p = R * p_camera + t;
-    cloud->push_back(pcl::PointXYZ(p.x(), p.y(), p.z()));
-  };
   if (std::holds_alternative<DepthImage>(frame.geometry)) {
     const DepthView depth(frame);
     const float inv_fx = static_cast<float>(1.0 / k.fx), inv_fy = static_cast<float>(1.0 / k.fy);
@@ -43,18 +46,17 @@ PclCloud::Ptr backProject(const Frame& frame, const PreprocessConfig& config) {
       for (int u = 0; u < k.width; ++u) {
         const float z = depth.depthAt(u, v);
         if (z < min_z || z > max_z) continue;  // also rejects 0 = no measurement
-        emit({(static_cast<float>(u) - cx) * z * inv_fx, (static_cast<float>(v) - cy) * z * inv_fy, z});
+        const Eigen::Vector3f p_camera((static_cast<float>(u) - cx) * z * inv_fx,
+                                       (static_cast<float>(v) - cy) * z * inv_fy, z);
+        cloud.push_back(R * p_camera + t);
       }
     }
   } else {
     for (const Eigen::Vector3f& p : std::get<OrganizedCloud>(frame.geometry).points_camera) {
       if (!p.allFinite() || p.z() < min_z || p.z() > max_z) continue;
-      emit(p);
+      cloud.push_back(R * p + t);
     }
   }
-  cloud->width = static_cast<std::uint32_t>(cloud->size());
-  cloud->height = 1;
-  cloud->is_dense = true;
   return cloud;
 }
 
@@ -67,22 +69,14 @@ enum class PlaneKind { kFloor, kSupport, kWall };
 // min_piece_fill of its outline belongs to it: a table top or wall split by
 // what stands in front of it stays one surface, while a slice through an
 // object (a backrest at table height) goes back to the object points.
-std::vector<int> surfacePieces(const PclCloud::Ptr& cloud, const pcl::Indices& inliers,
-                               const pcl::ModelCoefficients& plane, const PlaneRemovalConfig& config, int min_points,
-                               double voxel_leaf_m) {
-  auto indices = std::make_shared<pcl::Indices>(inliers);
-  auto tree = std::make_shared<pcl::search::KdTree<pcl::PointXYZ>>();
-  tree->setInputCloud(cloud, indices);
-  pcl::EuclideanClusterExtraction<pcl::PointXYZ> ec;
-  ec.setClusterTolerance(config.component_tolerance_m);
-  ec.setMinClusterSize(std::max(1, config.min_piece_points));
-  ec.setMaxClusterSize(std::numeric_limits<int>::max());
-  ec.setSearchMethod(tree);
-  ec.setInputCloud(cloud);
-  ec.setIndices(indices);
-  std::vector<pcl::PointIndices> pieces;  // largest first
-  ec.extract(pieces);
-  if (pieces.empty() || static_cast<int>(pieces.front().indices.size()) < min_points) return {};
+std::vector<int> surfacePieces(const Cloud& cloud, const pcl::Indices& inliers, const pcl::ModelCoefficients& plane,
+                               const PlaneRemovalConfig& config, int min_points, double voxel_leaf_m) {
+  // Connected pieces on a hash grid (point_grid.h): the same components as
+  // pcl::EuclideanClusterExtraction without building a kd-tree per plane.
+  const std::vector<std::vector<int>> pieces =  // largest first
+      grid::euclideanClusters(cloud, inliers, config.component_tolerance_m, std::max(1, config.min_piece_points),
+                              std::numeric_limits<int>::max());
+  if (pieces.empty() || static_cast<int>(pieces.front().size()) < min_points) return {};
 
   // In-plane 2D axes: xy for a horizontal plane; the horizontal direction
   // along the plane and z for a vertical one.
@@ -97,17 +91,17 @@ std::vector<int> surfacePieces(const PclCloud::Ptr& cloud, const pcl::Indices& i
   std::vector<int> out;
   for (const auto& piece : pieces) {
     std::vector<Point2> in_plane;
-    in_plane.reserve(piece.indices.size());
-    for (int i : piece.indices) {
-      const Eigen::Vector3f p = (*cloud)[i].getVector3fMap();
+    in_plane.reserve(piece.size());
+    for (int i : piece) {
+      const Eigen::Vector3f& p = cloud[static_cast<std::size_t>(i)];
       in_plane.push_back({p.dot(e1), p.dot(e2)});
     }
     const Polygon2 hull = convexHull(in_plane);
     if (minAreaRectangle(hull).width_m < config.min_piece_width_m) continue;
     // A surface fills its outline; a slice through another object (a box's
     // top edge and sides cut by a wall's band) is a sparse frame around it.
-    if (static_cast<double>(piece.indices.size()) * leaf_area < config.min_piece_fill * polygonArea(hull)) continue;
-    out.insert(out.end(), piece.indices.begin(), piece.indices.end());
+    if (static_cast<double>(piece.size()) * leaf_area < config.min_piece_fill * polygonArea(hull)) continue;
+    out.insert(out.end(), piece.begin(), piece.end());
   }
   return out;
 }
@@ -116,48 +110,94 @@ struct PlaneSplit {
   std::vector<int> floor, support, wall;
 };
 
+struct FittedPlane {
+  pcl::ModelCoefficients coefficients;  // a, b, c, d
+  pcl::Indices inliers;                 // among all candidates
+};
+
+// The dominant plane among `candidates` (sorted indices into `cloud`) of a
+// PCL plane model constrained to the axis (perpendicular or parallel to z).
+// RANSAC scores its hypotheses on at most config.ransac_sample_points of the
+// candidates (a fixed-seed random subset) and the plane it finds is then
+// refined and its inliers taken among all candidates, as
+// pcl::SACSegmentation with optimized coefficients does on its input: the
+// cost of RANSAC's up to max_iterations inlier counts no longer grows with
+// the number of points.
+template <typename Model>
+std::optional<FittedPlane> fitPlane(const PclCloud::Ptr& cloud, const std::vector<int>& candidates,
+                                    const PlaneRemovalConfig& config) {
+  // random = false: PCL seeds its sample draws with a fixed seed, so the same
+  // frame always gives the same planes and the map is deterministic.
+  auto model = std::make_shared<Model>(cloud, false);
+  model->setAxis(Eigen::Vector3f::UnitZ());
+  model->setEpsAngle(config.axis_tolerance_deg * M_PI / 180.0);
+  const auto sample_size = static_cast<std::size_t>(config.ransac_sample_points);
+  if (sample_size > 0 && candidates.size() > sample_size) {
+    auto sample = std::make_shared<pcl::Indices>();
+    sample->reserve(sample_size);
+    std::mt19937 rng(kPlaneSampleSeed);
+    std::sample(candidates.begin(), candidates.end(), std::back_inserter(*sample), sample_size, rng);
+    model->setIndices(sample);
+  } else {
+    model->setIndices(std::make_shared<pcl::Indices>(candidates));
+  }
+  pcl::RandomSampleConsensus<pcl::PointXYZ> ransac(model, config.distance_threshold_m);
+  ransac.setMaxIterations(config.max_iterations);
+  if (!ransac.computeModel()) return std::nullopt;
+  Eigen::VectorXf coefficients;
+  ransac.getModelCoefficients(coefficients);
+  pcl::Indices inliers;
+  ransac.getInliers(inliers);
+  if (coefficients.size() < 4 || inliers.size() < 3) return std::nullopt;
+
+  // Least-squares refinement on the sample's inliers, then on all the
+  // candidates' inliers of the refined plane (SACSegmentation refines once,
+  // on all its input's inliers; the first round only brings the sample's
+  // plane to where the all-points refinement starts from the same inliers).
+  model->setIndices(std::make_shared<pcl::Indices>(candidates));
+  Eigen::VectorXf refined;
+  for (int round = 0; round < 2; ++round) {
+    model->optimizeModelCoefficients(inliers, coefficients, refined);
+    model->selectWithinDistance(refined, config.distance_threshold_m, inliers);
+    coefficients = refined;
+    if (inliers.size() < 3) return std::nullopt;
+  }
+  FittedPlane out;
+  out.coefficients.values.assign(coefficients.data(), coefficients.data() + coefficients.size());
+  out.inliers = std::move(inliers);
+  return out;
+}
+
 // Repeatedly fits the dominant plane of the kind's orientation among
 // `candidates` (sorted indices into `cloud`), moving its surface pieces to
 // `floor`, `support` or `wall` (horizontal planes below floor_max_height_m
 // are floor). `candidates` keeps what is left.
-
-void removePlanes(const PclCloud::Ptr& cloud, PlaneKind kind, const PlaneRemovalConfig& config, double voxel_leaf_m,
-                  std::vector<int>& candidates, PlaneSplit& split) {
+void removePlanes(const Cloud& points, const PclCloud::Ptr& cloud, PlaneKind kind, const PlaneRemovalConfig& config,
+                  double voxel_leaf_m, std::vector<int>& candidates, PlaneSplit& split) {
   const bool horizontal = kind != PlaneKind::kWall;
-  pcl::SACSegmentation<pcl::PointXYZ> seg;
-  seg.setOptimizeCoefficients(true);
-  seg.setModelType(horizontal ? pcl::SACMODEL_PERPENDICULAR_PLANE : pcl::SACMODEL_PARALLEL_PLANE);
-  seg.setAxis(Eigen::Vector3f::UnitZ());
-  seg.setEpsAngle(config.axis_tolerance_deg * M_PI / 180.0);
-  seg.setMethodType(pcl::SAC_RANSAC);
-  seg.setDistanceThreshold(config.distance_threshold_m);
-  seg.setMaxIterations(config.max_iterations);
-  seg.setInputCloud(cloud);
-
   const int min_points = kind == PlaneKind::kFloor     ? config.min_floor_points
                          : kind == PlaneKind::kSupport ? std::min(config.min_floor_points, config.min_support_points)
                                                        : config.min_wall_points;
   for (int plane = 0; plane < config.max_planes; ++plane) {
     if (static_cast<int>(candidates.size()) < min_points) break;
-    seg.setIndices(std::make_shared<pcl::Indices>(candidates));
-    // PCL seeds each RANSAC run with a fixed seed (random_ = false), so the
-    // same frame always gives the same planes and the map is deterministic.
-    pcl::PointIndices inliers;
-    pcl::ModelCoefficients coefficients;
-    seg.segment(inliers, coefficients);
-    if (static_cast<int>(inliers.indices.size()) < min_points || coefficients.values.size() < 4) break;
+    const std::optional<FittedPlane> fitted =
+        horizontal ? fitPlane<pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ>>(cloud, candidates, config)
+                   : fitPlane<pcl::SampleConsensusModelParallelPlane<pcl::PointXYZ>>(cloud, candidates, config);
+    if (!fitted || static_cast<int>(fitted->inliers.size()) < min_points) break;
+    const pcl::Indices& inliers = fitted->inliers;
+    const pcl::ModelCoefficients& coefficients = fitted->coefficients;
 
     std::vector<int>* target = &split.wall;
     int surface_min = min_points;
     if (horizontal) {
       // Plane height from its inliers (robust to the fitted normal's tilt).
       double z_sum = 0.0;
-      for (int i : inliers.indices) z_sum += (*cloud)[i].z;
-      const bool is_floor = z_sum / static_cast<double>(inliers.indices.size()) < config.floor_max_height_m;
+      for (int i : inliers) z_sum += (*cloud)[i].z;
+      const bool is_floor = z_sum / static_cast<double>(inliers.size()) < config.floor_max_height_m;
       target = is_floor ? &split.floor : &split.support;
       surface_min = is_floor ? config.min_floor_points : config.min_support_points;
     }
-    std::vector<int> removed = surfacePieces(cloud, inliers.indices, coefficients, config, surface_min, voxel_leaf_m);
+    std::vector<int> removed = surfacePieces(points, inliers, coefficients, config, surface_min, voxel_leaf_m);
     if (removed.empty()) break;  // the dominant plane is only scattered pieces: nothing planar is left
     std::sort(removed.begin(), removed.end());
     target->insert(target->end(), removed.begin(), removed.end());
@@ -166,6 +206,34 @@ void removePlanes(const PclCloud::Ptr& cloud, PlaneKind kind, const PlaneRemoval
     std::set_difference(candidates.begin(), candidates.end(), removed.begin(), removed.end(), std::back_inserter(rest));
     candidates.swap(rest);
   }
+}
+
+// pcl::StatisticalOutlierRemoval's decision on `ids` (ascending indices
+// into `points`): a point goes when its mean distance to its mean_k nearest
+// neighbours (among all voxels, as PCL searches its whole input cloud)
+// exceeds the mean of those distances plus stddev_mul standard deviations.
+// The exact kNN runs on a hash grid (point_grid.h) instead of a kd-tree.
+std::vector<int> statisticalInliers(const Cloud& points, const std::vector<int>& ids, const PreprocessConfig& config) {
+  const int k = config.outliers.mean_k;
+  // The k-th neighbour distance on a surface sampled at the voxel leaf
+  // (k + 1 points on a disc of that radius) sizes the grid; only speed
+  // depends on it.
+  const double kth_distance_m = config.voxel_leaf_m * std::sqrt((k + 1) / M_PI);
+  const std::vector<float> distances = grid::meanNeighbourDistances(points, ids, k, kth_distance_m);
+  double sum = 0.0, sq_sum = 0.0;
+  for (float d : distances) {
+    sum += d;
+    sq_sum += static_cast<double>(d) * d;
+  }
+  const auto n = static_cast<double>(distances.size());
+  const double stddev = std::sqrt((sq_sum - sum * sum / n) / (n - 1.0));
+  const double threshold = sum / n + config.outliers.stddev_mul * stddev;
+  std::vector<int> kept;
+  kept.reserve(ids.size());
+  for (std::size_t i = 0; i < ids.size(); ++i) {
+    if (distances[i] <= threshold) kept.push_back(ids[i]);
+  }
+  return kept;
 }
 
 }  // namespace
@@ -190,6 +258,9 @@ Status PreprocessConfig::validate() const {
   if (!(planes.component_tolerance_m > 0.0)) {
     return Status::InvalidArgument("preprocess: planes.component_tolerance_m must be > 0");
   }
+  if (planes.ransac_sample_points < 0 || (planes.ransac_sample_points > 0 && planes.ransac_sample_points < 3)) {
+    return Status::InvalidArgument("preprocess: planes.ransac_sample_points must be 0 (all points) or >= 3");
+  }
   if (planes.min_piece_points < 1 || !(planes.min_piece_width_m >= 0.0)) {
     return Status::InvalidArgument("preprocess: planes.min_piece_points must be >= 1, min_piece_width_m >= 0");
   }
@@ -209,18 +280,14 @@ StatusOr<PreprocessedFrame> preprocess(const Frame& frame, const PreprocessConfi
   std::call_once(quiet_pcl, [] { pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS); });
   PreprocessedFrame out;
   Stopwatch watch;
-  PclCloud::Ptr cloud = backProject(frame, config);
-  out.input_points = cloud->size();
+  const Cloud cloud = backProject(frame, config);
+  out.input_points = cloud.size();
   out.timings.transform_ms = watch.lapMs();
 
-  auto voxels = std::make_shared<PclCloud>();
-  if (!cloud->empty()) {
-    pcl::VoxelGrid<pcl::PointXYZ> grid;
-    const float leaf = static_cast<float>(config.voxel_leaf_m);
-    grid.setLeafSize(leaf, leaf, leaf);
-    grid.setInputCloud(cloud);
-    grid.filter(*voxels);
-  }
+  // Hash over voxel coordinates (point_grid.h): pcl::VoxelGrid's voxels and
+  // centroids without sorting every point.
+  const Cloud voxel_points = grid::voxelCentroids(cloud, config.voxel_leaf_m);
+  const PclCloud::Ptr voxels = pclb::toPcl(voxel_points);  // for PCL's RANSAC
   out.voxel_points = voxels->size();
   out.timings.voxel_ms = watch.lapMs();
 
@@ -233,11 +300,11 @@ StatusOr<PreprocessedFrame> preprocess(const Frame& frame, const PreprocessConfi
     ((*voxels)[i].z < config.planes.floor_max_height_m ? low : rest).push_back(i);
   }
   if (!voxels->empty()) {
-    removePlanes(voxels, PlaneKind::kFloor, config.planes, config.voxel_leaf_m, low, split);
+    removePlanes(voxel_points, voxels, PlaneKind::kFloor, config.planes, config.voxel_leaf_m, low, split);
     rest.insert(rest.end(), low.begin(), low.end());
     std::sort(rest.begin(), rest.end());
-    removePlanes(voxels, PlaneKind::kSupport, config.planes, config.voxel_leaf_m, rest, split);
-    removePlanes(voxels, PlaneKind::kWall, config.planes, config.voxel_leaf_m, rest, split);
+    removePlanes(voxel_points, voxels, PlaneKind::kSupport, config.planes, config.voxel_leaf_m, rest, split);
+    removePlanes(voxel_points, voxels, PlaneKind::kWall, config.planes, config.voxel_leaf_m, rest, split);
   }
   out.floor_points = split.floor.size();
   out.wall_points = split.wall.size();
@@ -246,15 +313,7 @@ StatusOr<PreprocessedFrame> preprocess(const Frame& frame, const PreprocessConfi
   out.timings.planes_ms = watch.lapMs();
 
   if (config.outliers.enabled && static_cast<int>(rest.size()) > config.outliers.mean_k) {
-    pcl::StatisticalOutlierRemoval<pcl::PointXYZ> sor;
-    sor.setInputCloud(voxels);
-    sor.setIndices(std::make_shared<pcl::Indices>(rest));
-    sor.setMeanK(config.outliers.mean_k);
-    sor.setStddevMulThresh(config.outliers.stddev_mul);
-    pcl::Indices kept;
-    sor.filter(kept);
-    std::sort(kept.begin(), kept.end());
-    out.object_points = pclb::fromPcl(*voxels, kept);
+    out.object_points = pclb::fromPcl(*voxels, statisticalInliers(voxel_points, rest, config));
   } else {
     out.object_points = pclb::fromPcl(*voxels, rest);
   }
