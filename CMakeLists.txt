@@ -23,6 +23,27 @@ if(SEMMAP_SANITIZE)
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g)
   add_link_options(-fsanitize=address,undefined)
 endif()
+# libFuzzer targets (tests/fuzz, run by tests/fuzz/run.sh in build-fuzz/): every
+# library is instrumented for coverage and checked by ASan + UBSan, so that the
+# fuzzers steer by and stop at what happens inside semmap's own code. Only the
+# `fuzz` target (the fuzzers and the libraries they link) is meant to be built
+# in such a tree.
+option(SEMMAP_FUZZ "Build the libFuzzer targets of tests/fuzz (needs clang)" OFF)
+if(SEMMAP_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID STREQUAL "Clang")
+    message(FATAL_ERROR "SEMMAP_FUZZ needs clang (libFuzzer): configure with -DCMAKE_CXX_COMPILER=clang++-14 "
+                        "-DCMAKE_C_COMPILER=clang-14, as tests/fuzz/run.sh does")
+  endif()
+  if(SEMMAP_SANITIZE)
+    message(FATAL_ERROR "SEMMAP_FUZZ already builds with ASan + UBSan; leave SEMMAP_SANITIZE off")
+  endif()
+  # -O1 and assertions on (no NDEBUG): Eigen's and the standard library's
+  # checks are findings too. UB stops the input instead of scrolling past.
+  # Line tables are enough for the stack traces and build faster than -g.
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer -gline-tables-only -O1)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 # Warnings for our own targets only (third-party headers are SYSTEM includes).
 add_library(semmap_warnings INTERFACE)
@@ -55,4 +76,7 @@ add_subdirectory(clients)
 
 if(SEMMAP_BUILD_TESTS)
   add_subdirectory(tests)
+endif()
+if(SEMMAP_FUZZ)
+  add_subdirectory(tests/fuzz)
 endif()
