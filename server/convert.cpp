@@ -145,15 +145,11 @@ StatusOr<Frame> frameFromProto(const v1::Frame& f, const FrameLimits& limits) {
           break;
         case v1::DepthImage::kPngUint16Mm: {
           const std::string& png = d.png_uint16_mm();
+          // The size is checked on the PNG's header, before decoding.
           StatusOr<storage::DepthPng> decoded = storage::decodeDepthPng(
               {reinterpret_cast<const std::uint8_t*>(png.data()), png.size()}, frameName(f) + ": depth.png_uint16_mm",
-              limits.max_image_side);
+              limits.max_image_side, storage::ImageSize{out.intrinsics.width, out.intrinsics.height});
           if (!decoded.ok()) return decoded.status();
-          if (decoded->width != out.intrinsics.width || decoded->height != out.intrinsics.height) {
-            return Status::InvalidArgument(frameName(f) + ": depth.png_uint16_mm is " + std::to_string(decoded->width) +
-                                           "x" + std::to_string(decoded->height) + " but intrinsics say " +
-                                           std::to_string(k.width()) + "x" + std::to_string(k.height()));
-          }
           depth.data = std::move(decoded->millimetres);
           break;
         }

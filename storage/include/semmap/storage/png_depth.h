@@ -5,6 +5,7 @@
 #pragma once
 
 #include <cstdint>
+#include <optional>
 #include <span>
 #include <string>
 #include <vector>
@@ -23,10 +24,17 @@ struct DepthPng {
 // this (a PNG of a few bytes can claim gigapixels).
 inline constexpr int kDefaultMaxPngSide = 8192;
 
+struct ImageSize {
+  int width = 0;   // pixels
+  int height = 0;  // pixels
+};
+
 // Fails with INVALID_ARGUMENT naming `source` (a path or "frame 17: depth")
-// for non-PNG, corrupt, truncated, too large, non-16-bit or non-grayscale data.
+// for non-PNG, corrupt, truncated, too large, non-16-bit or non-grayscale
+// data, and, when `expected` is given, for an image of another size (checked
+// on the header, before any pixel is decoded). Interlaced images are read too.
 StatusOr<DepthPng> decodeDepthPng(std::span<const std::uint8_t> bytes, const std::string& source,
-                                  int max_side = kDefaultMaxPngSide);
+                                  int max_side = kDefaultMaxPngSide, std::optional<ImageSize> expected = std::nullopt);
 
 // Reads the file and decodes it; NOT_FOUND if it cannot be opened.
 StatusOr<DepthPng> readDepthPng(const std::string& path);
