@@ -1,5 +1,5 @@
 # semmapd. config: defaults + TOML file + flags (no gRPC here, unit-tested on its own).
-add_library(semmap_server_config config.cpp)
+add_library(semmap_server_config config.cpp utf8.cpp)
 target_include_directories(semmap_server_config PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(semmap_server_config
   PUBLIC semmap::core

@@ -19,6 +19,8 @@
 #include <system_error>
 #include <utility>
 
+#include "utf8.h"
+
 namespace semmap::server {
 namespace {
 
@@ -181,6 +183,8 @@ Problem parseValue(const toml::node& n, bool& out) {
 }
 
 Problem parseValue(std::string_view text, std::string& out) {
+  // A file (and --print-config's output) can only hold UTF-8 text.
+  if (!isUtf8(text)) return "expected UTF-8 text; the value has bytes that are not UTF-8";
   out = std::string(text);
   return std::nullopt;
 }

@@ -10,6 +10,8 @@
 #include <limits>
 #include <set>
 
+#include "utf8.h"
+
 namespace semmap::server {
 namespace {
 
@@ -288,18 +290,28 @@ std::string contentTypeOf(std::string_view path) {
 }  // namespace
 
 StatusOr<ParsedTarget> parseTarget(std::string_view target) {
+  // Names and values become protobuf strings and JSON text, which are UTF-8
+  // (gRPC refuses other strings too); checking here also keeps the messages
+  // that quote them printable.
+  if (!isUtf8(target)) return Status::InvalidArgument("the request target is not UTF-8 text");
+  const auto utf8 = [](std::string_view raw, StatusOr<std::string> decoded) -> StatusOr<std::string> {
+    if (decoded.ok() && !isUtf8(*decoded)) {
+      return Status::InvalidArgument("\"" + std::string(raw) + "\" is not UTF-8 text once its %-escapes are decoded");
+    }
+    return decoded;
+  };
   ParsedTarget out;
   const std::size_t question = target.find('?');
-  SEMMAP_ASSIGN_OR_RETURN(out.path, decodeComponent(target.substr(0, question), false));
+  SEMMAP_ASSIGN_OR_RETURN(out.path, utf8(target.substr(0, question), decodeComponent(target.substr(0, question), false)));
   if (out.path.empty() || out.path.front() != '/') return Status::InvalidArgument("the request target must start with /");
   if (question == std::string_view::npos) return out;
   for (std::string_view pair : split(target.substr(question + 1), '&')) {
     if (pair.empty()) continue;
     const std::size_t equals = pair.find('=');
-    SEMMAP_ASSIGN_OR_RETURN(std::string name, decodeComponent(pair.substr(0, equals), true));
-    SEMMAP_ASSIGN_OR_RETURN(std::string value, equals == std::string_view::npos
-                                                   ? StatusOr<std::string>(std::string())
-                                                   : decodeComponent(pair.substr(equals + 1), true));
+    const std::string_view raw_name = pair.substr(0, equals);
+    SEMMAP_ASSIGN_OR_RETURN(std::string name, utf8(raw_name, decodeComponent(raw_name, true)));
+    const std::string_view raw_value = equals == std::string_view::npos ? std::string_view() : pair.substr(equals + 1);
+    SEMMAP_ASSIGN_OR_RETURN(std::string value, utf8(raw_value, decodeComponent(raw_value, true)));
     if (name.empty()) continue;
     out.params[std::move(name)].push_back(std::move(value));
   }

@@ -42,7 +42,9 @@ struct EventStreamRequest {
 using HttpResult = std::variant<HttpResponse, EventStreamRequest>;
 
 // The path and the decoded query parameters of a request target
-// ("/a/b?x=1&x=2&y=%20" -> "/a/b", {x: [1, 2], y: [" "]}).
+// ("/a/b?x=1&x=2&y=%20" -> "/a/b", {x: [1, 2], y: [" "]}). INVALID_ARGUMENT
+// for a malformed %-escape and for text that is not UTF-8 (before or after
+// decoding), as protobuf strings must be.
 struct ParsedTarget {
   std::string path;
   std::map<std::string, std::vector<std::string>> params;

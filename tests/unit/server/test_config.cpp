@@ -637,6 +637,23 @@ TEST(ConfigToml, DefaultsPrintAsAValidDocumentWithACommentPerParameter) {
   EXPECT_EQ(assignments, listParameters(defaults).size());
 }
 
+TEST(ConfigToml, FlagValuesThatAreNotUtf8AreRefusedSoThatPrintConfigReadsBack) {
+  // Found by tests/fuzz (config): a string flag took any bytes, and
+  // --print-config then wrote a file that semmapd could not read ("invalid
+  // utf-8 sequence"). The fuzzer's input, as flags.
+  auto bytes = parse({"--db", "o\x8c\x97\x86\xa0\x93\x96\x92\x92ts.max_ids=5"});
+  EXPECT_EQ(bytes.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(bytes.status().message(), HasSubstr("--db: expected UTF-8 text"));
+
+  auto text = parse({"--db", "K\xC3\xBC" "che.db", "--server.default_map=kitchen"});
+  ASSERT_TRUE(text.ok()) << text.status();
+  ServerConfig back;
+  const std::string printed = toToml(text->config);
+  ASSERT_TRUE(applyToml(printed, "printed", back).ok()) << printed;
+  EXPECT_EQ(back.db_path, "K\xC3\xBC" "che.db");
+  EXPECT_EQ(valuesOf(back), valuesOf(text->config));
+}
+
 TEST(ConfigHelp, MentionsEveryParameterWithItsDefault) {
   const std::string help = helpText();
   const ServerConfig defaults;
