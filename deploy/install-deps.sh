@@ -8,7 +8,8 @@ set -euo pipefail
 # SQLite),
 # semmapctl and the tests (GoogleTest, Python for the scripts' checks), the
 # Python client (Debian's grpcio and protobuf for /usr/bin/python3, pytest),
-# the dashboard's browser test (Chromium).
+# the dashboard's browser test (Chromium), the fuzz targets (clang and its
+# libFuzzer runtime, tests/fuzz).
 packages=(
   build-essential cmake ninja-build ccache pkg-config git
   libpcl-dev libeigen3-dev libboost-dev
@@ -18,6 +19,7 @@ packages=(
   nlohmann-json3-dev libpng-dev
   python3 python3-grpcio python3-protobuf python3-pytest
   chromium
+  clang-14 libclang-rt-14-dev
 )
 # The dashboard's browser test runs on Node (playwright-core from npm, which
 # tests/web installs itself). A Node from elsewhere (e.g. NodeSource's, which
