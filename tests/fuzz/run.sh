@@ -49,6 +49,7 @@ for t in "${targets[@]}"; do
   execs=$(sed -n 's/^stat::number_of_executed_units: *//p' "$log" | tail -1)
   rate=$(sed -n 's/^stat::average_exec_per_sec: *//p' "$log" | tail -1)
   cov=$(grep -o 'cov: [0-9]*' "$log" | tail -1 | cut -d' ' -f2 || true)
+  seed=$(sed -n 's/^INFO: Seed: //p' "$log" | head -1)
   if ((status == 0)); then
     result=ok
   else
@@ -56,8 +57,8 @@ for t in "${targets[@]}"; do
     artifact=$(sed -n 's/.*Test unit written to \(.*\)/\1/p' "$log" | tail -1)
     result="FAILED (exit $status; ${artifact:-see $log})"
   fi
-  printf 'fuzz %-10s %4ss  %9s execs  %6s exec/s  cov %5s  %s\n' "$t" "$seconds" "${execs:-?}" "${rate:-?}" \
-    "${cov:-?}" "$result"
+  printf 'fuzz %-10s %4ss  %9s execs  %6s exec/s  cov %5s  seed %-10s  %s\n' "$t" "$seconds" "${execs:-?}" \
+    "${rate:-?}" "${cov:-?}" "${seed:-?}" "$result"
   if ((status != 0)); then
     grep -m1 -A14 -E '^==[0-9]+==ERROR|runtime error|property failed|ERROR: libFuzzer' "$log" || tail -30 "$log"
   fi
