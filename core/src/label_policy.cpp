@@ -4,6 +4,28 @@
 #include <cctype>
 
 namespace semmap {
+namespace {
+
+bool isSpace(char c) { return std::isspace(static_cast<unsigned char>(c)) != 0; }
+char lower(char c) { return static_cast<char>(std::tolower(static_cast<unsigned char>(c))); }
+
+// `label` trimmed and lower-cased equals `normalized`, without building the
+// normalized copy.
+bool normalizesTo(std::string_view label, const std::string& normalized) {
+  while (!label.empty() && isSpace(label.front())) label.remove_prefix(1);
+  while (!label.empty() && isSpace(label.back())) label.remove_suffix(1);
+  if (label.size() != normalized.size()) return false;
+  for (std::size_t i = 0; i < label.size(); ++i) {
+    if (lower(label[i]) != normalized[i]) return false;
+  }
+  return true;
+}
+
+}  // namespace
+
+bool LabelQuery::matches(std::string_view label) const {
+  return std::any_of(labels_.begin(), labels_.end(), [&](const std::string& l) { return normalizesTo(label, l); });
+}
 
 std::string LabelPolicy::normalize(const std::string& label) {
   std::size_t b = 0, e = label.size();
@@ -75,10 +97,18 @@ bool LabelPolicy::canAssociate(const std::string& a, const std::string& b) const
 }
 
 bool LabelPolicy::matchesQuery(const std::string& query, const std::string& label) const {
-  const std::string q = normalize(query), l = normalize(label);
-  if (q == l) return true;
-  const auto it = synonyms_.find(q);
-  return it != synonyms_.end() && it->second.count(l) > 0;
+  return resolveQuery(query).matches(label);
+}
+
+LabelQuery LabelPolicy::resolveQuery(const std::string& query) const {
+  LabelQuery q;
+  q.labels_.push_back(normalize(query));
+  if (const auto it = synonyms_.find(q.labels_.front()); it != synonyms_.end()) {
+    for (const std::string& l : it->second) {
+      if (l != q.labels_.front()) q.labels_.push_back(l);
+    }
+  }
+  return q;
 }
 
 bool LabelPolicy::isSupportClass(const std::string& label) const {

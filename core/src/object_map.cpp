@@ -2,24 +2,44 @@
 
 #include <algorithm>
 #include <boost/geometry/index/rtree.hpp>
+#include <boost/iterator/function_output_iterator.hpp>
+#include <limits>
 
 #include "geometry_adapters.h"
 
 namespace semmap {
 namespace {
 namespace bgi = boost::geometry::index;
-using Entry = std::pair<geo::Box, ObjectId>;
+using IndexEntry = std::pair<geo::Box, ObjectId>;
 
 struct EntryEqual {
-  bool operator()(const Entry& a, const Entry& b) const {
+  bool operator()(const IndexEntry& a, const IndexEntry& b) const {
     return a.second == b.second && boost::geometry::equals(a.first, b.first);
   }
 };
+
+// The box an object is indexed under: its footprint's envelope, grown to
+// hold the footprint's centroid too. The area centroid of a footprint lies
+// inside its envelope already; holding it explicitly keeps region queries
+// (which test the centroid) exact for any stored shapes, while every other
+// use only needs a box that contains the footprint.
+geo::Box indexBox(const ObjectShapes& shapes) {
+  geo::Box b = geo::envelope(shapes.footprint);
+  boost::geometry::expand(b, shapes.centroid_2d);
+  return b;
+}
+
+// Incremental nearest search starts with this many entries: one R*-tree
+// node's worth (see Index), enough for a typical "k nearest of a class".
+constexpr std::size_t kFirstNearestBatch = 16;
+
+bool byId(const std::shared_ptr<const MapObject>& o, ObjectId id) { return o->id < id; }
+
 }  // namespace
 
 struct ObjectMap::Index {
   // R*-tree as in the paper; 16 entries per node is Boost's usual choice.
-  bgi::rtree<Entry, bgi::rstar<16>, bgi::indexable<Entry>, EntryEqual> tree;
+  bgi::rtree<IndexEntry, bgi::rstar<16>, bgi::indexable<IndexEntry>, EntryEqual> tree;
 };
 
 ObjectMap::ObjectMap() : index_(std::make_unique<Index>()) {}
@@ -27,35 +47,51 @@ ObjectMap::~ObjectMap() = default;
 ObjectMap::ObjectMap(ObjectMap&&) noexcept = default;
 ObjectMap& ObjectMap::operator=(ObjectMap&&) noexcept = default;
 ObjectMap::ObjectMap(const ObjectMap& other)
-    : objects_(other.objects_), index_(std::make_unique<Index>(*other.index_)), next_id_(other.next_id_) {}
+    : objects_(other.objects_),
+      index_(std::make_unique<Index>(*other.index_)),
+      unindexed_(other.unindexed_),
+      next_id_(other.next_id_) {}
 ObjectMap& ObjectMap::operator=(const ObjectMap& other) {
-  if (this != &other) {
-    objects_ = other.objects_;
-    index_ = std::make_unique<Index>(*other.index_);
-    next_id_ = other.next_id_;
-  }
+  if (this != &other) *this = ObjectMap(other);
   return *this;
 }
 
+ObjectMap::Pieces::iterator ObjectMap::locate(ObjectId id) {
+  return std::lower_bound(objects_.begin(), objects_.end(), id, byId);
+}
+
+ObjectMap::Pieces::const_iterator ObjectMap::locate(ObjectId id) const {
+  return std::lower_bound(objects_.begin(), objects_.end(), id, byId);
+}
+
 void ObjectMap::indexInsert(const MapObject& object) {
-  if (object.shapes.footprint.empty()) return;
-  index_->tree.insert({geo::envelope(object.shapes.footprint), object.id});
+  if (object.shapes.footprint.empty()) {
+    unindexed_.insert(std::lower_bound(unindexed_.begin(), unindexed_.end(), object.id), object.id);
+    return;
+  }
+  index_->tree.insert({indexBox(object.shapes), object.id});
 }
 
 void ObjectMap::indexRemove(const MapObject& object) {
-  if (object.shapes.footprint.empty()) return;
-  index_->tree.remove(Entry{geo::envelope(object.shapes.footprint), object.id});
+  if (object.shapes.footprint.empty()) {
+    auto it = std::lower_bound(unindexed_.begin(), unindexed_.end(), object.id);
+    if (it != unindexed_.end() && *it == object.id) unindexed_.erase(it);
+    return;
+  }
+  index_->tree.remove(IndexEntry{indexBox(object.shapes), object.id});
 }
 
 bool ObjectMap::restore(MapObject object) {
-  if (object.id.value == 0 || object.id.value >= next_id_ || objects_.count(object.id)) return false;
+  if (object.id.value == 0 || object.id.value >= next_id_) return false;
+  const auto it = locate(object.id);
+  if (it != objects_.end() && (*it)->id == object.id) return false;
   indexInsert(object);
-  objects_.emplace(object.id, std::move(object));
+  objects_.insert(it, std::make_shared<const MapObject>(std::move(object)));
   return true;
 }
 
 bool ObjectMap::setNextId(std::uint64_t next_id) {
-  if (next_id == 0 || (!objects_.empty() && next_id <= objects_.rbegin()->first.value)) return false;
+  if (next_id == 0 || (!objects_.empty() && next_id <= objects_.back()->id.value)) return false;
   next_id_ = next_id;
   return true;
 }
@@ -64,47 +100,74 @@ ObjectId ObjectMap::insert(MapObject object) {
   object.id = ObjectId{next_id_++};
   const ObjectId id = object.id;
   indexInsert(object);
-  objects_.emplace(id, std::move(object));
+  // Every id in the map is below next_id_: the new object goes last.
+  objects_.push_back(std::make_shared<const MapObject>(std::move(object)));
   return id;
 }
 
 bool ObjectMap::replace(MapObject object) {
-  auto it = objects_.find(object.id);
-  if (it == objects_.end()) return false;
-  indexRemove(it->second);
-  indexInsert(object);
-  it->second = std::move(object);
+  const auto it = locate(object.id);
+  if (it == objects_.end() || (*it)->id != object.id) return false;
+  const MapObject& old = **it;
+  // Most updates (a likelihood, a sighting) keep the shapes: the index entry
+  // stays as it is.
+  const bool same_entry = old.shapes.footprint.empty() == object.shapes.footprint.empty() &&
+                          (object.shapes.footprint.empty() ||
+                           boost::geometry::equals(indexBox(old.shapes), indexBox(object.shapes)));
+  if (!same_entry) {
+    indexRemove(old);
+    indexInsert(object);
+  }
+  *it = std::make_shared<const MapObject>(std::move(object));
   return true;
 }
 
 bool ObjectMap::erase(ObjectId id) {
-  auto it = objects_.find(id);
-  if (it == objects_.end()) return false;
-  indexRemove(it->second);
+  const auto it = locate(id);
+  if (it == objects_.end() || (*it)->id != id) return false;
+  indexRemove(**it);
   objects_.erase(it);
   return true;
 }
 
 const MapObject* ObjectMap::find(ObjectId id) const {
-  auto it = objects_.find(id);
-  return it == objects_.end() ? nullptr : &it->second;
+  const auto it = locate(id);
+  return it == objects_.end() || (*it)->id != id ? nullptr : it->get();
 }
 
 std::vector<ObjectId> ObjectMap::envelopeIntersects(const Box2& box) const {
-  std::vector<Entry> hits;
-  index_->tree.query(bgi::intersects(geo::Box(box.min, box.max)), std::back_inserter(hits));
   std::vector<ObjectId> ids;
-  ids.reserve(hits.size());
-  for (const Entry& e : hits) ids.push_back(e.second);
+  index_->tree.query(bgi::intersects(geo::Box(box.min, box.max)),
+                     boost::make_function_output_iterator([&](const IndexEntry& e) { ids.push_back(e.second); }));
   std::sort(ids.begin(), ids.end());
   return ids;
 }
 
 void ObjectMap::visitByEnvelopeDistance(const Point2& p, const std::function<bool(ObjectId, double)>& visit) const {
-  const std::size_t n = index_->tree.size();
-  if (n == 0) return;
-  for (auto it = index_->tree.qbegin(bgi::nearest(p, static_cast<unsigned>(n))); it != index_->tree.qend(); ++it) {
-    if (!visit(it->second, boost::geometry::distance(p, it->first))) return;
+  const auto& tree = index_->tree;
+  const std::size_t n = tree.size();
+  // Growing k-nearest queries: after a query for the k nearest, every entry
+  // closer than the k-th is known, so the ring [done_below, k-th distance)
+  // can be visited in order. Doubling k keeps the total work within twice
+  // that of the last query, and a visitor that stops early (k nearest of a
+  // class) never makes the index sort everything.
+  double done_below = -std::numeric_limits<double>::infinity();  // entries closer than this were visited
+  std::vector<std::pair<double, ObjectId>> batch;
+  for (std::size_t k = kFirstNearestBatch; n > 0; k *= 2) {
+    const bool everything = k >= n;
+    batch.clear();
+    tree.query(bgi::nearest(p, static_cast<unsigned>(std::min(k, n))),
+               boost::make_function_output_iterator(
+                   [&](const IndexEntry& e) { batch.emplace_back(boost::geometry::distance(p, e.first), e.second); }));
+    std::sort(batch.begin(), batch.end());
+    const double ring_end = everything ? std::numeric_limits<double>::infinity() : batch.back().first;
+    for (const auto& [distance, id] : batch) {
+      if (distance < done_below) continue;
+      if (!everything && distance >= ring_end) break;
+      if (!visit(id, distance)) return;
+    }
+    if (everything) return;
+    done_below = ring_end;
   }
 }
 

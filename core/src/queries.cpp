@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <limits>
+#include <optional>
 
 #include "semmap/core/geometry2d.h"
 
@@ -18,6 +20,21 @@ bool inRegion(const Point2& p, const Region& region) {
   return std::hypot(p.x - c.center.x, p.y - c.center.y) <= c.radius_m;
 }
 
+// The axis-aligned box around a (valid) region.
+Box2 boundsOf(const Region& region) {
+  if (const auto* box = std::get_if<Box2>(&region)) return *box;
+  if (const auto* polygon = std::get_if<Polygon2>(&region)) {
+    Box2 b{polygon->front(), polygon->front()};
+    for (const Point2& p : *polygon) {
+      b.min = {std::min(b.min.x, p.x), std::min(b.min.y, p.y)};
+      b.max = {std::max(b.max.x, p.x), std::max(b.max.y, p.y)};
+    }
+    return b;
+  }
+  const auto& c = std::get<CircleRegion>(region);
+  return {{c.center.x - c.radius_m, c.center.y - c.radius_m}, {c.center.x + c.radius_m, c.center.y + c.radius_m}};
+}
+
 bool finitePoint(const Point2& p) { return std::isfinite(p.x) && std::isfinite(p.y); }
 
 // Bounding box of a non-empty footprint grown by margin_m on every side.
@@ -31,6 +48,73 @@ Box2 grownBounds(const Polygon2& footprint, double margin_m) {
   b.max = {b.max.x + margin_m, b.max.y + margin_m};
   return b;
 }
+
+// Sorted union of two ascending id lists.
+std::vector<ObjectId> unite(const std::vector<ObjectId>& a, const std::vector<ObjectId>& b) {
+  std::vector<ObjectId> out;
+  out.reserve(a.size() + b.size());
+  std::set_union(a.begin(), a.end(), b.begin(), b.end(), std::back_inserter(out));
+  return out;
+}
+
+// A validated filter prepared for testing many objects: label terms
+// resolved once, ids sorted. Same answers as ObjectFilter::matches.
+class Matcher {
+ public:
+  Matcher(const ObjectFilter& filter, const LabelPolicy& policy) : filter_(filter), ids_(filter.ids) {
+    std::sort(ids_.begin(), ids_.end());
+    ids_.erase(std::unique(ids_.begin(), ids_.end()), ids_.end());
+    for (const std::string& term : filter.labels) terms_.push_back(policy.resolveQuery(term));
+  }
+
+  bool matches(const MapObject& o) const {
+    if (o.likelihood < filter_.min_likelihood) return false;
+    if (!ids_.empty() && !std::binary_search(ids_.begin(), ids_.end(), o.id)) return false;
+    if (!filter_.seen_by.empty() && !o.seen_by.count(filter_.seen_by)) return false;
+    if (!terms_.empty() &&
+        std::none_of(terms_.begin(), terms_.end(), [&](const LabelQuery& q) { return q.matches(o.label); })) {
+      return false;
+    }
+    return !filter_.region || inRegion(o.shapes.centroid_2d, *filter_.region);
+  }
+
+  // Ascending ids of the objects the filter can match, narrowed with the
+  // ids or the R-tree (a region tests the footprint's centroid, which the
+  // index box of every object holds); nullopt when every object has to be
+  // tested. Candidates still need matches().
+  std::optional<std::vector<ObjectId>> candidates(const ObjectMap& map) const {
+    if (!ids_.empty()) {
+      std::vector<ObjectId> present;
+      for (ObjectId id : ids_) {
+        if (map.find(id)) present.push_back(id);
+      }
+      return present;
+    }
+    if (filter_.region) return unite(map.envelopeIntersects(boundsOf(*filter_.region)), map.unindexed());
+    return std::nullopt;
+  }
+
+  // Calls visit(object) for each object passing the filter, ascending by id,
+  // until it returns false.
+  template <typename Visit>
+  void forEachMatch(const ObjectMap& map, Visit&& visit) const {
+    if (const std::optional<std::vector<ObjectId>> ids = candidates(map)) {
+      for (ObjectId id : *ids) {
+        const MapObject& o = *map.find(id);
+        if (matches(o) && !visit(o)) return;
+      }
+      return;
+    }
+    for (const auto& [id, o] : map.objects()) {
+      if (matches(o) && !visit(o)) return;
+    }
+  }
+
+ private:
+  const ObjectFilter& filter_;
+  std::vector<ObjectId> ids_;
+  std::vector<LabelQuery> terms_;
+};
 
 }  // namespace
 
@@ -63,25 +147,17 @@ Status ObjectFilter::validate() const {
 }
 
 bool ObjectFilter::matches(const MapObject& o, const LabelPolicy& policy) const {
-  if (o.likelihood < min_likelihood) return false;
-  if (!ids.empty() && std::find(ids.begin(), ids.end(), o.id) == ids.end()) return false;
-  if (!seen_by.empty() && !o.seen_by.count(seen_by)) return false;
-  if (!labels.empty() && std::none_of(labels.begin(), labels.end(),
-                                      [&](const std::string& q) { return policy.matchesQuery(q, o.label); })) {
-    return false;
-  }
-  return !region || inRegion(o.shapes.centroid_2d, *region);
+  return Matcher(*this, policy).matches(o);
 }
 
 StatusOr<std::vector<ObjectId>> findObjects(const ObjectMap& map, const LabelPolicy& labels,
                                             const ObjectFilter& filter) {
   SEMMAP_RETURN_IF_ERROR(filter.validate());
   std::vector<ObjectId> out;
-  for (const auto& [id, o] : map.objects()) {
-    if (!filter.matches(o, labels)) continue;
-    out.push_back(id);
-    if (filter.limit && out.size() >= filter.limit) break;
-  }
+  Matcher(filter, labels).forEachMatch(map, [&](const MapObject& o) {
+    out.push_back(o.id);
+    return !filter.limit || out.size() < filter.limit;
+  });
   return out;
 }
 
@@ -90,19 +166,32 @@ StatusOr<std::vector<Neighbour>> nearestObjects(const ObjectMap& map, const Labe
   SEMMAP_RETURN_IF_ERROR(filter.validate());
   if (!finitePoint(point)) return Status::InvalidArgument("nearest: the point must be finite");
   if (k == 0) return Status::InvalidArgument("nearest: k must be >= 1");
+  const Matcher matcher(filter, labels);
   std::vector<Neighbour> best;  // sorted, at most k
   auto worse = [](const Neighbour& a, const Neighbour& b) {
     return a.distance_m != b.distance_m ? a.distance_m < b.distance_m : a.id < b.id;
   };
+  auto consider = [&](const MapObject& o) {
+    const Neighbour n{o.id, pointPolygonDistance(point, o.shapes.footprint)};
+    best.insert(std::upper_bound(best.begin(), best.end(), n, worse), n);
+    if (best.size() > k) best.pop_back();
+  };
+  if (!filter.ids.empty()) {
+    // A handful of given objects: measure each rather than walk the index.
+    // Objects without a footprint have no distance and are never neighbours.
+    const std::vector<ObjectId> given = *matcher.candidates(map);
+    for (ObjectId id : given) {
+      const MapObject& o = *map.find(id);
+      if (!o.shapes.footprint.empty() && matcher.matches(o)) consider(o);
+    }
+    return best;
+  }
   map.visitByEnvelopeDistance(point, [&](ObjectId id, double envelope_distance) {
     // Envelope distance bounds the footprint distance from below: once it
     // exceeds the k-th best, no later object can enter the result.
     if (best.size() == k && envelope_distance > best.back().distance_m) return false;
     const MapObject& o = *map.find(id);
-    if (!filter.matches(o, labels)) return true;
-    const Neighbour n{id, pointPolygonDistance(point, o.shapes.footprint)};
-    best.insert(std::upper_bound(best.begin(), best.end(), n, worse), n);
-    if (best.size() > k) best.pop_back();
+    if (matcher.matches(o)) consider(o);
     return true;
   });
   return best;
@@ -114,17 +203,28 @@ StatusOr<std::vector<ObjectPair>> nearPairs(const ObjectMap& map, const LabelPol
   SEMMAP_RETURN_IF_ERROR(a_filter.validate());
   SEMMAP_RETURN_IF_ERROR(b_filter.validate());
   if (!std::isfinite(radius_m) || radius_m < 0.0) return Status::InvalidArgument("near: radius must be >= 0");
+  const Matcher a_matcher(a_filter, labels), b_matcher(b_filter, labels);
+  // The footprint distance is symmetric: walk the side with fewer candidates
+  // and find its partners through the R-tree.
+  const std::optional<std::vector<ObjectId>> a_candidates = a_matcher.candidates(map);
+  const std::optional<std::vector<ObjectId>> b_candidates = b_matcher.candidates(map);
+  const bool from_a = a_candidates && (!b_candidates || a_candidates->size() < b_candidates->size());
+  const Matcher& outer = from_a ? a_matcher : b_matcher;
+  const Matcher& inner = from_a ? b_matcher : a_matcher;
   std::vector<ObjectPair> out;
-  for (const auto& [bid, b] : map.objects()) {
-    if (!b_filter.matches(b, labels) || b.shapes.footprint.empty()) continue;
-    for (ObjectId aid : map.envelopeIntersects(grownBounds(b.shapes.footprint, radius_m))) {
-      if (aid == bid) continue;
-      const MapObject& a = *map.find(aid);
-      if (!a_filter.matches(a, labels)) continue;
+  outer.forEachMatch(map, [&](const MapObject& x) {
+    if (x.shapes.footprint.empty()) return true;
+    for (ObjectId yid : map.envelopeIntersects(grownBounds(x.shapes.footprint, radius_m))) {
+      if (yid == x.id) continue;
+      const MapObject& y = *map.find(yid);
+      if (!inner.matches(y)) continue;
+      const MapObject& a = from_a ? x : y;
+      const MapObject& b = from_a ? y : x;
       const double d = polygonDistance(a.shapes.footprint, b.shapes.footprint);
-      if (d <= radius_m) out.push_back({aid, bid, d});
+      if (d <= radius_m) out.push_back({a.id, b.id, d});
     }
-  }
+    return true;
+  });
   std::sort(out.begin(), out.end(), [](const ObjectPair& x, const ObjectPair& y) {
     if (x.distance_m != y.distance_m) return x.distance_m < y.distance_m;
     if (x.a != y.a) return x.a < y.a;
@@ -147,22 +247,23 @@ StatusOr<std::vector<ObjectPair>> onPairs(const ObjectMap& map, const LabelPolic
   SEMMAP_RETURN_IF_ERROR(a_filter.validate());
   SEMMAP_RETURN_IF_ERROR(support_filter.validate());
   SEMMAP_RETURN_IF_ERROR(config.validate());
+  const Matcher a_matcher(a_filter, labels), support_matcher(support_filter, labels);
   std::vector<ObjectPair> out;
-  for (const auto& [aid, a] : map.objects()) {
-    if (!a_filter.matches(a, labels)) continue;
+  a_matcher.forEachMatch(map, [&](const MapObject& a) {
     const double a_area = polygonArea(a.shapes.footprint);
-    if (a_area <= 0.0) continue;
+    if (a_area <= 0.0) return true;
     for (ObjectId bid : map.envelopeIntersects(grownBounds(a.shapes.footprint, 0.0))) {
-      if (bid == aid) continue;
+      if (bid == a.id) continue;
       const MapObject& b = *map.find(bid);
-      if (!support_filter.matches(b, labels)) continue;
+      if (!support_matcher.matches(b)) continue;
       const double gap = std::abs(a.shapes.z_min_m - b.shapes.z_max_m);
       if (gap > config.max_gap_m) continue;
       if (intersectionArea(a.shapes.footprint, b.shapes.footprint) / a_area < config.min_footprint_inside) continue;
-      out.push_back({aid, bid, gap});
-      if (a_filter.limit && out.size() >= a_filter.limit) return out;
+      out.push_back({a.id, bid, gap});
+      if (a_filter.limit && out.size() >= a_filter.limit) return false;
     }
-  }
+    return true;
+  });
   return out;
 }
 

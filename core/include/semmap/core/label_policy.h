@@ -10,11 +10,23 @@
 #include <map>
 #include <set>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "semmap/core/status.h"
 
 namespace semmap {
+
+// A query term resolved against a policy once: the labels it finds.
+// matches() allocates nothing, so a filter can test many objects cheaply.
+class LabelQuery {
+ public:
+  bool matches(std::string_view label) const;
+
+ private:
+  friend class LabelPolicy;
+  std::vector<std::string> labels_;  // normalized: the term itself and its synonyms
+};
 
 class LabelPolicy {
  public:
@@ -31,6 +43,8 @@ class LabelPolicy {
 
   bool canAssociate(const std::string& a, const std::string& b) const;
   bool matchesQuery(const std::string& query, const std::string& label) const;
+  // The same answers as matchesQuery(query, label) for every label.
+  LabelQuery resolveQuery(const std::string& query) const;
   bool isSupportClass(const std::string& label) const;
 
   // Lower-cased, trimmed form that every comparison uses.

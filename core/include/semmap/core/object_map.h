@@ -1,14 +1,26 @@
 // The objects of one map and the R*-tree (Boost.Geometry) over their
-// footprint envelopes. Owns every MapObject; ids are assigned here and never
-// reused. Not thread-safe: one writer (the Mapper) at a time; readers must
-// not run concurrently with a writer.
+// footprint envelopes. Ids are assigned here and never reused.
+//
+// Ownership: every object is held as an immutable, shared piece
+// (std::shared_ptr<const MapObject>). Copying an ObjectMap copies pointers
+// and the index, never points: that is what makes the server's per-batch
+// read snapshot cheap. A change replaces the object with a new piece, so a
+// copy taken earlier keeps seeing the old one.
+//
+// Threading: not thread-safe. One writer (the Mapper) at a time; readers must
+// not run concurrently with a writer of the same ObjectMap. Copies are
+// independent: a reader may use a copy while the writer changes the
+// original (the shared pieces are never modified).
 #pragma once
 
+#include <cstddef>
 #include <cstdint>
 #include <functional>
+#include <iterator>
 #include <map>
 #include <memory>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "semmap/core/evidence.h"
@@ -51,11 +63,59 @@ struct Box2 {
 };
 
 class ObjectMap {
+  using Pieces = std::vector<std::shared_ptr<const MapObject>>;  // ascending id
+
  public:
+  // What iterating the map yields: (id, object), like a std::map's entries.
+  using Entry = std::pair<const ObjectId, const MapObject&>;
+  class Iterator {
+   public:
+    using iterator_category = std::forward_iterator_tag;
+    using value_type = Entry;
+    using difference_type = std::ptrdiff_t;
+    using reference = Entry;
+    struct pointer {
+      Entry entry;
+      const Entry* operator->() const { return &entry; }
+    };
+    Iterator() = default;
+    Entry operator*() const { return {(*it_)->id, **it_}; }
+    pointer operator->() const { return {**this}; }
+    Iterator& operator++() {
+      ++it_;
+      return *this;
+    }
+    Iterator operator++(int) {
+      Iterator old = *this;
+      ++it_;
+      return old;
+    }
+    friend bool operator==(const Iterator&, const Iterator&) = default;
+
+   private:
+    friend class ObjectMap;
+    explicit Iterator(Pieces::const_iterator it) : it_(it) {}
+    Pieces::const_iterator it_;
+  };
+  // The objects in ascending id order; valid until the map changes.
+  class View {
+   public:
+    Iterator begin() const { return Iterator(pieces_->begin()); }
+    Iterator end() const { return Iterator(pieces_->end()); }
+    std::size_t size() const { return pieces_->size(); }
+    bool empty() const { return pieces_->empty(); }
+
+   private:
+    friend class ObjectMap;
+    explicit View(const Pieces& pieces) : pieces_(&pieces) {}
+    const Pieces* pieces_;
+  };
+
   ObjectMap();
   ~ObjectMap();
   ObjectMap(ObjectMap&&) noexcept;
   ObjectMap& operator=(ObjectMap&&) noexcept;
+  // Copies the object pointers and the index (O(n) pointers, no clouds).
   ObjectMap(const ObjectMap&);
   ObjectMap& operator=(const ObjectMap&);
 
@@ -73,25 +133,33 @@ class ObjectMap {
   bool replace(MapObject object);
   bool erase(ObjectId id);
 
+  // Valid until that object is replaced or erased in this map.
   const MapObject* find(ObjectId id) const;
   std::size_t size() const { return objects_.size(); }
   bool empty() const { return objects_.empty(); }
   // All objects in ascending id order.
-  const std::map<ObjectId, MapObject>& objects() const { return objects_; }
+  View objects() const { return View(objects_); }
 
   // Ids (ascending) of objects whose footprint envelope intersects `box`.
   std::vector<ObjectId> envelopeIntersects(const Box2& box) const;
+  // Ids (ascending) of objects with an empty footprint: they are not in the
+  // index, so no envelope query finds them.
+  const std::vector<ObjectId>& unindexed() const { return unindexed_; }
   // Visits ids in order of increasing envelope distance to `p` (a lower
-  // bound of the footprint distance); `visit` returns false to stop.
+  // bound of the footprint distance); `visit` returns false to stop. Touches
+  // only the part of the index up to the last visited distance.
   void visitByEnvelopeDistance(const Point2& p, const std::function<bool(ObjectId, double)>& visit) const;
 
  private:
   struct Index;
   void indexInsert(const MapObject& object);
   void indexRemove(const MapObject& object);
+  Pieces::iterator locate(ObjectId id);
+  Pieces::const_iterator locate(ObjectId id) const;
 
-  std::map<ObjectId, MapObject> objects_;
+  Pieces objects_;
   std::unique_ptr<Index> index_;
+  std::vector<ObjectId> unindexed_;  // ascending
   std::uint64_t next_id_ = 1;
 };
 
