@@ -2,6 +2,7 @@
 
 #include <bit>
 #include <cstring>
+#include <type_traits>
 
 namespace semmap::storage::codec {
 namespace {
@@ -23,6 +24,11 @@ class Writer {
     put<std::uint32_t>(static_cast<std::uint32_t>(b.size()));
     bytes_.insert(bytes_.end(), b.begin(), b.end());
   }
+  void putRaw(const void* data, std::size_t n) {
+    const auto* p = static_cast<const std::uint8_t*>(data);
+    bytes_.insert(bytes_.end(), p, p + n);
+  }
+  void reserve(std::size_t n) { bytes_.reserve(n); }
   Bytes take() { return std::move(bytes_); }
 
  private:
@@ -53,6 +59,13 @@ class Reader {
     offset_ += n;
     return true;
   }
+  // The next n bytes, for bulk decoding.
+  bool take(std::size_t n, std::span<const std::uint8_t>& b) {
+    if (bytes_.size() - offset_ < n) return fail();
+    b = bytes_.subspan(offset_, n);
+    offset_ += n;
+    return true;
+  }
   bool getBytes(std::span<const std::uint8_t>& b) {
     std::uint32_t n = 0;
     if (!getCount(n, 1)) return false;
@@ -77,21 +90,24 @@ class Reader {
   bool failed_ = false;
 };
 
+// A vertex is stored as it lies in memory (x, y as f64), so polygons and
+// clouds are copied in bulk rather than value by value.
+static_assert(sizeof(Point2) == 2 * sizeof(double) && std::is_standard_layout_v<Point2>);
+static_assert(sizeof(Eigen::Vector3f) == 3 * sizeof(float));
+constexpr std::size_t kVertexBytes = 2 * sizeof(double);
+constexpr std::size_t kCloudPointBytes = 3 * sizeof(float) + 2 * sizeof(std::uint32_t);
+
 void putPolygon(Writer& w, const Polygon2& polygon) {
   w.put<std::uint32_t>(static_cast<std::uint32_t>(polygon.size()));
-  for (const Point2& p : polygon) {
-    w.put(p.x);
-    w.put(p.y);
-  }
+  w.putRaw(polygon.data(), polygon.size() * kVertexBytes);
 }
 
 bool getPolygon(Reader& r, Polygon2& polygon) {
   std::uint32_t n = 0;
-  if (!r.getCount(n, 16)) return false;
+  std::span<const std::uint8_t> raw;
+  if (!r.getCount(n, kVertexBytes) || !r.take(n * kVertexBytes, raw)) return false;
   polygon.resize(n);
-  for (Point2& p : polygon) {
-    if (!r.get(p.x) || !r.get(p.y)) return false;
-  }
+  if (n) std::memcpy(polygon.data(), raw.data(), raw.size());
   return true;
 }
 
@@ -117,32 +133,39 @@ bool getShapes(Reader& r, ObjectShapes& s) {
 }  // namespace
 
 Bytes encodeCloud(const EvidenceCloud& cloud) {
-  Writer w;
-  w.put<std::uint32_t>(static_cast<std::uint32_t>(cloud.size()));
-  for (std::size_t i = 0; i < cloud.size(); ++i) {
-    w.put(cloud.points[i].x());
-    w.put(cloud.points[i].y());
-    w.put(cloud.points[i].z());
-    w.put(cloud.observations[i]);
-    w.put(cloud.contradictions[i]);
+  // Points are interleaved with their counts on disk but held in parallel
+  // arrays: one pass over a pre-sized buffer with fixed-size copies.
+  const std::size_t n = cloud.size();
+  Bytes out(sizeof(std::uint32_t) + n * kCloudPointBytes);
+  const auto count = static_cast<std::uint32_t>(n);
+  std::memcpy(out.data(), &count, sizeof(count));
+  std::uint8_t* p = out.data() + sizeof(count);
+  // Empty count arrays mean "observed once, never contradicted" (evidence.h).
+  const bool counted = cloud.observations.size() == n && cloud.contradictions.size() == n;
+  for (std::size_t i = 0; i < n; ++i, p += kCloudPointBytes) {
+    const std::uint32_t observations = counted ? cloud.observations[i] : 1;
+    const std::uint32_t contradictions = counted ? cloud.contradictions[i] : 0;
+    std::memcpy(p, cloud.points[i].data(), 3 * sizeof(float));
+    std::memcpy(p + 12, &observations, sizeof(observations));
+    std::memcpy(p + 16, &contradictions, sizeof(contradictions));
   }
-  return w.take();
+  return out;
 }
 
 StatusOr<EvidenceCloud> decodeCloud(std::span<const std::uint8_t> bytes) {
   Reader r(bytes, "point cloud");
   EvidenceCloud cloud;
   std::uint32_t n = 0;
-  if (r.getCount(n, 20)) {
+  std::span<const std::uint8_t> raw;
+  if (r.getCount(n, kCloudPointBytes) && r.take(std::size_t{n} * kCloudPointBytes, raw)) {
     cloud.points.resize(n);
     cloud.observations.resize(n);
     cloud.contradictions.resize(n);
-    for (std::uint32_t i = 0; i < n; ++i) {
-      Eigen::Vector3f& p = cloud.points[i];
-      if (!r.get(p.x()) || !r.get(p.y()) || !r.get(p.z()) || !r.get(cloud.observations[i]) ||
-          !r.get(cloud.contradictions[i])) {
-        break;
-      }
+    const std::uint8_t* p = raw.data();
+    for (std::uint32_t i = 0; i < n; ++i, p += kCloudPointBytes) {
+      std::memcpy(cloud.points[i].data(), p, 3 * sizeof(float));
+      std::memcpy(&cloud.observations[i], p + 12, sizeof(std::uint32_t));
+      std::memcpy(&cloud.contradictions[i], p + 16, sizeof(std::uint32_t));
     }
   }
   SEMMAP_RETURN_IF_ERROR(r.finish());
