@@ -33,7 +33,10 @@ geo::Box indexBox(const ObjectShapes& shapes) {
 // node's worth (see Index), enough for a typical "k nearest of a class".
 constexpr std::size_t kFirstNearestBatch = 16;
 
-bool byId(const std::shared_ptr<const MapObject>& o, ObjectId id) { return o->id < id; }
+template <typename Slot>
+bool byId(const Slot& slot, ObjectId id) {
+  return slot.id < id;
+}
 
 }  // namespace
 
@@ -57,11 +60,11 @@ ObjectMap& ObjectMap::operator=(const ObjectMap& other) {
 }
 
 ObjectMap::Pieces::iterator ObjectMap::locate(ObjectId id) {
-  return std::lower_bound(objects_.begin(), objects_.end(), id, byId);
+  return std::lower_bound(objects_.begin(), objects_.end(), id, byId<Slot>);
 }
 
 ObjectMap::Pieces::const_iterator ObjectMap::locate(ObjectId id) const {
-  return std::lower_bound(objects_.begin(), objects_.end(), id, byId);
+  return std::lower_bound(objects_.begin(), objects_.end(), id, byId<Slot>);
 }
 
 void ObjectMap::indexInsert(const MapObject& object) {
@@ -84,14 +87,38 @@ void ObjectMap::indexRemove(const MapObject& object) {
 bool ObjectMap::restore(MapObject object) {
   if (object.id.value == 0 || object.id.value >= next_id_) return false;
   const auto it = locate(object.id);
-  if (it != objects_.end() && (*it)->id == object.id) return false;
+  if (it != objects_.end() && it->id == object.id) return false;
   indexInsert(object);
-  objects_.insert(it, std::make_shared<const MapObject>(std::move(object)));
+  const ObjectId id = object.id;
+  objects_.insert(it, Slot{id, std::make_shared<const MapObject>(std::move(object))});
   return true;
 }
 
+std::optional<ObjectId> ObjectMap::restoreAll(std::vector<MapObject> objects) {
+  std::sort(objects.begin(), objects.end(), [](const MapObject& a, const MapObject& b) { return a.id < b.id; });
+  for (std::size_t i = 0; i < objects.size(); ++i) {
+    const ObjectId id = objects[i].id;
+    if (!objects_.empty() || id.value == 0 || id.value >= next_id_ || (i > 0 && objects[i - 1].id == id)) return id;
+  }
+  std::vector<IndexEntry> entries;
+  entries.reserve(objects.size());
+  objects_.reserve(objects.size());
+  for (MapObject& o : objects) {
+    if (o.shapes.footprint.empty()) {
+      unindexed_.push_back(o.id);  // ascending: objects are sorted
+    } else {
+      entries.emplace_back(indexBox(o.shapes), o.id);
+    }
+    const ObjectId id = o.id;
+    objects_.push_back(Slot{id, std::make_shared<const MapObject>(std::move(o))});
+  }
+  // The range constructor packs the tree (sort-tile-recursive).
+  index_->tree = decltype(index_->tree)(entries.begin(), entries.end());
+  return std::nullopt;
+}
+
 bool ObjectMap::setNextId(std::uint64_t next_id) {
-  if (next_id == 0 || (!objects_.empty() && next_id <= objects_.back()->id.value)) return false;
+  if (next_id == 0 || (!objects_.empty() && next_id <= objects_.back().id.value)) return false;
   next_id_ = next_id;
   return true;
 }
@@ -101,14 +128,14 @@ ObjectId ObjectMap::insert(MapObject object) {
   const ObjectId id = object.id;
   indexInsert(object);
   // Every id in the map is below next_id_: the new object goes last.
-  objects_.push_back(std::make_shared<const MapObject>(std::move(object)));
+  objects_.push_back(Slot{id, std::make_shared<const MapObject>(std::move(object))});
   return id;
 }
 
 bool ObjectMap::replace(MapObject object) {
   const auto it = locate(object.id);
-  if (it == objects_.end() || (*it)->id != object.id) return false;
-  const MapObject& old = **it;
+  if (it == objects_.end() || it->id != object.id) return false;
+  const MapObject& old = *it->object;
   // Most updates (a likelihood, a sighting) keep the shapes: the index entry
   // stays as it is.
   const bool same_entry = old.shapes.footprint.empty() == object.shapes.footprint.empty() &&
@@ -118,21 +145,21 @@ bool ObjectMap::replace(MapObject object) {
     indexRemove(old);
     indexInsert(object);
   }
-  *it = std::make_shared<const MapObject>(std::move(object));
+  it->object = std::make_shared<const MapObject>(std::move(object));
   return true;
 }
 
 bool ObjectMap::erase(ObjectId id) {
   const auto it = locate(id);
-  if (it == objects_.end() || (*it)->id != id) return false;
-  indexRemove(**it);
+  if (it == objects_.end() || it->id != id) return false;
+  indexRemove(*it->object);
   objects_.erase(it);
   return true;
 }
 
 const MapObject* ObjectMap::find(ObjectId id) const {
   const auto it = locate(id);
-  return it == objects_.end() || (*it)->id != id ? nullptr : it->get();
+  return it == objects_.end() || it->id != id ? nullptr : it->object.get();
 }
 
 std::vector<ObjectId> ObjectMap::envelopeIntersects(const Box2& box) const {

@@ -19,6 +19,7 @@
 #include <iterator>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -63,7 +64,13 @@ struct Box2 {
 };
 
 class ObjectMap {
-  using Pieces = std::vector<std::shared_ptr<const MapObject>>;  // ascending id
+  // The id next to its piece, so that a lookup's binary search reads one
+  // contiguous array instead of following a pointer per step.
+  struct Slot {
+    ObjectId id;
+    std::shared_ptr<const MapObject> object;
+  };
+  using Pieces = std::vector<Slot>;  // ascending id
 
  public:
   // What iterating the map yields: (id, object), like a std::map's entries.
@@ -79,7 +86,7 @@ class ObjectMap {
       const Entry* operator->() const { return &entry; }
     };
     Iterator() = default;
-    Entry operator*() const { return {(*it_)->id, **it_}; }
+    Entry operator*() const { return {it_->id, *it_->object}; }
     pointer operator->() const { return {**this}; }
     Iterator& operator++() {
       ++it_;
@@ -124,6 +131,11 @@ class ObjectMap {
   // Reloading a stored map: keeps object.id, which must be unused and below
   // nextId(). Returns false otherwise.
   bool restore(MapObject object);
+  // Reloading a whole stored map into an empty ObjectMap: restore() for every
+  // object, with the index built in one pass (Boost's R-tree packing) rather
+  // than one insertion at a time. If restore() would refuse an object (or the
+  // map is not empty), returns that object's id and leaves the map empty.
+  std::optional<ObjectId> restoreAll(std::vector<MapObject> objects);
   // The id the next insert() assigns; ids are never reused, so a reloaded
   // map must continue from the stored value (>= every id in the map + 1).
   std::uint64_t nextId() const { return next_id_; }
