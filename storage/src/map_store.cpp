@@ -288,6 +288,9 @@ StatusOr<std::vector<StoredChange>> readChanges(Statement& s) {
 StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_changes) {
   std::lock_guard lock(state_->mutex);
   Database& db = state_->db;
+  // The map's row, objects, robots and change log as one state of the file.
+  // Declared before the statements so that it ends after them.
+  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction read, db.beginRead());
   SEMMAP_ASSIGN_OR_RETURN(
       Statement read_map,
       db.prepare("SELECT parameters, created_unix_s, map_version, frames_applied, frames_rejected, next_object_id, "
@@ -313,16 +316,18 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
   SEMMAP_ASSIGN_OR_RETURN(Statement read_objects, db.prepare(std::string("SELECT ") + kObjectColumns +
                                                               " FROM objects WHERE map = ?1 ORDER BY id"));
   read_objects.bind(1, name);
+  std::vector<MapObject> objects;
   for (;;) {
     SEMMAP_ASSIGN_OR_RETURN(const bool row, read_objects.step());
     if (!row) break;
     StatusOr<MapObject> o = readObject(read_objects);
     if (!o.ok()) return o.status().withContext("map '" + name + "' in " + path());
-    const std::uint64_t id = o->id.value;
-    if (!map.objects.restore(std::move(*o))) {
-      return Status::DataLoss("map '" + name + "' in " + path() + ": object " + std::to_string(id) +
-                              " is not below the map's next object id");
-    }
+    objects.push_back(std::move(*o));
+  }
+  // One pass builds the index (faster than restoring object by object).
+  if (const std::optional<ObjectId> refused = map.objects.restoreAll(std::move(objects))) {
+    return Status::DataLoss("map '" + name + "' in " + path() + ": object " + std::to_string(refused->value) +
+                            " is not below the map's next object id");
   }
 
   if (state_->upsert_robot) {
@@ -361,7 +366,7 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
   StatusOr<std::vector<StoredChange>> changes = readChanges(read_changes);
   if (!changes.ok()) return changes.status().withContext("map '" + name + "' in " + path());
   map.changes = std::move(*changes);
-  return map;
+  return map;  // `read` ends when it goes out of scope, after the statements
 }
 
 StatusOr<std::vector<StoredMap>> MapStore::loadAll(std::size_t max_changes) {

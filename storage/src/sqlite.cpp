@@ -207,6 +207,11 @@ StatusOr<Database::Transaction> Database::begin() {
   return Transaction(this);
 }
 
+StatusOr<Database::Transaction> Database::beginRead() {
+  SEMMAP_RETURN_IF_ERROR(exec("BEGIN DEFERRED"));
+  return Transaction(this);
+}
+
 StatusOr<std::string> Database::integrityCheck() {
   SEMMAP_ASSIGN_OR_RETURN(Statement check, prepare("PRAGMA integrity_check"));
   std::string result;

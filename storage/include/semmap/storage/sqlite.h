@@ -85,6 +85,9 @@ class Database {
   // BEGIN IMMEDIATE: takes the write lock now, so a commit cannot fail on
   // lock upgrade.
   StatusOr<Transaction> begin();
+  // BEGIN (deferred): a read transaction, so that several statements read
+  // one consistent state of the file.
+  StatusOr<Transaction> beginRead();
 
   // "ok", or the problems PRAGMA integrity_check reports.
   StatusOr<std::string> integrityCheck();
