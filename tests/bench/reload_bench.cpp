@@ -38,9 +38,15 @@ std::size_t mapNodeBytes() {
 // nodes add a tenth of that, left out).
 constexpr double kRtreeBytesPerEntry = (4 * sizeof(double) + sizeof(ObjectId)) * 16.0 / 11.0;
 
+// An ObjectMap holds each object in its own std::make_shared allocation
+// (libstdc++: a vtable pointer and two 32-bit counts before the object),
+// found through a sorted array of (id, pointer) slots.
+constexpr std::size_t kSharedControlBytes = sizeof(void*) + 2 * sizeof(std::int32_t);
+constexpr std::size_t kSlotBytes = sizeof(ObjectId) + sizeof(std::shared_ptr<const MapObject>);
+
 // What one object costs in an ObjectMap, counted from its containers.
 double estimateObjectBytes(const MapObject& o) {
-  double bytes = static_cast<double>(mapNodeBytes<std::pair<const ObjectId, MapObject>>());
+  double bytes = static_cast<double>(kSlotBytes + mallocBytes(kSharedControlBytes + sizeof(MapObject)));
   bytes += stringHeapBytes(o.label);
   for (const auto& [label, score] : o.label_scores) {
     bytes += mapNodeBytes<std::pair<const std::string, double>>() + stringHeapBytes(label);
