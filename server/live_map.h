@@ -46,7 +46,10 @@ struct LiveMapOptions {
   QueueFullPolicy queue_full_policy = QueueFullPolicy::kBlock;
 };
 
-// The state queries read: a consistent copy, never half a frame.
+// The state queries read: a consistent copy, never half a frame. Publishing
+// one after a batch copies the ObjectMap, which shares the (immutable)
+// objects with the writer's map: pointers and the index are copied, clouds
+// are not.
 struct MapSnapshot {
   ObjectMap objects;
   std::uint64_t map_version = 0;
