@@ -94,29 +94,6 @@ bool ObjectMap::restore(MapObject object) {
   return true;
 }
 
-std::optional<ObjectId> ObjectMap::restoreAll(std::vector<MapObject> objects) {
-  std::sort(objects.begin(), objects.end(), [](const MapObject& a, const MapObject& b) { return a.id < b.id; });
-  for (std::size_t i = 0; i < objects.size(); ++i) {
-    const ObjectId id = objects[i].id;
-    if (!objects_.empty() || id.value == 0 || id.value >= next_id_ || (i > 0 && objects[i - 1].id == id)) return id;
-  }
-  std::vector<IndexEntry> entries;
-  entries.reserve(objects.size());
-  objects_.reserve(objects.size());
-  for (MapObject& o : objects) {
-    if (o.shapes.footprint.empty()) {
-      unindexed_.push_back(o.id);  // ascending: objects are sorted
-    } else {
-      entries.emplace_back(indexBox(o.shapes), o.id);
-    }
-    const ObjectId id = o.id;
-    objects_.push_back(Slot{id, std::make_shared<const MapObject>(std::move(o))});
-  }
-  // The range constructor packs the tree (sort-tile-recursive).
-  index_->tree = decltype(index_->tree)(entries.begin(), entries.end());
-  return std::nullopt;
-}
-
 bool ObjectMap::setNextId(std::uint64_t next_id) {
   if (next_id == 0 || (!objects_.empty() && next_id <= objects_.back().id.value)) return false;
   next_id_ = next_id;

@@ -316,18 +316,16 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
   SEMMAP_ASSIGN_OR_RETURN(Statement read_objects, db.prepare(std::string("SELECT ") + kObjectColumns +
                                                               " FROM objects WHERE map = ?1 ORDER BY id"));
   read_objects.bind(1, name);
-  std::vector<MapObject> objects;
   for (;;) {
     SEMMAP_ASSIGN_OR_RETURN(const bool row, read_objects.step());
     if (!row) break;
     StatusOr<MapObject> o = readObject(read_objects);
     if (!o.ok()) return o.status().withContext("map '" + name + "' in " + path());
-    objects.push_back(std::move(*o));
-  }
-  // One pass builds the index (faster than restoring object by object).
-  if (const std::optional<ObjectId> refused = map.objects.restoreAll(std::move(objects))) {
-    return Status::DataLoss("map '" + name + "' in " + path() + ": object " + std::to_string(refused->value) +
-                            " is not below the map's next object id");
+    const std::uint64_t id = o->id.value;
+    if (!map.objects.restore(std::move(*o))) {
+      return Status::DataLoss("map '" + name + "' in " + path() + ": object " + std::to_string(id) +
+                              " is not below the map's next object id");
+    }
   }
 
   if (state_->upsert_robot) {

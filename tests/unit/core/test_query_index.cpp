@@ -397,58 +397,5 @@ TEST(ObjectMapCopy, ReplacingWithTheSameShapesKeepsTheIndexRight) {
   EXPECT_TRUE(map.envelopeIntersects({{-10.0, -10.0}, {10.0, 10.0}}).empty());
 }
 
-TEST(ObjectMapRestoreAll, APackedIndexAnswersLikeOneBuiltByInsertion) {
-  const ObjectMap inserted = randomMap(1000, 11);
-  std::vector<MapObject> stored;
-  for (const auto& [id, o] : inserted.objects()) stored.push_back(o);
-  std::reverse(stored.begin(), stored.end());  // any order
-  ObjectMap packed;
-  ASSERT_TRUE(packed.setNextId(inserted.nextId()));
-  ASSERT_EQ(packed.restoreAll(std::move(stored)), std::nullopt);
-  ASSERT_EQ(packed.size(), inserted.size());
-  EXPECT_EQ(packed.unindexed(), inserted.unindexed());
-  const LabelPolicy policy = LabelPolicy::defaults();
-  std::mt19937_64 rng(12);
-  for (int trial = 0; trial < 100; ++trial) {
-    const ObjectFilter f = randomFilter(rng, inserted);
-    EXPECT_EQ(*findObjects(packed, policy, f), *findObjects(inserted, policy, f)) << "trial " << trial;
-    const Point2 p = randomPoint(rng);
-    const std::size_t k = 1 + rng() % 10;
-    expectSameNeighbours(*nearestObjects(packed, policy, p, k, f), refNearest(inserted, policy, p, k, f), trial);
-    const ObjectFilter g = randomFilter(rng, inserted);
-    expectSamePairs(*nearPairs(packed, policy, f, g, 1.0), *nearPairs(inserted, policy, f, g, 1.0), trial);
-  }
-}
-
-TEST(ObjectMapRestoreAll, RefusesWhatRestoreRefusesAndStaysEmpty) {
-  std::mt19937_64 rng(13);
-  auto withId = [&](std::uint64_t id) {
-    MapObject o = randomObject(rng);
-    o.id = ObjectId{id};
-    return o;
-  };
-  ObjectMap map;
-  ASSERT_TRUE(map.setNextId(10));
-  std::vector<MapObject> duplicate;
-  duplicate.push_back(withId(3));
-  duplicate.push_back(withId(3));
-  EXPECT_EQ(map.restoreAll(std::move(duplicate)), ObjectId{3});
-  std::vector<MapObject> too_high;
-  too_high.push_back(withId(2));
-  too_high.push_back(withId(10));
-  EXPECT_EQ(map.restoreAll(std::move(too_high)), ObjectId{10});
-  std::vector<MapObject> zero;
-  zero.push_back(withId(0));
-  EXPECT_EQ(map.restoreAll(std::move(zero)), ObjectId{0});
-  EXPECT_TRUE(map.empty());
-  std::vector<MapObject> fine;
-  fine.push_back(withId(4));
-  fine.push_back(withId(2));
-  EXPECT_EQ(map.restoreAll(std::move(fine)), std::nullopt);
-  EXPECT_EQ(map.size(), 2u);
-  EXPECT_EQ(map.objects().begin()->first, ObjectId{2});
-  EXPECT_EQ(map.insert(randomObject(rng)), ObjectId{10}) << "ids continue from the stored next id";
-}
-
 }  // namespace
 }  // namespace semmap

@@ -19,7 +19,6 @@
 #include <iterator>
 #include <map>
 #include <memory>
-#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -131,11 +130,6 @@ class ObjectMap {
   // Reloading a stored map: keeps object.id, which must be unused and below
   // nextId(). Returns false otherwise.
   bool restore(MapObject object);
-  // Reloading a whole stored map into an empty ObjectMap: restore() for every
-  // object, with the index built in one pass (Boost's R-tree packing) rather
-  // than one insertion at a time. If restore() would refuse an object (or the
-  // map is not empty), returns that object's id and leaves the map empty.
-  std::optional<ObjectId> restoreAll(std::vector<MapObject> objects);
   // The id the next insert() assigns; ids are never reused, so a reloaded
   // map must continue from the stored value (>= every id in the map + 1).
   std::uint64_t nextId() const { return next_id_; }
