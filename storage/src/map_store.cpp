@@ -288,6 +288,9 @@ StatusOr<std::vector<StoredChange>> readChanges(Statement& s) {
 StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_changes) {
   std::lock_guard lock(state_->mutex);
   Database& db = state_->db;
+  // The map's row, objects, robots and change log as one state of the file.
+  // Declared before the statements so that it ends after them.
+  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction read, db.beginRead());
   SEMMAP_ASSIGN_OR_RETURN(
       Statement read_map,
       db.prepare("SELECT parameters, created_unix_s, map_version, frames_applied, frames_rejected, next_object_id, "
@@ -361,7 +364,7 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
   StatusOr<std::vector<StoredChange>> changes = readChanges(read_changes);
   if (!changes.ok()) return changes.status().withContext("map '" + name + "' in " + path());
   map.changes = std::move(*changes);
-  return map;
+  return map;  // `read` ends when it goes out of scope, after the statements
 }
 
 StatusOr<std::vector<StoredMap>> MapStore::loadAll(std::size_t max_changes) {

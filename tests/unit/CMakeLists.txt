@@ -14,6 +14,7 @@ semmap_unit_test(preprocess_segmentation core/test_preprocess_segmentation.cpp)
 semmap_unit_test(assignment_shapes core/test_assignment_shapes.cpp)
 semmap_unit_test(mapper core/test_mapper.cpp)
 semmap_unit_test(queries core/test_queries.cpp)
+semmap_unit_test(query_index core/test_query_index.cpp)
 semmap_unit_test(evidence_refinement core/test_evidence_refinement.cpp)
 
 # The hash-grid components against the PCL components they replace: the only
