@@ -27,6 +27,9 @@ struct PlaneRemovalConfig {
   // a plane of 5 % of the points at ~100 +- 10 sample inliers; the smallest
   // plane that counts (min_floor_points) is still found when it is the
   // largest left. Issue 7: RANSAC's inlier counts were most of a frame.
+  // Measured on redkitchen (500 frames, semmapctl eval): 2000 gives TP 9,
+  // FP 13, IoU 0.696, CoM 0.031 m at 55.6 ms median a frame; 0 gives TP 9,
+  // FP 15, IoU 0.678, CoM 0.034 m at 110 ms.
   static constexpr int kDefaultRansacSamplePoints = 2000;
   static constexpr double kDefaultComponentToleranceM = 0.05;  // plane inliers are split into connected pieces
   static constexpr int kDefaultMinPiecePoints = 50;            // 0.02 m^2 at 2 cm
