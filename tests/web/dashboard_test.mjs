@@ -25,7 +25,7 @@ const PAGE_READY_MS = 30_000;
 const REPLAY_MS = 400_000;
 const SETTLE_MS = 60_000;
 const POLL_MS = 250;
-// The sample has mugs next to the box on the table (README: "Mug 16 near Box 20").
+// The sample has mugs next to the box on the table (README: "Mug 16 near Box 18").
 const NEAR_QUERY = { text: 'cup near box within 0.5', params: { label: 'cup', to: 'box', within: '0.5' } };
 const LABEL_QUERY = { text: 'chair', params: { label: 'chair' } };
 
