@@ -37,6 +37,9 @@ std::string timingTable(const ReplaySummary& s) {
   };
   const Row rows[] = {{"transform", &StageTimings::transform_ms},
                       {"preprocessing", &StageTimings::preprocess_ms},
+                      {"  voxel grid", &StageTimings::voxel_ms},
+                      {"  planes", &StageTimings::planes_ms},
+                      {"  outlier removal", &StageTimings::outliers_ms},
                       {"segmentation", &StageTimings::segmentation_ms},
                       {"assignment + shapes", &StageTimings::assignment_ms},
                       {"association + update", &StageTimings::association_ms},

@@ -269,6 +269,9 @@ StatusOr<FrameResult> Mapper::apply(const Frame& frame) {
   StatusOr<PreprocessedFrame> pre = preprocess(frame, config_.preprocess);
   if (!pre.ok()) return pre.status();
   result.timings.transform_ms = pre->timings.transform_ms;
+  result.timings.voxel_ms = pre->timings.voxel_ms;
+  result.timings.planes_ms = pre->timings.planes_ms;
+  result.timings.outliers_ms = pre->timings.outliers_ms;
   result.timings.preprocess_ms = pre->timings.voxel_ms + pre->timings.planes_ms + pre->timings.outliers_ms;
   watch.lapMs();
 

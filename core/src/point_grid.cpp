@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <limits>
 #include <numeric>
 
 namespace semmap::grid {
@@ -102,6 +103,26 @@ CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const in
     for (const Cell& c : table_.cells()) {
       min_ = {std::min(min_.x, c.x), std::min(min_.y, c.y), std::min(min_.z, c.z)};
       max_ = {std::max(max_.x, c.x), std::max(max_.y, c.y), std::max(max_.z, c.z)};
+    }
+    const std::int64_t nx = std::int64_t{max_.x} - min_.x + 1, ny = std::int64_t{max_.y} - min_.y + 1,
+                       nz = std::int64_t{max_.z} - min_.z + 1;
+    // A depth frame's points fill a few percent of their box: a box of up
+    // to kDenseCellsPerPoint cells per point (4 bytes each) costs less to
+    // clear than the hash lookups it saves.
+    constexpr std::int64_t kDenseCellsPerPoint = 64, kDenseMinCells = 1 << 16;
+    const std::int64_t limit = std::max<std::int64_t>(kDenseMinCells, kDenseCellsPerPoint * static_cast<std::int64_t>(ids.size()));
+    if (nx <= limit && ny <= limit && nz <= limit && nx * ny <= limit && nx * ny * nz <= limit) {
+      extent_[0] = static_cast<std::uint32_t>(nx);
+      extent_[1] = static_cast<std::uint32_t>(ny);
+      extent_[2] = static_cast<std::uint32_t>(nz);
+      dense_.assign(static_cast<std::size_t>(nx * ny * nz), CellTable::kEmpty);
+      const std::vector<Cell>& cells = table_.cells();
+      for (std::uint32_t slot = 0; slot < cells.size(); ++slot) {
+        const Cell& c = cells[slot];
+        dense_[(static_cast<std::size_t>(c.z - min_.z) * extent_[1] + static_cast<std::size_t>(c.y - min_.y)) *
+                   extent_[0] +
+               static_cast<std::size_t>(c.x - min_.x)] = slot;
+      }
     }
   }
 }
@@ -225,6 +246,8 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
       std::max({index.maxCell().x - index.minCell().x, index.maxCell().y - index.minCell().y,
                 index.maxCell().z - index.minCell().z});
 
+  // The candidates' squared distances: every point of the query's block
+  // (within the query's bound, when it has one).
   std::vector<float> d2;
   // How far p is from the outside of the (2r+1)^3 block of cells around its
   // cell c: no point outside the block is nearer than that.
@@ -237,47 +260,75 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
   // Whether the k + 1 smallest of d2 (moved to its front) are the k + 1
   // nearest of all points: the (k+1)-th is no farther than the block's
   // clearance, or the block covers every occupied cell.
+  // Moves the k + 1 smallest of d2 to its front, d2[k] the largest of them.
+  // Neighbouring queries have about the same (k+1)-th distance: split at the
+  // last one's first, so that the selection runs over the few candidates
+  // near it instead of all of them.
+  double guess2 = typical_kth_distance_m * typical_kth_distance_m;
+  auto selectNearest = [&] {
+    const auto below = std::partition(d2.begin(), d2.end(), [&](float d) { return d <= guess2; });
+    const auto kth = d2.begin() + k;
+    if (below > kth) {
+      std::nth_element(d2.begin(), kth, below);
+    } else {
+      std::nth_element(below, kth, d2.end());
+    }
+    guess2 = d2[static_cast<std::size_t>(k)];
+  };
   auto settled = [&](const Eigen::Vector3f& p, const Cell& c, int r) {
     if (r > span_cells) {
-      if (static_cast<int>(d2.size()) > k) std::nth_element(d2.begin(), d2.begin() + k, d2.end());
+      if (static_cast<int>(d2.size()) > k) selectNearest();
       return true;
     }
     if (static_cast<int>(d2.size()) <= k) return false;
-    std::nth_element(d2.begin(), d2.begin() + k, d2.end());
+    selectNearest();
     return std::sqrt(static_cast<double>(d2[static_cast<std::size_t>(k)])) <= clearance(p, c, r);
   };
-  // Squared distances from p to every point in the block of radius r.
-  auto gather = [&](const Eigen::Vector3f& p, const Cell& c, int r) {
-    d2.clear();
+  // Adds the candidates of the cells at Chebyshev distance exactly r from c
+  // (the shell that widens the block from radius r - 1 to r).
+  auto addShell = [&](const Eigen::Vector3f& p, const Cell& c, int r, float bound2) {
     for (int dz = -r; dz <= r; ++dz) {
       for (int dy = -r; dy <= r; ++dy) {
-        for (int dx = -r; dx <= r; ++dx) {
+        const bool face = dz == -r || dz == r || dy == -r || dy == r;
+        for (int dx = -r; dx <= r; dx += face ? 1 : 2 * r) {
           const std::uint32_t t = index.slotOf(offset(c, dx, dy, dz));
           if (t == CellTable::kEmpty) continue;
-          for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) d2.push_back((p - index.pointAt(b)).squaredNorm());
+          for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) {
+            const float d = (p - index.pointAt(b)).squaredNorm();
+            if (d <= bound2) d2.push_back(d);
+          }
         }
       }
     }
   };
 
   // The base block is shared by every query of a cell: gather its points
-  // once per cell.
-  Cloud block;
+  // once per cell, coordinates apart so that the distances vectorize.
+  std::vector<float> block_x, block_y, block_z, block_d2;
   for (std::size_t s = 0; s < index.cellCount(); ++s) {
     bool has_query = false;
     for (std::uint32_t a = index.begin(s); a < index.end(s) && !has_query; ++a) has_query = query_of[index.idAt(a)] >= 0;
     if (!has_query) continue;
     const Cell& c = index.cell(s);
-    block.clear();
+    block_x.clear();
+    block_y.clear();
+    block_z.clear();
     for (int dz = -kBaseRadius; dz <= kBaseRadius; ++dz) {
       for (int dy = -kBaseRadius; dy <= kBaseRadius; ++dy) {
         for (int dx = -kBaseRadius; dx <= kBaseRadius; ++dx) {
           const std::uint32_t t = index.slotOf(offset(c, dx, dy, dz));
           if (t == CellTable::kEmpty) continue;
-          for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) block.push_back(index.pointAt(b));
+          for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) {
+            const Eigen::Vector3f& q = index.pointAt(b);
+            block_x.push_back(q.x());
+            block_y.push_back(q.y());
+            block_z.push_back(q.z());
+          }
         }
       }
     }
+    const std::size_t block_size = block_x.size();
+    block_d2.resize(block_size);
     // The previous query's (k+1)-th nearest distance bounds this one's by
     // the triangle inequality (its k + 1 nearest are within that plus the
     // step between the two): only candidates within the bound need ranking.
@@ -287,32 +338,38 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
       const int q = query_of[index.idAt(a)];
       if (q < 0) continue;
       const Eigen::Vector3f& p = index.pointAt(a);
-      d2.clear();
+      // Summed in the order of Eigen's squaredNorm, so that the distances
+      // are the same floats as those of the shells and of the kd-tree.
+      for (std::size_t b = 0; b < block_size; ++b) {
+        const float dx = p.x() - block_x[b], dy = p.y() - block_y[b], dz = p.z() - block_z[b];
+        block_d2[b] = dx * dx + dy * dy + dz * dz;
+      }
+      float bound2 = std::numeric_limits<float>::infinity();
       if (previous_radius >= 0.0) {
         const double bound = previous_radius + static_cast<double>((p - previous).norm());
-        const auto bound2 = static_cast<float>(bound * bound * (1.0 + 1e-6));  // float rounding of d2
-        for (const Eigen::Vector3f& b : block) {
-          const float d = (p - b).squaredNorm();
-          if (d <= bound2) d2.push_back(d);
-        }
+        bound2 = static_cast<float>(bound * bound * (1.0 + 1e-6));  // float rounding of d2
       }
-      if (static_cast<int>(d2.size()) <= k) {  // no bound yet, or its points lie outside the block
-        d2.resize(block.size());
-        for (std::size_t b = 0; b < block.size(); ++b) d2[b] = (p - block[b]).squaredNorm();
+      d2.resize(block_size);
+      std::size_t n = 0;
+      for (std::size_t b = 0; b < block_size; ++b) {  // branch-free compaction
+        d2[n] = block_d2[b];
+        n += block_d2[b] <= bound2 ? 1 : 0;
       }
-      // Rarely (sparse surroundings, a point near its block's side) the
-      // block is too small: widen it until the result is exact.
-      for (int r = kBaseRadius; !settled(p, c, r);) gather(p, c, ++r);
+      d2.resize(n);
+      // Sometimes (sparse surroundings, a point near its block's side) the
+      // block is too small: widen it shell by shell until the result is
+      // exact. Points beyond the bound cannot be among the k + 1 nearest.
+      for (int r = kBaseRadius; !settled(p, c, r);) addShell(p, c, ++r, bound2);
       if (static_cast<int>(d2.size()) > k) {
         previous_radius = std::sqrt(static_cast<double>(d2[static_cast<std::size_t>(k)]));
         previous = p;
       }
       // The k + 1 nearest include the query itself (distance 0), which PCL
       // drops as its first result: sum the k + 1 and take the smallest off.
-      const std::size_t n = std::min<std::size_t>(static_cast<std::size_t>(k) + 1, d2.size());
+      const std::size_t nearest = std::min<std::size_t>(static_cast<std::size_t>(k) + 1, d2.size());
       double sum = 0.0;
       float smallest = d2.empty() ? 0.0f : d2[0];
-      for (std::size_t i = 0; i < n; ++i) {
+      for (std::size_t i = 0; i < nearest; ++i) {
         sum += std::sqrt(static_cast<double>(d2[i]));
         smallest = std::min(smallest, d2[i]);
       }

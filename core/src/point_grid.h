@@ -99,8 +99,17 @@ class CellIndex {
   const Eigen::Vector3f& pointAt(std::uint32_t position) const { return points_[position]; }
   std::size_t memberCount() const { return members_.size(); }
   // The slot of a cell, or CellTable::kEmpty.
-  std::uint32_t slotOf(const Cell& c) const { return table_.find(c); }
+  std::uint32_t slotOf(const Cell& c) const {
+    if (dense_.empty()) return table_.find(c);
+    // Unsigned: a cell below the box wraps around to a large offset.
+    const auto x = static_cast<std::uint32_t>(c.x - min_.x), y = static_cast<std::uint32_t>(c.y - min_.y),
+               z = static_cast<std::uint32_t>(c.z - min_.z);
+    if (x >= extent_[0] || y >= extent_[1] || z >= extent_[2]) return CellTable::kEmpty;
+    return dense_[(static_cast<std::size_t>(z) * extent_[1] + y) * extent_[0] + x];
+  }
   Cell cellOfPoint(const Eigen::Vector3f& p) const { return cellOf(p, inverse_size_); }
+  // Whether slotOf reads the dense array (else the hash table).
+  bool denseLookup() const { return !dense_.empty(); }
   // Bounding box of the occupied cells.
   const Cell& minCell() const { return min_; }
   const Cell& maxCell() const { return max_; }
@@ -112,6 +121,11 @@ class CellIndex {
   Cloud points_;                       // points by position
   std::vector<std::uint32_t> begin_;   // slot -> first member; size cells + 1
   Cell min_, max_;
+  // Slot by cell over the occupied box (x fastest), when the box is small
+  // enough to clear cheaply: a lookup is then one load instead of a hash and
+  // a probe, the hot step of the neighbour searches. Empty: use table_.
+  std::vector<std::uint32_t> dense_;
+  std::uint32_t extent_[3] = {0, 0, 0};
 };
 
 // One point per occupied voxel of edge `leaf_m`, the centroid of its points,

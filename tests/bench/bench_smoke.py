@@ -43,7 +43,7 @@ def is_number(v):
 def check_frame(bench, sample):
     j = run_json(bench, "frame", "--data", sample, "--frames", "3")
     require(j, {"benchmark", "frames", "ours_ms", "reference_ms", "ratio_median", "stages",
-                "reference_components_ms", "maps", "command"}, "frame")
+                "reference_components_ms", "components_ms", "maps", "command"}, "frame")
     assert j["frames"] == 3, f"frame: ran {j['frames']} frames, asked for 3"
     require(j["ours_ms"], SUMMARY_KEYS, "frame.ours_ms")
     require(j["reference_ms"], SUMMARY_KEYS, "frame.reference_ms")
@@ -53,6 +53,7 @@ def check_frame(bench, sample):
     assert j["stages"]["frame"]["ours_ms"]["median"] > 0, "frame: the whole frame took no time"
     require(j["reference_components_ms"], {"voxel_grid", "planes", "outlier_removal", "visible_area_hull"},
             "frame.reference_components_ms")
+    require(j["components_ms"], {"voxel_grid", "planes", "outlier_removal"}, "frame.components_ms")
     for side in ("ours", "reference"):
         require(j["maps"][side], {"objects", "eval"}, f"frame.maps.{side}")
         # The sample ships its ground truth, so both maps are scored.

@@ -35,17 +35,20 @@ constexpr StageColumn kStages[] = {
     {"frame", &StageTimings::total_ms, &ReferenceTimings::total_ms},
 };
 
-// The PCL components the issue names, timed inside the reference.
+// The PCL components the issue names, timed inside the reference, beside
+// ours where ours has the same step (the visible-area hull has no
+// counterpart: ours tests visibility per object against the depth image).
 struct ComponentColumn {
   const char* name;
   const char* title;
-  double ReferenceTimings::*field;
+  double ReferenceTimings::*reference;
+  double StageTimings::*ours;  // null: no counterpart
 };
 constexpr ComponentColumn kReferenceComponents[] = {
-    {"voxel_grid", "pcl::VoxelGrid", &ReferenceTimings::voxel_grid_ms},
-    {"planes", "RANSAC planes + ExtractIndices", &ReferenceTimings::planes_ms},
-    {"outlier_removal", "pcl::StatisticalOutlierRemoval", &ReferenceTimings::outliers_ms},
-    {"visible_area_hull", "visible-area pcl::ConvexHull", &ReferenceTimings::visible_area_ms},
+    {"voxel_grid", "pcl::VoxelGrid", &ReferenceTimings::voxel_grid_ms, &StageTimings::voxel_ms},
+    {"planes", "RANSAC planes + ExtractIndices", &ReferenceTimings::planes_ms, &StageTimings::planes_ms},
+    {"outlier_removal", "pcl::StatisticalOutlierRemoval", &ReferenceTimings::outliers_ms, &StageTimings::outliers_ms},
+    {"visible_area_hull", "visible-area pcl::ConvexHull", &ReferenceTimings::visible_area_ms, nullptr},
 };
 
 // A long run says how far it got on stderr (stdout carries the report).
@@ -165,13 +168,23 @@ StatusOr<BenchReport> runFrameBench(const FrameBenchOptions& options) {
   j["reference_ms"] = j["stages"]["frame"]["reference_ms"];
   j["ratio_median"] = j["stages"]["frame"]["ratio_median"];
 
-  TextTable components({"reference component", "median ms", "p95 ms"});
+  TextTable components({"reference component", "median ms", "p95 ms", "ours median ms", "ours p95 ms",
+                         "ratio (reference / ours, median)"});
   for (const ComponentColumn& c : kReferenceComponents) {
     std::vector<double> v;
-    for (const ReferenceTimings& t : theirs) v.push_back(t.*c.field);
+    for (const ReferenceTimings& t : theirs) v.push_back(t.*c.reference);
     const LatencySummary s = summarize(std::move(v));
     j["reference_components_ms"][c.name] = toJson(s);
-    components.addRow({c.title, fixed(s.median, 2), fixed(s.p95, 2)});
+    if (!c.ours) {
+      components.addRow({c.title, fixed(s.median, 2), fixed(s.p95, 2), "-", "-", "-"});
+      continue;
+    }
+    std::vector<double> w;
+    for (const StageTimings& t : ours) w.push_back(t.*c.ours);
+    const LatencySummary so = summarize(std::move(w));
+    j["components_ms"][c.name] = toJson(so);
+    components.addRow({c.title, fixed(s.median, 2), fixed(s.p95, 2), fixed(so.median, 2), fixed(so.p95, 2),
+                       fixed(ratio(s.median, so.median), 2)});
   }
 
   std::vector<storage::MapFeature> ours_features, reference_features;

@@ -10,6 +10,7 @@
 //                   "association" | "likelihood" | "frame":
 //                   {"ours_ms": {...}, "reference_ms": {...}, "ratio_median"}},
 //        "reference_components_ms": {"voxel_grid" | "planes" | "outlier_removal" | "visible_area_hull": {...}},
+//        "components_ms": {"voxel_grid" | "planes" | "outlier_removal": {...}},   // ours' same steps
 //        "maps": {"ours" | "reference": {"objects", "eval"}}}   // eval null without ground_truth.json
 #pragma once
 

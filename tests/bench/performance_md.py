@@ -196,11 +196,22 @@ def main():
         w(table(["stage", "ours median ms", "ours p95 ms", "reference median ms", "reference p95 ms",
                  "reference / ours (median)"], rows))
         w("")
-        w("Where the reference's preprocessing and likelihood time goes (its PCL components):")
+        w("Where the reference's preprocessing and likelihood time goes (its PCL components), beside ours' same "
+          "steps (ours has no visible-area hull: it tests each object's visibility against the depth image):")
         w("")
-        rows = [[title, f(frame["reference_components_ms"][key]["median"]), f(frame["reference_components_ms"][key]["p95"])]
-                for key, title in COMPONENT_TITLES]
-        w(table(["reference component", "median ms", "p95 ms"], rows))
+        rows = []
+        for key, title in COMPONENT_TITLES:
+            ref_c = frame["reference_components_ms"][key]
+            ours_c = frame.get("components_ms", {}).get(key)
+            cells = [title, f(ref_c["median"]), f(ref_c["p95"])]
+            if ours_c:
+                ratio = ref_c["median"] / ours_c["median"] if ours_c["median"] > 0 else 0.0
+                cells += [f(ours_c["median"]), f(ours_c["p95"]), f(ratio) + "x"]
+            else:
+                cells += ["-", "-", "-"]
+            rows.append(cells)
+        w(table(["reference component", "median ms", "p95 ms", "ours median ms", "ours p95 ms",
+                 "reference / ours (median)"], rows))
         w("")
         w("The maps both pipelines built in this run, scored like `semmapctl eval` (all objects, no likelihood "
           "threshold):")

@@ -166,5 +166,30 @@ TEST(PointGrid, MeanNeighbourDistancesEqualPclStatisticalOutlierRemoval) {
   }
 }
 
+// The grid looks cells up in a dense array over the occupied box when the
+// box is small for the number of points, else in its hash table. One point
+// a kilometre away makes the box huge: both layouts must give the same
+// clusters and neighbour distances for the other points.
+TEST(PointGrid, DenseAndHashedCellLookupsAgree) {
+  const Cloud near = voxelDownsample(randomScene(7, 8, 800, 0.03, 1000), 0.02);
+  Cloud with_far = near;
+  with_far.emplace_back(1000.0f, -1000.0f, 500.0f);
+  std::vector<int> near_ids(near.size());
+  std::iota(near_ids.begin(), near_ids.end(), 0);
+  std::vector<int> all_ids(with_far.size());
+  std::iota(all_ids.begin(), all_ids.end(), 0);
+  ASSERT_TRUE(grid::CellIndex(near, near_ids, 0.03f).denseLookup());
+  ASSERT_FALSE(grid::CellIndex(with_far, all_ids, 0.03f).denseLookup());
+  for (double tolerance : {0.03, 0.05}) {
+    const auto compact = grid::euclideanClusters(near, near_ids, tolerance, 1, 1 << 20);
+    const auto spread = grid::euclideanClusters(with_far, near_ids, tolerance, 1, 1 << 20);
+    EXPECT_GT(compact.size(), 5u);
+    EXPECT_EQ(compact, spread) << "tolerance " << tolerance;
+  }
+  const std::vector<float> compact = grid::meanNeighbourDistances(near, near_ids, 50, 0.08);
+  const std::vector<float> spread = grid::meanNeighbourDistances(with_far, near_ids, 50, 0.08);
+  EXPECT_EQ(compact, spread);
+}
+
 }  // namespace
 }  // namespace semmap

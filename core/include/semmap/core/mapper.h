@@ -60,7 +60,10 @@ struct ChangeSet {
 // Wall-clock milliseconds per stage of one frame.
 struct StageTimings {
   double transform_ms = 0.0;     // back-projection into the map frame
-  double preprocess_ms = 0.0;    // voxel grid, planes, outliers
+  double preprocess_ms = 0.0;    // voxel grid, planes, outliers: the sum of the three parts below
+  double voxel_ms = 0.0;         //   part of preprocess_ms: voxel grid
+  double planes_ms = 0.0;        //   part of preprocess_ms: floor, table and wall planes
+  double outliers_ms = 0.0;      //   part of preprocess_ms: statistical outlier removal
   double segmentation_ms = 0.0;  // Euclidean clustering
   double assignment_ms = 0.0;    // box-cluster assignment and shapes
   double association_ms = 0.0;   // R-tree association, merges, refinement
