@@ -285,6 +285,8 @@ void visitParams(Config& c, Visit&& visit) {
   param("max_maps", c.max_maps, "most maps the server holds; creating more is RESOURCE_EXHAUSTED (stored maps load)");
   param("create_maps_on_ingest", c.create_maps_on_ingest,
         "a frame naming a map that does not exist creates it; false: NOT_FOUND (a typo cannot start a new map)");
+  param("max_robots_per_map", c.max_robots_per_map,
+        "most robots a map keeps counters for; a frame from one more is RESOURCE_EXHAUSTED");
 
   table = "query_limits";
   param("max_labels", c.query_limits.max_labels, "most query terms (labels) in one filter");
@@ -309,7 +311,7 @@ void visitParams(Config& c, Visit&& visit) {
   param("max_image_side", m.limits.max_image_side, "largest image width or height accepted, pixels");
   param("rigid_tolerance", m.limits.rigid_tolerance, "largest entry of |R^T R - I| accepted in a camera pose");
   param("max_detections", m.limits.max_detections, "most detections accepted per frame");
-  param("max_label_length", m.limits.max_label_length, "longest detection label accepted, bytes");
+  param("max_label_length", m.limits.max_label_length, "longest detection label (and robot id) accepted, bytes");
 
   table = "mapper.preprocess";
   param("min_range_m", m.preprocess.min_range_m, "depth measurements closer than this are dropped, m");
@@ -901,6 +903,7 @@ Status ServerConfig::validate() const {
   SEMMAP_RETURN_IF_ERROR(checkNonZero(http_threads, "server.http_threads"));
   SEMMAP_RETURN_IF_ERROR(checkPositive(sse_keepalive_s, "server.sse_keepalive_s"));
   SEMMAP_RETURN_IF_ERROR(checkNonZero(max_maps, "server.max_maps"));
+  SEMMAP_RETURN_IF_ERROR(checkNonZero(max_robots_per_map, "server.max_robots_per_map"));
 
   const MapperConfig& m = mapper;
   SEMMAP_RETURN_IF_ERROR(atKey(m.limits.validate(), "mapper.limits"));

@@ -105,6 +105,7 @@ struct ServerConfig {
   static constexpr double kDefaultSseKeepaliveS = 15.0;  // comment lines keep idle event streams open through proxies
   static constexpr std::size_t kDefaultMaxMaps = 256;    // each map has a writer thread and a frame queue
   static constexpr bool kDefaultCreateMapsOnIngest = true;  // issue 3: a frame's map is created on first use
+  static constexpr std::size_t kDefaultMaxRobotsPerMap = 1024;  // robot counters kept (and stored) per map
 
   std::string grpc_address = kDefaultGrpcAddress;
   std::string log_level = kDefaultLogLevel;
@@ -124,6 +125,7 @@ struct ServerConfig {
   double sse_keepalive_s = kDefaultSseKeepaliveS;
   std::size_t max_maps = kDefaultMaxMaps;
   bool create_maps_on_ingest = kDefaultCreateMapsOnIngest;
+  std::size_t max_robots_per_map = kDefaultMaxRobotsPerMap;
 
   AuthConfig auth;
   TlsConfig tls;

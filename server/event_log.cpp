@@ -89,6 +89,11 @@ StatusOr<std::vector<ChangeEvent>> EventLog::readSince(double unix_s, std::size_
   return readAfter(after_version, max_events ? max_events : std::numeric_limits<std::size_t>::max());
 }
 
+std::size_t EventLog::size() const {
+  std::lock_guard lock(mutex_);
+  return events_.size();
+}
+
 std::uint64_t EventLog::lastVersion() const {
   std::lock_guard lock(mutex_);
   return last_version_;

@@ -63,6 +63,8 @@ class EventLog {
   StatusOr<std::vector<ChangeEvent>> readAfter(std::uint64_t after_version, std::size_t max_events) const;
 
   std::uint64_t lastVersion() const;
+  // Events held now (up to about the capacity: whole frames are evicted).
+  std::size_t size() const;
 
   // Events recorded at or after `unix_s` (server wall clock), whole frames,
   // oldest first, at most about `max_events` (0 = all). OUT_OF_RANGE when

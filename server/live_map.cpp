@@ -151,6 +151,7 @@ MapStats LiveMap::stats() const {
   std::lock_guard lock(queue_mutex_);
   s.queue_depth = queue_.size() + parked_.size();
   s.frames_dropped = frames_dropped_;
+  s.history_events = events_.size();
   return s;
 }
 
@@ -225,8 +226,14 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
     FrameOutcome& outcome = outcomes[i];
     outcome.queue_ms = msSince(batch[i].queued_at);
     StatusOr<FrameResult> applied = Status::Internal("not applied");
+    const bool new_robot = robots_.count(frame.robot_id) == 0;
     if (!batch[i].job.refused.ok()) {
       applied = batch[i].job.refused;
+    } else if (new_robot && robots_.size() >= options_.max_robots) {
+      applied = Status::ResourceExhausted("frame " + std::to_string(frame.sequence) + ": map '" + name_ +
+                                          "' already keeps " + std::to_string(robots_.size()) +
+                                          " robots, its limit server.max_robots_per_map; frames from a new robot "
+                                          "are not taken");
     } else {
       try {
         applied = mapper_.apply(frame);
@@ -238,10 +245,23 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
         applied = Status::Internal("frame " + std::to_string(frame.sequence) + ": the pipeline failed: " + e.what());
       }
     }
+    // Every frame, refused ones included, counts against its robot; but an
+    // id too long to keep (validation refused the frame) or one robot too
+    // many gets no entry, so that what clients send cannot grow the table
+    // without bound.
+    if (new_robot && (robots_.size() >= options_.max_robots ||
+                      frame.robot_id.size() > mapper_.config().limits.max_label_length)) {
+      outcome.status = applied.status();
+      outcome.result.map_version = mapper_.mapVersion();  // unchanged by it
+      ++frames_rejected_;
+      spdlog::debug("map={} seq={} rejected: {}", name_, frame.sequence, applied.status().toString());
+      continue;
+    }
     storage::RobotCounters& robot = robots_[frame.robot_id];
     robots_touched.insert(frame.robot_id);
     if (!applied.ok()) {
       outcome.status = applied.status();
+      outcome.result.map_version = mapper_.mapVersion();  // unchanged by it
       ++frames_rejected_;
       ++robot.frames_rejected;
       spdlog::debug("map={} robot={} seq={} rejected: {}", name_, frame.robot_id, frame.sequence,

@@ -44,6 +44,10 @@ struct LiveMapOptions {
   std::size_t commit_batch_frames = 8;   // most frames per transaction
   std::string parameters;                // the configuration, stored with a new map
   QueueFullPolicy queue_full_policy = QueueFullPolicy::kBlock;
+  // Robots the map keeps counters for (stored with it); a frame from one
+  // more is RESOURCE_EXHAUSTED, so that made-up robot ids cannot grow the
+  // map's tables without bound.
+  std::size_t max_robots = 1024;
 };
 
 // The state queries read: a consistent copy, never half a frame. Publishing
@@ -57,7 +61,7 @@ struct MapSnapshot {
 
 struct FrameOutcome {
   Status status;          // OK, or why the frame was not applied
-  FrameResult result;     // when OK
+  FrameResult result;     // when OK; a refused frame has only map_version (the map's, unchanged)
   double queue_ms = 0.0;  // time waiting in the queue
   double commit_ms = 0.0;  // the transaction it was part of
   bool durable = false;   // committed to the database
@@ -83,6 +87,7 @@ struct MapStats {
   double last_update_unix_s = 0.0;
   std::size_t queue_depth = 0;
   std::uint64_t frames_dropped = 0;  // refused because the queue was full (since start; not stored)
+  std::size_t history_events = 0;    // change events held for Watch (server.watch_history_events)
   std::map<std::string, storage::RobotCounters> robots;  // by robot id
   double view_range_m = 0.0;  // how far the map's frames are used (preprocess.max_range_m)
 };

@@ -115,7 +115,7 @@ std::string Metrics::render(const std::vector<std::pair<std::string, MapStats>>&
   };
   per_map("semmap_frames_applied_total", "counter", "Frames applied to the map.",
           [](const MapStats& s) { return s.frames_applied; });
-  per_map("semmap_frames_rejected_total", "counter", "Frames refused for bad input (those refused because a commit failed are logged, not counted).",
+  per_map("semmap_frames_rejected_total", "counter", "Frames refused by the map (bad input, or a robot beyond server.max_robots_per_map; those refused because a commit failed are logged, not counted).",
           [](const MapStats& s) { return s.frames_rejected; });
   per_map("semmap_frames_dropped_total", "counter",
           "Frames refused because the map's queue was full (server.queue_full_policy drop_oldest or reject).",
@@ -125,6 +125,9 @@ std::string Metrics::render(const std::vector<std::pair<std::string, MapStats>>&
           [](const MapStats& s) { return s.queue_depth; });
   per_map("semmap_map_version", "gauge", "The map's version (bumped by every frame that changed it).",
           [](const MapStats& s) { return s.map_version; });
+  per_map("semmap_watch_history_events", "gauge",
+          "Change events held for watchers to resume from (at most about server.watch_history_events).",
+          [](const MapStats& s) { return s.history_events; });
 
   std::lock_guard lock(mutex_);
   header(out, "semmap_frame_stage_seconds", "histogram", "Time per frame and pipeline stage.");

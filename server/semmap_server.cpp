@@ -27,7 +27,7 @@ struct SemmapServer::State {
         store(std::move(db)),
         maps(c.mapper,
              LiveMapOptions{c.queue_capacity, c.watch_history_events, c.commit_batch_frames, toToml(c),
-                            queueFullPolicy(c.queue_full_policy)},
+                            queueFullPolicy(c.queue_full_policy), c.max_robots_per_map},
              store, MapRegistryLimits{c.max_maps, c.create_maps_on_ingest}),
         api(maps, config),
         auth(config.auth.tokens),

@@ -124,11 +124,11 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
     const std::uint64_t token = ++next_token_;
     ++in_flight_;
     job.done = [this, reply, decode_ms, token](FrameOutcome outcome) mutable {
+      reply.set_map_version(outcome.result.map_version);
       if (!outcome.status.ok()) {
         setStatus(reply, outcome.status);
       } else {
         changeSetToProto(outcome.result.changes, reply.mutable_changes());
-        reply.set_map_version(outcome.result.map_version);
         reply.set_observations(static_cast<std::uint32_t>(outcome.result.observations));
       }
       reply.set_durable(outcome.durable);
@@ -272,6 +272,9 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::ChangeEvent> {
     // The start version is fixed before subscribing: a wake-up may run pump()
     // as soon as the subscription exists.
     next_after_ = start.after_version;
+    // Headers now, not with the first event (which may be far off): the
+    // client learns at once that the watch is established.
+    StartSendInitialMetadata();
     map_->events().subscribe(waker_);
     if (context_.streams.stopping()) stop();
     pump();

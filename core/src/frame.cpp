@@ -22,6 +22,11 @@ Status FrameLimits::validate() const {
 
 Status validateFrame(const Frame& frame, const FrameLimits& limits) {
   const std::string at = framePrefix(frame);
+  // Robot ids are stored per map and shown in every event: as bounded as labels.
+  if (frame.robot_id.size() > limits.max_label_length) {
+    return Status::InvalidArgument(at + ": robot_id is longer than " + std::to_string(limits.max_label_length) +
+                                   " bytes (mapper.limits.max_label_length)");
+  }
   const PinholeIntrinsics& k = frame.intrinsics;
   if (k.width <= 0 || k.height <= 0 || k.width > limits.max_image_side || k.height > limits.max_image_side) {
     return Status::InvalidArgument(at + ": intrinsics size " + std::to_string(k.width) + "x" +

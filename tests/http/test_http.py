@@ -5,6 +5,7 @@ HTTP status and message, and Server-Sent Events resume without gaps."""
 from __future__ import annotations
 
 import math
+import re
 import threading
 import time
 
@@ -63,6 +64,9 @@ def test_metrics_count_frames_objects_queries_and_stage_times(http: Http, sample
     assert f'semmap_frames_applied_total{{map="{sample_map}"}} {info.frames_applied}' in text
     assert f'semmap_objects{{map="{sample_map}"}} {info.object_count}' in text
     assert f'semmap_queue_depth{{map="{sample_map}"}} 0' in text
+    # The sample's frames created objects: their events are held for watchers.
+    history = re.search(rf'semmap_watch_history_events{{map="{sample_map}"}} (\d+)', text)
+    assert history and int(history.group(1)) > 0, "the map's change events should be counted"
     # Every applied frame was timed, per stage.
     assert f'semmap_frame_stage_seconds_count{{stage="total"}} {info.frames_applied}' in text
     assert 'semmap_frame_stage_seconds_bucket{stage="preprocess",le="+Inf"}' in text

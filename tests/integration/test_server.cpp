@@ -375,6 +375,7 @@ TEST_F(Server, BadInputOfEveryKindIsRefusedAndTheMapStaysAsItWas) {
   });
   variant("png_uint16_mm is not a PNG", [](v1::Frame& f) { f.mutable_depth()->set_png_uint16_mm("\x89PNG garbage"); });
   variant("depth", [](v1::Frame& f) { f.clear_depth(); });
+  variant("robot_id is longer than", [](v1::Frame& f) { f.set_robot_id(std::string(500, 'r')); });
   variant("map name", [](v1::Frame& f) { f.set_map("no spaces/or slashes"); });
 
   const auto replies = ingest([&] {
@@ -387,6 +388,9 @@ TEST_F(Server, BadInputOfEveryKindIsRefusedAndTheMapStaysAsItWas) {
     const v1::IngestReply& r = replies.at(f.sequence());
     EXPECT_EQ(r.status().code(), v1::FrameStatus::INVALID_ARGUMENT) << names << ": " << r.status().message();
     EXPECT_THAT(r.status().message(), HasSubstr(names)) << "frame " << f.sequence();
+    // Refused by the map's writer: the map's version, which it did not
+    // change; refused before any map (a bad map name): none.
+    EXPECT_EQ(r.map_version(), names == "map name" ? 0u : 3u) << names;
   }
 
   // A stream that is cut off halfway: the client goes away without closing.
@@ -462,6 +466,23 @@ TEST_F(Server, AWatcherSeesEveryCreateAndRemoveAndResumesWithoutGaps) {
   for (const auto& e : resumed.stopAfter(expected.size())) got.emplace_back(e.map_version(), e.object_id());
   ASSERT_FALSE(expected.empty());
   EXPECT_EQ(got, expected);
+}
+
+// A watcher of a map with nothing new gets the stream's headers at once, so
+// that a client knows its watch is established before the first event.
+TEST_F(Server, AWatchOnAnIdleMapIsEstablishedBeforeAnyEvent) {
+  ASSERT_TRUE(client_->createMap("idle").ok());
+  auto stub = v1::QueryService::NewStub(grpc::CreateChannel(server_->address(), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext context;
+  // Far beyond any slow machine: without headers the wait would end only here.
+  context.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(120));
+  v1::WatchRequest request;
+  request.set_map("idle");
+  auto reader = stub->Watch(&context, request);
+  reader->WaitForInitialMetadata();
+  context.TryCancel();
+  EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::CANCELLED)
+      << "the headers came before the deadline, and no event";
 }
 
 TEST_F(Server, AWatchFilterSelectsEventsByLabel) {

@@ -11,9 +11,12 @@ The server keeps a bounded history (server.watch_history_events, the change
 log's retention); with the defaults (100 000 events) that history fills for
 a long time, which is growth by design, so the soak runs with a small one
 (--history, default 5000) to show what is left: the map itself, which
-stops growing once every object has been seen. Exit code 0 when memory grew
-by at most --max-growth (default 10 %) between the end of the warm-up and the
-end, and no replay failed; 1 otherwise. It never fails on speed.
+stops growing once every object has been seen. The warm-up lasts
+--warmup-minutes and at least until that history is full (the `history`
+column, semmap_watch_history_events). Exit code 0 when memory grew by at most
+--max-growth (default 10 %) between the end of the warm-up and the end, and
+no replay failed; 1 otherwise (also when the history never filled). It never
+fails on speed.
 """
 
 from __future__ import annotations
@@ -107,17 +110,18 @@ def main() -> int:
     print(f"semmapd pid {server.pid}, grpc {grpc}, {args.streams} robots replaying {args.data} into map 'soak' "
           f"for {args.minutes:g} min (history {args.history} events)")
     print(f"{'t s':>6} {'RSS MiB':>8} {'objects':>8} {'frames':>8} {'rejected':>8} {'dropped':>8} "
-          f"{'replays':>8} {'failures':>8}")
+          f"{'history':>8} {'replays':>8} {'failures':>8}")
     samples = []
     while True:
         now = time.monotonic()
         m = metrics(http) if server.poll() is None else {}
         sample = (now - started, rss_mib(server.pid) if server.poll() is None else float("nan"),
                   m.get("semmap_objects", 0), m.get("semmap_frames_applied_total", 0),
-                  m.get("semmap_frames_rejected_total", 0), m.get("semmap_frames_dropped_total", 0))
+                  m.get("semmap_frames_rejected_total", 0), m.get("semmap_frames_dropped_total", 0),
+                  m.get("semmap_watch_history_events", 0))
         samples.append(sample)
         print(f"{sample[0]:6.0f} {sample[1]:8.1f} {sample[2]:8.0f} {sample[3]:8.0f} {sample[4]:8.0f} {sample[5]:8.0f} "
-              f"{sum(replays):8d} {len(failures):8d}", flush=True)
+              f"{sample[6]:8.0f} {sum(replays):8d} {len(failures):8d}", flush=True)
         if now >= deadline or server.poll() is not None:
             break
         time.sleep(min(args.interval_s, max(0.0, deadline - time.monotonic())))
@@ -126,11 +130,20 @@ def main() -> int:
 
     server.send_signal(signal.SIGTERM)
     code = server.wait(timeout=60)
-    warm = [s for s in samples if s[0] >= args.warmup_minutes * 60.0]
-    baseline, final = (warm[0][1], warm[-1][1]) if warm else (samples[0][1], samples[-1][1])
+    # Warm once the history holds as many events as it may (it evicts whole
+    # frames, so "full" is within one frame's events of the capacity).
+    history_full = next((s[0] for s in samples if s[6] >= args.history * 0.99), None)
+    warm = [s for s in samples
+            if s[0] >= args.warmup_minutes * 60.0 and history_full is not None and s[0] >= history_full]
+    if len(warm) < 2:
+        print(f"\nthe warm-up (history full at {history_full} s, --warmup-minutes {args.warmup_minutes:g}) did not "
+              "end before the run did: run longer (--minutes) or with a smaller --history")
+        return 1
+    baseline, final = warm[0][1], warm[-1][1]
     growth = (final - baseline) / baseline if baseline else 0.0
-    print(f"\nRSS after warm-up {baseline:.1f} MiB, at the end {final:.1f} MiB ({growth * 100:+.1f} %); "
-          f"{sum(replays)} replays, {len(failures)} failed; semmapd exited with {code}")
+    print(f"\nhistory full at {history_full:.0f} s; RSS after warm-up (t = {warm[0][0]:.0f} s) {baseline:.1f} MiB, "
+          f"at the end {final:.1f} MiB ({growth * 100:+.1f} %); {sum(replays)} replays, {len(failures)} failed; "
+          f"semmapd exited with {code}")
     for f in failures[:5]:
         print("failure:", f)
     flat = growth <= args.max_growth

@@ -116,6 +116,14 @@ TEST(ValidateFrame, RejectsInvertedBox) {
   expectRejected(f, "box min exceeds max");
 }
 
+TEST(ValidateFrame, RejectsRobotIdLongerThanTheLabelLimit) {
+  Frame f = goodFrame();
+  f.robot_id = std::string(FrameLimits::kDefaultMaxLabelLength, 'r');
+  EXPECT_TRUE(validateFrame(f).ok()) << "the limit itself is allowed";
+  f.robot_id += 'r';
+  expectRejected(f, "robot_id is longer than 128 bytes");
+}
+
 TEST(ValidateFrame, RejectsEmptyLabel) {
   Frame f = goodFrame();
   f.detections[0].label = "";

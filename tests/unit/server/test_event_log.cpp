@@ -53,6 +53,7 @@ TEST(EventLog, EvictsOldFramesAndSaysWhenAResumeIsNoLongerPossible) {
   log.append(1, frameEvents({1, 2}));
   log.append(2, frameEvents({3}));
   log.append(3, frameEvents({4, 5}));  // 5 events > 3: frame 1 goes
+  EXPECT_EQ(log.size(), 3u) << "frames 2 and 3 are held";
   EXPECT_TRUE(log.readAfter(1, 10).ok()) << "everything after version 1 is still held";
   auto too_old = log.readAfter(0, 10);
   EXPECT_EQ(too_old.status().code(), StatusCode::kOutOfRange);
@@ -65,6 +66,7 @@ TEST(EventLog, EvictsOldFramesAndSaysWhenAResumeIsNoLongerPossible) {
 TEST(EventLog, AFrameLargerThanTheCapacityIsKeptWhole) {
   EventLog log(2);
   log.append(1, frameEvents({1, 2, 3, 4}));
+  EXPECT_EQ(log.size(), 4u);
   auto read = log.readAfter(0, 10);
   ASSERT_TRUE(read.ok());
   EXPECT_EQ(read->size(), 4u);

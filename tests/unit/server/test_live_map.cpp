@@ -103,6 +103,50 @@ TEST(LiveMap, ARejectedFrameIsAnsweredAndChangesNothing) {
   EXPECT_EQ(map->snapshot()->map_version, 1u);
 }
 
+// Clients choose robot ids: the map keeps counters for at most max_robots
+// of them and none for ids too long to store, whatever the frames carry. A
+// refused frame reports the map's version, which it left unchanged.
+TEST(LiveMap, RobotCountersAreBoundedWhateverClientsSend) {
+  LiveMapOptions options{4, 1000};
+  options.max_robots = 2;
+  auto created = LiveMap::create("robots", MapperConfig{}, options, nullptr);
+  ASSERT_TRUE(created.ok()) << created.status();
+  const std::shared_ptr<LiveMap> map = *created;
+  Outcomes outcomes;
+  auto from = [](std::string robot, std::uint64_t sequence) {
+    Frame f = chairFrame(sequence);
+    f.robot_id = std::move(robot);
+    return f;
+  };
+  ASSERT_TRUE(map->submit(outcomes.job(from(std::string(200, 'x'), 1)), nullptr).ok());  // > max_label_length
+  ASSERT_TRUE(map->submit(outcomes.job(from("a", 2)), nullptr).ok());
+  ASSERT_TRUE(map->submit(outcomes.job(from("b", 3)), nullptr).ok());
+  ASSERT_TRUE(map->submit(outcomes.job(from("c", 4)), nullptr).ok());  // one robot too many
+  FrameJob undecodable = outcomes.job(from("d", 5));                   // as the services pass a decode error
+  undecodable.refused = Status::InvalidArgument("frame 5: depth is not a PNG");
+  ASSERT_TRUE(map->submit(std::move(undecodable), nullptr).ok());
+  ASSERT_TRUE(map->submit(outcomes.job(from("a", 6)), nullptr).ok());  // known robots still go on
+  outcomes.waitFor(6);
+  const auto& done = outcomes.done;
+  EXPECT_EQ(done[0].second.status.code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(done[0].second.status.message(), HasSubstr("robot_id is longer than"));
+  EXPECT_TRUE(done[1].second.status.ok() && done[2].second.status.ok());
+  EXPECT_EQ(done[3].second.status.code(), StatusCode::kResourceExhausted);
+  EXPECT_THAT(done[3].second.status.message(), HasSubstr("server.max_robots_per_map"));
+  EXPECT_EQ(done[3].second.result.map_version, 2u) << "the map's version, unchanged by the refused frame";
+  EXPECT_EQ(done[4].second.status.code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ(done[4].second.status.message(), "frame 5: depth is not a PNG");
+  EXPECT_TRUE(done[5].second.status.ok());
+  EXPECT_EQ(done[5].second.result.map_version, 3u);
+
+  const MapStats stats = map->stats();
+  ASSERT_EQ(stats.robots.size(), 2u);
+  EXPECT_EQ(stats.robots.at("a").frames_applied, 2u);
+  EXPECT_EQ(stats.robots.at("b").frames_applied, 1u);
+  EXPECT_EQ(stats.frames_rejected, 3u);
+  EXPECT_EQ(stats.frames_applied, 3u);
+}
+
 // Holds the writer thread inside frame 1's `done` until released, so the
 // tests know exactly what is queued.
 struct WriterGate {

@@ -71,7 +71,7 @@ struct FrameLimits {
   int max_image_side = kDefaultMaxImageSide;
   double rigid_tolerance = kDefaultRigidTolerance;
   std::size_t max_detections = kDefaultMaxDetections;
-  std::size_t max_label_length = kDefaultMaxLabelLength;
+  std::size_t max_label_length = kDefaultMaxLabelLength;  // detection labels and the robot id, bytes
 
   Status validate() const;
 };
