@@ -25,7 +25,7 @@ class HttpServer {
     OpenStreams& streams;  // event streams register here, so shutdown ends them
     Metrics& metrics;
     const ServerConfig& config;
-    std::shared_ptr<boost::asio::ssl::context> tls;  // set: HTTPS only (makeServerSslContext)
+    std::shared_ptr<boost::asio::ssl::context> tls;  // set: HTTPS only (TlsMaterial::http_context)
   };
 
   // Binds `config.http_address` and serves on `config.http_threads` threads.

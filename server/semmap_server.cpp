@@ -72,12 +72,8 @@ StatusOr<std::unique_ptr<SemmapServer>> SemmapServer::start(const ServerConfig& 
   }
   SEMMAP_ASSIGN_OR_RETURN(state->grpc, GrpcServer::start(state->serviceContext(), tls ? &*tls : nullptr));
   if (config.http_address != "off") {
-    std::shared_ptr<boost::asio::ssl::context> ssl;
-    if (tls) {
-      SEMMAP_ASSIGN_OR_RETURN(ssl, makeServerSslContext(*tls));
-    }
-    SEMMAP_ASSIGN_OR_RETURN(state->http,
-                            HttpServer::start({state->routes, state->streams, state->metrics, state->config, ssl}));
+    SEMMAP_ASSIGN_OR_RETURN(state->http, HttpServer::start({state->routes, state->streams, state->metrics, state->config,
+                                                            tls ? tls->http_context : nullptr}));
     state->http_address = state->http->address();
   }
   return std::unique_ptr<SemmapServer>(new SemmapServer(std::move(state)));

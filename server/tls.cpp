@@ -36,20 +36,7 @@ std::string opensslReason(const boost::system::error_code& ec) {
   return ec.message();
 }
 
-}  // namespace
-
-StatusOr<TlsMaterial> loadTls(const TlsConfig& config) {
-  TlsMaterial tls;
-  SEMMAP_ASSIGN_OR_RETURN(tls.cert_chain_pem, readPem(config.cert_file, "tls.cert_file"));
-  SEMMAP_ASSIGN_OR_RETURN(tls.private_key_pem, readPem(config.key_file, "tls.key_file"));
-  if (!config.client_ca_file.empty()) {
-    SEMMAP_ASSIGN_OR_RETURN(tls.client_ca_pem, readPem(config.client_ca_file, "tls.client_ca_file"));
-  }
-  SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<ssl::context> checked, makeServerSslContext(tls));
-  (void)checked;
-  return tls;
-}
-
+// The HTTP API's server-side context (TlsMaterial::http_context).
 StatusOr<std::shared_ptr<ssl::context>> makeServerSslContext(const TlsMaterial& tls) {
   auto context = std::make_shared<ssl::context>(ssl::context::tls_server);
   boost::system::error_code ec;
@@ -76,6 +63,19 @@ StatusOr<std::shared_ptr<ssl::context>> makeServerSslContext(const TlsMaterial& 
     context->set_verify_mode(ssl::verify_peer | ssl::verify_fail_if_no_peer_cert);
   }
   return context;
+}
+
+}  // namespace
+
+StatusOr<TlsMaterial> loadTls(const TlsConfig& config) {
+  TlsMaterial tls;
+  SEMMAP_ASSIGN_OR_RETURN(tls.cert_chain_pem, readPem(config.cert_file, "tls.cert_file"));
+  SEMMAP_ASSIGN_OR_RETURN(tls.private_key_pem, readPem(config.key_file, "tls.key_file"));
+  if (!config.client_ca_file.empty()) {
+    SEMMAP_ASSIGN_OR_RETURN(tls.client_ca_pem, readPem(config.client_ca_file, "tls.client_ca_file"));
+  }
+  SEMMAP_ASSIGN_OR_RETURN(tls.http_context, makeServerSslContext(tls));
+  return tls;
 }
 
 }  // namespace semmap::server

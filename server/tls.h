@@ -18,16 +18,16 @@ class context;
 namespace semmap::server {
 
 struct TlsMaterial {
-  std::string cert_chain_pem;
+  std::string cert_chain_pem;   // for gRPC's credentials
   std::string private_key_pem;
   std::string client_ca_pem;  // empty: clients are not asked for a certificate
+  // The HTTP API's OpenSSL context, built from the same files (building it
+  // is what checks them): TLS 1.2 or newer, and with a client CA, a client
+  // certificate it signed is required.
+  std::shared_ptr<boost::asio::ssl::context> http_context;
 };
 
 // Reads and checks the files of an enabled TlsConfig.
 StatusOr<TlsMaterial> loadTls(const TlsConfig& config);
-
-// The server-side OpenSSL context of the HTTP API: TLS 1.2 or newer, and
-// with a client CA, a client certificate it signed is required.
-StatusOr<std::shared_ptr<boost::asio::ssl::context>> makeServerSslContext(const TlsMaterial& tls);
 
 }  // namespace semmap::server
