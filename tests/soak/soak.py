@@ -34,9 +34,12 @@ from pathlib import Path
 REPO = Path(__file__).resolve().parents[2]
 
 
-def rss_mib(pid: int) -> float:
+def rss_mib(pid: int, field: str = "VmRSS") -> float:
+    """Resident memory (VmRSS), or one part of it: RssAnon (the heap, what a
+    leak grows) or RssFile (mapped code and files, which grows as code paths
+    run for the first time)."""
     status = Path(f"/proc/{pid}/status").read_text()
-    return int(re.search(r"VmRSS:\s+(\d+) kB", status).group(1)) / 1024.0
+    return int(re.search(rf"{field}:\s+(\d+) kB", status).group(1)) / 1024.0
 
 
 def metrics(http: str) -> dict:
@@ -109,7 +112,7 @@ def main() -> int:
 
     print(f"semmapd pid {server.pid}, grpc {grpc}, {args.streams} robots replaying {args.data} into map 'soak' "
           f"for {args.minutes:g} min (history {args.history} events)")
-    print(f"{'t s':>6} {'RSS MiB':>8} {'objects':>8} {'frames':>8} {'rejected':>8} {'dropped':>8} "
+    print(f"{'t s':>6} {'RSS MiB':>8} {'anon MiB':>8} {'objects':>8} {'frames':>8} {'rejected':>8} {'dropped':>8} "
           f"{'history':>8} {'replays':>8} {'failures':>8}")
     samples = []
     while True:
@@ -118,9 +121,10 @@ def main() -> int:
         sample = (now - started, rss_mib(server.pid) if server.poll() is None else float("nan"),
                   m.get("semmap_objects", 0), m.get("semmap_frames_applied_total", 0),
                   m.get("semmap_frames_rejected_total", 0), m.get("semmap_frames_dropped_total", 0),
-                  m.get("semmap_watch_history_events", 0))
+                  m.get("semmap_watch_history_events", 0),
+                  rss_mib(server.pid, "RssAnon") if server.poll() is None else float("nan"))
         samples.append(sample)
-        print(f"{sample[0]:6.0f} {sample[1]:8.1f} {sample[2]:8.0f} {sample[3]:8.0f} {sample[4]:8.0f} {sample[5]:8.0f} "
+        print(f"{sample[0]:6.0f} {sample[1]:8.1f} {sample[7]:8.1f} {sample[2]:8.0f} {sample[3]:8.0f} {sample[4]:8.0f} {sample[5]:8.0f} "
               f"{sample[6]:8.0f} {sum(replays):8d} {len(failures):8d}", flush=True)
         if now >= deadline or server.poll() is not None:
             break
@@ -141,9 +145,10 @@ def main() -> int:
         return 1
     baseline, final = warm[0][1], warm[-1][1]
     growth = (final - baseline) / baseline if baseline else 0.0
+    anon_baseline, anon_final = warm[0][7], warm[-1][7]
     print(f"\nhistory full at {history_full:.0f} s; RSS after warm-up (t = {warm[0][0]:.0f} s) {baseline:.1f} MiB, "
-          f"at the end {final:.1f} MiB ({growth * 100:+.1f} %); {sum(replays)} replays, {len(failures)} failed; "
-          f"semmapd exited with {code}")
+          f"at the end {final:.1f} MiB ({growth * 100:+.1f} %; of it anonymous {anon_baseline:.1f} -> "
+          f"{anon_final:.1f} MiB); {sum(replays)} replays, {len(failures)} failed; semmapd exited with {code}")
     for f in failures[:5]:
         print("failure:", f)
     flat = growth <= args.max_growth
