@@ -20,7 +20,10 @@ option(SEMMAP_BUILD_TESTS "Build the test suite" ON)
 option(SEMMAP_SANITIZE "Build everything with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
 if(SEMMAP_SANITIZE)
   # Any finding stops the program (and fails its test) instead of scrolling past.
-  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g)
+  # -O1 (after the build type's -O3) as the sanitizers' docs advise and line
+  # tables only (-g1): stack traces keep file:line, and the PCL-heavy files
+  # compile in a fraction of the time.
+  add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g1 -O1)
   add_link_options(-fsanitize=address,undefined)
 endif()
 # libFuzzer targets (tests/fuzz, run by tests/fuzz/run.sh in build-fuzz/): every

@@ -54,6 +54,26 @@ def load(directory, name):
         return json.load(f)
 
 
+# The mapping metrics of the engine before the issue 7 optimisations, from
+# the same benchmark (the first generated docs/PERFORMANCE.md): what "no
+# worse" is measured against.
+BASELINE_MAP = {"source": "7828b5e", "frames": 500, "tp": 9, "fp": 14, "iou": 0.696, "hausdorff_m": 0.089,
+                "com_m": 0.025}
+
+
+def map_status(ev):
+    """Which metrics are worse than the baseline's (at its printed precision)."""
+    p = ev.get("polygon") or {}
+    now = {"tp": ev["tp"], "fp": ev["fp"], "iou": round(p.get("iou", {}).get("mean", 0.0), 3),
+           "hausdorff_m": round(p.get("hausdorff_m", {}).get("mean", 0.0), 3),
+           "com_m": round(p.get("com_m", {}).get("mean", 0.0), 3)}
+    higher_is_better = {"tp": True, "fp": False, "iou": True, "hausdorff_m": False, "com_m": False}
+    names = {"tp": "TP", "fp": "FP", "iou": "IoU", "hausdorff_m": "Hausdorff", "com_m": "CoM"}
+    worse = [names[k] for k, up in higher_is_better.items()
+             if (now[k] < BASELINE_MAP[k] if up else now[k] > BASELINE_MAP[k])]
+    return "**met**" if not worse else "not met: " + ", ".join(worse) + " worse"
+
+
 def f(value, decimals=2):
     return "-" if value is None else f"{value:.{decimals}f}"
 
@@ -149,10 +169,14 @@ def main():
     ours_eval = get(frame, "maps", "ours", "eval")
     if ours_eval:
         cells = eval_cells(ours_eval)
-        rows.append(["mapping metrics on redkitchen no worse", "no worse than before the optimisation",
+        rows.append(["mapping metrics on redkitchen no worse",
+                     f"no worse than before the optimisation ({BASELINE_MAP['source']}: TP {BASELINE_MAP['tp']}, "
+                     f"FP {BASELINE_MAP['fp']}, IoU {BASELINE_MAP['iou']}, Hausdorff {BASELINE_MAP['hausdorff_m']} m, "
+                     f"CoM {BASELINE_MAP['com_m']} m)",
                      f"TP {cells[0]}, FP {cells[1]}, IoU {cells[2]}, Hausdorff {cells[3]} m, CoM {cells[4]} m "
                      f"({frames} frames)",
-                     "baseline: the engine is not optimised yet; later runs compare against these"])
+                     map_status(ours_eval) if frames == BASELINE_MAP["frames"] else
+                     f"not compared: the baseline is over {BASELINE_MAP['frames']} frames"])
     fps4 = get(ingest, "streams", "4", "frames_per_s")
     rows.append([f"ingest over gRPC, 4 streams, {machine['cores']} cores", f">= {GOAL_INGEST_4_STREAMS_FPS:g} frames/s",
                  f"{f(fps4, 1)} frames/s", status(None if fps4 is None else fps4 >= GOAL_INGEST_4_STREAMS_FPS)])
