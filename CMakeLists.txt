@@ -24,6 +24,11 @@ if(SEMMAP_SANITIZE)
   # tables only (-g1): stack traces keep file:line, and the PCL-heavy files
   # compile in a fraction of the time.
   add_compile_options(-fsanitize=address,undefined -fno-sanitize-recover=undefined -fno-omit-frame-pointer -g1 -O1)
+  # Eigen picks its aligned allocator by __SANITIZE_ADDRESS__: under ASan it
+  # stores an offset before each block, without it (as Debian built PCL) it
+  # relies on malloc's 16-byte alignment. Vectors PCL allocates and we free
+  # (RANSAC's coefficients) must use one scheme on both sides: PCL's.
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)
   add_link_options(-fsanitize=address,undefined)
 endif()
 # libFuzzer targets (tests/fuzz, run by tests/fuzz/run.sh in build-fuzz/): every
@@ -45,6 +50,7 @@ if(SEMMAP_FUZZ)
   # Line tables are enough for the stack traces and build faster than -g.
   add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
                       -fno-omit-frame-pointer -gline-tables-only -O1)
+  add_compile_definitions(EIGEN_MALLOC_ALREADY_ALIGNED=1)  # as PCL was built: see SEMMAP_SANITIZE
   add_link_options(-fsanitize=address,undefined)
 endif()
 

@@ -17,7 +17,8 @@ std::vector<T> copyLittleEndian(const std::string& bytes) {
   // The wire format is little-endian, as is every platform semmapd builds on.
   static_assert(std::endian::native == std::endian::little);
   std::vector<T> out(bytes.size() / sizeof(T));
-  std::memcpy(out.data(), bytes.data(), out.size() * sizeof(T));
+  // An empty vector's data() may be null, which memcpy must not get even for 0 bytes.
+  if (!out.empty()) std::memcpy(out.data(), bytes.data(), out.size() * sizeof(T));
   return out;
 }
 

@@ -15,7 +15,8 @@ namespace {
 template <typename T>
 std::string rawBytes(const std::vector<T>& values) {
   std::string out(values.size() * sizeof(T), '\0');
-  std::memcpy(out.data(), values.data(), out.size());
+  // An empty vector's data() may be null, which memcpy must not get even for 0 bytes.
+  if (!values.empty()) std::memcpy(out.data(), values.data(), out.size());
   return out;
 }
 

@@ -101,9 +101,11 @@ class CellIndex {
   // The slot of a cell, or CellTable::kEmpty.
   std::uint32_t slotOf(const Cell& c) const {
     if (dense_.empty()) return table_.find(c);
-    // Unsigned: a cell below the box wraps around to a large offset.
-    const auto x = static_cast<std::uint32_t>(c.x - min_.x), y = static_cast<std::uint32_t>(c.y - min_.y),
-               z = static_cast<std::uint32_t>(c.z - min_.z);
+    // In unsigned arithmetic (no overflow): a cell below the box wraps
+    // around to a large offset, outside the extent.
+    const std::uint32_t x = static_cast<std::uint32_t>(c.x) - static_cast<std::uint32_t>(min_.x),
+                        y = static_cast<std::uint32_t>(c.y) - static_cast<std::uint32_t>(min_.y),
+                        z = static_cast<std::uint32_t>(c.z) - static_cast<std::uint32_t>(min_.z);
     if (x >= extent_[0] || y >= extent_[1] || z >= extent_[2]) return CellTable::kEmpty;
     return dense_[(static_cast<std::size_t>(z) * extent_[1] + y) * extent_[0] + x];
   }

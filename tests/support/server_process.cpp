@@ -1,6 +1,7 @@
 #include "server_process.h"
 
 #include <fcntl.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -42,8 +43,13 @@ pid_t spawn(const std::string& binary, const std::vector<std::string>& args, con
   argv.push_back(nullptr);
   // A log left by an earlier run must not be mistaken for this one's.
   unlink(log_path.c_str());
+  const pid_t parent = getpid();
   const pid_t pid = fork();
   if (pid == 0) {
+    // A test that dies (a sanitizer's abort, a crash) takes its server with
+    // it instead of leaving it running. (The signal follows the forking
+    // thread; tests start servers from their main thread.)
+    if (prctl(PR_SET_PDEATHSIG, SIGKILL) != 0 || getppid() != parent) _exit(127);
     const int log = open(log_path.c_str(), O_WRONLY | O_CREAT | O_TRUNC, 0644);
     if (log >= 0) {
       dup2(log, STDOUT_FILENO);
