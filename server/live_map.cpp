@@ -5,6 +5,7 @@
 #include <cmath>
 #include <map>
 #include <set>
+#include <string_view>
 
 namespace semmap::server {
 namespace {
@@ -226,10 +227,17 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
     FrameOutcome& outcome = outcomes[i];
     outcome.queue_ms = msSince(batch[i].queued_at);
     StatusOr<FrameResult> applied = Status::Internal("not applied");
+    // Every frame, refused ones included, counts against its robot; but one
+    // robot too many, or an id too long to keep (validation refuses it), gets
+    // no entry, so that what clients send cannot grow the table without
+    // bound. Such frames are never applied.
     const bool new_robot = robots_.count(frame.robot_id) == 0;
+    const bool robot_limit_reached = new_robot && robots_.size() >= options_.max_robots;
+    const bool keeps_no_entry =
+        robot_limit_reached || (new_robot && frame.robot_id.size() > mapper_.config().limits.max_label_length);
     if (!batch[i].job.refused.ok()) {
       applied = batch[i].job.refused;
-    } else if (new_robot && robots_.size() >= options_.max_robots) {
+    } else if (robot_limit_reached) {
       applied = Status::ResourceExhausted("frame " + std::to_string(frame.sequence) + ": map '" + name_ +
                                           "' already keeps " + std::to_string(robots_.size()) +
                                           " robots, its limit server.max_robots_per_map; frames from a new robot "
@@ -245,29 +253,21 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
         applied = Status::Internal("frame " + std::to_string(frame.sequence) + ": the pipeline failed: " + e.what());
       }
     }
-    // Every frame, refused ones included, counts against its robot; but an
-    // id too long to keep (validation refused the frame) or one robot too
-    // many gets no entry, so that what clients send cannot grow the table
-    // without bound.
-    if (new_robot && (robots_.size() >= options_.max_robots ||
-                      frame.robot_id.size() > mapper_.config().limits.max_label_length)) {
-      outcome.status = applied.status();
-      outcome.result.map_version = mapper_.mapVersion();  // unchanged by it
-      ++frames_rejected_;
-      spdlog::debug("map={} seq={} rejected: {}", name_, frame.sequence, applied.status().toString());
-      continue;
-    }
-    storage::RobotCounters& robot = robots_[frame.robot_id];
-    robots_touched.insert(frame.robot_id);
     if (!applied.ok()) {
       outcome.status = applied.status();
       outcome.result.map_version = mapper_.mapVersion();  // unchanged by it
       ++frames_rejected_;
-      ++robot.frames_rejected;
-      spdlog::debug("map={} robot={} seq={} rejected: {}", name_, frame.robot_id, frame.sequence,
+      if (!keeps_no_entry) {
+        ++robots_[frame.robot_id].frames_rejected;
+        robots_touched.insert(frame.robot_id);
+      }
+      spdlog::debug("map={} robot={} seq={} rejected: {}", name_,
+                    keeps_no_entry ? std::string_view("(not kept)") : std::string_view(frame.robot_id), frame.sequence,
                     applied.status().toString());
       continue;
     }
+    storage::RobotCounters& robot = robots_[frame.robot_id];
+    robots_touched.insert(frame.robot_id);
     outcome.result = std::move(*applied);
     ++robot.frames_applied;
     last_applied_timestamp_s = frame.timestamp_s;
