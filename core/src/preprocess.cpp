@@ -5,8 +5,6 @@
 #include <pcl/sample_consensus/method_types.h>
 #include <pcl/sample_consensus/model_types.h>
 #include <pcl/sample_consensus/ransac.h>
-#include <pcl/sample_consensus/sac_model_parallel_plane.h>
-#include <pcl/sample_consensus/sac_model_perpendicular_plane.h>
 
 #include <algorithm>
 #include <cmath>
@@ -16,6 +14,7 @@
 #include <random>
 
 #include "pcl_bridge.h"
+#include "plane_model.h"
 #include "point_grid.h"
 #include "semmap/core/geometry2d.h"
 #include "stopwatch.h"
@@ -126,21 +125,18 @@ struct FittedPlane {
 template <typename Model>
 std::optional<FittedPlane> fitPlane(const PclCloud::Ptr& cloud, const std::vector<int>& candidates,
                                     const PlaneRemovalConfig& config) {
-  // random = false: PCL seeds its sample draws with a fixed seed, so the same
-  // frame always gives the same planes and the map is deterministic.
-  auto model = std::make_shared<Model>(cloud, false);
+  const auto sample_size = static_cast<std::size_t>(config.ransac_sample_points);
+  auto scored = std::make_shared<pcl::Indices>();
+  if (sample_size > 0 && candidates.size() > sample_size) {
+    scored->reserve(sample_size);
+    std::mt19937 rng(kPlaneSampleSeed);
+    std::sample(candidates.begin(), candidates.end(), std::back_inserter(*scored), sample_size, rng);
+  } else {
+    *scored = candidates;
+  }
+  auto model = std::make_shared<Model>(cloud, std::move(scored));
   model->setAxis(Eigen::Vector3f::UnitZ());
   model->setEpsAngle(config.axis_tolerance_deg * M_PI / 180.0);
-  const auto sample_size = static_cast<std::size_t>(config.ransac_sample_points);
-  if (sample_size > 0 && candidates.size() > sample_size) {
-    auto sample = std::make_shared<pcl::Indices>();
-    sample->reserve(sample_size);
-    std::mt19937 rng(kPlaneSampleSeed);
-    std::sample(candidates.begin(), candidates.end(), std::back_inserter(*sample), sample_size, rng);
-    model->setIndices(sample);
-  } else {
-    model->setIndices(std::make_shared<pcl::Indices>(candidates));
-  }
   pcl::RandomSampleConsensus<pcl::PointXYZ> ransac(model, config.distance_threshold_m);
   ransac.setMaxIterations(config.max_iterations);
   if (!ransac.computeModel()) return std::nullopt;
@@ -181,8 +177,8 @@ void removePlanes(const Cloud& points, const PclCloud::Ptr& cloud, PlaneKind kin
   for (int plane = 0; plane < config.max_planes; ++plane) {
     if (static_cast<int>(candidates.size()) < min_points) break;
     const std::optional<FittedPlane> fitted =
-        horizontal ? fitPlane<pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ>>(cloud, candidates, config)
-                   : fitPlane<pcl::SampleConsensusModelParallelPlane<pcl::PointXYZ>>(cloud, candidates, config);
+        horizontal ? fitPlane<ContiguousCountPerpendicularPlane>(cloud, candidates, config)
+                   : fitPlane<ContiguousCountParallelPlane>(cloud, candidates, config);
     if (!fitted || static_cast<int>(fitted->inliers.size()) < min_points) break;
     const pcl::Indices& inliers = fitted->inliers;
     const pcl::ModelCoefficients& coefficients = fitted->coefficients;

@@ -1,13 +1,15 @@
 // The hash-grid replacements of PCL components (core/src/point_grid.h) give
 // what the PCL components give: voxel centroids as pcl::VoxelGrid, clusters
 // as pcl::EuclideanClusterExtraction, mean k-nearest-neighbour distances as
-// pcl::StatisticalOutlierRemoval uses them. Random clouds of several
+// pcl::StatisticalOutlierRemoval uses them; the plane models' inlier count
+// (core/src/plane_model.h) is PCL's. Random clouds of several
 // densities (uniform noise, clumps, a noisy plane), fixed seeds.
 #include <gtest/gtest.h>
 #include <pcl/filters/statistical_outlier_removal.h>
 #include <pcl/filters/voxel_grid.h>
 #include <pcl/point_cloud.h>
 #include <pcl/point_types.h>
+#include <pcl/sample_consensus/ransac.h>
 #include <pcl/search/kdtree.h>
 #include <pcl/segmentation/extract_clusters.h>
 
@@ -16,6 +18,7 @@
 #include <numeric>
 #include <random>
 
+#include "plane_model.h"
 #include "point_grid.h"
 #include "semmap/core/cloud_filters.h"
 #include "semmap/core/segmentation.h"
@@ -189,6 +192,73 @@ TEST(PointGrid, DenseAndHashedCellLookupsAgree) {
   const std::vector<float> compact = grid::meanNeighbourDistances(near, near_ids, 50, 0.08);
   const std::vector<float> spread = grid::meanNeighbourDistances(with_far, near_ids, 50, 0.08);
   EXPECT_EQ(compact, spread);
+}
+
+// A noisy floor, a noisy wall and clutter (the random scene): every kind of
+// plane hypothesis RANSAC meets.
+Cloud planesScene() {
+  Cloud out = randomScene(11, 6, 300, 0.04, 1500);
+  std::mt19937 rng(12);
+  std::uniform_real_distribution<float> box(-1.0f, 1.0f);
+  std::normal_distribution<float> noise(0.0f, 0.008f);
+  for (int i = 0; i < 2500; ++i) out.emplace_back(0.7f + noise(rng), box(rng), box(rng));
+  return out;
+}
+
+// For planes through random point triples (what RANSAC draws), a threshold
+// of 2 cm and thresholds equal to a point's own distance (the boundary),
+// the contiguous count equals the PCL model's count; then RANSAC with each
+// model finds the same plane and inliers.
+template <typename Fast, typename Stock>
+void expectPclCount(double eps_angle_deg) {
+  const PclCloud::Ptr cloud = toPcl(planesScene());
+  auto scored = std::make_shared<pcl::Indices>();
+  for (int i = 0; i < static_cast<int>(cloud->size()); i += 3) scored->push_back(i);  // a subset, as the sample
+  auto fast = std::make_shared<Fast>(cloud, scored);
+  auto stock = std::make_shared<Stock>(cloud, false);
+  stock->setIndices(scored);
+  for (auto* model : {static_cast<Stock*>(fast.get()), stock.get()}) {
+    model->setAxis(Eigen::Vector3f::UnitZ());
+    model->setEpsAngle(eps_angle_deg * M_PI / 180.0);
+  }
+  std::mt19937 rng(5);
+  std::uniform_int_distribution<std::size_t> pick(0, scored->size() - 1);
+  int valid = 0;
+  for (int trial = 0; trial < 3000; ++trial) {
+    const pcl::Indices triple = {(*scored)[pick(rng)], (*scored)[pick(rng)], (*scored)[pick(rng)]};
+    Eigen::VectorXf plane;
+    if (!stock->computeModelCoefficients(triple, plane)) continue;
+    const Eigen::Vector4f p((*cloud)[(*scored)[pick(rng)]].getVector4fMap());
+    const Eigen::Vector4f homogeneous(p.x(), p.y(), p.z(), 1.0f);
+    const double boundary = std::abs(Eigen::Vector4f(plane).dot(homogeneous));
+    for (double threshold : {0.02, boundary, std::nextafter(boundary, 1.0)}) {
+      const std::size_t expected = stock->countWithinDistance(plane, threshold);
+      ASSERT_EQ(fast->countWithinDistance(plane, threshold), expected) << "trial " << trial;
+      if (expected > 0) ++valid;
+    }
+  }
+  EXPECT_GT(valid, 300);  // enough hypotheses passed the axis test to mean something
+
+  pcl::RandomSampleConsensus<pcl::PointXYZ> with_fast(fast, 0.02), with_stock(stock, 0.02);
+  ASSERT_TRUE(with_stock.computeModel());
+  ASSERT_TRUE(with_fast.computeModel());
+  Eigen::VectorXf fast_plane, stock_plane;
+  with_fast.getModelCoefficients(fast_plane);
+  with_stock.getModelCoefficients(stock_plane);
+  EXPECT_EQ(fast_plane, stock_plane);
+  pcl::Indices fast_inliers, stock_inliers;
+  with_fast.getInliers(fast_inliers);
+  with_stock.getInliers(stock_inliers);
+  EXPECT_EQ(fast_inliers, stock_inliers);
+  EXPECT_GT(stock_inliers.size(), 500u);
+}
+
+TEST(PlaneModel, HorizontalPlaneCountIsPcls) {
+  expectPclCount<ContiguousCountPerpendicularPlane, pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ>>(10.0);
+}
+
+TEST(PlaneModel, VerticalPlaneCountIsPcls) {
+  expectPclCount<ContiguousCountParallelPlane, pcl::SampleConsensusModelParallelPlane<pcl::PointXYZ>>(10.0);
 }
 
 }  // namespace
