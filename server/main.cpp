@@ -2,8 +2,11 @@
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
+#include <unistd.h>
+
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <iostream>
 
 #include "config.h"
@@ -32,6 +35,24 @@ void blockShutdownSignals() {
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 }
 
+// semmapd keeps every object's point cloud in its heap: gigabytes for a
+// large map. With 4 KiB pages, reloading such a map at start is mostly page
+// faults (100,000 objects with clouds, 2.4 GB: 10 s, against 2 s with 2 MiB
+// pages; docs/PERFORMANCE.md). glibc puts its heap on transparent huge pages
+// with the tunable glibc.malloc.hugetlb=1 (glibc 2.35 and later; it takes
+// effect when /sys/kernel/mm/transparent_hugepage/enabled is "madvise" or
+// "always"), but reads tunables only when a process starts: so semmapd
+// starts itself once more with it. An environment that sets GLIBC_TUNABLES
+// (to anything, even nothing) keeps its own allocator settings.
+constexpr const char* kHeapTunables = "glibc.malloc.hugetlb=1";
+
+void restartWithHugePageHeap(char** argv) {
+  if (std::getenv("GLIBC_TUNABLES") != nullptr) return;
+  if (setenv("GLIBC_TUNABLES", kHeapTunables, 1) != 0) return;
+  execv("/proc/self/exe", argv);
+  unsetenv("GLIBC_TUNABLES");  // exec failed (no /proc): go on as started
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -53,12 +74,15 @@ int main(int argc, char** argv) {
     std::cout << server::toToml(args->config);
     return 0;
   }
+  restartWithHugePageHeap(argv);
   const server::ServerConfig& config = args->config;
 
   auto logger = spdlog::stderr_color_mt("semmapd");
   spdlog::set_default_logger(logger);
   spdlog::set_pattern("%Y-%m-%dT%H:%M:%S.%e %^%l%$ %v");
   spdlog::set_level(spdlog::level::from_str(config.log_level));
+  const char* tunables = std::getenv("GLIBC_TUNABLES");
+  spdlog::info("allocator: GLIBC_TUNABLES={}", tunables ? tunables : "(unset)");
 
   blockShutdownSignals();  // before any thread exists, so all inherit it
   // Past a file size limit, writes fail (and the database reports a full

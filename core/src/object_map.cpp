@@ -94,6 +94,30 @@ bool ObjectMap::restore(MapObject object) {
   return true;
 }
 
+std::optional<ObjectMap> ObjectMap::restored(std::uint64_t next_id,
+                                             std::vector<std::shared_ptr<const MapObject>> objects) {
+  ObjectMap map;
+  if (!map.setNextId(next_id)) return std::nullopt;
+  std::vector<IndexEntry> entries;
+  entries.reserve(objects.size());
+  map.objects_.reserve(objects.size());
+  std::uint64_t previous = 0;
+  for (std::shared_ptr<const MapObject>& o : objects) {
+    if (!o || o->id.value <= previous || o->id.value >= next_id) return std::nullopt;
+    previous = o->id.value;
+    if (o->shapes.footprint.empty()) {
+      map.unindexed_.push_back(o->id);  // ascending, as the ids
+    } else {
+      entries.emplace_back(indexBox(o->shapes), o->id);
+    }
+    const ObjectId id = o->id;
+    map.objects_.push_back(Slot{id, std::move(o)});
+  }
+  // The range constructor packs the tree (STR bulk loading).
+  map.index_->tree = decltype(map.index_->tree)(entries.begin(), entries.end());
+  return map;
+}
+
 bool ObjectMap::setNextId(std::uint64_t next_id) {
   if (next_id == 0 || (!objects_.empty() && next_id <= objects_.back().id.value)) return false;
   next_id_ = next_id;

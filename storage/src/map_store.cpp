@@ -4,6 +4,9 @@
 #include <bit>
 #include <cstring>
 #include <filesystem>
+#include <memory>
+#include <optional>
+#include <vector>
 
 #include "object_codec.h"
 #include "semmap/storage/sqlite.h"
@@ -309,24 +312,29 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
   c.next_object_id = static_cast<std::uint64_t>(read_map.columnInt(5));
   c.last_frame_timestamp_s = read_map.columnDouble(6);
   c.last_update_unix_s = read_map.columnDouble(7);
-  if (!map.objects.setNextId(c.next_object_id)) {
+  if (c.next_object_id == 0) {
     return Status::DataLoss("map '" + name + "' in " + path() + " has an invalid next object id");
   }
 
   SEMMAP_ASSIGN_OR_RETURN(Statement read_objects, db.prepare(std::string("SELECT ") + kObjectColumns +
                                                               " FROM objects WHERE map = ?1 ORDER BY id"));
   read_objects.bind(1, name);
+  std::vector<std::shared_ptr<const MapObject>> objects;
   for (;;) {
     SEMMAP_ASSIGN_OR_RETURN(const bool row, read_objects.step());
     if (!row) break;
     StatusOr<MapObject> o = readObject(read_objects);
     if (!o.ok()) return o.status().withContext("map '" + name + "' in " + path());
-    const std::uint64_t id = o->id.value;
-    if (!map.objects.restore(std::move(*o))) {
-      return Status::DataLoss("map '" + name + "' in " + path() + ": object " + std::to_string(id) +
+    if (o->id.value == 0 || o->id.value >= c.next_object_id) {
+      return Status::DataLoss("map '" + name + "' in " + path() + ": object " + std::to_string(o->id.value) +
                               " is not below the map's next object id");
     }
+    objects.push_back(std::make_shared<const MapObject>(std::move(*o)));
   }
+  // Ids are the table's primary key per map, read in ascending order.
+  std::optional<ObjectMap> restored = ObjectMap::restored(c.next_object_id, std::move(objects));
+  if (!restored) return Status::DataLoss("map '" + name + "' in " + path() + " has objects with repeated ids");
+  map.objects = std::move(*restored);
 
   if (state_->upsert_robot) {
     SEMMAP_ASSIGN_OR_RETURN(
@@ -367,6 +375,11 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
   return map;  // `read` ends when it goes out of scope, after the statements
 }
 
+Status MapStore::setMemoryMapBytes(std::int64_t bytes) {
+  std::lock_guard lock(state_->mutex);
+  return state_->db.exec("PRAGMA mmap_size = " + std::to_string(bytes));
+}
+
 StatusOr<std::vector<StoredMap>> MapStore::loadAll(std::size_t max_changes) {
   std::vector<std::string> names;
   {
@@ -378,11 +391,22 @@ StatusOr<std::vector<StoredMap>> MapStore::loadAll(std::size_t max_changes) {
       names.push_back(list.columnText(0));
     }
   }
+  // Reading the whole file through a memory map instead of one pread per
+  // page (SQLite's mmap_size); only while loading, so that a failing disk
+  // can never turn a later read into SIGBUS in the running server.
+  SEMMAP_RETURN_IF_ERROR(setMemoryMapBytes(kLoadMemoryMapBytes));
   std::vector<StoredMap> maps;
+  Status loaded = Status::Ok();
   for (const std::string& name : names) {
-    SEMMAP_ASSIGN_OR_RETURN(StoredMap map, loadMap(name, max_changes));
-    maps.push_back(std::move(map));
+    StatusOr<StoredMap> map = loadMap(name, max_changes);
+    if (!map.ok()) {
+      loaded = map.status();
+      break;
+    }
+    maps.push_back(std::move(*map));
   }
+  SEMMAP_RETURN_IF_ERROR(setMemoryMapBytes(0));
+  if (!loaded.ok()) return loaded;
   return maps;
 }
 

@@ -194,9 +194,12 @@ def main():
     reload_s = get(reload_, "with_clouds", "reload_s")
     start_s = get(reload_, "with_clouds", "semmapd_start_s")
     measured_objects = get(reload_, "objects")
-    met = None if reload_s is None or measured_objects != GOAL_RELOAD_OBJECTS else reload_s <= GOAL_RELOAD_S
+    # The goal is the server's restart: semmapd's start with the file (its
+    # heap on huge pages); the in-process figure has glibc's default heap.
+    restart_s = start_s if start_s is not None else reload_s
+    met = None if restart_s is None or measured_objects != GOAL_RELOAD_OBJECTS else restart_s <= GOAL_RELOAD_S
     rows.append([f"reload of {GOAL_RELOAD_OBJECTS:,} objects (with clouds)", f"<= {GOAL_RELOAD_S:g} s",
-                 f"{f(reload_s)} s in process (MapStore::open + loadAll), semmapd start {f(start_s)} s "
+                 f"semmapd start {f(start_s)} s; in process (MapStore::open + loadAll, 4 KiB pages) {f(reload_s)} s "
                  f"({measured_objects} objects)", status(met)])
     w(table(["goal", "target", "this run", "status"], rows))
     w("")
@@ -335,8 +338,11 @@ def main():
           "clouds (each object its class's point count, per-voxel evidence counts) and without. Bytes per object: "
           "file size / objects; the in-memory size estimated from the containers (allocations as glibc sizes "
           "them, R-tree entries at R*-tree fill); the resident-set growth of loading it. Reload = "
-          "`MapStore::open` + `loadAll` in process (objects decoded, R-tree rebuilt), and `semmapd` started with "
-          "the file (exec until listening; load time as semmapd logs it).")
+          "`MapStore::open` + `loadAll` in process (objects decoded, R-tree bulk-loaded) with glibc's default heap, "
+          "and `semmapd` started with the file (exec until listening; load time as semmapd logs it), which puts "
+          "its heap on transparent huge pages (server/main.cpp): with 4 KiB pages most of a large reload is page "
+          "faults. Memory the machine has not handed out recently costs more to touch on a virtual machine: "
+          "the first start after other work used the memory can take several times longer.")
         w("")
         rows = []
         for variant, title in (("with_clouds", "with clouds"), ("without_clouds", "without clouds")):

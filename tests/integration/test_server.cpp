@@ -13,6 +13,7 @@
 #include <limits>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <set>
 #include <thread>
 
@@ -805,6 +806,47 @@ TEST(ServerStart, ANetworkAddressWithoutTokensIsRefusedUnlessAllowed) {
                                                            "--db", dir + "/b.db"},
                                           dir + "/allowed.log");
   ASSERT_TRUE(allowed.ok()) << allowed.status();
+}
+
+// The environment a running process was started with (the last exec's).
+std::map<std::string, std::string> environmentOf(pid_t pid) {
+  std::ifstream in("/proc/" + std::to_string(pid) + "/environ", std::ios::binary);
+  std::map<std::string, std::string> env;
+  std::string entry;
+  while (std::getline(in, entry, '\0')) {
+    const auto eq = entry.find('=');
+    if (eq != std::string::npos) env[entry.substr(0, eq)] = entry.substr(eq + 1);
+  }
+  return env;
+}
+
+// semmapd restarts itself with glibc's huge-page heap unless GLIBC_TUNABLES
+// is set; then it keeps what the environment says (here: nothing).
+TEST(ServerStart, PutsItsHeapOnHugePagesUnlessTheEnvironmentSaysOtherwise) {
+  const std::string dir = std::string(SEMMAP_TEST_OUTPUT_DIR) + "/heap";
+  std::filesystem::create_directories(dir);
+  const char* inherited = std::getenv("GLIBC_TUNABLES");
+  const std::optional<std::string> saved = inherited ? std::optional<std::string>(inherited) : std::nullopt;
+  unsetenv("GLIBC_TUNABLES");
+  {
+    auto server = ts::ServerProcess::start(SEMMAP_SEMMAPD, {"--db", dir + "/a.db"}, dir + "/default.log");
+    ASSERT_TRUE(server.ok()) << server.status();
+    EXPECT_EQ(environmentOf((*server)->pid())["GLIBC_TUNABLES"], "glibc.malloc.hugetlb=1");
+    EXPECT_THAT((*server)->log(), HasSubstr("GLIBC_TUNABLES=glibc.malloc.hugetlb=1"));
+  }
+  setenv("GLIBC_TUNABLES", "", 1);
+  {
+    auto server = ts::ServerProcess::start(SEMMAP_SEMMAPD, {"--db", dir + "/b.db"}, dir + "/kept.log");
+    ASSERT_TRUE(server.ok()) << server.status();
+    const auto env = environmentOf((*server)->pid());
+    ASSERT_EQ(env.count("GLIBC_TUNABLES"), 1u);
+    EXPECT_EQ(env.at("GLIBC_TUNABLES"), "");
+  }
+  if (saved) {
+    setenv("GLIBC_TUNABLES", saved->c_str(), 1);
+  } else {
+    unsetenv("GLIBC_TUNABLES");
+  }
 }
 
 // --- gRPC conventions: health, reflection, message size ---

@@ -7,8 +7,11 @@
 
 #include <algorithm>
 #include <cmath>
+#include <memory>
+#include <optional>
 #include <random>
 #include <set>
+#include <tuple>
 
 #include "semmap/core/geometry2d.h"
 #include "semmap/core/queries.h"
@@ -249,15 +252,48 @@ void expectSamePairs(const std::vector<ObjectPair>& got, const std::vector<Objec
   }
 }
 
-class RandomMap : public ::testing::TestWithParam<std::uint64_t> {
+// The same objects reloaded at once (ObjectMap::restored: a packed index),
+// then changed a little, so that R* insertions and removals run on a
+// bulk-loaded tree too.
+ObjectMap bulkRestored(const ObjectMap& map, std::uint64_t seed) {
+  std::vector<std::shared_ptr<const MapObject>> pieces;
+  for (const auto& [id, o] : map.objects()) pieces.push_back(std::make_shared<const MapObject>(o));
+  std::optional<ObjectMap> out = ObjectMap::restored(map.nextId(), std::move(pieces));
+  EXPECT_TRUE(out.has_value());
+  if (!out) return {};
+  EXPECT_EQ(out->size(), map.size());
+  EXPECT_EQ(out->unindexed(), map.unindexed());
+  std::mt19937_64 rng(seed);
+  for (int i = 0; i < 100; ++i) {
+    const ObjectId id = std::next(out->objects().begin(), static_cast<std::ptrdiff_t>(rng() % out->size()))->first;
+    if (i % 3 == 0) {
+      EXPECT_TRUE(out->erase(id));
+    } else if (i % 3 == 1) {
+      MapObject moved = randomObject(rng);
+      moved.id = id;
+      EXPECT_TRUE(out->replace(std::move(moved)));
+    } else {
+      out->insert(randomObject(rng));
+    }
+  }
+  return std::move(*out);
+}
+
+// Every query test runs on a map built object by object and on one
+// reloaded in bulk (the second parameter).
+class RandomMap : public ::testing::TestWithParam<std::tuple<std::uint64_t, bool>> {
  protected:
-  void SetUp() override { map_ = randomMap(1500, GetParam()); }
+  void SetUp() override {
+    map_ = randomMap(1500, seed());
+    if (std::get<1>(GetParam())) map_ = bulkRestored(map_, seed() + 100);
+  }
+  std::uint64_t seed() const { return std::get<0>(GetParam()); }
   ObjectMap map_;
   LabelPolicy policy_ = LabelPolicy::defaults();
 };
 
 TEST_P(RandomMap, FindObjectsMatchesALinearScan) {
-  std::mt19937_64 rng(GetParam() + 1);
+  std::mt19937_64 rng(seed() + 1);
   int answered = 0;
   for (int trial = 0; trial < 300; ++trial) {
     const ObjectFilter f = randomFilter(rng, map_);
@@ -270,7 +306,7 @@ TEST_P(RandomMap, FindObjectsMatchesALinearScan) {
 }
 
 TEST_P(RandomMap, NearestMatchesSortingEveryObject) {
-  std::mt19937_64 rng(GetParam() + 2);
+  std::mt19937_64 rng(seed() + 2);
   int answered = 0;
   for (int trial = 0; trial < 300; ++trial) {
     const Point2 p = randomPoint(rng);
@@ -285,7 +321,7 @@ TEST_P(RandomMap, NearestMatchesSortingEveryObject) {
 }
 
 TEST_P(RandomMap, NearMatchesTestingEveryPair) {
-  std::mt19937_64 rng(GetParam() + 3);
+  std::mt19937_64 rng(seed() + 3);
   int answered = 0;
   for (int trial = 0; trial < 60; ++trial) {
     const ObjectFilter fa = randomFilter(rng, map_), fb = randomFilter(rng, map_);
@@ -299,7 +335,7 @@ TEST_P(RandomMap, NearMatchesTestingEveryPair) {
 }
 
 TEST_P(RandomMap, OnMatchesTestingEveryPair) {
-  std::mt19937_64 rng(GetParam() + 4);
+  std::mt19937_64 rng(seed() + 4);
   OnConfig loose;
   loose.max_gap_m = 1.0;  // the random objects' heights are spread over a metre
   loose.min_footprint_inside = 0.2;
@@ -315,7 +351,7 @@ TEST_P(RandomMap, OnMatchesTestingEveryPair) {
 }
 
 TEST_P(RandomMap, EnvelopeDistanceVisitsEveryIndexedObjectOnceInOrder) {
-  std::mt19937_64 rng(GetParam() + 5);
+  std::mt19937_64 rng(seed() + 5);
   std::size_t indexed = 0;
   for (const auto& [id, o] : map_.objects()) indexed += o.shapes.footprint.empty() ? 0 : 1;
   for (int trial = 0; trial < 20; ++trial) {
@@ -334,7 +370,30 @@ TEST_P(RandomMap, EnvelopeDistanceVisitsEveryIndexedObjectOnceInOrder) {
   }
 }
 
-INSTANTIATE_TEST_SUITE_P(Seeds, RandomMap, ::testing::Values(1u, 2u, 3u));
+INSTANTIATE_TEST_SUITE_P(Seeds, RandomMap,
+                         ::testing::Combine(::testing::Values(1u, 2u, 3u), ::testing::Bool()));
+
+TEST(ObjectMapRestore, ABulkReloadRefusesIdsThatBreakTheRules) {
+  auto piece = [](std::uint64_t id) {
+    MapObject o;
+    o.id = ObjectId{id};
+    o.label = "Mug";
+    o.shapes = computeShapes({{0.0f, 0.0f, 0.0f}, {1.0f, 0.0f, 0.0f}, {0.0f, 1.0f, 0.0f}});
+    return std::make_shared<const MapObject>(std::move(o));
+  };
+  EXPECT_TRUE(ObjectMap::restored(10, {piece(1), piece(4), piece(9)}).has_value());
+  EXPECT_TRUE(ObjectMap::restored(1, {}).has_value());
+  EXPECT_FALSE(ObjectMap::restored(0, {}).has_value()) << "next id 0";
+  EXPECT_FALSE(ObjectMap::restored(10, {piece(0)}).has_value()) << "id 0";
+  EXPECT_FALSE(ObjectMap::restored(10, {piece(4), piece(4)}).has_value()) << "repeated";
+  EXPECT_FALSE(ObjectMap::restored(10, {piece(4), piece(2)}).has_value()) << "descending";
+  EXPECT_FALSE(ObjectMap::restored(10, {piece(10)}).has_value()) << "not below next id";
+  EXPECT_FALSE(ObjectMap::restored(10, {nullptr}).has_value());
+  const std::optional<ObjectMap> map = ObjectMap::restored(10, {piece(1), piece(4), piece(9)});
+  ASSERT_TRUE(map.has_value());
+  EXPECT_EQ(map->nextId(), 10u);
+  EXPECT_EQ(map->envelopeIntersects({{0.2, 0.2}, {0.3, 0.3}}), (std::vector<ObjectId>{ObjectId{1}, ObjectId{4}, ObjectId{9}}));
+}
 
 TEST(ObjectMapCopy, ACopyKeepsItsStateWhileTheOriginalChanges) {
   ObjectMap map = randomMap(200, 9);

@@ -19,6 +19,7 @@
 #include <iterator>
 #include <map>
 #include <memory>
+#include <optional>
 #include <string>
 #include <utility>
 #include <vector>
@@ -130,6 +131,15 @@ class ObjectMap {
   // Reloading a stored map: keeps object.id, which must be unused and below
   // nextId(). Returns false otherwise.
   bool restore(MapObject object);
+  // Reloading a whole stored map at once: the objects, as the immutable
+  // pieces the map holds (ids ascending, none 0, all below next_id), with
+  // the index bulk-loaded (packed) in one pass,
+  // a fraction of the cost of one R*-tree insertion per object; later
+  // changes insert and remove with the R* rules as usual. Queries answer the
+  // same (their results are sorted by id or distance). nullopt when the ids
+  // or next_id break those rules.
+  static std::optional<ObjectMap> restored(std::uint64_t next_id,
+                                           std::vector<std::shared_ptr<const MapObject>> objects);
   // The id the next insert() assigns; ids are never reused, so a reloaded
   // map must continue from the stored value (>= every id in the map + 1).
   std::uint64_t nextId() const { return next_id_; }

@@ -120,6 +120,11 @@ class MapStore {
  private:
   struct State;
   explicit MapStore(std::unique_ptr<State> state);
+  // loadAll reads through a memory map of up to this many bytes of the file
+  // (SQLite caps it at its compile-time SQLITE_MAX_MMAP_SIZE, 2 GB by
+  // default); the rest of the file, if any, is read as usual.
+  static constexpr std::int64_t kLoadMemoryMapBytes = std::int64_t{1} << 40;
+  Status setMemoryMapBytes(std::int64_t bytes);
   std::unique_ptr<State> state_;
 };
 
