@@ -1,6 +1,6 @@
 // Private: PCL's axis-constrained plane models for RANSAC with a faster
-// inlier count, bit-identical to PCL's. Included by preprocess.cpp and the
-// unit test that checks the count against PCL's.
+// inlier count and selection, bit-identical to PCL's. Included by
+// preprocess.cpp and the unit test that checks them against PCL's.
 #pragma once
 
 #include <pcl/point_cloud.h>
@@ -16,28 +16,37 @@
 
 namespace semmap {
 
-// A PCL axis-constrained plane model (Base) whose RANSAC inlier count runs
-// over a contiguous copy of the scored points, x, y and z in separate
-// arrays, a loop the compiler vectorises. PCL's own count (built for
-// baseline x86-64) loads every point through its index, one at a time, and
-// was most of the plane stage's time. The count is PCL's to the bit: the
-// same validity test, the distance in the order of Eigen's 4-vector dot
-// product ((a x + c z) + (b y + d)) and the same comparison with the double
-// threshold. The random draws, sample checks, refinement and inlier
-// selection stay PCL's.
+// A PCL axis-constrained plane model (Base) whose inlier count and inlier
+// selection run over a contiguous copy of its points, x, y and z in
+// separate arrays: loops the compiler vectorises. PCL's own (built for
+// baseline x86-64) load every point through its index, one at a time: with
+// up to 1000 RANSAC hypotheses a plane, most of the plane stage's time. The
+// results are PCL's to the bit: the same validity test, the distance in the
+// order of Eigen's 4-vector dot product ((a x + c z) + (b y + d)) and the
+// same comparison with the double threshold. The random draws, sample
+// checks and least-squares refinement stay PCL's.
 template <typename Base>
-class ContiguousCountPlaneModel final : public Base {
+class ContiguousPlaneModel final : public Base {
  public:
   // random = false: PCL seeds its sample draws with a fixed seed, so the
   // same frame always gives the same planes and the map is deterministic.
-  ContiguousCountPlaneModel(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, pcl::IndicesPtr scored) : Base(cloud, false) {
-    this->setIndices(scored);
-    scored_ = std::move(scored);
-    x_.reserve(scored_->size());
-    y_.reserve(scored_->size());
-    z_.reserve(scored_->size());
-    for (int i : *scored_) {
-      const pcl::PointXYZ& p = (*cloud)[static_cast<std::size_t>(i)];
+  ContiguousPlaneModel(const pcl::PointCloud<pcl::PointXYZ>::ConstPtr& cloud, pcl::IndicesPtr indices)
+      : Base(cloud, false) {
+    useIndices(std::move(indices));
+  }
+
+  // PCL's setIndices (not virtual) plus the contiguous copy; use this one.
+  void useIndices(pcl::IndicesPtr indices) {
+    this->setIndices(indices);
+    copied_ = std::move(indices);
+    x_.clear();
+    y_.clear();
+    z_.clear();
+    x_.reserve(copied_->size());
+    y_.reserve(copied_->size());
+    z_.reserve(copied_->size());
+    for (int i : *copied_) {
+      const pcl::PointXYZ& p = (*this->input_)[static_cast<std::size_t>(i)];
       x_.push_back(p.x);
       y_.push_back(p.y);
       z_.push_back(p.z);
@@ -45,10 +54,33 @@ class ContiguousCountPlaneModel final : public Base {
   }
 
   std::size_t countWithinDistance(const Eigen::VectorXf& coefficients, double threshold) const override {
-    // After setIndices to other points (the refinement), PCL's own count.
-    if (this->indices_ != scored_) return Base::countWithinDistance(coefficients, threshold);
+    if (this->indices_ != copied_) return Base::countWithinDistance(coefficients, threshold);  // set elsewhere
     if (!this->isModelValid(coefficients)) return 0;
-    return countBelow(coefficients, largestFloatBelow(threshold));
+    const std::vector<float>& distances = absoluteDistances(coefficients);
+    const float limit = largestFloatBelow(threshold);
+    std::uint32_t count = 0;  // 32-bit lanes vectorise; at most n points
+    for (float d : distances) count += d <= limit ? 1u : 0u;
+    return count;
+  }
+
+  void selectWithinDistance(const Eigen::VectorXf& coefficients, double threshold, pcl::Indices& inliers) override {
+    if (this->indices_ != copied_) return Base::selectWithinDistance(coefficients, threshold, inliers);
+    if (!this->isModelValid(coefficients)) {
+      inliers.clear();
+      return;
+    }
+    const std::vector<float>& distances = absoluteDistances(coefficients);
+    const float limit = largestFloatBelow(threshold);
+    inliers.resize(distances.size());
+    this->error_sqr_dists_.resize(distances.size());
+    std::size_t n = 0;
+    for (std::size_t i = 0; i < distances.size(); ++i) {  // branch-free compaction
+      inliers[n] = (*copied_)[i];
+      this->error_sqr_dists_[n] = static_cast<double>(distances[i]);  // what PCL stores there
+      n += distances[i] <= limit ? 1 : 0;
+    }
+    inliers.resize(n);
+    this->error_sqr_dists_.resize(n);
   }
 
  private:
@@ -59,26 +91,26 @@ class ContiguousCountPlaneModel final : public Base {
     return t;
   }
 
-  std::size_t countBelow(const Eigen::VectorXf& coefficients, float limit) const {
+  // |distance| of every point to the plane, in a buffer reused per call.
+  const std::vector<float>& absoluteDistances(const Eigen::VectorXf& coefficients) const {
     const float a = coefficients[0], b = coefficients[1], c = coefficients[2], d = coefficients[3];
+    const std::size_t n = x_.size();
+    distances_.resize(n);
     const float* x = x_.data();
     const float* y = y_.data();
     const float* z = z_.data();
-    const std::size_t n = x_.size();
-    std::uint32_t count = 0;  // 32-bit lanes vectorise; at most n points
-    for (std::size_t i = 0; i < n; ++i) {
-      const float distance = (a * x[i] + c * z[i]) + (b * y[i] + d);
-      count += std::abs(distance) <= limit ? 1u : 0u;
-    }
-    return count;
+    float* out = distances_.data();
+    for (std::size_t i = 0; i < n; ++i) out[i] = std::abs((a * x[i] + c * z[i]) + (b * y[i] + d));
+    return distances_;
   }
 
-  pcl::IndicesPtr scored_;
+  pcl::IndicesPtr copied_;  // the indices x_, y_, z_ were copied from
   std::vector<float> x_, y_, z_;
+  mutable std::vector<float> distances_;  // scratch of the const count
 };
 
-using ContiguousCountPerpendicularPlane =
-    ContiguousCountPlaneModel<pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ>>;
-using ContiguousCountParallelPlane = ContiguousCountPlaneModel<pcl::SampleConsensusModelParallelPlane<pcl::PointXYZ>>;
+using ContiguousPerpendicularPlane =
+    ContiguousPlaneModel<pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ>>;
+using ContiguousParallelPlane = ContiguousPlaneModel<pcl::SampleConsensusModelParallelPlane<pcl::PointXYZ>>;
 
 }  // namespace semmap

@@ -150,7 +150,7 @@ std::optional<FittedPlane> fitPlane(const PclCloud::Ptr& cloud, const std::vecto
   // candidates' inliers of the refined plane (SACSegmentation refines once,
   // on all its input's inliers; the first round only brings the sample's
   // plane to where the all-points refinement starts from the same inliers).
-  model->setIndices(std::make_shared<pcl::Indices>(candidates));
+  model->useIndices(std::make_shared<pcl::Indices>(candidates));
   Eigen::VectorXf refined;
   for (int round = 0; round < 2; ++round) {
     model->optimizeModelCoefficients(inliers, coefficients, refined);
@@ -177,8 +177,8 @@ void removePlanes(const Cloud& points, const PclCloud::Ptr& cloud, PlaneKind kin
   for (int plane = 0; plane < config.max_planes; ++plane) {
     if (static_cast<int>(candidates.size()) < min_points) break;
     const std::optional<FittedPlane> fitted =
-        horizontal ? fitPlane<ContiguousCountPerpendicularPlane>(cloud, candidates, config)
-                   : fitPlane<ContiguousCountParallelPlane>(cloud, candidates, config);
+        horizontal ? fitPlane<ContiguousPerpendicularPlane>(cloud, candidates, config)
+                   : fitPlane<ContiguousParallelPlane>(cloud, candidates, config);
     if (!fitted || static_cast<int>(fitted->inliers.size()) < min_points) break;
     const pcl::Indices& inliers = fitted->inliers;
     const pcl::ModelCoefficients& coefficients = fitted->coefficients;

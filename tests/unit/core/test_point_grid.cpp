@@ -207,8 +207,9 @@ Cloud planesScene() {
 
 // For planes through random point triples (what RANSAC draws), a threshold
 // of 2 cm and thresholds equal to a point's own distance (the boundary),
-// the contiguous count equals the PCL model's count; then RANSAC with each
-// model finds the same plane and inliers.
+// the contiguous count and inlier selection equal the PCL model's; then
+// RANSAC with each model finds the same plane and inliers, also after the
+// model is given other indices.
 template <typename Fast, typename Stock>
 void expectPclCount(double eps_angle_deg) {
   const PclCloud::Ptr cloud = toPcl(planesScene());
@@ -234,6 +235,10 @@ void expectPclCount(double eps_angle_deg) {
     for (double threshold : {0.02, boundary, std::nextafter(boundary, 1.0)}) {
       const std::size_t expected = stock->countWithinDistance(plane, threshold);
       ASSERT_EQ(fast->countWithinDistance(plane, threshold), expected) << "trial " << trial;
+      pcl::Indices fast_inliers, stock_inliers;
+      fast->selectWithinDistance(plane, threshold, fast_inliers);
+      stock->selectWithinDistance(plane, threshold, stock_inliers);
+      ASSERT_EQ(fast_inliers, stock_inliers) << "trial " << trial;
       if (expected > 0) ++valid;
     }
   }
@@ -251,14 +256,26 @@ void expectPclCount(double eps_angle_deg) {
   with_stock.getInliers(stock_inliers);
   EXPECT_EQ(fast_inliers, stock_inliers);
   EXPECT_GT(stock_inliers.size(), 500u);
+
+  // Other indices (the refinement takes all candidates): the copy follows.
+  auto all = std::make_shared<pcl::Indices>(cloud->size());
+  std::iota(all->begin(), all->end(), 0);
+  fast->useIndices(all);
+  stock->setIndices(all);
+  pcl::Indices fast_all, stock_all;
+  fast->selectWithinDistance(stock_plane, 0.02, fast_all);
+  stock->selectWithinDistance(stock_plane, 0.02, stock_all);
+  EXPECT_EQ(fast_all, stock_all);
+  EXPECT_GT(stock_all.size(), stock_inliers.size());
+  EXPECT_EQ(fast->countWithinDistance(stock_plane, 0.02), stock_all.size());
 }
 
 TEST(PlaneModel, HorizontalPlaneCountIsPcls) {
-  expectPclCount<ContiguousCountPerpendicularPlane, pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ>>(10.0);
+  expectPclCount<ContiguousPerpendicularPlane, pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ>>(10.0);
 }
 
 TEST(PlaneModel, VerticalPlaneCountIsPcls) {
-  expectPclCount<ContiguousCountParallelPlane, pcl::SampleConsensusModelParallelPlane<pcl::PointXYZ>>(10.0);
+  expectPclCount<ContiguousParallelPlane, pcl::SampleConsensusModelParallelPlane<pcl::PointXYZ>>(10.0);
 }
 
 }  // namespace
