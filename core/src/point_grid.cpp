@@ -182,22 +182,57 @@ std::vector<std::vector<int>> euclideanClusters(std::span<const Eigen::Vector3f>
     b = root(b);
     if (a != b) parent[std::max(a, b)] = std::min(a, b);
   };
+  auto near = [&](std::uint32_t a, std::uint32_t b) {
+    return (index.pointAt(a) - index.pointAt(b)).squaredNorm() < tolerance2;
+  };
+  // Whether all of a cell's points are in one component (so far): then a
+  // neighbouring cell needs only its first link to it, and none once it is
+  // in that component too. Components only ever merge, so a true stays true.
+  std::vector<std::uint8_t> whole(index.cellCount(), 0);
+  auto isWhole = [&](std::size_t cell) {
+    if (whole[cell]) return true;
+    const std::uint32_t r = root(index.begin(cell));
+    for (std::uint32_t a = index.begin(cell) + 1; a < index.end(cell); ++a) {
+      if (root(a) != r) return false;
+    }
+    whole[cell] = 1;
+    return true;
+  };
+  // Links every point of `other` to the component of the whole cell `cell`
+  // if any point of it is near: the first near point settles it.
+  auto linkToWhole = [&](std::size_t cell, std::size_t other) {
+    for (std::uint32_t b = index.begin(other); b < index.end(other); ++b) {
+      if (root(b) == root(index.begin(cell))) continue;
+      for (std::uint32_t a = index.begin(cell); a < index.end(cell); ++a) {
+        if (near(a, b)) {
+          join(a, b);
+          break;
+        }
+      }
+    }
+  };
   for (std::size_t s = 0; s < index.cellCount(); ++s) {
     const std::uint32_t b0 = index.begin(s), e0 = index.end(s);
     for (std::uint32_t a = b0; a < e0; ++a) {
       for (std::uint32_t b = a + 1; b < e0; ++b) {
-        if ((index.pointAt(a) - index.pointAt(b)).squaredNorm() < tolerance2) join(a, b);
+        if (near(a, b)) join(a, b);
       }
     }
     const Cell& c = index.cell(s);
     for (const auto& o : kForwardOffsets) {
       const std::uint32_t t = index.slotOf(offset(c, o[0], o[1], o[2]));
       if (t == CellTable::kEmpty) continue;
-      const std::uint32_t b1 = index.begin(t), e1 = index.end(t);
-      for (std::uint32_t a = b0; a < e0; ++a) {
-        const Eigen::Vector3f& pa = index.pointAt(a);
-        for (std::uint32_t b = b1; b < e1; ++b) {
-          if ((pa - index.pointAt(b)).squaredNorm() < tolerance2) join(a, b);
+      // Only links between different components change the result: a cell
+      // that is one component needs one link per component of the other.
+      if (isWhole(s)) {
+        linkToWhole(s, t);
+      } else if (isWhole(t)) {
+        linkToWhole(t, s);
+      } else {
+        for (std::uint32_t a = b0; a < e0; ++a) {
+          for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) {
+            if (near(a, b)) join(a, b);
+          }
         }
       }
     }
