@@ -297,17 +297,56 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
   // clearance, or the block covers every occupied cell.
   // Moves the k + 1 smallest of d2 to its front, d2[k] the largest of them.
   // Neighbouring queries have about the same (k+1)-th distance: split at the
-  // last one's first, so that the selection runs over the few candidates
-  // near it instead of all of them.
-  double guess2 = typical_kth_distance_m * typical_kth_distance_m;
+  // last one's first (without branches: which side a candidate falls on is
+  // a coin toss), and the k + 1 smallest are the values below it give or
+  // take a few, taken off or added one extreme at a time; only when many are
+  // off does a selection run (over the one side that holds the k-th).
+  constexpr std::size_t kFewOff = 8;
+  float guess2 = static_cast<float>(typical_kth_distance_m * typical_kth_distance_m);
+  std::vector<float> below, above;
   auto selectNearest = [&] {
-    const auto below = std::partition(d2.begin(), d2.end(), [&](float d) { return d <= guess2; });
-    const auto kth = d2.begin() + k;
-    if (below > kth) {
-      std::nth_element(d2.begin(), kth, below);
-    } else {
-      std::nth_element(below, kth, d2.end());
+    const std::size_t want = static_cast<std::size_t>(k) + 1, n = d2.size();
+    below.resize(n);
+    above.resize(n);
+    std::size_t nb = 0, na = 0;
+    for (const float d : d2) {
+      below[nb] = d;
+      above[na] = d;
+      const bool low = d <= guess2;
+      nb += low ? 1 : 0;
+      na += low ? 0 : 1;
     }
+    auto argExtreme = [](const std::vector<float>& v, std::size_t size, bool largest) {
+      std::size_t at = 0;
+      for (std::size_t i = 1; i < size; ++i) {
+        if (largest ? v[i] > v[at] : v[i] < v[at]) at = i;
+      }
+      return at;
+    };
+    if (nb >= want && nb - want <= kFewOff) {
+      for (; nb > want; --nb) std::swap(below[argExtreme(below, nb, true)], below[nb - 1]);  // largest to the end
+      std::swap(below[argExtreme(below, want, true)], below[want - 1]);
+      // below[0..nb) are the k + 1 nearest; the taken-off ones follow them.
+      nb = n - na;
+    } else if (nb < want && want - nb <= kFewOff) {
+      // Every value above the guess is larger than every value below it: the
+      // smallest of above, in increasing order, come next.
+      for (; nb < want; ++nb) {
+        const std::size_t at = argExtreme(above, na, false);
+        below[nb] = above[at];
+        above[at] = above[--na];
+      }
+    } else if (nb >= want) {
+      std::nth_element(below.begin(), below.begin() + k, below.begin() + static_cast<std::ptrdiff_t>(nb));
+      nb = n - na;
+    } else {
+      std::copy(above.begin(), above.begin() + static_cast<std::ptrdiff_t>(na), below.begin() + static_cast<std::ptrdiff_t>(nb));
+      std::nth_element(below.begin() + static_cast<std::ptrdiff_t>(nb), below.begin() + k, below.begin() + static_cast<std::ptrdiff_t>(n));
+      nb = n;
+      na = 0;
+    }
+    std::copy(below.begin(), below.begin() + static_cast<std::ptrdiff_t>(nb), d2.begin());
+    std::copy(above.begin(), above.begin() + static_cast<std::ptrdiff_t>(na), d2.begin() + static_cast<std::ptrdiff_t>(nb));
     guess2 = d2[static_cast<std::size_t>(k)];
   };
   auto settled = [&](const Eigen::Vector3f& p, const Cell& c, int r) {
