@@ -32,6 +32,43 @@ constexpr std::array<std::array<int, 3>, 13> kForwardOffsets = {{{1, 0, 0},
                                                                  {0, 1, 1},
                                                                  {1, 1, 1}}};
 
+// Slots 0..n-1 of `cells` (distinct) sorted by cellLess. Sorting one 64-bit
+// key per cell (z, y, x offsets from the smallest, 21 bits each) instead of
+// comparing cells through their slots: the keys sort in cellLess order and
+// are unique. A box too large for 21 bits an axis sorts the slots directly.
+std::vector<std::uint32_t> slotsInCellOrder(const std::vector<Cell>& cells) {
+  std::vector<std::uint32_t> order(cells.size());
+  std::iota(order.begin(), order.end(), 0u);
+  if (cells.empty()) return order;
+  Cell lo = cells.front(), hi = cells.front();
+  for (const Cell& c : cells) {
+    lo = {std::min(lo.x, c.x), std::min(lo.y, c.y), std::min(lo.z, c.z)};
+    hi = {std::max(hi.x, c.x), std::max(hi.y, c.y), std::max(hi.z, c.z)};
+  }
+  constexpr std::int64_t kAxisBits = 21;
+  constexpr std::int64_t kAxisCells = std::int64_t{1} << kAxisBits;
+  if (std::int64_t{hi.x} - lo.x >= kAxisCells || std::int64_t{hi.y} - lo.y >= kAxisCells ||
+      std::int64_t{hi.z} - lo.z >= kAxisCells) {
+    std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return cellLess(cells[a], cells[b]); });
+    return order;
+  }
+  struct Keyed {
+    std::uint64_t key;
+    std::uint32_t slot;
+  };
+  std::vector<Keyed> keyed(cells.size());
+  for (std::uint32_t slot = 0; slot < cells.size(); ++slot) {
+    const Cell& c = cells[slot];
+    const auto dx = static_cast<std::uint64_t>(std::int64_t{c.x} - lo.x);
+    const auto dy = static_cast<std::uint64_t>(std::int64_t{c.y} - lo.y);
+    const auto dz = static_cast<std::uint64_t>(std::int64_t{c.z} - lo.z);
+    keyed[slot] = {(dz << (2 * kAxisBits)) | (dy << kAxisBits) | dx, slot};
+  }
+  std::sort(keyed.begin(), keyed.end(), [](const Keyed& a, const Keyed& b) { return a.key < b.key; });
+  for (std::size_t i = 0; i < keyed.size(); ++i) order[i] = keyed[i].slot;
+  return order;
+}
+
 }  // namespace
 
 CellTable::CellTable(std::size_t expected_cells)
@@ -152,10 +189,7 @@ Cloud voxelCentroids(std::span<const Eigen::Vector3f> points, double leaf_m) {
     sums[last] += p.cast<double>();
     ++counts[last];
   }
-  std::vector<std::uint32_t> order(table.size());
-  std::iota(order.begin(), order.end(), 0u);
-  const std::vector<Cell>& cells = table.cells();
-  std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return cellLess(cells[a], cells[b]); });
+  const std::vector<std::uint32_t> order = slotsInCellOrder(table.cells());
   Cloud out;
   out.reserve(order.size());
   for (std::uint32_t s : order) out.push_back((sums[s] / static_cast<double>(counts[s])).cast<float>());

@@ -194,6 +194,20 @@ TEST(PointGrid, DenseAndHashedCellLookupsAgree) {
   EXPECT_EQ(compact, spread);
 }
 
+// Voxels are put in order by a packed 64-bit key, or, for a box wider than
+// the key holds (2^21 voxels an axis), by comparing cells: both give the
+// same order. A point 50 km above the rest forces the second way; it sorts
+// last (z is the slowest coordinate).
+TEST(PointGrid, VoxelOrderIsTheSameForAHugeBox) {
+  const Cloud near = randomScene(13, 5, 400, 0.05, 800);
+  Cloud with_far = near;
+  const Eigen::Vector3f far(0.3f, 0.3f, 50000.0f);
+  with_far.push_back(far);
+  Cloud expected = grid::voxelCentroids(near, 0.02);
+  expected.push_back(far);
+  EXPECT_EQ(grid::voxelCentroids(with_far, 0.02), expected);
+}
+
 // A noisy floor, a noisy wall and clutter (the random scene): every kind of
 // plane hypothesis RANSAC meets.
 Cloud planesScene() {
