@@ -1,7 +1,9 @@
 #include "semmap/core/geometry2d.h"
 
 #include <algorithm>
+#include <array>
 #include <cmath>
+#include <limits>
 #include <numeric>
 
 #include "geometry_adapters.h"
@@ -20,6 +22,56 @@ geo::Linestring closedBoundary(const Polygon2& p, double max_segment_m) {
   geo::Linestring dense;
   bg::densify(ring, dense, max_segment_m);
   return dense;
+}
+
+// The points that can be hull vertices: all but those strictly inside the
+// octagon of the extremes along x, y, x + y and x - y (Akl and Toussaint's
+// filter). The extremes lie on the hull, so the octagon is inside it, and a
+// point strictly inside it is strictly inside the hull: the hull of what is
+// left is the same hull. A point within rounding of an octagon edge stays.
+// Object and plane clouds are filled areas: most of their points go.
+std::vector<Point2> hullCandidates(const std::vector<Point2>& points) {
+  constexpr std::size_t kWorthFiltering = 32;
+  if (points.size() < kWorthFiltering) return points;
+  // Extremes in counter-clockwise order of their directions: +x, +x+y, +y,
+  // -x+y, -x, -x-y, -y, +x-y.
+  constexpr int kDirections[8][2] = {{1, 0}, {1, 1}, {0, 1}, {-1, 1}, {-1, 0}, {-1, -1}, {0, -1}, {1, -1}};
+  std::array<std::size_t, 8> extreme{};
+  std::array<double, 8> best;
+  best.fill(-std::numeric_limits<double>::infinity());
+  double scale = 0.0;
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const Point2& p = points[i];
+    scale = std::max({scale, std::abs(p.x), std::abs(p.y)});
+    for (int d = 0; d < 8; ++d) {
+      const double v = kDirections[d][0] * p.x + kDirections[d][1] * p.y;
+      if (v > best[d]) {
+        best[d] = v;
+        extreme[d] = i;
+      }
+    }
+  }
+  std::vector<Point2> octagon;
+  for (std::size_t e : extreme) {
+    if (octagon.empty() || !(points[e] == octagon.back())) octagon.push_back(points[e]);
+  }
+  while (octagon.size() > 1 && octagon.front() == octagon.back()) octagon.pop_back();
+  if (octagon.size() < 3) return points;
+  // Cross products of coordinates up to `scale` carry rounding errors of
+  // about 1e-16 scale^2: far above that counts as inside.
+  const double margin = 1e-9 * std::max(scale * scale, 1e-12);
+  std::vector<Point2> out;
+  out.reserve(points.size() / 4 + octagon.size());
+  for (const Point2& p : points) {
+    bool inside = true;
+    for (std::size_t i = 0; i < octagon.size() && inside; ++i) {
+      const Point2& a = octagon[i];
+      const Point2& b = octagon[(i + 1) % octagon.size()];
+      inside = (b.x - a.x) * (p.y - a.y) - (b.y - a.y) * (p.x - a.x) > margin;
+    }
+    if (!inside) out.push_back(p);
+  }
+  return out;
 }
 
 }  // namespace
@@ -43,7 +95,8 @@ Polygon2 OrientedBox2::polygon() const {
 
 Polygon2 convexHull(const std::vector<Point2>& points) {
   if (points.empty()) return {};
-  bg::model::multi_point<Point2> mp(points.begin(), points.end());
+  const std::vector<Point2> candidates = hullCandidates(points);
+  bg::model::multi_point<Point2> mp(candidates.begin(), candidates.end());
   geo::Polygon hull;
   bg::convex_hull(mp, hull);
   Polygon2 out(hull.outer().begin(), hull.outer().end());

@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <random>
 
 #include "semmap/core/geometry2d.h"
 
@@ -62,6 +63,59 @@ TEST(ConvexHull, CollinearPointsGiveADegenerateHull) {
 }
 
 TEST(ConvexHull, EmptyInputGivesEmptyHull) { EXPECT_TRUE(convexHull({}).empty()); }
+
+// Large inputs are first thinned to the points outside the octagon of their
+// extremes: points strictly inside a hull never change it. So the hull of a
+// few boundary points (too few to be thinned) equals the hull of the same
+// points among thousands inside, in any order: same vertices, same order.
+// Boundary points include collinear ones on the edges and duplicates, a
+// lattice (many points exactly on the octagon's edges) and far coordinates.
+TEST(ConvexHull, ThousandsOfInteriorPointsDoNotChangeTheHull) {
+  std::mt19937 rng(17);
+  std::uniform_real_distribution<double> unit(0.0, 1.0);
+  for (int trial = 0; trial < 40; ++trial) {
+    const Point2 origin{trial % 4 == 3 ? 1e5 : 10.0 * unit(rng), trial % 4 == 3 ? -2e5 : 10.0 * unit(rng)};
+    std::vector<Point2> corners;
+    const int n = 3 + trial % 9;
+    for (int i = 0; i < n; ++i) {  // a convex polygon: points on an ellipse
+      const double a = 2.0 * kPi * (i + 0.3 * unit(rng)) / n;
+      corners.push_back({origin.x + 1.5 * std::cos(a), origin.y + 0.7 * std::sin(a)});
+    }
+    std::vector<Point2> boundary = corners;
+    for (int i = 0; i < 6; ++i) {  // on edges, and a repeated corner
+      const Point2& a = corners[static_cast<std::size_t>(i % n)];
+      const Point2& b = corners[static_cast<std::size_t>((i + 1) % n)];
+      boundary.push_back({a.x + 0.5 * (b.x - a.x), a.y + 0.5 * (b.y - a.y)});
+    }
+    boundary.push_back(corners.front());
+    ASSERT_LT(boundary.size(), 32u) << "few enough not to be thinned";
+    std::vector<Point2> many = boundary;
+    std::uniform_int_distribution<std::size_t> pick(0, corners.size() - 1);
+    for (int i = 0; i < 3000; ++i) {  // convex combinations drawn 2 % towards the centre: strictly inside
+      const Point2 &a = corners[pick(rng)], &b = corners[pick(rng)], &c = corners[pick(rng)];
+      double u = unit(rng), v = unit(rng);
+      if (u + v > 1.0) {
+        u = 1.0 - u;
+        v = 1.0 - v;
+      }
+      const double x = u * (b.x - a.x) + v * (c.x - a.x) + (a.x - origin.x);
+      const double y = u * (b.y - a.y) + v * (c.y - a.y) + (a.y - origin.y);
+      many.push_back({origin.x + 0.98 * x, origin.y + 0.98 * y});
+    }
+    std::shuffle(many.begin(), many.end(), rng);
+    EXPECT_EQ(convexHull(many), convexHull(boundary)) << "trial " << trial;
+  }
+  // A filled lattice: its rows and columns lie on the octagon's edges.
+  std::vector<Point2> lattice;
+  for (int i = 0; i <= 40; ++i) {
+    for (int j = 0; j <= 30; ++j) {
+      lattice.push_back({0.02 * i, 0.02 * j});
+    }
+  }
+  const Polygon2 hull = convexHull(lattice);
+  EXPECT_EQ(hull.size(), 4u);
+  EXPECT_NEAR(polygonArea(hull), 0.8 * 0.6, 1e-12);
+}
 
 TEST(MinAreaRectangle, RecoversARotatedRectangle) {
   const Point2 center{1.5, -0.5};
