@@ -341,8 +341,9 @@ def main():
           "`MapStore::open` + `loadAll` in process (objects decoded, R-tree bulk-loaded) with glibc's default heap, "
           "and `semmapd` started with the file (exec until listening; load time as semmapd logs it), which puts "
           "its heap on transparent huge pages (server/main.cpp): with 4 KiB pages most of a large reload is page "
-          "faults. Memory the machine has not handed out recently costs more to touch on a virtual machine: "
-          "the first start after other work used the memory can take several times longer.")
+          "faults. Huge pages need free 2 MiB blocks of memory: where other work has just fragmented it (here: "
+          "the in-process load just before), the kernel compacts memory first or falls back to small pages, "
+          "and a start takes longer than one right after another start (see docs/OPERATIONS.md, Capacity).")
         w("")
         rows = []
         for variant, title in (("with_clouds", "with clouds"), ("without_clouds", "without clouds")):
