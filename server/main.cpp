@@ -37,8 +37,9 @@ void blockShutdownSignals() {
 
 // semmapd keeps every object's point cloud in its heap: gigabytes for a
 // large map. With 4 KiB pages, reloading such a map at start is mostly page
-// faults (100,000 objects with clouds, 2.4 GB: 10 s, against 2 s with 2 MiB
-// pages; docs/PERFORMANCE.md). glibc puts its heap on transparent huge pages
+// faults (100,000 objects with clouds, 2.4 GB, measured here: 10 to 12.8 s
+// with 4 KiB pages, 2 to 7 s with 2 MiB pages, depending on how fragmented
+// free memory is; docs/OPERATIONS.md). glibc puts its heap on transparent huge pages
 // with the tunable glibc.malloc.hugetlb=1 (glibc 2.35 and later; it takes
 // effect when /sys/kernel/mm/transparent_hugepage/enabled is "madvise" or
 // "always"), but reads tunables only when a process starts: so semmapd

@@ -392,8 +392,9 @@ StatusOr<std::vector<StoredMap>> MapStore::loadAll(std::size_t max_changes) {
     }
   }
   // Reading the whole file through a memory map instead of one pread per
-  // page (SQLite's mmap_size); only while loading, so that a failing disk
-  // can never turn a later read into SIGBUS in the running server.
+  // page (SQLite's mmap_size); only while loading: through a memory map, a
+  // read error of a failing disk is SIGBUS instead of an error code, so the
+  // running server reads as usual.
   SEMMAP_RETURN_IF_ERROR(setMemoryMapBytes(kLoadMemoryMapBytes));
   std::vector<StoredMap> maps;
   Status loaded = Status::Ok();
