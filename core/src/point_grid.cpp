@@ -413,7 +413,6 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
   // The base block is shared by every query of a cell: gather its points
   // once per cell, coordinates apart so that the distances vectorize.
   std::vector<float> block_x, block_y, block_z, block_d2;
-  std::vector<double> distances;  // of the k + 1 nearest
   for (std::size_t s = 0; s < index.cellCount(); ++s) {
     bool has_query = false;
     for (std::uint32_t a = index.begin(s); a < index.end(s) && !has_query; ++a) has_query = query_of[index.idAt(a)] >= 0;
@@ -476,14 +475,10 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
       // The k + 1 nearest include the query itself (distance 0), which PCL
       // drops as its first result: sum the k + 1 and take the smallest off.
       const std::size_t nearest = std::min<std::size_t>(static_cast<std::size_t>(k) + 1, d2.size());
-      // The square roots first, in a loop of their own (it vectorises), then
-      // summed in the same order as before: the same double.
-      distances.resize(nearest);
-      for (std::size_t i = 0; i < nearest; ++i) distances[i] = std::sqrt(static_cast<double>(d2[i]));
       double sum = 0.0;
       float smallest = d2.empty() ? 0.0f : d2[0];
       for (std::size_t i = 0; i < nearest; ++i) {
-        sum += distances[i];
+        sum += std::sqrt(static_cast<double>(d2[i]));
         smallest = std::min(smallest, d2[i]);
       }
       sum -= std::sqrt(static_cast<double>(smallest));
