@@ -4,6 +4,8 @@
 #include <array>
 #include <limits>
 #include <numeric>
+#include <tuple>
+#include <utility>
 
 namespace semmap::grid {
 namespace {
@@ -32,6 +34,16 @@ constexpr std::array<std::array<int, 3>, 13> kForwardOffsets = {{{1, 0, 0},
                                                                  {0, 1, 1},
                                                                  {1, 1, 1}}};
 
+// The smallest and largest coordinates per axis of non-empty `cells`.
+std::pair<Cell, Cell> cellBounds(const std::vector<Cell>& cells) {
+  Cell lo = cells.front(), hi = cells.front();
+  for (const Cell& c : cells) {
+    lo = {std::min(lo.x, c.x), std::min(lo.y, c.y), std::min(lo.z, c.z)};
+    hi = {std::max(hi.x, c.x), std::max(hi.y, c.y), std::max(hi.z, c.z)};
+  }
+  return {lo, hi};
+}
+
 // Slots 0..n-1 of `cells` (distinct) sorted by cellLess. Sorting one 64-bit
 // key per cell (z, y, x offsets from the smallest, 21 bits each) instead of
 // comparing cells through their slots: the keys sort in cellLess order and
@@ -40,11 +52,7 @@ std::vector<std::uint32_t> slotsInCellOrder(const std::vector<Cell>& cells) {
   std::vector<std::uint32_t> order(cells.size());
   std::iota(order.begin(), order.end(), 0u);
   if (cells.empty()) return order;
-  Cell lo = cells.front(), hi = cells.front();
-  for (const Cell& c : cells) {
-    lo = {std::min(lo.x, c.x), std::min(lo.y, c.y), std::min(lo.z, c.z)};
-    hi = {std::max(hi.x, c.x), std::max(hi.y, c.y), std::max(hi.z, c.z)};
-  }
+  const auto [lo, hi] = cellBounds(cells);
   constexpr std::int64_t kAxisBits = 21;
   constexpr std::int64_t kAxisCells = std::int64_t{1} << kAxisBits;
   if (std::int64_t{hi.x} - lo.x >= kAxisCells || std::int64_t{hi.y} - lo.y >= kAxisCells ||
@@ -136,11 +144,7 @@ CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const in
     points_[position] = points[static_cast<std::size_t>(ids[n])];
   }
   if (table_.size() > 0) {
-    min_ = max_ = table_.cells().front();
-    for (const Cell& c : table_.cells()) {
-      min_ = {std::min(min_.x, c.x), std::min(min_.y, c.y), std::min(min_.z, c.z)};
-      max_ = {std::max(max_.x, c.x), std::max(max_.y, c.y), std::max(max_.z, c.z)};
-    }
+    std::tie(min_, max_) = cellBounds(table_.cells());
     const std::int64_t nx = std::int64_t{max_.x} - min_.x + 1, ny = std::int64_t{max_.y} - min_.y + 1,
                        nz = std::int64_t{max_.z} - min_.z + 1;
     // A depth frame's points fill a few percent of their box: a box of up
