@@ -26,3 +26,6 @@ target_link_libraries(semmap_core
   PRIVATE ${PCL_LIBRARIES} semmap_warnings)
 target_include_directories(semmap_core SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
 target_compile_definitions(semmap_core PRIVATE ${PCL_DEFINITIONS})
+# The engine never reads errno after a math call: without it, std::sqrt is
+# one instruction that loops can vectorize (outlier removal's distances).
+target_compile_options(semmap_core PRIVATE -fno-math-errno)

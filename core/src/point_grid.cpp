@@ -77,6 +77,121 @@ std::vector<std::uint32_t> slotsInCellOrder(const std::vector<Cell>& cells) {
   return order;
 }
 
+// The `want` smallest of one query's candidate squared distances. Ranked
+// by a histogram over [0, 2 guess), the guess being the previous query's
+// want-th: neighbouring queries have about the same, and squared distances
+// to the points of a surface spread evenly (as the area within a radius
+// does), so the bucket that holds the want-th holds a few values, and only
+// those need sorting. The last bucket takes everything beyond.
+class NearestSelector {
+ public:
+  explicit NearestSelector(std::size_t want) : want_(want), nearest_(want + 1) {}
+
+  // Starts a query whose want-th smallest is expected near guess2.
+  void start(float guess2) {
+    const float scale = static_cast<float>(kBuckets) / (2.0f * guess2);
+    scale_ = std::isfinite(scale) ? scale : 0.0f;  // a guess of 0: one bucket, all ranked
+    d2_.clear();
+    bucket_of_.clear();
+    count_.fill(0);
+  }
+  // Adds the squared distances from p to the n points (xs, ys, zs).
+  void addBlock(const Eigen::Vector3f& p, const float* xs, const float* ys, const float* zs, std::size_t n) {
+    const std::size_t first = d2_.size();
+    d2_.resize(first + n);
+    bucket_of_.resize(first + n);
+    // Raw pointers, so that the loop vectorizes. Summed in the order of
+    // Eigen's squaredNorm, so that the distances are the same floats as
+    // add((p - q).squaredNorm()) and the kd-tree's.
+    float* values = d2_.data() + first;
+    std::uint32_t* buckets = bucket_of_.data() + first;
+    const float scale = scale_;  // a local: the float stores could alias the member
+    for (std::size_t i = 0; i < n; ++i) {
+      const float dx = p.x() - xs[i], dy = p.y() - ys[i], dz = p.z() - zs[i];
+      const float d = dx * dx + dy * dy + dz * dz;
+      values[i] = d;
+      buckets[i] = bucketOf(d, scale);
+    }
+    // Four histograms, so that increments of one bucket in a row do not
+    // wait for each other.
+    std::array<std::array<std::uint32_t, kBuckets + 1>, 4> partial{};
+    std::size_t i = 0;
+    for (; i + 4 <= n; i += 4) {
+      ++partial[0][buckets[i]];
+      ++partial[1][buckets[i + 1]];
+      ++partial[2][buckets[i + 2]];
+      ++partial[3][buckets[i + 3]];
+    }
+    for (; i < n; ++i) ++partial[0][buckets[i]];
+    for (std::size_t b = 0; b <= kBuckets; ++b) count_[b] += partial[0][b] + partial[1][b] + partial[2][b] + partial[3][b];
+  }
+  void add(float d) {
+    const std::uint32_t b = bucketOf(d, scale_);
+    d2_.push_back(d);
+    bucket_of_.push_back(b);
+    ++count_[b];
+  }
+  std::size_t size() const { return d2_.size(); }
+
+  // The want-th smallest candidate (requires size() >= want); also puts
+  // the want smallest in nearest().
+  float rank() {
+    std::size_t below = 0;
+    std::uint32_t nth = 0;
+    while (below + count_[nth] < want_) below += count_[nth++];
+    ranked_.resize(count_[nth] + 1);
+    const float* values = d2_.data();
+    const std::uint32_t* buckets = bucket_of_.data();
+    float* into_ranked = ranked_.data();
+    float* into_nearest = nearest_.data();
+    std::size_t in_bucket = 0, in_lower = 0;
+    for (std::size_t i = 0, n = d2_.size(); i < n; ++i) {  // branch-free compactions
+      const float v = values[i];
+      into_ranked[in_bucket] = v;
+      in_bucket += buckets[i] == nth ? 1 : 0;
+      into_nearest[in_lower] = v;
+      in_lower += buckets[i] < nth ? 1 : 0;
+    }
+    // The lower buckets' `below` values, then the smallest of the bucket.
+    const auto rank = static_cast<std::ptrdiff_t>(want_ - below - 1);
+    std::nth_element(ranked_.begin(), ranked_.begin() + rank, ranked_.begin() + static_cast<std::ptrdiff_t>(in_bucket));
+    std::copy(ranked_.begin(), ranked_.begin() + rank + 1, nearest_.begin() + static_cast<std::ptrdiff_t>(below));
+    return ranked_[static_cast<std::size_t>(rank)];
+  }
+  // The sum of the square roots of the want smallest, after rank().
+  double sumOfNearestDistances() {
+    // Square roots in a loop of their own and two sums, so that both
+    // vectorize or pipeline.
+    double* roots = roots_.data();
+    for (std::size_t i = 0; i < want_; ++i) roots[i] = std::sqrt(static_cast<double>(nearest_[i]));
+    double even = 0.0, odd = 0.0;
+    std::size_t i = 0;
+    for (; i + 1 < want_; i += 2) {
+      even += roots[i];
+      odd += roots[i + 1];
+    }
+    if (i < want_) even += roots[i];
+    return even + odd;
+  }
+
+ private:
+  static constexpr std::uint32_t kBuckets = 32;
+  static std::uint32_t bucketOf(float d, float scale) {
+    const float x = d * scale;
+    constexpr auto kTop = static_cast<float>(kBuckets);
+    return static_cast<std::uint32_t>(static_cast<std::int32_t>(x < kTop ? x : kTop));
+  }
+
+  std::size_t want_;
+  float scale_ = 0.0f;  // bucket = squared distance * scale_, at most kBuckets
+  std::vector<float> d2_;
+  std::vector<std::uint32_t> bucket_of_;
+  std::array<std::uint32_t, kBuckets + 1> count_{};
+  std::vector<float> ranked_;  // the want-th's bucket
+  std::vector<float> nearest_;  // want + 1: room for a compaction's last write
+  std::vector<double> roots_ = std::vector<double>(want_);
+};
+
 }  // namespace
 
 CellTable::CellTable(std::size_t expected_cells)
@@ -318,10 +433,6 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
   const int span_cells =
       std::max({index.maxCell().x - index.minCell().x, index.maxCell().y - index.minCell().y,
                 index.maxCell().z - index.minCell().z});
-
-  // The candidates' squared distances: every point of the query's block
-  // (within the query's bound, when it has one).
-  std::vector<float> d2;
   // How far p is from the outside of the (2r+1)^3 block of cells around its
   // cell c: no point outside the block is nearer than that.
   auto clearance = [&](const Eigen::Vector3f& p, const Cell& c, int r) {
@@ -330,85 +441,29 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
     const Eigen::Vector3d q = p.cast<double>();
     return std::min((q - lo).minCoeff(), (hi - q).minCoeff());
   };
-  // Whether the k + 1 smallest of d2 (moved to its front) are the k + 1
-  // nearest of all points: the (k+1)-th is no farther than the block's
-  // clearance, or the block covers every occupied cell.
-  // Moves the k + 1 smallest of d2 to its front, d2[k] the largest of them.
-  // Neighbouring queries have about the same (k+1)-th distance: split at the
-  // last one's first (without branches: which side a candidate falls on is
-  // a coin toss), and the k + 1 smallest are the values below it give or
-  // take a few, taken off or added one extreme at a time; only when many are
-  // off does a selection run (over the one side that holds the k-th).
-  constexpr std::size_t kFewOff = 8;
+  // The k + 1 nearest include the query itself (distance 0), which PCL
+  // drops as its first result: their sum is that of the k others.
+  const std::size_t want = static_cast<std::size_t>(k) + 1;
+  NearestSelector nearest(want);
   float guess2 = static_cast<float>(typical_kth_distance_m * typical_kth_distance_m);
-  std::vector<float> below, above;
-  auto selectNearest = [&] {
-    const std::size_t want = static_cast<std::size_t>(k) + 1, n = d2.size();
-    below.resize(n);
-    above.resize(n);
-    std::size_t nb = 0, na = 0;
-    for (const float d : d2) {
-      below[nb] = d;
-      above[na] = d;
-      const bool low = d <= guess2;
-      nb += low ? 1 : 0;
-      na += low ? 0 : 1;
-    }
-    auto argExtreme = [](const std::vector<float>& v, std::size_t size, bool largest) {
-      std::size_t at = 0;
-      for (std::size_t i = 1; i < size; ++i) {
-        if (largest ? v[i] > v[at] : v[i] < v[at]) at = i;
-      }
-      return at;
-    };
-    if (nb >= want && nb - want <= kFewOff) {
-      for (; nb > want; --nb) std::swap(below[argExtreme(below, nb, true)], below[nb - 1]);  // largest to the end
-      std::swap(below[argExtreme(below, want, true)], below[want - 1]);
-      // below[0..nb) are the k + 1 nearest; the taken-off ones follow them.
-      nb = n - na;
-    } else if (nb < want && want - nb <= kFewOff) {
-      // Every value above the guess is larger than every value below it: the
-      // smallest of above, in increasing order, come next.
-      for (; nb < want; ++nb) {
-        const std::size_t at = argExtreme(above, na, false);
-        below[nb] = above[at];
-        above[at] = above[--na];
-      }
-    } else if (nb >= want) {
-      std::nth_element(below.begin(), below.begin() + k, below.begin() + static_cast<std::ptrdiff_t>(nb));
-      nb = n - na;
-    } else {
-      std::copy(above.begin(), above.begin() + static_cast<std::ptrdiff_t>(na), below.begin() + static_cast<std::ptrdiff_t>(nb));
-      std::nth_element(below.begin() + static_cast<std::ptrdiff_t>(nb), below.begin() + k, below.begin() + static_cast<std::ptrdiff_t>(n));
-      nb = n;
-      na = 0;
-    }
-    std::copy(below.begin(), below.begin() + static_cast<std::ptrdiff_t>(nb), d2.begin());
-    std::copy(above.begin(), above.begin() + static_cast<std::ptrdiff_t>(na), d2.begin() + static_cast<std::ptrdiff_t>(nb));
-    guess2 = d2[static_cast<std::size_t>(k)];
-  };
+  // Whether the k + 1 nearest candidates are the k + 1 nearest of all
+  // points: the (k+1)-th is no farther than the block's clearance, or the
+  // block covers every occupied cell.
   auto settled = [&](const Eigen::Vector3f& p, const Cell& c, int r) {
-    if (r > span_cells) {
-      if (static_cast<int>(d2.size()) > k) selectNearest();
-      return true;
-    }
-    if (static_cast<int>(d2.size()) <= k) return false;
-    selectNearest();
-    return std::sqrt(static_cast<double>(d2[static_cast<std::size_t>(k)])) <= clearance(p, c, r);
+    if (nearest.size() < want) return r > span_cells;
+    guess2 = nearest.rank();
+    return r > span_cells || std::sqrt(static_cast<double>(guess2)) <= clearance(p, c, r);
   };
-  // Adds the candidates of the cells at Chebyshev distance exactly r from c
+  // Adds the points of the cells at Chebyshev distance exactly r from c
   // (the shell that widens the block from radius r - 1 to r).
-  auto addShell = [&](const Eigen::Vector3f& p, const Cell& c, int r, float bound2) {
+  auto addShell = [&](const Eigen::Vector3f& p, const Cell& c, int r) {
     for (int dz = -r; dz <= r; ++dz) {
       for (int dy = -r; dy <= r; ++dy) {
         const bool face = dz == -r || dz == r || dy == -r || dy == r;
         for (int dx = -r; dx <= r; dx += face ? 1 : 2 * r) {
           const std::uint32_t t = index.slotOf(offset(c, dx, dy, dz));
           if (t == CellTable::kEmpty) continue;
-          for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) {
-            const float d = (p - index.pointAt(b)).squaredNorm();
-            if (d <= bound2) d2.push_back(d);
-          }
+          for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) nearest.add((p - index.pointAt(b)).squaredNorm());
         }
       }
     }
@@ -416,7 +471,7 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
 
   // The base block is shared by every query of a cell: gather its points
   // once per cell, coordinates apart so that the distances vectorize.
-  std::vector<float> block_x, block_y, block_z, block_d2;
+  std::vector<float> block_x, block_y, block_z;
   for (std::size_t s = 0; s < index.cellCount(); ++s) {
     bool has_query = false;
     for (std::uint32_t a = index.begin(s); a < index.end(s) && !has_query; ++a) has_query = query_of[index.idAt(a)] >= 0;
@@ -439,54 +494,28 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
         }
       }
     }
-    const std::size_t block_size = block_x.size();
-    block_d2.resize(block_size);
-    // The previous query's (k+1)-th nearest distance bounds this one's by
-    // the triangle inequality (its k + 1 nearest are within that plus the
-    // step between the two): only candidates within the bound need ranking.
-    double previous_radius = -1.0;
-    Eigen::Vector3f previous;
     for (std::uint32_t a = index.begin(s); a < index.end(s); ++a) {
       const int q = query_of[index.idAt(a)];
       if (q < 0) continue;
       const Eigen::Vector3f& p = index.pointAt(a);
-      // Summed in the order of Eigen's squaredNorm, so that the distances
-      // are the same floats as those of the shells and of the kd-tree.
-      for (std::size_t b = 0; b < block_size; ++b) {
-        const float dx = p.x() - block_x[b], dy = p.y() - block_y[b], dz = p.z() - block_z[b];
-        block_d2[b] = dx * dx + dy * dy + dz * dz;
-      }
-      float bound2 = std::numeric_limits<float>::infinity();
-      if (previous_radius >= 0.0) {
-        const double bound = previous_radius + static_cast<double>((p - previous).norm());
-        bound2 = static_cast<float>(bound * bound * (1.0 + 1e-6));  // float rounding of d2
-      }
-      d2.resize(block_size);
-      std::size_t n = 0;
-      for (std::size_t b = 0; b < block_size; ++b) {  // branch-free compaction
-        d2[n] = block_d2[b];
-        n += block_d2[b] <= bound2 ? 1 : 0;
-      }
-      d2.resize(n);
+      nearest.start(guess2);
+      nearest.addBlock(p, block_x.data(), block_y.data(), block_z.data(), block_x.size());
       // Sometimes (sparse surroundings, a point near its block's side) the
       // block is too small: widen it shell by shell until the result is
-      // exact. Points beyond the bound cannot be among the k + 1 nearest.
-      for (int r = kBaseRadius; !settled(p, c, r);) addShell(p, c, ++r, bound2);
-      if (static_cast<int>(d2.size()) > k) {
-        previous_radius = std::sqrt(static_cast<double>(d2[static_cast<std::size_t>(k)]));
-        previous = p;
+      // exact. Far from everything (an outlier, a hint far too small), a
+      // block of more cells than there are points costs more than taking
+      // every point: then all are candidates, as if the block covered all.
+      for (int r = kBaseRadius; !settled(p, c, r);) {
+        const std::int64_t next_block_cells = std::int64_t{2 * r + 3} * (2 * r + 3) * (2 * r + 3);
+        if (next_block_cells <= static_cast<std::int64_t>(points.size())) {
+          addShell(p, c, ++r);
+          continue;
+        }
+        nearest.start(guess2);
+        for (std::uint32_t b = 0; b < index.memberCount(); ++b) nearest.add((p - index.pointAt(b)).squaredNorm());
+        r = std::max(r, span_cells) + 1;
       }
-      // The k + 1 nearest include the query itself (distance 0), which PCL
-      // drops as its first result: sum the k + 1 and take the smallest off.
-      const std::size_t nearest = std::min<std::size_t>(static_cast<std::size_t>(k) + 1, d2.size());
-      double sum = 0.0;
-      float smallest = d2.empty() ? 0.0f : d2[0];
-      for (std::size_t i = 0; i < nearest; ++i) {
-        sum += std::sqrt(static_cast<double>(d2[i]));
-        smallest = std::min(smallest, d2[i]);
-      }
-      sum -= std::sqrt(static_cast<double>(smallest));
-      out[static_cast<std::size_t>(q)] = static_cast<float>(sum / k);
+      out[static_cast<std::size_t>(q)] = static_cast<float>(nearest.sumOfNearestDistances() / k);
     }
   }
   return out;

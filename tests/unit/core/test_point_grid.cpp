@@ -169,6 +169,48 @@ TEST(PointGrid, MeanNeighbourDistancesEqualPclStatisticalOutlierRemoval) {
   }
 }
 
+// The mean distance to the k nearest by brute force: every distance, ranked.
+std::vector<float> bruteMeanNeighbourDistances(const Cloud& points, const std::vector<int>& queries, int k) {
+  std::vector<float> out;
+  for (int q : queries) {
+    std::vector<float> d2;
+    for (const auto& p : points) d2.push_back((p - points[static_cast<std::size_t>(q)]).squaredNorm());
+    std::nth_element(d2.begin(), d2.begin() + k, d2.end());
+    std::sort(d2.begin(), d2.begin() + k + 1);
+    double sum = 0.0;
+    for (int i = 1; i <= k; ++i) sum += std::sqrt(static_cast<double>(d2[static_cast<std::size_t>(i)]));
+    out.push_back(static_cast<float>(sum / k));
+  }
+  return out;
+}
+
+// The search ranks candidates by a histogram scaled to the previous query's
+// k-th distance: exact also where that guess is far off (a dense clump next
+// to sparse noise), zero (more than k points in one place) or tied (many
+// points at one distance).
+TEST(PointGrid, MeanNeighbourDistancesAreExactForDuplicatesTiesAndJumpsInDensity) {
+  constexpr int kK = 50;
+  Cloud points = randomScene(11, 3, 400, 0.005, 300);
+  for (int i = 0; i < 2 * kK; ++i) points.emplace_back(0.3f, 0.3f, 0.3f);  // one place, 100 times
+  for (int i = 0; i < 4 * kK; ++i) {  // a ring: 200 points at one distance from its centre
+    const float a = static_cast<float>(i) * 2.0f * static_cast<float>(M_PI) / (4 * kK);
+    points.emplace_back(-0.3f + 0.1f * std::cos(a), -0.3f + 0.1f * std::sin(a), -0.3f);
+  }
+  points.emplace_back(-0.3f, -0.3f, -0.3f);
+  std::vector<int> queries(points.size());
+  std::iota(queries.begin(), queries.end(), 0);
+  const std::vector<float> expected = bruteMeanNeighbourDistances(points, queries, kK);
+  for (double kth : {0.001, 0.04, 0.5}) {
+    const std::vector<float> ours = grid::meanNeighbourDistances(points, queries, kK, kth);
+    ASSERT_EQ(ours.size(), expected.size());
+    for (std::size_t q = 0; q < ours.size(); ++q) {
+      // Equal up to the order of the double sum.
+      ASSERT_NEAR(ours[q], expected[q], 1e-6f * std::max(expected[q], 1e-3f)) << "query " << q << ", kth " << kth;
+    }
+    EXPECT_EQ(ours[points.size() - 1], expected[points.size() - 1]);
+  }
+}
+
 // The grid looks cells up in a dense array over the occupied box when the
 // box is small for the number of points, else in its hash table. One point
 // a kilometre away makes the box huge: both layouts must give the same
