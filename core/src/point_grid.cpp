@@ -44,36 +44,50 @@ std::pair<Cell, Cell> cellBounds(const std::vector<Cell>& cells) {
   return {lo, hi};
 }
 
-// Slots 0..n-1 of `cells` (distinct) sorted by cellLess. Sorting one 64-bit
-// key per cell (z, y, x offsets from the smallest, 21 bits each) instead of
-// comparing cells through their slots: the keys sort in cellLess order and
-// are unique. A box too large for 21 bits an axis sorts the slots directly.
+// Slots 0..n-1 of `cells` (distinct) sorted by cellLess. Each cell's
+// offset in the cells' bounding box, x fastest, is a key in cellLess order;
+// when the box has at most 2^32 cells the keys are sorted by a radix sort
+// (a few linear passes instead of n log n comparisons), else the slots are
+// compared through their cells.
 std::vector<std::uint32_t> slotsInCellOrder(const std::vector<Cell>& cells) {
   std::vector<std::uint32_t> order(cells.size());
   std::iota(order.begin(), order.end(), 0u);
   if (cells.empty()) return order;
   const auto [lo, hi] = cellBounds(cells);
-  constexpr std::int64_t kAxisBits = 21;
-  constexpr std::int64_t kAxisCells = std::int64_t{1} << kAxisBits;
-  if (std::int64_t{hi.x} - lo.x >= kAxisCells || std::int64_t{hi.y} - lo.y >= kAxisCells ||
-      std::int64_t{hi.z} - lo.z >= kAxisCells) {
+  const std::uint64_t nx = static_cast<std::uint64_t>(std::int64_t{hi.x} - lo.x) + 1,
+                      ny = static_cast<std::uint64_t>(std::int64_t{hi.y} - lo.y) + 1,
+                      nz = static_cast<std::uint64_t>(std::int64_t{hi.z} - lo.z) + 1;
+  constexpr std::uint64_t kKeyCells = std::uint64_t{1} << 32;
+  if (nx > kKeyCells || ny > kKeyCells || nx * ny > kKeyCells || nx * ny * nz > kKeyCells) {
     std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return cellLess(cells[a], cells[b]); });
     return order;
   }
-  struct Keyed {
-    std::uint64_t key;
-    std::uint32_t slot;
-  };
-  std::vector<Keyed> keyed(cells.size());
-  for (std::uint32_t slot = 0; slot < cells.size(); ++slot) {
+  std::vector<std::uint32_t> keys(cells.size());
+  for (std::size_t slot = 0; slot < cells.size(); ++slot) {
     const Cell& c = cells[slot];
-    const auto dx = static_cast<std::uint64_t>(std::int64_t{c.x} - lo.x);
-    const auto dy = static_cast<std::uint64_t>(std::int64_t{c.y} - lo.y);
-    const auto dz = static_cast<std::uint64_t>(std::int64_t{c.z} - lo.z);
-    keyed[slot] = {(dz << (2 * kAxisBits)) | (dy << kAxisBits) | dx, slot};
+    keys[slot] = static_cast<std::uint32_t>(
+        (static_cast<std::uint64_t>(std::int64_t{c.z} - lo.z) * ny + static_cast<std::uint64_t>(std::int64_t{c.y} - lo.y)) * nx +
+        static_cast<std::uint64_t>(std::int64_t{c.x} - lo.x));
   }
-  std::sort(keyed.begin(), keyed.end(), [](const Keyed& a, const Keyed& b) { return a.key < b.key; });
-  for (std::size_t i = 0; i < keyed.size(); ++i) order[i] = keyed[i].slot;
+  // Least significant digit first; each pass is stable, so after the pass
+  // of the highest digit that is not always 0 the keys are in order.
+  constexpr int kDigitBits = 11;
+  constexpr std::uint32_t kDigitMask = (1u << kDigitBits) - 1;
+  const std::uint64_t largest_key = nx * ny * nz - 1;
+  std::vector<std::uint32_t> sorted_keys(cells.size()), sorted_order(cells.size());
+  std::vector<std::uint32_t> first(std::size_t{1} << kDigitBits);
+  for (int shift = 0; shift < 32 && (largest_key >> shift) != 0; shift += kDigitBits) {
+    std::fill(first.begin(), first.end(), 0u);
+    for (const std::uint32_t key : keys) ++first[(key >> shift) & kDigitMask];
+    std::exclusive_scan(first.begin(), first.end(), first.begin(), 0u);
+    for (std::size_t i = 0; i < keys.size(); ++i) {
+      const std::uint32_t at = first[(keys[i] >> shift) & kDigitMask]++;
+      sorted_keys[at] = keys[i];
+      sorted_order[at] = order[i];
+    }
+    keys.swap(sorted_keys);
+    order.swap(sorted_order);
+  }
   return order;
 }
 
@@ -247,7 +261,17 @@ CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const in
     }
     slot_of[n] = last;
   }
-  begin_.assign(table_.size() + 1, 0);
+  // Slots in cell order (z, y, x): the occupied cells of a row of the grid
+  // are then consecutive slots, and their members consecutive positions.
+  const std::vector<std::uint32_t> order = slotsInCellOrder(table_.cells());
+  slot_of_entry_.resize(order.size());
+  cells_.resize(order.size());
+  for (std::uint32_t slot = 0; slot < order.size(); ++slot) {
+    slot_of_entry_[order[slot]] = slot;
+    cells_[slot] = table_.cells()[order[slot]];
+  }
+  for (std::uint32_t& slot : slot_of) slot = slot_of_entry_[slot];
+  begin_.assign(cells_.size() + 1, 0);
   for (std::uint32_t s : slot_of) ++begin_[s + 1];
   std::partial_sum(begin_.begin(), begin_.end(), begin_.begin());
   std::vector<std::uint32_t> fill(begin_.begin(), begin_.end() - 1);
@@ -258,8 +282,8 @@ CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const in
     members_[position] = ids[n];
     points_[position] = points[static_cast<std::size_t>(ids[n])];
   }
-  if (table_.size() > 0) {
-    std::tie(min_, max_) = cellBounds(table_.cells());
+  if (!cells_.empty()) {
+    std::tie(min_, max_) = cellBounds(cells_);
     const std::int64_t nx = std::int64_t{max_.x} - min_.x + 1, ny = std::int64_t{max_.y} - min_.y + 1,
                        nz = std::int64_t{max_.z} - min_.z + 1;
     // A depth frame's points fill a few percent of their box: a box of up
@@ -272,15 +296,26 @@ CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const in
       extent_[1] = static_cast<std::uint32_t>(ny);
       extent_[2] = static_cast<std::uint32_t>(nz);
       dense_.assign(static_cast<std::size_t>(nx * ny * nz), CellTable::kEmpty);
-      const std::vector<Cell>& cells = table_.cells();
-      for (std::uint32_t slot = 0; slot < cells.size(); ++slot) {
-        const Cell& c = cells[slot];
+      for (std::uint32_t slot = 0; slot < cells_.size(); ++slot) {
+        const Cell& c = cells_[slot];
         dense_[(static_cast<std::size_t>(c.z - min_.z) * extent_[1] + static_cast<std::size_t>(c.y - min_.y)) *
                    extent_[0] +
                static_cast<std::size_t>(c.x - min_.x)] = slot;
       }
     }
   }
+}
+
+std::pair<std::uint32_t, std::uint32_t> CellIndex::rowPositions(const Cell& first, int cells) const {
+  std::uint32_t lowest = CellTable::kEmpty, highest = CellTable::kEmpty;
+  for (int dx = 0; dx < cells; ++dx) {
+    const std::uint32_t slot = slotOf(offset(first, dx, 0, 0));
+    if (slot == CellTable::kEmpty) continue;
+    if (lowest == CellTable::kEmpty) lowest = slot;
+    highest = slot;
+  }
+  if (lowest == CellTable::kEmpty) return {0, 0};
+  return {begin(lowest), end(highest)};
 }
 
 Cloud voxelCentroids(std::span<const Eigen::Vector3f> points, double leaf_m) {
@@ -460,10 +495,11 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
     for (int dz = -r; dz <= r; ++dz) {
       for (int dy = -r; dy <= r; ++dy) {
         const bool face = dz == -r || dz == r || dy == -r || dy == r;
-        for (int dx = -r; dx <= r; dx += face ? 1 : 2 * r) {
-          const std::uint32_t t = index.slotOf(offset(c, dx, dy, dz));
-          if (t == CellTable::kEmpty) continue;
-          for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) nearest.add((p - index.pointAt(b)).squaredNorm());
+        // A face's whole row, else the row's two ends.
+        for (int dx = -r; dx <= r; dx += 2 * r) {
+          const auto [row_begin, row_end] = index.rowPositions(offset(c, dx, dy, dz), face ? 2 * r + 1 : 1);
+          for (std::uint32_t b = row_begin; b < row_end; ++b) nearest.add((p - index.pointAt(b)).squaredNorm());
+          if (face) break;
         }
       }
     }
@@ -482,15 +518,12 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
     block_z.clear();
     for (int dz = -kBaseRadius; dz <= kBaseRadius; ++dz) {
       for (int dy = -kBaseRadius; dy <= kBaseRadius; ++dy) {
-        for (int dx = -kBaseRadius; dx <= kBaseRadius; ++dx) {
-          const std::uint32_t t = index.slotOf(offset(c, dx, dy, dz));
-          if (t == CellTable::kEmpty) continue;
-          for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) {
-            const Eigen::Vector3f& q = index.pointAt(b);
-            block_x.push_back(q.x());
-            block_y.push_back(q.y());
-            block_z.push_back(q.z());
-          }
+        const auto [row_begin, row_end] = index.rowPositions(offset(c, -kBaseRadius, dy, dz), 2 * kBaseRadius + 1);
+        for (std::uint32_t b = row_begin; b < row_end; ++b) {
+          const Eigen::Vector3f& q = index.pointAt(b);
+          block_x.push_back(q.x());
+          block_y.push_back(q.y());
+          block_z.push_back(q.z());
         }
       }
     }

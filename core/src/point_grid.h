@@ -13,6 +13,7 @@
 #include <cmath>
 #include <cstdint>
 #include <span>
+#include <utility>
 #include <vector>
 
 #include "semmap/core/types.h"
@@ -89,7 +90,8 @@ class CellIndex {
 
   float cellSize() const { return cell_size_; }
   std::size_t cellCount() const { return table_.size(); }
-  const Cell& cell(std::size_t slot) const { return table_.cells()[slot]; }
+  // Slots are numbered in cell order (cellLess).
+  const Cell& cell(std::size_t slot) const { return cells_[slot]; }
   // Members are numbered by position 0..n-1, grouped by slot: slot s holds
   // positions begin(s)..end(s)-1.
   std::uint32_t begin(std::size_t slot) const { return begin_[slot]; }
@@ -100,7 +102,10 @@ class CellIndex {
   std::size_t memberCount() const { return members_.size(); }
   // The slot of a cell, or CellTable::kEmpty.
   std::uint32_t slotOf(const Cell& c) const {
-    if (dense_.empty()) return table_.find(c);
+    if (dense_.empty()) {
+      const std::uint32_t entry = table_.find(c);
+      return entry == CellTable::kEmpty ? entry : slot_of_entry_[entry];
+    }
     // In unsigned arithmetic (no overflow): a cell below the box wraps
     // around to a large offset, outside the extent.
     const std::uint32_t x = static_cast<std::uint32_t>(c.x) - static_cast<std::uint32_t>(min_.x),
@@ -109,6 +114,10 @@ class CellIndex {
     if (x >= extent_[0] || y >= extent_[1] || z >= extent_[2]) return CellTable::kEmpty;
     return dense_[(static_cast<std::size_t>(z) * extent_[1] + y) * extent_[0] + x];
   }
+  // The positions of the members of the cells `first` .. `first` + (cells
+  // - 1, 0, 0) along x: one range, as slots are in cell order (empty if
+  // those cells are).
+  std::pair<std::uint32_t, std::uint32_t> rowPositions(const Cell& first, int cells) const;
   Cell cellOfPoint(const Eigen::Vector3f& p) const { return cellOf(p, inverse_size_); }
   // Whether slotOf reads the dense array (else the hash table).
   bool denseLookup() const { return !dense_.empty(); }
@@ -118,7 +127,9 @@ class CellIndex {
 
  private:
   float cell_size_, inverse_size_;
-  CellTable table_;
+  CellTable table_;                    // cell -> entry, in order of first appearance
+  std::vector<std::uint32_t> slot_of_entry_;  // table entry -> slot
+  std::vector<Cell> cells_;            // by slot
   std::vector<int> members_;           // ids grouped by slot
   Cloud points_;                       // points by position
   std::vector<std::uint32_t> begin_;   // slot -> first member; size cells + 1
