@@ -277,8 +277,10 @@ CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const in
   std::vector<std::uint32_t> fill(begin_.begin(), begin_.end() - 1);
   members_.resize(ids.size());
   points_.resize(ids.size());
+  position_of_.resize(ids.size());
   for (std::size_t n = 0; n < ids.size(); ++n) {
     const std::uint32_t position = fill[slot_of[n]]++;
+    position_of_[n] = position;
     members_[position] = ids[n];
     points_[position] = points[static_cast<std::size_t>(ids[n])];
   }
@@ -304,18 +306,6 @@ CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const in
       }
     }
   }
-}
-
-std::pair<std::uint32_t, std::uint32_t> CellIndex::rowPositions(const Cell& first, int cells) const {
-  std::uint32_t lowest = CellTable::kEmpty, highest = CellTable::kEmpty;
-  for (int dx = 0; dx < cells; ++dx) {
-    const std::uint32_t slot = slotOf(offset(first, dx, 0, 0));
-    if (slot == CellTable::kEmpty) continue;
-    if (lowest == CellTable::kEmpty) lowest = slot;
-    highest = slot;
-  }
-  if (lowest == CellTable::kEmpty) return {0, 0};
-  return {begin(lowest), end(highest)};
 }
 
 Cloud voxelCentroids(std::span<const Eigen::Vector3f> points, double leaf_m) {
@@ -425,21 +415,23 @@ std::vector<std::vector<int>> euclideanClusters(std::span<const Eigen::Vector3f>
       }
     }
   }
-  // Group positions by root.
+  // Group by root in the order of `ids`: ascending ids (as callers pass
+  // them) make ascending groups without sorting each.
   std::vector<int> group_of(parent.size(), -1);
   std::vector<std::vector<int>> groups;
-  for (std::uint32_t i = 0; i < parent.size(); ++i) {
-    const std::uint32_t r = root(i);
+  for (std::size_t n = 0; n < ids.size(); ++n) {
+    const std::uint32_t r = root(index.positionOf(n));
     if (group_of[r] < 0) {
       group_of[r] = static_cast<int>(groups.size());
       groups.emplace_back();
     }
-    groups[static_cast<std::size_t>(group_of[r])].push_back(index.idAt(i));
+    groups[static_cast<std::size_t>(group_of[r])].push_back(ids[n]);
   }
+  const bool ascending = std::is_sorted(ids.begin(), ids.end());
   for (auto& g : groups) {
     const int size = static_cast<int>(g.size());
     if (size < min_points || size > max_points) continue;
-    std::sort(g.begin(), g.end());
+    if (!ascending) std::sort(g.begin(), g.end());
     out.push_back(std::move(g));
   }
   std::sort(out.begin(), out.end(), [](const auto& a, const auto& b) {

@@ -10,6 +10,7 @@
 #pragma once
 
 #include <Eigen/Core>
+#include <algorithm>
 #include <cmath>
 #include <cstdint>
 #include <span>
@@ -97,6 +98,8 @@ class CellIndex {
   std::uint32_t begin(std::size_t slot) const { return begin_[slot]; }
   std::uint32_t end(std::size_t slot) const { return begin_[slot + 1]; }
   int idAt(std::uint32_t position) const { return members_[position]; }
+  // The position of ids[n].
+  std::uint32_t positionOf(std::size_t n) const { return position_of_[n]; }
   // The member's point, stored contiguously by position for cache locality.
   const Eigen::Vector3f& pointAt(std::uint32_t position) const { return points_[position]; }
   std::size_t memberCount() const { return members_.size(); }
@@ -117,7 +120,34 @@ class CellIndex {
   // The positions of the members of the cells `first` .. `first` + (cells
   // - 1, 0, 0) along x: one range, as slots are in cell order (empty if
   // those cells are).
-  std::pair<std::uint32_t, std::uint32_t> rowPositions(const Cell& first, int cells) const;
+  std::pair<std::uint32_t, std::uint32_t> rowPositions(const Cell& first, int cells) const {
+    std::uint32_t lowest = CellTable::kEmpty, highest = CellTable::kEmpty;
+    if (dense_.empty()) {
+      for (int dx = 0; dx < cells; ++dx) {
+        const std::uint32_t slot = slotOf({first.x + dx, first.y, first.z});
+        if (slot == CellTable::kEmpty) continue;
+        if (lowest == CellTable::kEmpty) lowest = slot;
+        highest = slot;
+      }
+    } else {
+      // One row of the dense array (unsigned offsets: below the box wraps
+      // around to outside it).
+      const std::uint32_t y = static_cast<std::uint32_t>(first.y) - static_cast<std::uint32_t>(min_.y),
+                          z = static_cast<std::uint32_t>(first.z) - static_cast<std::uint32_t>(min_.z);
+      if (y >= extent_[1] || z >= extent_[2]) return {0, 0};
+      const std::int64_t x_first = std::int64_t{first.x} - min_.x;
+      const std::int64_t from = std::max<std::int64_t>(0, x_first),
+                         to = std::min<std::int64_t>(extent_[0], x_first + cells);
+      const std::uint32_t* row = dense_.data() + (static_cast<std::size_t>(z) * extent_[1] + y) * extent_[0];
+      for (std::int64_t x = from; x < to; ++x) {
+        if (row[x] == CellTable::kEmpty) continue;
+        if (lowest == CellTable::kEmpty) lowest = row[x];
+        highest = row[x];
+      }
+    }
+    if (lowest == CellTable::kEmpty) return {0, 0};
+    return {begin(lowest), end(highest)};
+  }
   Cell cellOfPoint(const Eigen::Vector3f& p) const { return cellOf(p, inverse_size_); }
   // Whether slotOf reads the dense array (else the hash table).
   bool denseLookup() const { return !dense_.empty(); }
@@ -131,6 +161,7 @@ class CellIndex {
   std::vector<std::uint32_t> slot_of_entry_;  // table entry -> slot
   std::vector<Cell> cells_;            // by slot
   std::vector<int> members_;           // ids grouped by slot
+  std::vector<std::uint32_t> position_of_;  // by index into ids
   Cloud points_;                       // points by position
   std::vector<std::uint32_t> begin_;   // slot -> first member; size cells + 1
   Cell min_, max_;

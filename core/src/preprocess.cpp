@@ -105,9 +105,8 @@ std::vector<int> surfacePieces(const Cloud& cloud, const pcl::Indices& inliers, 
   return out;
 }
 
-struct PlaneSplit {
-  std::vector<int> floor, support, wall;
-};
+// Which plane, if any, took a voxel.
+enum class Surface : std::uint8_t { kNone, kFloor, kSupport, kWall };
 
 struct FittedPlane {
   pcl::ModelCoefficients coefficients;  // a, b, c, d
@@ -165,11 +164,11 @@ std::optional<FittedPlane> fitPlane(const PclCloud::Ptr& cloud, const std::vecto
 }
 
 // Repeatedly fits the dominant plane of the kind's orientation among
-// `candidates` (sorted indices into `cloud`), moving its surface pieces to
-// `floor`, `support` or `wall` (horizontal planes below floor_max_height_m
-// are floor). `candidates` keeps what is left.
+// `candidates` (sorted indices into `cloud`), marking its surface pieces in
+// `surface_of` as floor, support or wall (horizontal planes below
+// floor_max_height_m are floor). `candidates` keeps what is left, sorted.
 void removePlanes(const Cloud& points, const PclCloud::Ptr& cloud, PlaneKind kind, const PlaneRemovalConfig& config,
-                  double voxel_leaf_m, std::vector<int>& candidates, PlaneSplit& split) {
+                  double voxel_leaf_m, std::vector<int>& candidates, std::vector<Surface>& surface_of) {
   const bool horizontal = kind != PlaneKind::kWall;
   const int min_points = kind == PlaneKind::kFloor     ? config.min_floor_points
                          : kind == PlaneKind::kSupport ? std::min(config.min_floor_points, config.min_support_points)
@@ -183,24 +182,20 @@ void removePlanes(const Cloud& points, const PclCloud::Ptr& cloud, PlaneKind kin
     const pcl::Indices& inliers = fitted->inliers;
     const pcl::ModelCoefficients& coefficients = fitted->coefficients;
 
-    std::vector<int>* target = &split.wall;
+    Surface surface = Surface::kWall;
     int surface_min = min_points;
     if (horizontal) {
       // Plane height from its inliers (robust to the fitted normal's tilt).
       double z_sum = 0.0;
       for (int i : inliers) z_sum += (*cloud)[i].z;
       const bool is_floor = z_sum / static_cast<double>(inliers.size()) < config.floor_max_height_m;
-      target = is_floor ? &split.floor : &split.support;
+      surface = is_floor ? Surface::kFloor : Surface::kSupport;
       surface_min = is_floor ? config.min_floor_points : config.min_support_points;
     }
-    std::vector<int> removed = surfacePieces(points, inliers, coefficients, config, surface_min, voxel_leaf_m);
+    const std::vector<int> removed = surfacePieces(points, inliers, coefficients, config, surface_min, voxel_leaf_m);
     if (removed.empty()) break;  // the dominant plane is only scattered pieces: nothing planar is left
-    std::sort(removed.begin(), removed.end());
-    target->insert(target->end(), removed.begin(), removed.end());
-    std::vector<int> rest;
-    rest.reserve(candidates.size() - removed.size());
-    std::set_difference(candidates.begin(), candidates.end(), removed.begin(), removed.end(), std::back_inserter(rest));
-    candidates.swap(rest);
+    for (const int i : removed) surface_of[static_cast<std::size_t>(i)] = surface;
+    std::erase_if(candidates, [&](int i) { return surface_of[static_cast<std::size_t>(i)] != Surface::kNone; });
   }
 }
 
@@ -290,22 +285,29 @@ StatusOr<PreprocessedFrame> preprocess(const Frame& frame, const PreprocessConfi
   // The floor is searched among the low points only (the map's floor is
   // near z = 0), so a large table top can never hide it; then support
   // surfaces and walls among everything that is left.
-  PlaneSplit split;
+  std::vector<Surface> surface_of(voxels->size(), Surface::kNone);
   std::vector<int> low, rest;
   for (int i = 0; i < static_cast<int>(voxels->size()); ++i) {
     ((*voxels)[i].z < config.planes.floor_max_height_m ? low : rest).push_back(i);
   }
   if (!voxels->empty()) {
-    removePlanes(voxel_points, voxels, PlaneKind::kFloor, config.planes, config.voxel_leaf_m, low, split);
+    removePlanes(voxel_points, voxels, PlaneKind::kFloor, config.planes, config.voxel_leaf_m, low, surface_of);
+    const auto high = static_cast<std::ptrdiff_t>(rest.size());
     rest.insert(rest.end(), low.begin(), low.end());
-    std::sort(rest.begin(), rest.end());
-    removePlanes(voxel_points, voxels, PlaneKind::kSupport, config.planes, config.voxel_leaf_m, rest, split);
-    removePlanes(voxel_points, voxels, PlaneKind::kWall, config.planes, config.voxel_leaf_m, rest, split);
+    std::inplace_merge(rest.begin(), rest.begin() + high, rest.end());
+    removePlanes(voxel_points, voxels, PlaneKind::kSupport, config.planes, config.voxel_leaf_m, rest, surface_of);
+    removePlanes(voxel_points, voxels, PlaneKind::kWall, config.planes, config.voxel_leaf_m, rest, surface_of);
   }
-  out.floor_points = split.floor.size();
-  out.wall_points = split.wall.size();
-  std::sort(split.support.begin(), split.support.end());
-  out.support_points = pclb::fromPcl(*voxels, split.support);
+  std::vector<int> support;
+  for (int i = 0; i < static_cast<int>(surface_of.size()); ++i) {
+    switch (surface_of[static_cast<std::size_t>(i)]) {
+      case Surface::kFloor: ++out.floor_points; break;
+      case Surface::kWall: ++out.wall_points; break;
+      case Surface::kSupport: support.push_back(i); break;
+      case Surface::kNone: break;
+    }
+  }
+  out.support_points = pclb::fromPcl(*voxels, support);
   out.timings.planes_ms = watch.lapMs();
 
   if (config.outliers.enabled && static_cast<int>(rest.size()) > config.outliers.mean_k) {
