@@ -2,20 +2,28 @@
 
 #include <algorithm>
 #include <cmath>
-#include <map>
-#include <set>
-#include <tuple>
+#include <cstdint>
+#include <limits>
+
+#include "point_grid.h"
 
 namespace semmap {
 namespace {
 
-using VoxelKey = std::tuple<std::int64_t, std::int64_t, std::int64_t>;
-
-VoxelKey keyOf(const Eigen::Vector3f& p, double inv_leaf) {
-  return {static_cast<std::int64_t>(std::floor(p.x() * inv_leaf)),
-          static_cast<std::int64_t>(std::floor(p.y() * inv_leaf)),
-          static_cast<std::int64_t>(std::floor(p.z() * inv_leaf))};
+// The voxel of p: floor(p * inv_leaf) per axis, in double (as the map's
+// voxels have always been keyed), clamped to int32 so that absurd
+// coordinates stay defined (they share the outermost voxel).
+grid::Cell voxelOf(const Eigen::Vector3f& p, double inv_leaf) {
+  auto axis = [inv_leaf](float v) {
+    constexpr double kLowest = std::numeric_limits<std::int32_t>::min(), kHighest = std::numeric_limits<std::int32_t>::max();
+    return static_cast<std::int32_t>(std::clamp(std::floor(v * inv_leaf), kLowest, kHighest));
+  };
+  return {axis(p.x()), axis(p.y()), axis(p.z())};
 }
+
+// Voxels are put out in (x, y, z) order of their keys: cellLess orders by
+// z, y, x, so the keys go into cells with x and z swapped.
+grid::Cell xFirst(const grid::Cell& c) { return {c.z, c.y, c.x}; }
 
 std::uint32_t countAt(const std::vector<std::uint32_t>& counts, std::size_t i, std::uint32_t fallback) {
   return counts.empty() ? fallback : counts[i];
@@ -65,11 +73,14 @@ EvidenceCloud fuseEvidence(const EvidenceCloud& a, const EvidenceCloud& b, doubl
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
     std::uint64_t observations = 0, contradictions = 0;
   };
-  std::map<VoxelKey, Accumulator> voxels;
+  grid::CellTable voxels(a.points.size() + b.points.size());
+  std::vector<Accumulator> accumulators;
   const double inv = 1.0 / leaf_m;
   auto add = [&](const EvidenceCloud& c) {
     for (std::size_t i = 0; i < c.points.size(); ++i) {
-      Accumulator& acc = voxels[keyOf(c.points[i], inv)];
+      const std::uint32_t slot = voxels.findOrInsert(xFirst(voxelOf(c.points[i], inv)));
+      if (slot == accumulators.size()) accumulators.emplace_back();
+      Accumulator& acc = accumulators[slot];
       const std::uint32_t n = std::max<std::uint32_t>(1, countAt(c.observations, i, 1));
       acc.sum += c.points[i].cast<double>() * n;
       acc.observations += n;
@@ -79,11 +90,12 @@ EvidenceCloud fuseEvidence(const EvidenceCloud& a, const EvidenceCloud& b, doubl
   add(a);
   add(b);
   EvidenceCloud out;
-  out.points.reserve(voxels.size());
-  out.observations.reserve(voxels.size());
-  out.contradictions.reserve(voxels.size());
+  out.points.reserve(accumulators.size());
+  out.observations.reserve(accumulators.size());
+  out.contradictions.reserve(accumulators.size());
   auto clamp32 = [](std::uint64_t v) { return static_cast<std::uint32_t>(std::min<std::uint64_t>(v, UINT32_MAX)); };
-  for (const auto& [key, acc] : voxels) {
+  for (const std::uint32_t slot : grid::slotsInCellOrder(voxels.cells())) {
+    const Accumulator& acc = accumulators[slot];
     out.points.push_back((acc.sum / static_cast<double>(acc.observations)).cast<float>());
     out.observations.push_back(clamp32(acc.observations));
     out.contradictions.push_back(clamp32(acc.contradictions));
@@ -95,13 +107,18 @@ void recordContradictions(EvidenceCloud& cloud, const Cloud& observation, double
                           const Detection& detection, const DepthView& depth, const EvidenceConfig& config) {
   if (cloud.contradictions.size() != cloud.points.size()) cloud.contradictions.assign(cloud.points.size(), 0);
   const double inv = 1.0 / leaf_m;
-  std::set<VoxelKey> observed;
-  for (const Eigen::Vector3f& p : observation) observed.insert(keyOf(p, inv));
-  auto nearObserved = [&](const VoxelKey& k) {
+  grid::CellTable observed(observation.size());
+  for (const Eigen::Vector3f& p : observation) observed.findOrInsert(voxelOf(p, inv));
+  auto nearObserved = [&](const grid::Cell& c) {
     for (std::int64_t dx = -1; dx <= 1; ++dx) {
       for (std::int64_t dy = -1; dy <= 1; ++dy) {
         for (std::int64_t dz = -1; dz <= 1; ++dz) {
-          if (observed.count({std::get<0>(k) + dx, std::get<1>(k) + dy, std::get<2>(k) + dz})) return true;
+          const std::int64_t x = c.x + dx, y = c.y + dy, z = c.z + dz;  // beyond int32: no voxel there
+          if (x != static_cast<std::int32_t>(x) || y != static_cast<std::int32_t>(y) || z != static_cast<std::int32_t>(z)) continue;
+          if (observed.find({static_cast<std::int32_t>(x), static_cast<std::int32_t>(y), static_cast<std::int32_t>(z)}) !=
+              grid::CellTable::kEmpty) {
+            return true;
+          }
         }
       }
     }
@@ -113,7 +130,7 @@ void recordContradictions(EvidenceCloud& cloud, const Cloud& observation, double
     if (!px || !detectionCovers(detection, px->u, px->v, frame.intrinsics)) continue;
     const float measured = depth.depthAt(static_cast<int>(std::lround(px->u)), static_cast<int>(std::lround(px->v)));
     if (measured <= 0.0f || std::abs(measured - px->depth_m) > config.surface_tolerance_m) continue;
-    if (!nearObserved(keyOf(cloud.points[i], inv))) ++cloud.contradictions[i];
+    if (!nearObserved(voxelOf(cloud.points[i], inv))) ++cloud.contradictions[i];
   }
 }
 

@@ -44,53 +44,6 @@ std::pair<Cell, Cell> cellBounds(const std::vector<Cell>& cells) {
   return {lo, hi};
 }
 
-// Slots 0..n-1 of `cells` (distinct) sorted by cellLess. Each cell's
-// offset in the cells' bounding box, x fastest, is a key in cellLess order;
-// when the box has at most 2^32 cells the keys are sorted by a radix sort
-// (a few linear passes instead of n log n comparisons), else the slots are
-// compared through their cells.
-std::vector<std::uint32_t> slotsInCellOrder(const std::vector<Cell>& cells) {
-  std::vector<std::uint32_t> order(cells.size());
-  std::iota(order.begin(), order.end(), 0u);
-  if (cells.empty()) return order;
-  const auto [lo, hi] = cellBounds(cells);
-  const std::uint64_t nx = static_cast<std::uint64_t>(std::int64_t{hi.x} - lo.x) + 1,
-                      ny = static_cast<std::uint64_t>(std::int64_t{hi.y} - lo.y) + 1,
-                      nz = static_cast<std::uint64_t>(std::int64_t{hi.z} - lo.z) + 1;
-  constexpr std::uint64_t kKeyCells = std::uint64_t{1} << 32;
-  if (nx > kKeyCells || ny > kKeyCells || nx * ny > kKeyCells || nx * ny * nz > kKeyCells) {
-    std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return cellLess(cells[a], cells[b]); });
-    return order;
-  }
-  std::vector<std::uint32_t> keys(cells.size());
-  for (std::size_t slot = 0; slot < cells.size(); ++slot) {
-    const Cell& c = cells[slot];
-    keys[slot] = static_cast<std::uint32_t>(
-        (static_cast<std::uint64_t>(std::int64_t{c.z} - lo.z) * ny + static_cast<std::uint64_t>(std::int64_t{c.y} - lo.y)) * nx +
-        static_cast<std::uint64_t>(std::int64_t{c.x} - lo.x));
-  }
-  // Least significant digit first; each pass is stable, so after the pass
-  // of the highest digit that is not always 0 the keys are in order.
-  constexpr int kDigitBits = 11;
-  constexpr std::uint32_t kDigitMask = (1u << kDigitBits) - 1;
-  const std::uint64_t largest_key = nx * ny * nz - 1;
-  std::vector<std::uint32_t> sorted_keys(cells.size()), sorted_order(cells.size());
-  std::vector<std::uint32_t> first(std::size_t{1} << kDigitBits);
-  for (int shift = 0; shift < 32 && (largest_key >> shift) != 0; shift += kDigitBits) {
-    std::fill(first.begin(), first.end(), 0u);
-    for (const std::uint32_t key : keys) ++first[(key >> shift) & kDigitMask];
-    std::exclusive_scan(first.begin(), first.end(), first.begin(), 0u);
-    for (std::size_t i = 0; i < keys.size(); ++i) {
-      const std::uint32_t at = first[(keys[i] >> shift) & kDigitMask]++;
-      sorted_keys[at] = keys[i];
-      sorted_order[at] = order[i];
-    }
-    keys.swap(sorted_keys);
-    order.swap(sorted_order);
-  }
-  return order;
-}
-
 // The `want` smallest of one query's candidate squared distances. Ranked
 // by a histogram over [0, 2 guess), the guess being the previous query's
 // want-th: neighbouring queries have about the same, and squared distances
@@ -207,6 +160,53 @@ class NearestSelector {
 };
 
 }  // namespace
+
+// Slots 0..n-1 of `cells` (distinct) sorted by cellLess. Each cell's
+// offset in the cells' bounding box, x fastest, is a key in cellLess order;
+// when the box has at most 2^32 cells the keys are sorted by a radix sort
+// (a few linear passes instead of n log n comparisons), else the slots are
+// compared through their cells.
+std::vector<std::uint32_t> slotsInCellOrder(const std::vector<Cell>& cells) {
+  std::vector<std::uint32_t> order(cells.size());
+  std::iota(order.begin(), order.end(), 0u);
+  if (cells.empty()) return order;
+  const auto [lo, hi] = cellBounds(cells);
+  const std::uint64_t nx = static_cast<std::uint64_t>(std::int64_t{hi.x} - lo.x) + 1,
+                      ny = static_cast<std::uint64_t>(std::int64_t{hi.y} - lo.y) + 1,
+                      nz = static_cast<std::uint64_t>(std::int64_t{hi.z} - lo.z) + 1;
+  constexpr std::uint64_t kKeyCells = std::uint64_t{1} << 32;
+  if (nx > kKeyCells || ny > kKeyCells || nx * ny > kKeyCells || nx * ny * nz > kKeyCells) {
+    std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return cellLess(cells[a], cells[b]); });
+    return order;
+  }
+  std::vector<std::uint32_t> keys(cells.size());
+  for (std::size_t slot = 0; slot < cells.size(); ++slot) {
+    const Cell& c = cells[slot];
+    keys[slot] = static_cast<std::uint32_t>(
+        (static_cast<std::uint64_t>(std::int64_t{c.z} - lo.z) * ny + static_cast<std::uint64_t>(std::int64_t{c.y} - lo.y)) * nx +
+        static_cast<std::uint64_t>(std::int64_t{c.x} - lo.x));
+  }
+  // Least significant digit first; each pass is stable, so after the pass
+  // of the highest digit that is not always 0 the keys are in order.
+  constexpr int kDigitBits = 11;
+  constexpr std::uint32_t kDigitMask = (1u << kDigitBits) - 1;
+  const std::uint64_t largest_key = nx * ny * nz - 1;
+  std::vector<std::uint32_t> sorted_keys(cells.size()), sorted_order(cells.size());
+  std::vector<std::uint32_t> first(std::size_t{1} << kDigitBits);
+  for (int shift = 0; shift < 32 && (largest_key >> shift) != 0; shift += kDigitBits) {
+    std::fill(first.begin(), first.end(), 0u);
+    for (const std::uint32_t key : keys) ++first[(key >> shift) & kDigitMask];
+    std::exclusive_scan(first.begin(), first.end(), first.begin(), 0u);
+    for (std::size_t i = 0; i < keys.size(); ++i) {
+      const std::uint32_t at = first[(keys[i] >> shift) & kDigitMask]++;
+      sorted_keys[at] = keys[i];
+      sorted_order[at] = order[i];
+    }
+    keys.swap(sorted_keys);
+    order.swap(sorted_order);
+  }
+  return order;
+}
 
 CellTable::CellTable(std::size_t expected_cells)
     : table_(powerOfTwoAtLeast(2 * expected_cells), kEmpty), mask_(table_.size() - 1) {

@@ -48,6 +48,9 @@ inline Cell cellOf(const Eigen::Vector3f& p, float inverse_size) {
   return {floorToInt(p.x() * inverse_size), floorToInt(p.y() * inverse_size), floorToInt(p.z() * inverse_size)};
 }
 
+// Slots 0..n-1 of `cells` (distinct) sorted by cellLess.
+std::vector<std::uint32_t> slotsInCellOrder(const std::vector<Cell>& cells);
+
 // Open-addressing hash map Cell -> dense slot number (0, 1, 2 ... in order of
 // insertion). Linear probing; grows at half load.
 class CellTable {

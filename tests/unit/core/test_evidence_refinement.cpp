@@ -34,6 +34,24 @@ TEST(Evidence, FusingAddsCountsPerVoxelAndAveragesByObservations) {
   EXPECT_EQ(again.points, f.points);
 }
 
+// Fused voxels come out in the order of their keys, x first, then y, then
+// z, whatever order the points came in; coordinates too large for a voxel
+// key share the outermost voxel instead of overflowing.
+TEST(Evidence, FusedVoxelsAreInKeyOrderAndAbsurdCoordinatesStayDefined) {
+  const Cloud scattered = {{0.5f, 0.0f, 0.0f}, {0.0f, 0.5f, 0.0f}, {0.0f, 0.0f, 0.5f}, {0.0f, 0.0f, -0.5f},
+                           {-0.5f, 0.5f, 0.5f}, {0.0f, -0.5f, 0.5f}};
+  const EvidenceCloud f = fuseEvidence(singleObservation(scattered), EvidenceCloud{}, kLeaf);
+  const Cloud expected = {{-0.5f, 0.5f, 0.5f}, {0.0f, -0.5f, 0.5f}, {0.0f, 0.0f, -0.5f},
+                          {0.0f, 0.0f, 0.5f},  {0.0f, 0.5f, 0.0f},  {0.5f, 0.0f, 0.0f}};
+  EXPECT_EQ(f.points, expected);
+
+  const Cloud absurd = {{1e30f, 0.0f, 0.0f}, {3e30f, 0.0f, 0.0f}, {-1e30f, 0.0f, 0.0f}};
+  const EvidenceCloud g = fuseEvidence(singleObservation(absurd), EvidenceCloud{}, kLeaf);
+  ASSERT_EQ(g.size(), 2u);  // the two beyond +2^31 voxels share one
+  EXPECT_EQ(g.observations[1], 2u);
+  EXPECT_FLOAT_EQ(g.points[1].x(), 2e30f);
+}
+
 TEST(Evidence, ShapeIgnoresRarelySeenAndMostlyContradictedVoxels) {
   EvidenceCloud c = singleObservation(patch(0, 0, 0.2, 0.5));  // 100 voxels
   for (auto& n : c.observations) n = 100;
