@@ -137,15 +137,4 @@ DepthView::DepthView(const Frame& frame) : width_(frame.intrinsics.width), heigh
   }
 }
 
-float DepthView::depthAt(int u, int v) const {
-  if (u < 0 || v < 0 || u >= width_ || v >= height_) return 0.0f;
-  const std::size_t i = static_cast<std::size_t>(v) * static_cast<std::size_t>(width_) + static_cast<std::size_t>(u);
-  if (mm_) {
-    const std::uint16_t d = mm_[i];
-    return (d == 0 || d == 65535) ? 0.0f : static_cast<float>(d) * 0.001f;
-  }
-  const float z = m_ ? m_[i] : cloud_[i].z();
-  return (std::isfinite(z) && z > 0.0f) ? z : 0.0f;
-}
-
 }  // namespace semmap

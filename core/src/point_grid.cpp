@@ -213,30 +213,6 @@ CellTable::CellTable(std::size_t expected_cells)
   cells_.reserve(expected_cells);
 }
 
-std::uint32_t CellTable::findOrInsert(const Cell& c) {
-  std::size_t i = hash(c) & mask_;
-  while (true) {
-    const std::uint32_t slot = table_[i];
-    if (slot == kEmpty) break;
-    if (cells_[slot] == c) return slot;
-    i = (i + 1) & mask_;
-  }
-  const auto slot = static_cast<std::uint32_t>(cells_.size());
-  table_[i] = slot;
-  cells_.push_back(c);
-  if (2 * cells_.size() > table_.size()) grow();
-  return slot;
-}
-
-std::uint32_t CellTable::find(const Cell& c) const {
-  std::size_t i = hash(c) & mask_;
-  while (true) {
-    const std::uint32_t slot = table_[i];
-    if (slot == kEmpty || cells_[slot] == c) return slot;
-    i = (i + 1) & mask_;
-  }
-}
-
 void CellTable::grow() {
   table_.assign(table_.size() * 2, kEmpty);
   mask_ = table_.size() - 1;

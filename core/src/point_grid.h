@@ -59,9 +59,30 @@ class CellTable {
 
   explicit CellTable(std::size_t expected_cells = 1024);
   // The slot of `c`, inserting it with the next slot number if absent.
-  std::uint32_t findOrInsert(const Cell& c);
+  // Inline: the voxel grid's and the cell index's hot step.
+  std::uint32_t findOrInsert(const Cell& c) {
+    std::size_t i = hash(c) & mask_;
+    while (true) {
+      const std::uint32_t slot = table_[i];
+      if (slot == kEmpty) break;
+      if (cells_[slot] == c) return slot;
+      i = (i + 1) & mask_;
+    }
+    const auto slot = static_cast<std::uint32_t>(cells_.size());
+    table_[i] = slot;
+    cells_.push_back(c);
+    if (2 * cells_.size() > table_.size()) grow();
+    return slot;
+  }
   // The slot of `c` or kEmpty.
-  std::uint32_t find(const Cell& c) const;
+  std::uint32_t find(const Cell& c) const {
+    std::size_t i = hash(c) & mask_;
+    while (true) {
+      const std::uint32_t slot = table_[i];
+      if (slot == kEmpty || cells_[slot] == c) return slot;
+      i = (i + 1) & mask_;
+    }
+  }
   std::size_t size() const { return cells_.size(); }
   const std::vector<Cell>& cells() const { return cells_; }  // by slot
 
