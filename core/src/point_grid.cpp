@@ -292,23 +292,35 @@ Cloud voxelCentroids(std::span<const Eigen::Vector3f> points, double leaf_m) {
   std::vector<std::uint32_t> counts;
   sums.reserve(points.size() / 8 + 16);
   counts.reserve(points.size() / 8 + 16);
+  // Consecutive pixels of an image row mostly fall into the same voxel:
+  // only a change of voxel needs the hash table, and a run of points in one
+  // voxel is summed in registers (in the same order, so the same sums)
+  // instead of through memory, one addition waiting for the last's store.
   std::uint32_t last = CellTable::kEmpty;
   Cell last_cell;
+  Eigen::Vector3d run_sum = Eigen::Vector3d::Zero();
+  std::uint32_t run_count = 0;
   for (const Eigen::Vector3f& p : points) {
     const Cell c = cellOf(p, inverse_leaf);
-    // Consecutive pixels of an image row mostly fall into the same voxel:
-    // only a change of voxel needs the hash table.
     if (last == CellTable::kEmpty || !(c == last_cell)) {
+      if (last != CellTable::kEmpty) {
+        sums[last] = run_sum;
+        counts[last] = run_count;
+      }
       last = table.findOrInsert(c);
       last_cell = c;
       if (last == sums.size()) {
         sums.emplace_back(Eigen::Vector3d::Zero());
         counts.push_back(0);
       }
+      run_sum = sums[last];
+      run_count = counts[last];
     }
-    sums[last] += p.cast<double>();
-    ++counts[last];
+    run_sum += p.cast<double>();
+    ++run_count;
   }
+  sums[last] = run_sum;
+  counts[last] = run_count;
   const std::vector<std::uint32_t> order = slotsInCellOrder(table.cells());
   Cloud out;
   out.reserve(order.size());
