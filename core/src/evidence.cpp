@@ -12,11 +12,12 @@ namespace {
 
 // The voxel of p: floor(p * inv_leaf) per axis, in double (as the map's
 // voxels have always been keyed), clamped to int32 so that absurd
-// coordinates stay defined (they share the outermost voxel).
+// coordinates stay defined (they share the outermost voxel; NaN the lowest).
 grid::Cell voxelOf(const Eigen::Vector3f& p, double inv_leaf) {
   auto axis = [inv_leaf](float v) {
     constexpr double kLowest = std::numeric_limits<std::int32_t>::min(), kHighest = std::numeric_limits<std::int32_t>::max();
-    return static_cast<std::int32_t>(std::clamp(std::floor(v * inv_leaf), kLowest, kHighest));
+    const double f = std::floor(v * inv_leaf);
+    return static_cast<std::int32_t>(f >= kHighest ? kHighest : f >= kLowest ? f : kLowest);
   };
   return {axis(p.x()), axis(p.y()), axis(p.z())};
 }

@@ -100,8 +100,8 @@ class NearestSelector {
   }
   std::size_t size() const { return d2_.size(); }
 
-  // The want-th smallest candidate (requires size() >= want); also puts
-  // the want smallest in nearest().
+  // The want-th smallest candidate (requires size() >= want); also keeps
+  // the want smallest for sumOfNearestDistances().
   float rank() {
     std::size_t below = 0;
     std::uint32_t nth = 0;
@@ -174,8 +174,10 @@ std::vector<std::uint32_t> slotsInCellOrder(const std::vector<Cell>& cells) {
   const std::uint64_t nx = static_cast<std::uint64_t>(std::int64_t{hi.x} - lo.x) + 1,
                       ny = static_cast<std::uint64_t>(std::int64_t{hi.y} - lo.y) + 1,
                       nz = static_cast<std::uint64_t>(std::int64_t{hi.z} - lo.z) + 1;
+  // nx * ny * nz <= 2^32, tested by divisions: each side can be 2^32 cells
+  // (coordinates clamped to int32), whose products overflow 64 bits.
   constexpr std::uint64_t kKeyCells = std::uint64_t{1} << 32;
-  if (nx > kKeyCells || ny > kKeyCells || nx * ny > kKeyCells || nx * ny * nz > kKeyCells) {
+  if (nx > kKeyCells || ny > kKeyCells / nx || nz > kKeyCells / (nx * ny)) {
     std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return cellLess(cells[a], cells[b]); });
     return order;
   }

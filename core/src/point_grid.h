@@ -213,8 +213,9 @@ std::vector<std::vector<int>> euclideanClusters(std::span<const Eigen::Vector3f>
 // the whole of `points` (what pcl::StatisticalOutlierRemoval computes with a
 // kd-tree over its input cloud, also when it filters only some indices),
 // exact: the search widens its block of cells until no point outside can be
-// nearer (or, far from everything, ranks every point). `typical_kth_distance_m` only affects speed (cells are half of it,
-// blocks start 5 cells wide). Requires points.size() > k.
+// nearer (or, far from everything, ranks every point).
+// `typical_kth_distance_m` only affects speed (cells are half of it, blocks
+// start 5 cells wide). Requires points.size() > k.
 std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> points, std::span<const int> query_ids,
                                           int k, double typical_kth_distance_m);
 

@@ -2,6 +2,8 @@
 // (refinement.h) on hand-made clouds with known answers.
 #include <gtest/gtest.h>
 
+#include <cmath>
+
 #include "semmap/core/evidence.h"
 #include "semmap/core/refinement.h"
 
@@ -50,6 +52,18 @@ TEST(Evidence, FusedVoxelsAreInKeyOrderAndAbsurdCoordinatesStayDefined) {
   ASSERT_EQ(g.size(), 2u);  // the two beyond +2^31 voxels share one
   EXPECT_EQ(g.observations[1], 2u);
   EXPECT_FLOAT_EQ(g.points[1].x(), 2e30f);
+
+  // Opposite corners on two axes: a box of 2^32 x 2^32 voxels (its size
+  // overflows 64 bits), still in key order.
+  const Cloud corners = {{1e30f, 1e30f, 0.0f}, {-1e30f, 1e30f, 0.0f}, {1e30f, -1e30f, 0.0f}, {-1e30f, -1e30f, 0.0f}};
+  const EvidenceCloud h = fuseEvidence(singleObservation(corners), EvidenceCloud{}, kLeaf);
+  const Cloud in_order = {{-1e30f, -1e30f, 0.0f}, {-1e30f, 1e30f, 0.0f}, {1e30f, -1e30f, 0.0f}, {1e30f, 1e30f, 0.0f}};
+  EXPECT_EQ(h.points, in_order);
+
+  // A NaN coordinate (a damaged stored cloud) keys a voxel too, without
+  // undefined behaviour (the sanitized suite checks).
+  const Cloud nan_point = {{std::nanf(""), 0.0f, 0.0f}};
+  EXPECT_EQ(fuseEvidence(singleObservation(nan_point), EvidenceCloud{}, kLeaf).size(), 1u);
 }
 
 TEST(Evidence, ShapeIgnoresRarelySeenAndMostlyContradictedVoxels) {
