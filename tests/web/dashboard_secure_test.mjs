@@ -115,10 +115,13 @@ async function main() {
       `a prompt after the wrong token should say it is unknown: ${JSON.stringify(prompts)}`);
     log(`asked for a token ${prompts.length} times (the wrong one refused), then connected`);
 
+    // The timer is cleared once the replay ends: a pending one keeps node alive
+    // (the test used to sit for the whole REPLAY_MS after its PASS).
+    let replayTimer;
     const replayed = await Promise.race([
       replay(options),
-      new Promise((resolve) => setTimeout(() => resolve({ code: 'timeout' }), REPLAY_MS)),
-    ]);
+      new Promise((resolve) => { replayTimer = setTimeout(() => resolve({ code: 'timeout' }), REPLAY_MS); }),
+    ]).finally(() => clearTimeout(replayTimer));
     check(replayed.code === 0, `semmapctl replay over TLS with the ingest token failed: ${JSON.stringify(replayed)}`);
     const outcome = await waitFor('the map to show exactly the API\'s objects', SETTLE_MS, async () => {
       const apiIds = (await apiGet(options, 'v1/maps/default/objects')).objects.map((o) => String(o.id)).sort();
