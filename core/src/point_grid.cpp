@@ -474,14 +474,17 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
   // Adds the points of the cells at Chebyshev distance exactly r from c
   // (the shell that widens the block from radius r - 1 to r).
   auto addShell = [&](const Eigen::Vector3f& p, const Cell& c, int r) {
+    auto addRow = [&](const Cell& first, int cells) {
+      const auto [row_begin, row_end] = index.rowPositions(first, cells);
+      for (std::uint32_t b = row_begin; b < row_end; ++b) nearest.add((p - index.pointAt(b)).squaredNorm());
+    };
     for (int dz = -r; dz <= r; ++dz) {
       for (int dy = -r; dy <= r; ++dy) {
-        const bool face = dz == -r || dz == r || dy == -r || dy == r;
-        // A face's whole row, else the row's two ends.
-        for (int dx = -r; dx <= r; dx += 2 * r) {
-          const auto [row_begin, row_end] = index.rowPositions(offset(c, dx, dy, dz), face ? 2 * r + 1 : 1);
-          for (std::uint32_t b = row_begin; b < row_end; ++b) nearest.add((p - index.pointAt(b)).squaredNorm());
-          if (face) break;
+        if (dz == -r || dz == r || dy == -r || dy == r) {  // on a face: the whole row
+          addRow(offset(c, -r, dy, dz), 2 * r + 1);
+        } else {  // inside: the row's two ends
+          addRow(offset(c, -r, dy, dz), 1);
+          addRow(offset(c, r, dy, dz), 1);
         }
       }
     }
