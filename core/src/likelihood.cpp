@@ -44,9 +44,10 @@ double existenceLikelihood(int hits, int misses, double scale) {
 void ExistenceHistory::record(bool hit, int window_size) {
   window_.push_back(hit);
   hits_ += hit ? 1 : 0;
-  while (static_cast<int>(window_.size()) > std::max(1, window_size)) {
-    hits_ -= window_.front() ? 1 : 0;
-    window_.pop_front();
+  const auto excess = static_cast<std::ptrdiff_t>(window_.size()) - std::max(1, window_size);
+  if (excess > 0) {
+    hits_ -= static_cast<int>(std::count(window_.begin(), window_.begin() + excess, true));
+    window_.erase(window_.begin(), window_.begin() + excess);
   }
 }
 

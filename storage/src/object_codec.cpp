@@ -193,7 +193,8 @@ Bytes encodeWindow(const ExistenceHistory& history) {
 }
 
 StatusOr<ExistenceHistory> decodeWindow(std::span<const std::uint8_t> bytes) {
-  std::deque<bool> window;
+  std::vector<bool> window;
+  window.reserve(bytes.size());
   for (std::uint8_t b : bytes) {
     if (b > 1) return Status::DataLoss("damaged likelihood window blob (values must be 0 or 1)");
     window.push_back(b == 1);

@@ -55,8 +55,7 @@ double estimateObjectBytes(const MapObject& o) {
   bytes += mallocBytes(o.cloud.observations.capacity() * sizeof(std::uint32_t));
   bytes += mallocBytes(o.cloud.contradictions.capacity() * sizeof(std::uint32_t));
   bytes += mallocBytes(o.shapes.footprint.capacity() * sizeof(Point2));
-  // libstdc++'s deque always holds a map of 8 block pointers and one 512-byte block.
-  bytes += mallocBytes(8 * sizeof(void*)) + mallocBytes(512);
+  bytes += mallocBytes(o.existence.window().capacity() / 8);  // std::vector<bool>: bits, in 64-bit words
   for (const auto& [robot, sighting] : o.seen_by) {
     bytes += mapNodeBytes<std::pair<const std::string, Sighting>>() + stringHeapBytes(robot);
   }

@@ -1,7 +1,6 @@
 #include "synthetic_map.h"
 
 #include <cmath>
-#include <deque>
 #include <random>
 
 #include "semmap/core/geometry2d.h"
@@ -98,7 +97,7 @@ ObjectMap buildSyntheticMap(const SyntheticMapOptions& options) {
       }
       o.shapes.point_count = points;
     }
-    std::deque<bool> window;
+    std::vector<bool> window;
     for (int i = 0; i < LikelihoodConfig::kDefaultWindowSize; ++i) window.push_back(unit(rng) < kHitShare);
     o.existence = ExistenceHistory(std::move(window));
     o.likelihood = o.existence.likelihood(LikelihoodConfig::kDefaultScale);

@@ -44,7 +44,7 @@ TEST(ExistenceHistory, CountsHitsAndMisses) {
   EXPECT_EQ(h.misses(), 2);
   EXPECT_EQ(h.observations(), 5);
   EXPECT_DOUBLE_EQ(h.likelihood(1.0), 3.0 / (0.2 + 5.0));
-  const std::deque<bool> expected = {true, true, true, false, false};
+  const std::vector<bool> expected = {true, true, true, false, false};
   EXPECT_EQ(h.window(), expected) << "oldest first";
 }
 
@@ -67,7 +67,7 @@ TEST(ExistenceHistory, WindowOfThirtyDropsTheOldest) {
 }
 
 TEST(ExistenceHistory, RebuiltFromAStoredWindowRecountsHits) {
-  const ExistenceHistory h(std::deque<bool>{true, false, true, true});
+  const ExistenceHistory h(std::vector<bool>{true, false, true, true});
   EXPECT_EQ(h.hits(), 3);
   EXPECT_EQ(h.misses(), 1);
 }

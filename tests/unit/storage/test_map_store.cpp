@@ -40,7 +40,7 @@ MapObject sampleObject(std::uint64_t id, const std::string& label) {
   o.shapes.z_min_m = 0.5;
   o.shapes.z_max_m = 0.6;
   o.shapes.point_count = 3;
-  o.existence = ExistenceHistory(std::deque<bool>{true, true, false, true});
+  o.existence = ExistenceHistory(std::vector<bool>{true, true, false, true});
   o.likelihood = 0.6;
   o.merges_since_refinement = 2;
   o.version = 7;

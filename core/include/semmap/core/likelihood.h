@@ -4,9 +4,9 @@
 #pragma once
 
 #include <cstdint>
-#include <deque>
 #include <map>
 #include <string>
+#include <vector>
 
 #include "semmap/core/status.h"
 
@@ -42,7 +42,7 @@ double existenceLikelihood(int hits, int misses, double scale = LikelihoodConfig
 class ExistenceHistory {
  public:
   ExistenceHistory() = default;
-  explicit ExistenceHistory(std::deque<bool> window) : window_(std::move(window)) { recount(); }
+  explicit ExistenceHistory(std::vector<bool> window) : window_(std::move(window)) { recount(); }
 
   void record(bool hit, int window_size);
   int hits() const { return hits_; }
@@ -50,11 +50,14 @@ class ExistenceHistory {
   int observations() const { return static_cast<int>(window_.size()); }
   double likelihood(double scale) const { return existenceLikelihood(hits(), misses(), scale); }
   bool shouldDelete(const LikelihoodConfig& config) const;
-  const std::deque<bool>& window() const { return window_; }
+  const std::vector<bool>& window() const { return window_; }
 
  private:
   void recount();
-  std::deque<bool> window_;  // true = hit
+  // true = hit, oldest first. Bits, not a deque: a deque costs every
+  // object ~600 bytes of blocks (copied with each change event), and
+  // dropping the oldest of a few dozen bits is cheap.
+  std::vector<bool> window_;
   int hits_ = 0;
 };
 
