@@ -398,6 +398,7 @@ void mapInfoToProto(const std::string& name, const MapStats& s, v1::MapInfo* out
   out->set_last_frame_timestamp_s(s.last_frame_timestamp_s);
   out->set_last_update_unix_s(s.last_update_unix_s);
   out->set_queue_depth(static_cast<std::uint32_t>(s.queue_depth));
+  out->set_loading_point_clouds(s.loading_point_clouds);
   for (const auto& [robot, r] : s.robots) {
     v1::RobotStats* stats = out->add_robots();
     stats->set_robot_id(robot);

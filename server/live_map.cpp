@@ -12,6 +12,11 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
+// Clouds read per batch when a reloaded map reads them after it started
+// serving: a few MB, so that a close is noticed within milliseconds and
+// other maps' commits go between batches.
+constexpr std::size_t kCloudBatchObjects = 256;
+
 double msSince(Clock::time_point t) { return std::chrono::duration<double, std::milli>(Clock::now() - t).count(); }
 
 double unixNowS() {
@@ -65,6 +70,8 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
   std::optional<Mapper> mapper;
   MapStats stats;
   std::vector<ChangeEvent> history;
+  const bool clouds_deferred = stored && stored->clouds_deferred;
+  if (clouds_deferred && !store) return Status::InvalidArgument("a map stored without clouds needs its store");
   if (stored) {
     const storage::MapCounters& c = stored->counters;
     SEMMAP_ASSIGN_OR_RETURN(Mapper restored,
@@ -85,12 +92,20 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
   std::shared_ptr<LiveMap> map(new LiveMap(std::move(name), config, options, std::move(store), std::move(*mapper)));
   stats.object_count = map->mapper_.objects().size();
   stats.view_range_m = config.preprocess.max_range_m;
+  stats.loading_point_clouds = clouds_deferred;
   map->stats_ = stats;
+  map->clouds_pending_ = clouds_deferred;
+  map->clouds_loading_ = clouds_deferred;
   map->frames_rejected_ = stats.frames_rejected;
   map->robots_ = stats.robots;
   auto snapshot = std::make_shared<MapSnapshot>();
   snapshot->objects = map->mapper_.objects();
   snapshot->map_version = map->mapper_.mapVersion();
+  if (clouds_deferred) {
+    snapshot->point_clouds = Status::Unavailable(
+        "map '" + map->name_ + "' is still reading its point clouds from the database (semmapd has just started); "
+        "every other representation is served already: retry in a few seconds");
+  }
   map->snapshot_ = std::move(snapshot);
   map->events_.restore(std::move(history), map->mapper_.mapVersion());
   map->writer_ = std::thread([raw = map.get()] { raw->writerLoop(); });
@@ -143,6 +158,66 @@ std::shared_ptr<const MapSnapshot> LiveMap::snapshot() const {
   return snapshot_;
 }
 
+std::shared_ptr<const MapSnapshot> LiveMap::snapshotWithPointClouds(std::chrono::milliseconds timeout) const {
+  std::unique_lock lock(snapshot_mutex_);
+  snapshot_published_.wait_for(lock, timeout, [&] { return !clouds_loading_; });
+  return snapshot_;
+}
+
+void LiveMap::publish(std::shared_ptr<MapSnapshot> snapshot) {
+  {
+    std::lock_guard lock(snapshot_mutex_);
+    snapshot_ = std::move(snapshot);
+    clouds_loading_ = false;
+  }
+  snapshot_published_.notify_all();
+}
+
+void LiveMap::loadStoredClouds() {
+  const auto started = Clock::now();
+  std::size_t objects = 0, points = 0;
+  bool closed = false;
+  const Status read = store_->loadClouds(name_, kCloudBatchObjects, [&](storage::MapStore::CloudBatch& batch) {
+    for (auto& [id, cloud] : batch) {
+      points += cloud.size();
+      // An object restored without its cloud has an empty one already: no
+      // copy of it needed for an empty stored cloud.
+      const bool attached = cloud.size() == 0 ? mapper_.objects().find(id) != nullptr
+                                              : mapper_.attachCloud(id, std::move(cloud));
+      objects += attached ? 1 : 0;
+    }
+    std::lock_guard lock(queue_mutex_);
+    closed = closing_;
+    return !closed;
+  });
+  auto published = std::make_shared<MapSnapshot>(*snapshot());
+  if (read.ok() && objects == mapper_.objects().size()) {
+    published->objects = mapper_.objects();
+    published->point_clouds = Status::Ok();
+    spdlog::info("map={} point clouds loaded objects={} points={} in {:.0f} ms", name_, objects, points,
+                 msSince(started));
+  } else {
+    if (closed) {
+      broken_ = Status::Unavailable("map '" + name_ + "' closed before it had read its point clouds");
+    } else {
+      const Status cause = read.ok() ? Status::DataLoss(std::to_string(mapper_.objects().size() - objects) +
+                                                        " objects have no stored cloud")
+                                     : read;
+      broken_ = Status(cause.code(), "map '" + name_ + "' takes no frames and serves no point clouds: reading its "
+                                     "point clouds failed (" + cause.message() + "); restore the database from a "
+                                     "backup (semmapctl backup) or remove the map, then restart semmapd");
+      spdlog::error("{}", broken_.message());
+    }
+    published->point_clouds = broken_;
+  }
+  {
+    std::lock_guard lock(stats_mutex_);
+    stats_.loading_point_clouds = false;
+  }
+  clouds_pending_ = false;
+  publish(std::move(published));
+}
+
 MapStats LiveMap::stats() const {
   MapStats s;
   {
@@ -157,6 +232,7 @@ MapStats LiveMap::stats() const {
 }
 
 void LiveMap::writerLoop() {
+  if (clouds_pending_) loadStoredClouds();
   for (;;) {
     std::vector<Queued> batch, dropped;
     std::vector<std::function<void()>> now_queued;
@@ -358,11 +434,10 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
   }
 
   if (!frame_events.empty()) {
-    auto publish = std::make_shared<MapSnapshot>();
-    publish->objects = objects;
-    publish->map_version = mapper_.mapVersion();
-    std::lock_guard lock(snapshot_mutex_);
-    snapshot_ = std::move(publish);
+    auto next = std::make_shared<MapSnapshot>();
+    next->objects = objects;
+    next->map_version = mapper_.mapVersion();
+    publish(std::move(next));
   }
   {
     std::lock_guard lock(stats_mutex_);

@@ -57,6 +57,10 @@ struct LiveMapOptions {
 struct MapSnapshot {
   ObjectMap objects;
   std::uint64_t map_version = 0;
+  // OK when the objects hold their clouds. A map reloaded at start is served
+  // before its clouds are read: until then UNAVAILABLE, or why reading them
+  // failed.
+  Status point_clouds;
 };
 
 struct FrameOutcome {
@@ -90,12 +94,15 @@ struct MapStats {
   std::size_t history_events = 0;    // change events held for Watch (server.watch_history_events)
   std::map<std::string, storage::RobotCounters> robots;  // by robot id
   double view_range_m = 0.0;  // how far the map's frames are used (preprocess.max_range_m)
+  bool loading_point_clouds = false;  // reloaded, its clouds still being read: frames wait
 };
 
 class LiveMap {
  public:
   // A new map (stored in `store` first, when there is one), or with `stored`
-  // the map as the database holds it. Starts the writer thread.
+  // the map as the database holds it. Starts the writer thread. A map stored
+  // without its clouds (CloudLoading::kLater) is served at once: its writer
+  // reads the clouds first, and frames wait in the queue until it has.
   static StatusOr<std::shared_ptr<LiveMap>> create(std::string name, const MapperConfig& config,
                                                    const LiveMapOptions& options,
                                                    std::shared_ptr<storage::MapStore> store,
@@ -115,6 +122,9 @@ class LiveMap {
   StatusOr<Admission> submit(FrameJob job, std::function<void()> on_queued);
 
   std::shared_ptr<const MapSnapshot> snapshot() const;
+  // The newest snapshot once its point clouds are there (or could not be
+  // read), waiting at most `timeout` for the writer to read them.
+  std::shared_ptr<const MapSnapshot> snapshotWithPointClouds(std::chrono::milliseconds timeout) const;
   EventLog& events() { return events_; }
   const std::string& name() const { return name_; }
   const MapperConfig& config() const { return config_; }
@@ -138,6 +148,12 @@ class LiveMap {
     std::function<void()> on_queued;
   };
   void writerLoop();
+  // Reads the clouds of a map reloaded without them, then publishes a
+  // snapshot that has them. If that fails or the map closes first, the map
+  // takes no frames: applied to objects without their clouds, a frame would
+  // store them without.
+  void loadStoredClouds();
+  void publish(std::shared_ptr<MapSnapshot> snapshot);
   void applyBatch(std::vector<Queued>& batch);
   // After a failed commit: the mapper goes back to what the database holds.
   Status rollBackToStored();
@@ -147,6 +163,7 @@ class LiveMap {
   const LiveMapOptions options_;
   const std::shared_ptr<storage::MapStore> store_;  // null: memory only
   Mapper mapper_;  // touched by the writer thread only
+  bool clouds_pending_ = false;  // set before the writer starts, then writer thread only
   std::uint64_t frames_rejected_ = 0;  // writer thread only
   std::map<std::string, storage::RobotCounters> robots_;  // writer thread only
   Status broken_;  // writer thread only: set when the database can no longer be trusted
@@ -163,7 +180,9 @@ class LiveMap {
   Status close_reason_;
 
   mutable std::mutex snapshot_mutex_;  // guards snapshot_ (the pointer; the snapshot is immutable)
+  mutable std::condition_variable snapshot_published_;
   std::shared_ptr<const MapSnapshot> snapshot_;
+  bool clouds_loading_ = false;  // guarded by snapshot_mutex_: snapshot_ still waits for its clouds
 
   mutable std::mutex stats_mutex_;  // guards stats_
   MapStats stats_;

@@ -7,13 +7,14 @@
 
 namespace semmap::server {
 
-
 StatusOr<MapApi::View> MapApi::view(
     const std::string& map_name, const google::protobuf::RepeatedField<int>& representations) const {
   SEMMAP_ASSIGN_OR_RETURN(const std::string name, mapNameFromProto(map_name, config_.default_map));
   SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> live, maps_.get(name));
   SEMMAP_ASSIGN_OR_RETURN(const Representations what, representationsFromProto(representations));
-  std::shared_ptr<const MapSnapshot> snapshot = live->snapshot();
+  std::shared_ptr<const MapSnapshot> snapshot =
+      what.cloud ? live->snapshotWithPointClouds(kPointCloudWait) : live->snapshot();
+  if (what.cloud) SEMMAP_RETURN_IF_ERROR(snapshot->point_clouds);
   return View{std::move(live), std::move(snapshot), what};
 }
 

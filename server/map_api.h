@@ -4,6 +4,7 @@
 // the same answers and the same errors.
 #pragma once
 
+#include <chrono>
 #include <memory>
 #include <optional>
 
@@ -52,6 +53,10 @@ class MapApi {
     void encode(ObjectId id, v1::Object* out) const;
     void encodePairs(const std::vector<ObjectPair>& pairs, v1::PairsResponse* out) const;
   };
+  // A query that wants point clouds of a map still reading them (just
+  // reloaded) waits for them this long, then is UNAVAILABLE; every other
+  // query is answered at once.
+  static constexpr std::chrono::milliseconds kPointCloudWait{10'000};
   StatusOr<View> view(const std::string& map_name, const google::protobuf::RepeatedField<int>& representations) const;
   StatusOr<std::shared_ptr<LiveMap>> existingMap(const std::string& name) const;
 

@@ -26,7 +26,10 @@ MapRegistry::MapRegistry(MapperConfig config, LiveMapOptions options, std::share
 Status MapRegistry::loadStored() {
   if (!store_) return Status::Ok();
   const auto started = std::chrono::steady_clock::now();
-  SEMMAP_ASSIGN_OR_RETURN(std::vector<storage::StoredMap> stored, store_->loadAll(options_.history_events));
+  // The clouds, most of a large map's bytes, are read by each map's writer
+  // after the server has started: queries are answered meanwhile, frames wait.
+  SEMMAP_ASSIGN_OR_RETURN(std::vector<storage::StoredMap> stored,
+                          store_->loadAll(options_.history_events, storage::CloudLoading::kLater));
   std::size_t objects = 0;
   std::map<std::string, std::shared_ptr<LiveMap>> loaded;
   for (storage::StoredMap& m : stored) {
@@ -40,7 +43,8 @@ Status MapRegistry::loadStored() {
     std::lock_guard lock(mutex_);
     for (auto& [name, map] : loaded) maps_[name] = std::move(map);
   }
-  spdlog::info("loaded maps={} objects={} from db={} in {:.0f} ms", loaded.size(), objects, store_->path(),
+  spdlog::info("loaded maps={} objects={} from db={} in {:.0f} ms (their point clouds follow)", loaded.size(),
+               objects, store_->path(),
                std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - started).count());
   return Status::Ok();
 }

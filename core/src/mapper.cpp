@@ -64,6 +64,14 @@ StatusOr<Mapper> Mapper::restore(MapperConfig config, ObjectMap objects, std::ui
   return mapper;
 }
 
+bool Mapper::attachCloud(ObjectId id, EvidenceCloud cloud) {
+  const MapObject* stored = map_.find(id);
+  if (!stored) return false;
+  MapObject with_cloud = *stored;
+  with_cloud.cloud = std::move(cloud);
+  return map_.replace(std::move(with_cloud));
+}
+
 // The bookkeeping of one frame's changes to the map: which objects were
 // created, touched or removed, and which were observed (hit).
 class Mapper::FrameUpdate {

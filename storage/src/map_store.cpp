@@ -79,16 +79,28 @@ CREATE TABLE robots (
   PRIMARY KEY (map, robot_id)
 ) WITHOUT ROWID;
 )sql",
+    // The clouds apart from the objects: most of a large map's bytes, which
+    // reading the objects alone (semmapd's start) then never touches.
+    R"sql(
+CREATE TABLE object_clouds (
+  map TEXT NOT NULL REFERENCES maps(name) ON DELETE CASCADE,
+  id INTEGER NOT NULL,
+  cloud BLOB NOT NULL,
+  PRIMARY KEY (map, id)
+) WITHOUT ROWID;
+INSERT INTO object_clouds (map, id, cloud) SELECT map, id, cloud FROM objects;
+ALTER TABLE objects DROP COLUMN cloud;
+)sql",
 };
 constexpr int kMigrationCount = static_cast<int>(std::size(kMigrations));
 static_assert(kMigrationCount == kSchemaVersion);
 static_assert(std::endian::native == std::endian::little, "stored poses are little-endian float64");
 
-constexpr const char* kObjectColumns =
+constexpr const char* kObjectColumnsButCloud =
     "id, label, version, likelihood, existence_window, label_scores, merges_since_refinement, total_observations, "
     "first_seen_s, last_seen_s, seen_by, footprint, obb_center_x, obb_center_y, obb_length_m, obb_width_m, "
     "obb_yaw_rad, centroid_2d_x, centroid_2d_y, centroid_3d_x, centroid_3d_y, centroid_3d_z, z_min_m, z_max_m, "
-    "point_count, cloud";
+    "point_count";
 
 std::int64_t asInt(std::uint64_t v) { return static_cast<std::int64_t>(v); }
 
@@ -101,6 +113,10 @@ struct MapStore::State {
   std::mutex mutex;  // guards db and the statements
   // Prepared once: every write goes through these.
   std::optional<Statement> upsert_object, delete_object, insert_change, update_counters, trim_changes, upsert_robot;
+  // Schema 3 and later: clouds in their own table (upsert_cloud,
+  // delete_cloud); before, the objects table's last column.
+  std::optional<Statement> upsert_cloud, delete_cloud;
+  const char* cloud_table() const { return upsert_cloud ? "object_clouds" : "objects"; }
   std::map<std::string, int> commits_since_trim;  // per map
 };
 
@@ -161,14 +177,22 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
     SEMMAP_RETURN_IF_ERROR(migration.commit());
   }
 
+  const int schema = std::max(version, target);
   auto state = std::make_unique<State>(std::move(db), options);
   Database& d = state->db;
+  const bool clouds_apart = schema >= 3;
   SEMMAP_ASSIGN_OR_RETURN(
       state->upsert_object,
-      d.prepare(std::string("INSERT OR REPLACE INTO objects (map, ") + kObjectColumns +
+      d.prepare(std::string("INSERT OR REPLACE INTO objects (map, ") + kObjectColumnsButCloud +
+                (clouds_apart ? "" : ", cloud") +
                 ") VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, "
-                "?20, ?21, ?22, ?23, ?24, ?25, ?26, ?27)"));
+                "?20, ?21, ?22, ?23, ?24, ?25, ?26" + (clouds_apart ? ")" : ", ?27)")));
   SEMMAP_ASSIGN_OR_RETURN(state->delete_object, d.prepare("DELETE FROM objects WHERE map = ?1 AND id = ?2"));
+  if (clouds_apart) {
+    SEMMAP_ASSIGN_OR_RETURN(state->upsert_cloud,
+                            d.prepare("INSERT OR REPLACE INTO object_clouds (map, id, cloud) VALUES (?1, ?2, ?3)"));
+    SEMMAP_ASSIGN_OR_RETURN(state->delete_cloud, d.prepare("DELETE FROM object_clouds WHERE map = ?1 AND id = ?2"));
+  }
   SEMMAP_ASSIGN_OR_RETURN(
       state->insert_change,
       d.prepare("INSERT INTO changes (map, map_version, kind, object_id, object_version, robot_id, timestamp_s, "
@@ -183,7 +207,7 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
       state->trim_changes,
       d.prepare("DELETE FROM changes WHERE map = ?1 AND map_version <= (SELECT map_version FROM changes WHERE map = "
                 "?1 ORDER BY map_version DESC, seq DESC LIMIT 1 OFFSET ?2)"));
-  if (target >= 2) {
+  if (schema >= 2) {
     SEMMAP_ASSIGN_OR_RETURN(
         state->upsert_robot,
         d.prepare("INSERT OR REPLACE INTO robots (map, robot_id, frames_applied, frames_rejected, "
@@ -195,7 +219,8 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
 
 namespace {
 
-Status bindObject(Statement& s, const std::string& map, const MapObject& o) {
+// Binds ?1 to ?26: the map and the object but its cloud.
+void bindObject(Statement& s, const std::string& map, const MapObject& o) {
   const ObjectShapes& sh = o.shapes;
   s.bind(1, map)
       .bind(2, asInt(o.id.value))
@@ -222,11 +247,10 @@ Status bindObject(Statement& s, const std::string& map, const MapObject& o) {
       .bind(23, sh.centroid_3d.z())
       .bind(24, sh.z_min_m)
       .bind(25, sh.z_max_m)
-      .bind(26, asInt(sh.point_count))
-      .bindBlob(27, codec::encodeCloud(o.cloud));
-  return s.run();
+      .bind(26, asInt(sh.point_count));
 }
 
+// Columns kObjectColumnsButCloud.
 StatusOr<MapObject> readObject(const Statement& s) {
   MapObject o;
   o.id = ObjectId{static_cast<std::uint64_t>(s.columnInt(0))};
@@ -251,9 +275,22 @@ StatusOr<MapObject> readObject(const Statement& s) {
   sh.z_min_m = s.columnDouble(22);
   sh.z_max_m = s.columnDouble(23);
   sh.point_count = static_cast<std::size_t>(s.columnInt(24));
-  SEMMAP_ASSIGN_OR_RETURN(o.cloud, codec::decodeCloud(s.columnBlob(25)));
   return o;
 }
+
+}  // namespace
+
+// Columns id, cloud.
+StatusOr<MapStore::CloudBatch::value_type> MapStore::readCloud(const Statement& s, const std::string& map) const {
+  const ObjectId id{static_cast<std::uint64_t>(s.columnInt(0))};
+  StatusOr<EvidenceCloud> cloud = codec::decodeCloud(s.columnBlob(1));
+  if (!cloud.ok()) {
+    return cloud.status().withContext("map '" + map + "' in " + path() + ", object " + std::to_string(id.value));
+  }
+  return CloudBatch::value_type{id, std::move(*cloud)};
+}
+
+namespace {
 
 StatusOr<StoredChange> readChange(const Statement& s) {
   StoredChange c;
@@ -288,7 +325,7 @@ StatusOr<std::vector<StoredChange>> readChanges(Statement& s) {
 
 }  // namespace
 
-StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_changes) {
+StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_changes, CloudLoading clouds) {
   std::lock_guard lock(state_->mutex);
   Database& db = state_->db;
   // The map's row, objects, robots and change log as one state of the file.
@@ -316,10 +353,10 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
     return Status::DataLoss("map '" + name + "' in " + path() + " has an invalid next object id");
   }
 
-  SEMMAP_ASSIGN_OR_RETURN(Statement read_objects, db.prepare(std::string("SELECT ") + kObjectColumns +
+  SEMMAP_ASSIGN_OR_RETURN(Statement read_objects, db.prepare(std::string("SELECT ") + kObjectColumnsButCloud +
                                                               " FROM objects WHERE map = ?1 ORDER BY id"));
   read_objects.bind(1, name);
-  std::vector<std::shared_ptr<const MapObject>> objects;
+  std::vector<std::shared_ptr<MapObject>> objects_read;
   for (;;) {
     SEMMAP_ASSIGN_OR_RETURN(const bool row, read_objects.step());
     if (!row) break;
@@ -329,12 +366,39 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
       return Status::DataLoss("map '" + name + "' in " + path() + ": object " + std::to_string(o->id.value) +
                               " is not below the map's next object id");
     }
-    objects.push_back(std::make_shared<const MapObject>(std::move(*o)));
+    objects_read.push_back(std::make_shared<MapObject>(std::move(*o)));
   }
+  if (clouds == CloudLoading::kWithObjects) {
+    // Both in ascending id: one pass matches every object with its cloud.
+    SEMMAP_ASSIGN_OR_RETURN(Statement read_clouds,
+                            db.prepare(std::string("SELECT id, cloud FROM ") + state_->cloud_table() +
+                                       " WHERE map = ?1 ORDER BY id"));
+    read_clouds.bind(1, name);
+    auto next = objects_read.begin();
+    for (;;) {
+      SEMMAP_ASSIGN_OR_RETURN(const bool row, read_clouds.step());
+      if (!row) break;
+      SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read_clouds, name));
+      if (next != objects_read.end() && (*next)->id.value < cloud.first.value) {
+        return Status::DataLoss("map '" + name + "' in " + path() + ": object " + std::to_string((*next)->id.value) +
+                                " has no stored point cloud");
+      }
+      if (next == objects_read.end() || (*next)->id != cloud.first) continue;  // a cloud left of a removed object: harmless
+      (*next)->cloud = std::move(cloud.second);
+      ++next;
+    }
+    if (next != objects_read.end()) {
+      return Status::DataLoss("map '" + name + "' in " + path() + ": object " + std::to_string((*next)->id.value) +
+                              " has no stored point cloud");
+    }
+  }
+  std::vector<std::shared_ptr<const MapObject>> objects(std::make_move_iterator(objects_read.begin()),
+                                                       std::make_move_iterator(objects_read.end()));
   // Ids are the table's primary key per map, read in ascending order.
   std::optional<ObjectMap> restored = ObjectMap::restored(c.next_object_id, std::move(objects));
   if (!restored) return Status::DataLoss("map '" + name + "' in " + path() + " has objects with repeated ids");
   map.objects = std::move(*restored);
+  map.clouds_deferred = clouds == CloudLoading::kLater;
 
   if (state_->upsert_robot) {
     SEMMAP_ASSIGN_OR_RETURN(
@@ -380,7 +444,7 @@ Status MapStore::setMemoryMapBytes(std::int64_t bytes) {
   return state_->db.exec("PRAGMA mmap_size = " + std::to_string(bytes));
 }
 
-StatusOr<std::vector<StoredMap>> MapStore::loadAll(std::size_t max_changes) {
+StatusOr<std::vector<StoredMap>> MapStore::loadAll(std::size_t max_changes, CloudLoading clouds) {
   std::vector<std::string> names;
   {
     std::lock_guard lock(state_->mutex);
@@ -399,7 +463,7 @@ StatusOr<std::vector<StoredMap>> MapStore::loadAll(std::size_t max_changes) {
   std::vector<StoredMap> maps;
   Status loaded = Status::Ok();
   for (const std::string& name : names) {
-    StatusOr<StoredMap> map = loadMap(name, max_changes);
+    StatusOr<StoredMap> map = loadMap(name, max_changes, clouds);
     if (!map.ok()) {
       loaded = map.status();
       break;
@@ -409,6 +473,32 @@ StatusOr<std::vector<StoredMap>> MapStore::loadAll(std::size_t max_changes) {
   SEMMAP_RETURN_IF_ERROR(setMemoryMapBytes(0));
   if (!loaded.ok()) return loaded;
   return maps;
+}
+
+Status MapStore::loadClouds(const std::string& name, std::size_t batch_objects,
+                            const std::function<bool(CloudBatch&)>& take) {
+  if (batch_objects == 0) return Status::InvalidArgument("loadClouds: batch_objects must be at least 1");
+  std::uint64_t after_id = 0;
+  for (;;) {
+    CloudBatch batch;
+    {
+      std::lock_guard lock(state_->mutex);
+      SEMMAP_ASSIGN_OR_RETURN(Statement read,
+                              state_->db.prepare(std::string("SELECT id, cloud FROM ") + state_->cloud_table() +
+                                                 " WHERE map = ?1 AND id > ?2 ORDER BY id LIMIT ?3"));
+      read.bind(1, name).bind(2, asInt(after_id)).bind(3, asInt(batch_objects));
+      for (;;) {
+        SEMMAP_ASSIGN_OR_RETURN(const bool row, read.step());
+        if (!row) break;
+        SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read, name));
+        batch.push_back(std::move(cloud));
+      }
+    }
+    if (batch.empty()) return Status::Ok();
+    after_id = batch.back().first.value;
+    const bool last = batch.size() < batch_objects;
+    if (!take(batch) || last) return Status::Ok();
+  }
 }
 
 Status MapStore::createMap(const std::string& name, const std::string& parameters, double created_unix_s) {
@@ -425,6 +515,7 @@ Status MapStore::deleteMap(const std::string& name) {
   std::lock_guard lock(state_->mutex);
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
   std::vector<const char*> statements = {"DELETE FROM changes WHERE map = ?1", "DELETE FROM objects WHERE map = ?1"};
+  if (state_->upsert_cloud) statements.push_back("DELETE FROM object_clouds WHERE map = ?1");
   if (state_->upsert_robot) statements.push_back("DELETE FROM robots WHERE map = ?1");
   statements.push_back("DELETE FROM maps WHERE name = ?1");
   for (const char* sql : statements) {
@@ -439,12 +530,25 @@ Status MapStore::commit(const std::string& map, const MapCommit& commit) {
   State& st = *state_;
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, st.db.begin());
   for (const MapObject* o : commit.upserts) {
-    st.upsert_object->reset();
-    SEMMAP_RETURN_IF_ERROR(bindObject(*st.upsert_object, map, *o));
+    Statement& upsert = *st.upsert_object;
+    upsert.reset();
+    bindObject(upsert, map, *o);
+    if (st.upsert_cloud) {
+      SEMMAP_RETURN_IF_ERROR(upsert.run());
+      st.upsert_cloud->reset();
+      SEMMAP_RETURN_IF_ERROR(
+          st.upsert_cloud->bind(1, map).bind(2, asInt(o->id.value)).bindBlob(3, codec::encodeCloud(o->cloud)).run());
+    } else {
+      SEMMAP_RETURN_IF_ERROR(upsert.bindBlob(27, codec::encodeCloud(o->cloud)).run());
+    }
   }
   for (ObjectId id : commit.removed) {
     st.delete_object->reset();
     SEMMAP_RETURN_IF_ERROR(st.delete_object->bind(1, map).bind(2, asInt(id.value)).run());
+    if (st.delete_cloud) {
+      st.delete_cloud->reset();
+      SEMMAP_RETURN_IF_ERROR(st.delete_cloud->bind(1, map).bind(2, asInt(id.value)).run());
+    }
   }
   for (const StoredChange& c : commit.changes) {
     Statement& s = *st.insert_change;

@@ -82,7 +82,8 @@ def check_reload(bench):
     for variant in ("with_clouds", "without_clouds"):
         v = j[variant]
         require(v, {"points_per_object", "file_bytes", "file_bytes_per_object", "memory_bytes_per_object_estimate",
-                    "rss_bytes_per_object", "reload_s", "semmapd_start_s", "semmapd_load_ms"}, f"reload.{variant}")
+                    "rss_bytes_per_object", "objects_s", "reload_s", "semmapd_start_s", "semmapd_load_ms",
+                    "semmapd_clouds_s"}, f"reload.{variant}")
         assert is_number(v["reload_s"]) and v["file_bytes"] > 0, f"reload.{variant}: {v}"
     assert j["with_clouds"]["file_bytes"] > j["without_clouds"]["file_bytes"], "reload: clouds take no space"
 

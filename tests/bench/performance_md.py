@@ -193,14 +193,19 @@ def main():
                  f"near {f(qps_near, 0)} / nearest {f(qps_nearest, 0)}", status(both)])
     reload_s = get(reload_, "with_clouds", "reload_s")
     start_s = get(reload_, "with_clouds", "semmapd_start_s")
+    clouds_s = get(reload_, "with_clouds", "semmapd_clouds_s")
     measured_objects = get(reload_, "objects")
-    # The goal is the server's restart: semmapd's start with the file (its
-    # heap on huge pages); the in-process figure has glibc's default heap.
-    restart_s = start_s if start_s is not None else reload_s
+    # The goal is the server's restart: semmapd's start with the file until
+    # it answers queries. Frames wait until it has also read the clouds,
+    # which is reported beside it and does not meet the goal by itself.
+    restart_s = start_s if start_s is not None else get(reload_, "with_clouds", "objects_s")
     met = None if restart_s is None or measured_objects != GOAL_RELOAD_OBJECTS else restart_s <= GOAL_RELOAD_S
     rows.append([f"reload of {GOAL_RELOAD_OBJECTS:,} objects (with clouds)", f"<= {GOAL_RELOAD_S:g} s",
-                 f"semmapd start {f(start_s)} s; in process (MapStore::open + loadAll, 4 KiB pages) {f(reload_s)} s "
-                 f"({measured_objects} objects)", status(met)])
+                 f"semmapd answers queries {f(start_s)} s after exec; takes frames and serves point clouds after "
+                 f"{f(clouds_s)} s; in process, whole map with clouds (MapStore::open + loadAll, 4 KiB pages) "
+                 f"{f(reload_s)} s ({measured_objects} objects)",
+                 status(met) + ("" if met is None else "; with clouds read: " +
+                                status(None if clouds_s is None else clouds_s <= GOAL_RELOAD_S))])
     w(table(["goal", "target", "this run", "status"], rows))
     w("")
 
@@ -337,22 +342,27 @@ def main():
         w(f"A synthetic map of {reload_['objects']:,} objects written with `MapStore` into its own SQLite file, with "
           "clouds (each object its class's point count, per-voxel evidence counts) and without. Bytes per object: "
           "file size / objects; the in-memory size estimated from the containers (allocations as glibc sizes "
-          "them, R-tree entries at R*-tree fill); the resident-set growth of loading it. Reload = "
-          "`MapStore::open` + `loadAll` in process (objects decoded, R-tree bulk-loaded) with glibc's default heap, "
-          "and `semmapd` started with the file (exec until listening; load time as semmapd logs it), which puts "
-          "its heap on transparent huge pages (server/main.cpp): with 4 KiB pages most of a large reload is page "
-          "faults. Huge pages need free 2 MiB blocks of memory: where other work has just fragmented it (here: "
-          "the in-process load just before), the kernel compacts memory first or falls back to small pages, "
-          "and a start takes longer than one right after another start (see docs/OPERATIONS.md, Capacity).")
+          "them, R-tree entries at R*-tree fill); the resident-set growth of loading it. In process, with glibc's "
+          "default heap: *objects s* = `MapStore::open` + `loadAll` without clouds (objects decoded, R-tree "
+          "bulk-loaded: what semmapd reads before it serves), *reload s* = the same with clouds, the whole map. "
+          "`semmapd` started with the file: *start s* from exec until it listens and answers queries, *load ms* "
+          "as semmapd logs it, *clouds s* from exec until it logs that the map's point clouds are read (its "
+          "writer reads them after the start; frames wait for them, point-cloud queries wait up to 10 s). "
+          "semmapd puts its heap on transparent huge pages (server/main.cpp): with 4 KiB pages most of a large "
+          "reload is page faults. Huge pages need free 2 MiB blocks of memory: where other work has just "
+          "fragmented it (here: the in-process loads just before), the kernel compacts memory first or falls "
+          "back to small pages, and a start takes longer than one right after another start (see "
+          "docs/OPERATIONS.md, Capacity).")
         w("")
         rows = []
         for variant, title in (("with_clouds", "with clouds"), ("without_clouds", "without clouds")):
             v = reload_[variant]
             rows.append([title, f(v["points_per_object"], 0), f(v["file_bytes_per_object"], 0),
                          f(v["memory_bytes_per_object_estimate"], 0), f(v["rss_bytes_per_object"], 0), f(v["write_s"]),
-                         f(v["reload_s"], 3), f(v["semmapd_start_s"]), f(v["semmapd_load_ms"], 0)])
+                         f(v.get("objects_s"), 3), f(v["reload_s"], 3), f(v["semmapd_start_s"]),
+                         f(v["semmapd_load_ms"], 0), f(v.get("semmapd_clouds_s"))])
         w(table(["map", "points / object", "file B / object", "memory B / object (estimate)", "RSS B / object",
-                 "write s", "reload s", "semmapd start s", "semmapd load ms"], rows))
+                 "write s", "objects s", "reload s", "semmapd start s", "semmapd load ms", "semmapd clouds s"], rows))
         w("")
 
     w("## What the reference reproduces, and what it leaves out")

@@ -7,6 +7,7 @@
 #include <filesystem>
 #include <regex>
 #include <sstream>
+#include <thread>
 
 #include "semmap/storage/map_store.h"
 #include "server_process.h"
@@ -17,6 +18,8 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 constexpr const char* kMapName = "bench";
+// How long semmapd may take to read the clouds of the map after it listens.
+constexpr double kCloudsTimeoutMs = 600'000;
 
 // Bytes glibc's malloc takes for a request: 8 bytes of header, rounded up
 // to 16, at least 32.
@@ -125,20 +128,43 @@ StatusOr<VariantResult> runVariant(const ReloadBenchOptions& options, bool with_
   }
   malloc_trim(0);
 
+  {
+    // What semmapd reads before it serves: the objects without their clouds.
+    const auto open_started = Clock::now();
+    StatusOr<std::unique_ptr<storage::MapStore>> store = storage::MapStore::open(db);
+    if (!store.ok()) return store.status();
+    StatusOr<std::vector<storage::StoredMap>> maps =
+        (*store)->loadAll(storage::StoreOptions::kDefaultChangeLogRetention, storage::CloudLoading::kLater);
+    if (!maps.ok()) return maps.status();
+    j["objects_s"] = msBetween(open_started, Clock::now()) / 1000.0;
+  }
+  malloc_trim(0);
   j["semmapd_start_s"] = nullptr;
   j["semmapd_load_ms"] = nullptr;
+  j["semmapd_clouds_s"] = nullptr;
   if (options.server) {
     const auto started = Clock::now();
     StatusOr<std::unique_ptr<test_support::ServerProcess>> server =
         test_support::ServerProcess::start(options.semmapd, {"--db", db}, db + ".semmapd.log");
     if (!server.ok()) return server.status().withContext("starting " + options.semmapd);
     j["semmapd_start_s"] = msBetween(started, Clock::now()) / 1000.0;
-    // semmapd logs "loaded maps=1 objects=N from db=... in T ms".
+    // semmapd logs "loaded maps=1 objects=N from db=... in T ms" before it
+    // listens, then "map=bench point clouds loaded ..." once it takes frames.
     std::smatch m;
-    const std::string log = (*server)->log();
+    std::string log = (*server)->log();
     if (std::regex_search(log, m, std::regex("loaded maps=\\d+ objects=\\d+ from db=\\S+ in (\\d+) ms"))) {
       j["semmapd_load_ms"] = std::stod(m[1].str());
     }
+    const std::string clouds_loaded = std::string("map=") + kMapName + " point clouds loaded";
+    while (log.find(clouds_loaded) == std::string::npos && msBetween(started, Clock::now()) < kCloudsTimeoutMs) {
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
+      log = (*server)->log();
+    }
+    if (log.find(clouds_loaded) == std::string::npos) {
+      return Status::Internal("semmapd did not log '" + clouds_loaded + "' within " +
+                                      std::to_string(kCloudsTimeoutMs / 1000) + " s (log: " + db + ".semmapd.log)");
+    }
+    j["semmapd_clouds_s"] = msBetween(started, Clock::now()) / 1000.0;
     (*server)->stop(SIGTERM);
   }
 
@@ -152,9 +178,11 @@ StatusOr<VariantResult> runVariant(const ReloadBenchOptions& options, bool with_
            fixed(j["memory_bytes_per_object_estimate"].get<double>(), 0),
            fixed(j["rss_bytes_per_object"].get<double>(), 0),
            fixed(j["write_s"].get<double>(), 2),
+           fixed(j["objects_s"].get<double>(), 3),
            fixed(j["reload_s"].get<double>(), 3),
            optionalFixed(j["semmapd_start_s"], 1.0, 2),
-           optionalFixed(j["semmapd_load_ms"], 1.0, 0)};
+           optionalFixed(j["semmapd_load_ms"], 1.0, 0),
+           optionalFixed(j["semmapd_clouds_s"], 1.0, 2)};
   r.json = std::move(j);
   return r;
 }
@@ -169,7 +197,8 @@ StatusOr<BenchReport> runReloadBench(const ReloadBenchOptions& options) {
   report.json["benchmark"] = "reload";
   report.json["objects"] = options.objects;
   TextTable table({"map", "points/object", "file B/object", "memory B/object (estimate)", "RSS B/object", "write s",
-                   "reload s (open + loadAll)", "semmapd start s", "semmapd load ms"});
+                   "objects s (open + loadAll, no clouds)", "reload s (open + loadAll)", "semmapd start s",
+                   "semmapd load ms", "semmapd clouds s"});
   for (bool with_clouds : {true, false}) {
     StatusOr<VariantResult> v = runVariant(options, with_clouds, scratch->path());
     if (!v.ok()) return v.status();

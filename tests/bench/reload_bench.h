@@ -5,15 +5,19 @@
 //     ObjectMap estimated from its containers (allocations as glibc sizes
 //     them, R-tree entries at R*-tree fill); and the resident-set growth
 //     of loading it / N;
-//   - reload: MapStore::open + loadAll (what semmapd does at start: objects
-//     decoded, R-tree rebuilt), in process;
+//   - in process: MapStore::open + loadAll without clouds (objects_s: what
+//     semmapd reads before it serves: objects decoded, R-tree rebuilt), then
+//     in another store the whole map with clouds (reload_s);
 //   - semmapd with that file (unless --no-server): seconds from exec until it
-//     listens, and the load time semmapd logs itself.
+//     listens and answers queries (semmapd_start_s), the load time semmapd
+//     logs itself, and seconds from exec until it logs that the map's point
+//     clouds are read and it takes frames (semmapd_clouds_s).
 //
 // JSON: {"benchmark": "reload", "objects",
 //        "with_clouds" | "without_clouds": {"points_per_object", "write_s", "file_bytes",
 //            "file_bytes_per_object", "memory_bytes_per_object_estimate", "rss_bytes_per_object",
-//            "open_s", "load_s", "reload_s", "semmapd_start_s", "semmapd_load_ms"}}
+//            "objects_s", "open_s", "load_s", "reload_s", "semmapd_start_s", "semmapd_load_ms",
+//            "semmapd_clouds_s"}}
 // (the semmapd_* keys are null with --no-server)
 #pragma once
 

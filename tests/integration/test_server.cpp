@@ -831,8 +831,10 @@ TEST(ServerStart, PutsItsHeapOnHugePagesUnlessTheEnvironmentSaysOtherwise) {
   {
     auto server = ts::ServerProcess::start(SEMMAP_SEMMAPD, {"--db", dir + "/a.db"}, dir + "/default.log");
     ASSERT_TRUE(server.ok()) << server.status();
-    EXPECT_EQ(environmentOf((*server)->pid())["GLIBC_TUNABLES"], "glibc.malloc.hugetlb=1");
-    EXPECT_THAT((*server)->log(), HasSubstr("GLIBC_TUNABLES=glibc.malloc.hugetlb=1"));
+    // glibc cuts the string it parsed at its first ':' where /proc/PID/environ
+    // reads it; the log has what getenv() gives the process.
+    EXPECT_THAT(environmentOf((*server)->pid())["GLIBC_TUNABLES"], ::testing::StartsWith("glibc.malloc.hugetlb=1"));
+    EXPECT_THAT((*server)->log(), HasSubstr("GLIBC_TUNABLES=glibc.malloc.hugetlb=1:glibc.malloc.arena_max=1"));
   }
   setenv("GLIBC_TUNABLES", "", 1);
   {

@@ -281,4 +281,5 @@ def map_info_from_proto(m: maps_pb2.MapInfo) -> MapInfo:
             )
             for r in m.robots
         ),
+        loading_point_clouds=m.loading_point_clouds,
     )

@@ -387,11 +387,6 @@ TEST(Mapper, CreateRejectsAnInvalidConfig) {
   EXPECT_NE(m.status().message().find("window_size"), std::string::npos) << m.status();
 }
 
-}  // namespace
-}  // namespace semmap
-
-namespace semmap {
-namespace {
 
 TEST(Mapper, RecordsWhichRobotsSawAnObjectAndWhen) {
   Mapper mapper = makeMapper();
@@ -411,14 +406,16 @@ TEST(Mapper, RecordsWhichRobotsSawAnObjectAndWhen) {
   EXPECT_EQ(o->seen_by.at("robot-b"), (Sighting{13.0, 14.0, 2}));
 }
 
+// Frame i of a chair in the room, seen from pose i.
+Frame chairFrameFrom(int i) {
+  const ts::SceneBox chair = ts::boxOnFloor(2.0, 0.0, kChairSize);
+  const Eigen::Matrix4d T = viewFrom(i);
+  return ts::makeFrame(room().addBox(chair), T, {ts::detectionOf("Chair", ts::defaultIntrinsics(), T, chair)}, i + 1);
+}
+
 TEST(Mapper, ARestoredMapContinuesExactlyAsTheOriginal) {
   Mapper original = makeMapper();
-  const ts::SceneBox chair = ts::boxOnFloor(2.0, 0.0, kChairSize);
-  const ts::SyntheticScene scene = room().addBox(chair);
-  auto frame = [&](int i) {
-    const Eigen::Matrix4d T = viewFrom(i);
-    return ts::makeFrame(scene, T, {ts::detectionOf("Chair", ts::defaultIntrinsics(), T, chair)}, i + 1);
-  };
+  const auto frame = chairFrameFrom;
   for (int i = 0; i < 4; ++i) applyOk(original, frame(i));
 
   // What storage does: copy every object (ids included) and the next id.
@@ -442,6 +439,44 @@ TEST(Mapper, ARestoredMapContinuesExactlyAsTheOriginal) {
   EXPECT_EQ(x.shapes.footprint.size(), y.shapes.footprint.size());
   EXPECT_EQ(x.cloud.points, y.cloud.points);
   EXPECT_EQ(original.objects().nextId(), restored->objects().nextId());
+}
+
+TEST(Mapper, CloudsAttachedAfterARestoreWithoutThemContinueAsTheOriginal) {
+  Mapper original = makeMapper();
+  const auto frame = chairFrameFrom;
+  for (int i = 0; i < 4; ++i) applyOk(original, frame(i));
+
+  // What a server that reads clouds after it starts serving does.
+  ObjectMap cloudless;
+  ASSERT_TRUE(cloudless.setNextId(original.objects().nextId()));
+  for (const auto& [id, o] : original.objects().objects()) {
+    MapObject copy = o;
+    copy.cloud = EvidenceCloud{};
+    ASSERT_TRUE(cloudless.restore(std::move(copy)));
+  }
+  StatusOr<Mapper> restored =
+      Mapper::restore(MapperConfig{}, std::move(cloudless), original.mapVersion(), original.framesApplied());
+  ASSERT_TRUE(restored.ok());
+  for (const auto& [id, o] : original.objects().objects()) {
+    const MapObject before = *restored->objects().find(id);
+    ASSERT_TRUE(restored->attachCloud(id, o.cloud));
+    const MapObject& after = *restored->objects().find(id);
+    EXPECT_EQ(after.cloud.points, o.cloud.points);
+    EXPECT_EQ(after.cloud.observations, o.cloud.observations);
+    EXPECT_EQ(after.version, before.version) << "attaching a cloud is no change to the object";
+  }
+  EXPECT_EQ(restored->mapVersion(), original.mapVersion());
+  EXPECT_FALSE(restored->attachCloud(ObjectId{original.objects().nextId()}, {})) << "no such object";
+
+  const FrameResult a = applyOk(original, frame(4)), b = applyOk(*restored, frame(4));
+  EXPECT_EQ(a.map_version, b.map_version);
+  EXPECT_EQ(idsOf(a.changes.updated), idsOf(b.changes.updated));
+  for (const auto& [id, o] : original.objects().objects()) {
+    const MapObject* r = restored->objects().find(id);
+    ASSERT_NE(r, nullptr);
+    EXPECT_EQ(r->cloud.points, o.cloud.points);
+    EXPECT_EQ(r->version, o.version);
+  }
 }
 
 }  // namespace

@@ -352,6 +352,89 @@ TEST(LiveMap, WhenItsDatabaseFailsTheFrameIsRefusedAndTheMapStaysAsStored) {
   EXPECT_EQ((*map)->snapshot()->map_version, 1u) << "queries keep the last stored state";
 }
 
+// A map of one chair seen in `frames` frames, stored in `store`; returns
+// what it served last.
+std::shared_ptr<const MapSnapshot> storeChairMap(const std::shared_ptr<storage::MapStore>& store, int frames) {
+  auto map = LiveMap::create("kitchen", MapperConfig{}, LiveMapOptions{8, 1000, 4, ""}, store);
+  EXPECT_TRUE(map.ok()) << map.status();
+  if (!map.ok()) return nullptr;
+  Outcomes outcomes;
+  for (int i = 1; i <= frames; ++i) EXPECT_TRUE((*map)->submit(outcomes.job(chairFrame(i)), nullptr).ok());
+  outcomes.waitFor(static_cast<std::size_t>(frames));
+  for (const auto& [seq, o] : outcomes.done) EXPECT_TRUE(o.durable) << "frame " << seq;
+  auto served = (*map)->snapshot();
+  (*map)->close(Status::Unavailable("test"), true);
+  return served;
+}
+
+TEST(LiveMap, AMapReloadedWithoutItsCloudsReadsThemBeforeItAppliesAFrame) {
+  const std::string path = tempDb("clouds-later.db");
+  std::shared_ptr<storage::MapStore> store = openStore(path);
+  const auto before = storeChairMap(store, 4);
+  ASSERT_TRUE(before && before->objects.size() == 1u);
+  const MapObject& chair_before = before->objects.objects().begin()->second;
+  ASSERT_GT(chair_before.cloud.size(), 0u);
+
+  auto stored = store->loadMap("kitchen", 1000, storage::CloudLoading::kLater);
+  ASSERT_TRUE(stored.ok()) << stored.status();
+  auto map = LiveMap::create("kitchen", MapperConfig{}, LiveMapOptions{8, 1000, 4, ""}, store, std::move(*stored));
+  ASSERT_TRUE(map.ok()) << map.status();
+  // Queued at once: it must wait for the clouds, or it would store the chair
+  // with only this frame's points.
+  Outcomes outcomes;
+  ASSERT_TRUE((*map)->submit(outcomes.job(chairFrame(5)), nullptr).ok());
+  EXPECT_EQ((*map)->snapshot()->objects.size(), 1u) << "the objects are served from the start";
+
+  const auto with_clouds = (*map)->snapshotWithPointClouds(std::chrono::seconds(60));
+  ASSERT_TRUE(with_clouds->point_clouds.ok()) << with_clouds->point_clouds;
+  const MapObject& chair = with_clouds->objects.objects().begin()->second;
+  if (with_clouds->map_version == before->map_version) {
+    EXPECT_EQ(chair.cloud.points, chair_before.cloud.points);
+    EXPECT_EQ(chair.cloud.observations, chair_before.cloud.observations);
+    EXPECT_EQ(chair.version, chair_before.version);
+  }
+  outcomes.waitFor(1);
+  ASSERT_TRUE(outcomes.done[0].second.status.ok()) << outcomes.done[0].second.status;
+  EXPECT_FALSE((*map)->stats().loading_point_clouds);
+  const MapObject& updated = (*map)->snapshot()->objects.objects().begin()->second;
+  EXPECT_EQ(updated.existence.observations(), 5) << "the frame updated the stored chair";
+  EXPECT_GE(updated.cloud.size(), chair_before.cloud.size()) << "its points were fused into the stored cloud";
+  (*map)->close(Status::Unavailable("test"), true);
+
+  auto reread = store->loadMap("kitchen", 0);
+  ASSERT_TRUE(reread.ok());
+  EXPECT_EQ(reread->objects.objects().begin()->second.cloud.points, updated.cloud.points) << "and stored with it";
+}
+
+TEST(LiveMap, AMapWhoseCloudsCannotBeReadRefusesFramesAndPointCloudsButAnswersTheRest) {
+  const std::string path = tempDb("clouds-damaged.db");
+  std::shared_ptr<storage::MapStore> store = openStore(path);
+  ASSERT_TRUE(storeChairMap(store, 2));
+  {
+    auto db = storage::Database::open(path);
+    ASSERT_TRUE(db.ok());
+    ASSERT_TRUE(db->exec("UPDATE object_clouds SET cloud = x'0500000001'").ok());
+  }
+  auto stored = store->loadMap("kitchen", 1000, storage::CloudLoading::kLater);
+  ASSERT_TRUE(stored.ok()) << stored.status();
+  auto map = LiveMap::create("kitchen", MapperConfig{}, LiveMapOptions{8, 1000, 4, ""}, store, std::move(*stored));
+  ASSERT_TRUE(map.ok()) << map.status();
+
+  const auto served = (*map)->snapshotWithPointClouds(std::chrono::seconds(60));
+  EXPECT_EQ(served->point_clouds.code(), StatusCode::kDataLoss);
+  EXPECT_THAT(served->point_clouds.message(), HasSubstr("damaged point cloud blob"));
+  EXPECT_THAT(served->point_clouds.message(), HasSubstr("restore the database"));
+  EXPECT_EQ(served->objects.size(), 1u) << "queries without clouds are still answered";
+  EXPECT_FALSE((*map)->stats().loading_point_clouds);
+
+  Outcomes outcomes;
+  ASSERT_TRUE((*map)->submit(outcomes.job(chairFrame(3)), nullptr).ok());
+  outcomes.waitFor(1);
+  EXPECT_EQ(outcomes.done[0].second.status.code(), StatusCode::kDataLoss);
+  EXPECT_FALSE(outcomes.done[0].second.durable);
+  EXPECT_EQ((*map)->stats().map_version, 2u) << "nothing was applied or stored";
+}
+
 TEST(MapRegistry, CreatesFindsListsAndRemovesMapsByValidatedName) {
   MapRegistry maps(MapperConfig{}, LiveMapOptions{});
   ASSERT_TRUE(maps.create("lab").ok());

@@ -93,6 +93,15 @@ StoredChange change(StoredChange::Kind kind, std::uint64_t version, const MapObj
   return c;
 }
 
+std::int64_t rowsOf(const std::string& path, const std::string& table) {
+  auto db = Database::open(path);
+  if (!db.ok()) return -1;
+  auto count = db->prepare("SELECT count(*) FROM " + table);
+  if (!count.ok()) return -1;
+  const StatusOr<bool> row = count->step();
+  return row.ok() && *row ? count->columnInt(0) : -1;
+}
+
 TEST(MapStore, AnObjectsFullStateSurvivesAReopenExactly) {
   const std::string path = tempPath("round-trip.db");
   const MapObject chair = sampleObject(3, "Chair"), mug = sampleObject(5, "Mug");
@@ -239,9 +248,13 @@ TEST(MapStore, CommitsReplaceAndRemoveObjectsAndTheLogIsBounded) {
   removal.changes = {change(StoredChange::Kind::kRemoved, 201, o)};
   ASSERT_TRUE((*store)->commit("m", removal).ok());
   EXPECT_TRUE((*store)->loadMap("m", 0)->objects.empty());
+  EXPECT_EQ(rowsOf(path, "object_clouds"), 0) << "a removed object's cloud goes with it";
 
+  ASSERT_TRUE((*store)->commit("m", MapCommit{{202, 0, 0, 3}, {&o}, {}, {}, {}}).ok());
+  EXPECT_EQ(rowsOf(path, "object_clouds"), 1);
   ASSERT_TRUE((*store)->deleteMap("m").ok());
   EXPECT_EQ((*store)->loadMap("m", 0).status().code(), StatusCode::kNotFound);
+  EXPECT_EQ(rowsOf(path, "object_clouds"), 0) << "and so do a deleted map's";
 }
 
 TEST(MapStore, AFailedCommitStoresNothing) {
@@ -324,13 +337,117 @@ TEST(MapStore, ADamagedBlobIsDataLossNotACrash) {
   {
     auto db = Database::open(path);
     ASSERT_TRUE(db.ok());
-    ASSERT_TRUE(db->exec("UPDATE objects SET cloud = x'0500000001'").ok());
+    ASSERT_TRUE(db->exec("UPDATE object_clouds SET cloud = x'0500000001'").ok());
   }
   auto store = MapStore::open(path);
   ASSERT_TRUE(store.ok());
   auto loaded = (*store)->loadMap("m", 0);
   EXPECT_EQ(loaded.status().code(), StatusCode::kDataLoss);
   EXPECT_THAT(loaded.status().message(), HasSubstr("damaged point cloud blob"));
+
+  {
+    auto db = Database::open(path);
+    ASSERT_TRUE(db.ok());
+    ASSERT_TRUE(db->exec("DELETE FROM object_clouds").ok());
+  }
+  loaded = (*store)->loadMap("m", 0);
+  EXPECT_EQ(loaded.status().code(), StatusCode::kDataLoss);
+  EXPECT_THAT(loaded.status().message(), HasSubstr("object 1 has no stored point cloud"));
+}
+
+// A map of `count` objects with ids 1, 3, 5, ... (gaps, as deletions leave
+// them), each cloud as long as its id so that every one differs.
+std::vector<MapObject> storeSpacedObjects(MapStore& store, const std::string& map, std::size_t count) {
+  std::vector<MapObject> objects;
+  for (std::size_t i = 0; i < count; ++i) {
+    MapObject o = sampleObject(2 * i + 1, i % 2 ? "Mug" : "Chair");
+    o.cloud.points.assign(o.id.value, Eigen::Vector3f(0.5f * static_cast<float>(i), 1.0f, 0.25f));
+    o.cloud.observations.assign(o.id.value, static_cast<std::uint32_t>(i + 1));
+    o.cloud.contradictions.assign(o.id.value, static_cast<std::uint32_t>(i % 3));
+    objects.push_back(std::move(o));
+  }
+  EXPECT_TRUE(store.createMap(map, "", 0).ok());
+  MapCommit commit;
+  commit.counters.next_object_id = 2 * count + 1;
+  for (const MapObject& o : objects) commit.upserts.push_back(&o);
+  EXPECT_TRUE(store.commit(map, commit).ok());
+  return objects;
+}
+
+TEST(MapStore, ObjectsLoadWithoutCloudsAndTheCloudsFollowInBatchesInIdOrder) {
+  auto store = MapStore::open(tempPath("later.db"));
+  ASSERT_TRUE(store.ok());
+  const std::vector<MapObject> stored = storeSpacedObjects(**store, "kitchen", 7);
+  storeSpacedObjects(**store, "other", 2);  // another map's objects are not this one's
+
+  auto maps = (*store)->loadAll(0, CloudLoading::kLater);
+  ASSERT_TRUE(maps.ok()) << maps.status();
+  ASSERT_EQ(maps->size(), 2u);
+  const StoredMap& m = maps->front();
+  ASSERT_EQ(m.name, "kitchen");
+  EXPECT_TRUE(m.clouds_deferred);
+  ASSERT_EQ(m.objects.size(), stored.size());
+  for (const MapObject& o : stored) {
+    const MapObject* loaded = m.objects.find(o.id);
+    ASSERT_NE(loaded, nullptr);
+    expectSameObject(*loaded, o, /*with_cloud=*/false);
+    EXPECT_EQ(loaded->cloud.size(), 0u);
+  }
+  EXPECT_FALSE((*store)->loadMap("kitchen", 0)->clouds_deferred) << "the default reads clouds with the objects";
+
+  std::vector<std::size_t> batch_sizes;
+  std::vector<MapStore::CloudBatch::value_type> clouds;
+  ASSERT_TRUE((*store)
+                  ->loadClouds("kitchen", 3,
+                               [&](MapStore::CloudBatch& batch) {
+                                 batch_sizes.push_back(batch.size());
+                                 for (auto& entry : batch) clouds.push_back(std::move(entry));
+                                 return true;
+                               })
+                  .ok());
+  EXPECT_EQ(batch_sizes, (std::vector<std::size_t>{3, 3, 1}));
+  ASSERT_EQ(clouds.size(), stored.size());
+  for (std::size_t i = 0; i < stored.size(); ++i) {
+    EXPECT_EQ(clouds[i].first, stored[i].id);
+    EXPECT_EQ(clouds[i].second.points, stored[i].cloud.points);
+    EXPECT_EQ(clouds[i].second.observations, stored[i].cloud.observations);
+    EXPECT_EQ(clouds[i].second.contradictions, stored[i].cloud.contradictions);
+  }
+
+  int batches = 0;
+  ASSERT_TRUE((*store)->loadClouds("kitchen", 2, [&](MapStore::CloudBatch&) { return ++batches < 2; }).ok());
+  EXPECT_EQ(batches, 2) << "false stops the read";
+  batches = 0;
+  ASSERT_TRUE((*store)->loadClouds("kitchen", 7, [&](MapStore::CloudBatch&) { return ++batches > 0; }).ok());
+  EXPECT_EQ(batches, 1) << "a full last batch needs no empty read after it to know it is the last";
+  EXPECT_EQ((*store)->loadClouds("kitchen", 0, [](MapStore::CloudBatch&) { return true; }).code(),
+            StatusCode::kInvalidArgument);
+}
+
+TEST(MapStore, ADamagedCloudFoundLaterIsDataLossNamingItsObject) {
+  const std::string path = tempPath("later-blob.db");
+  {
+    auto store = MapStore::open(path);
+    ASSERT_TRUE(store.ok());
+    storeSpacedObjects(**store, "m", 4);
+  }
+  {
+    auto db = Database::open(path);
+    ASSERT_TRUE(db.ok());
+    ASSERT_TRUE(db->exec("UPDATE object_clouds SET cloud = x'0500000001' WHERE id = 5").ok());
+  }
+  auto store = MapStore::open(path);
+  ASSERT_TRUE(store.ok());
+  ASSERT_TRUE((*store)->loadMap("m", 0, CloudLoading::kLater).ok()) << "the objects themselves are intact";
+  std::size_t taken = 0;
+  const Status loaded = (*store)->loadClouds("m", 1, [&](MapStore::CloudBatch& b) {
+    taken += b.size();
+    return true;
+  });
+  EXPECT_EQ(loaded.code(), StatusCode::kDataLoss);
+  EXPECT_THAT(loaded.message(), HasSubstr("object 5"));
+  EXPECT_THAT(loaded.message(), HasSubstr("damaged point cloud blob"));
+  EXPECT_EQ(taken, 2u) << "objects 1 and 3 came before it";
 }
 
 }  // namespace

@@ -86,6 +86,12 @@ class Mapper {
   // counters, as the last applied frame left them.
   static StatusOr<Mapper> restore(MapperConfig config, ObjectMap objects, std::uint64_t map_version,
                                   std::uint64_t frames_applied);
+  // Gives a restored object its stored cloud, for a map restored without
+  // clouds (a server answers queries before it has read them all): neither
+  // the object's version nor the map's changes. False if there is no such
+  // object. Applying a frame before every object has its cloud would fuse
+  // observations into empty clouds: the caller must not.
+  bool attachCloud(ObjectId id, EvidenceCloud cloud);
 
   // Validates the frame, then runs the whole pipeline. On error the map is
   // unchanged.

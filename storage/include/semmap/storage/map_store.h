@@ -11,6 +11,7 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -22,8 +23,11 @@
 
 namespace semmap::storage {
 
-// 1: maps, objects, change log. 2: per-robot counters.
-inline constexpr int kSchemaVersion = 2;
+class Statement;
+
+// 1: maps, objects, change log. 2: per-robot counters. 3: clouds in their
+// own table.
+inline constexpr int kSchemaVersion = 3;
 
 struct StoreOptions {
   static constexpr std::size_t kDefaultChangeLogRetention = 100'000;  // events kept per map
@@ -67,6 +71,12 @@ struct RobotCounters {
   friend bool operator==(const RobotCounters&, const RobotCounters&) = default;
 };
 
+// What loadAll and loadMap read of each object.
+enum class CloudLoading {
+  kWithObjects,  // every object with its cloud
+  kLater,        // the objects without their clouds, which loadClouds reads
+};
+
 struct StoredMap {
   std::string name;
   std::string parameters;  // the configuration it was created with (TOML), for the record
@@ -74,6 +84,7 @@ struct StoredMap {
   MapCounters counters;
   std::map<std::string, RobotCounters> robots;
   ObjectMap objects;                  // ids and next id as stored
+  bool clouds_deferred = false;       // read with CloudLoading::kLater: the objects' clouds are empty
   std::vector<StoredChange> changes;  // the most recent, oldest first
 };
 
@@ -98,8 +109,22 @@ class MapStore {
   const std::string& path() const;
 
   // Every map with its objects and its last `max_changes` log entries.
-  StatusOr<std::vector<StoredMap>> loadAll(std::size_t max_changes);
-  StatusOr<StoredMap> loadMap(const std::string& name, std::size_t max_changes);
+  // kLater leaves the clouds out: most of a large map's bytes, and all a
+  // query but a point-cloud one needs is there without them.
+  StatusOr<std::vector<StoredMap>> loadAll(std::size_t max_changes,
+                                           CloudLoading clouds = CloudLoading::kWithObjects);
+  StatusOr<StoredMap> loadMap(const std::string& name, std::size_t max_changes,
+                              CloudLoading clouds = CloudLoading::kWithObjects);
+
+  // The stored clouds of map `name`'s objects, ascending id, in batches of
+  // `batch_objects`, each read as one state of the file with the store's
+  // lock released between batches (other maps commit meanwhile). The map's
+  // own objects must not change until the last batch, which holds when the
+  // one writer of the map is the caller. `take` gets every batch (it may
+  // move the clouds out); returning false stops the read. A damaged cloud is
+  // DATA_LOSS naming the object.
+  using CloudBatch = std::vector<std::pair<ObjectId, EvidenceCloud>>;
+  Status loadClouds(const std::string& name, std::size_t batch_objects, const std::function<bool(CloudBatch&)>& take);
 
   Status createMap(const std::string& name, const std::string& parameters, double created_unix_s);
   Status deleteMap(const std::string& name);
@@ -125,6 +150,7 @@ class MapStore {
   // default); the rest of the file, if any, is read as usual.
   static constexpr std::int64_t kLoadMemoryMapBytes = std::int64_t{1} << 40;
   Status setMemoryMapBytes(std::int64_t bytes);
+  StatusOr<CloudBatch::value_type> readCloud(const Statement& s, const std::string& map) const;
   std::unique_ptr<State> state_;
 };
 
