@@ -32,19 +32,32 @@ Status MapperConfig::validate() const {
 
 namespace {
 
-// A split-off part's share of its object's per-robot sightings: each robot's
-// count scaled to the part's observations (at least one: the robot did see
-// it), so that the counts stay near the total instead of being copied whole
-// and inflating every time the part merges back.
+// A split-off part's share of its object's per-robot sightings: the part's
+// observations divided among the robots in proportion to their counts, the
+// largest remainders rounded up, so that the counts add up to the part's
+// total (and keep adding up when it merges back) instead of drifting by a
+// rounding with every split; at least one each, since the robot did see it.
 std::map<std::string, Sighting> shareOfSightings(const std::map<std::string, Sighting>& whole,
-                                                 std::uint64_t whole_observations, std::uint64_t part_observations) {
+                                                 std::uint64_t part_observations) {
   std::map<std::string, Sighting> part = whole;
-  if (whole_observations == 0) return part;
-  const double share = static_cast<double>(part_observations) / static_cast<double>(whole_observations);
+  std::uint64_t whole_sum = 0;
+  for (const auto& [robot, sighting] : whole) whole_sum += sighting.observations;
+  if (whole_sum == 0) return part;
+  std::vector<std::pair<double, Sighting*>> remainders;  // robot order: ties go to the first
+  std::uint64_t assigned = 0;
   for (auto& [robot, sighting] : part) {
-    sighting.observations =
-        std::max<std::uint64_t>(1, static_cast<std::uint64_t>(std::llround(share * sighting.observations)));
+    const double exact =
+        static_cast<double>(part_observations) * static_cast<double>(sighting.observations) / static_cast<double>(whole_sum);
+    sighting.observations = static_cast<std::uint64_t>(std::floor(exact));
+    assigned += sighting.observations;
+    remainders.emplace_back(exact - std::floor(exact), &sighting);
   }
+  std::stable_sort(remainders.begin(), remainders.end(),
+                   [](const auto& a, const auto& b) { return a.first > b.first; });
+  for (std::size_t i = 0; assigned < part_observations && i < remainders.size(); ++i, ++assigned) {
+    ++remainders[i].second->observations;
+  }
+  for (auto& [robot, sighting] : part) sighting.observations = std::max<std::uint64_t>(1, sighting.observations);
   return part;
 }
 
@@ -207,7 +220,7 @@ class Mapper::FrameUpdate {
         // voxel; copying the whole object's count would inflate the sum every
         // time the part merges back.
         split.total_observations = split.cloud.mostObservations();
-        split.seen_by = shareOfSightings(o.seen_by, o.total_observations, split.total_observations);
+        split.seen_by = shareOfSightings(o.seen_by, split.total_observations);
         split.version = 1;
         const ObjectId new_id = map_.insert(std::move(split));
         created_.insert(new_id);
