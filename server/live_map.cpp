@@ -205,7 +205,7 @@ void LiveMap::loadStoredClouds() {
                                      : read;
       broken_ = Status(cause.code(), "map '" + name_ + "' takes no frames and serves no point clouds: reading its "
                                      "point clouds failed (" + cause.message() + "); restore the database from a "
-                                     "backup (semmapctl backup) or remove the map, then restart semmapd");
+                                     "backup (docs/OPERATIONS.md, Backup and restore), then restart semmapd");
       spdlog::error("{}", broken_.message());
     }
     published->point_clouds = broken_;
