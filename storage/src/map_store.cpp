@@ -278,19 +278,16 @@ StatusOr<MapObject> readObject(const Statement& s) {
   return o;
 }
 
-}  // namespace
-
-// Columns id, cloud.
-StatusOr<MapStore::CloudBatch::value_type> MapStore::readCloud(const Statement& s, const std::string& map) const {
+// Columns id, cloud of map `map` in the file at `path`.
+StatusOr<MapStore::CloudBatch::value_type> readCloud(const Statement& s, const std::string& map,
+                                                     const std::string& path) {
   const ObjectId id{static_cast<std::uint64_t>(s.columnInt(0))};
   StatusOr<EvidenceCloud> cloud = codec::decodeCloud(s.columnBlob(1));
   if (!cloud.ok()) {
-    return cloud.status().withContext("map '" + map + "' in " + path() + ", object " + std::to_string(id.value));
+    return cloud.status().withContext("map '" + map + "' in " + path + ", object " + std::to_string(id.value));
   }
-  return CloudBatch::value_type{id, std::move(*cloud)};
+  return MapStore::CloudBatch::value_type{id, std::move(*cloud)};
 }
-
-namespace {
 
 StatusOr<StoredChange> readChange(const Statement& s) {
   StoredChange c;
@@ -375,22 +372,20 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
                                        " WHERE map = ?1 ORDER BY id"));
     read_clouds.bind(1, name);
     auto next = objects_read.begin();
+    auto noCloud = [&] {
+      return Status::DataLoss("map '" + name + "' in " + path() + ": object " + std::to_string((*next)->id.value) +
+                              " has no stored point cloud");
+    };
     for (;;) {
       SEMMAP_ASSIGN_OR_RETURN(const bool row, read_clouds.step());
       if (!row) break;
-      SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read_clouds, name));
-      if (next != objects_read.end() && (*next)->id.value < cloud.first.value) {
-        return Status::DataLoss("map '" + name + "' in " + path() + ": object " + std::to_string((*next)->id.value) +
-                                " has no stored point cloud");
-      }
+      SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read_clouds, name, path()));
+      if (next != objects_read.end() && (*next)->id.value < cloud.first.value) return noCloud();
       if (next == objects_read.end() || (*next)->id != cloud.first) continue;  // a cloud left of a removed object: harmless
       (*next)->cloud = std::move(cloud.second);
       ++next;
     }
-    if (next != objects_read.end()) {
-      return Status::DataLoss("map '" + name + "' in " + path() + ": object " + std::to_string((*next)->id.value) +
-                              " has no stored point cloud");
-    }
+    if (next != objects_read.end()) return noCloud();
   }
   std::vector<std::shared_ptr<const MapObject>> objects(std::make_move_iterator(objects_read.begin()),
                                                        std::make_move_iterator(objects_read.end()));
@@ -490,7 +485,7 @@ Status MapStore::loadClouds(const std::string& name, std::size_t batch_objects,
       for (;;) {
         SEMMAP_ASSIGN_OR_RETURN(const bool row, read.step());
         if (!row) break;
-        SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read, name));
+        SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read, name, path()));
         batch.push_back(std::move(cloud));
       }
     }

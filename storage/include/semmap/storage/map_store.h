@@ -23,8 +23,6 @@
 
 namespace semmap::storage {
 
-class Statement;
-
 // 1: maps, objects, change log. 2: per-robot counters. 3: clouds in their
 // own table.
 inline constexpr int kSchemaVersion = 3;
@@ -150,7 +148,6 @@ class MapStore {
   // default); the rest of the file, if any, is read as usual.
   static constexpr std::int64_t kLoadMemoryMapBytes = std::int64_t{1} << 40;
   Status setMemoryMapBytes(std::int64_t bytes);
-  StatusOr<CloudBatch::value_type> readCloud(const Statement& s, const std::string& map) const;
   std::unique_ptr<State> state_;
 };
 
