@@ -92,9 +92,7 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
   std::shared_ptr<LiveMap> map(new LiveMap(std::move(name), config, options, std::move(store), std::move(*mapper)));
   stats.object_count = map->mapper_.objects().size();
   stats.view_range_m = config.preprocess.max_range_m;
-  stats.loading_point_clouds = clouds_deferred;
   map->stats_ = stats;
-  map->clouds_pending_ = clouds_deferred;
   map->clouds_loading_ = clouds_deferred;
   map->frames_rejected_ = stats.frames_rejected;
   map->robots_ = stats.robots;
@@ -108,7 +106,7 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
   }
   map->snapshot_ = std::move(snapshot);
   map->events_.restore(std::move(history), map->mapper_.mapVersion());
-  map->writer_ = std::thread([raw = map.get()] { raw->writerLoop(); });
+  map->writer_ = std::thread([raw = map.get(), clouds_deferred] { raw->writerLoop(clouds_deferred); });
   return map;
 }
 
@@ -180,20 +178,17 @@ void LiveMap::loadStoredClouds() {
   const Status read = store_->loadClouds(name_, kCloudBatchObjects, [&](storage::MapStore::CloudBatch& batch) {
     for (auto& [id, cloud] : batch) {
       points += cloud.size();
-      // An object restored without its cloud has an empty one already: no
-      // copy of it needed for an empty stored cloud.
-      const bool attached = cloud.size() == 0 ? mapper_.objects().find(id) != nullptr
-                                              : mapper_.attachCloud(id, std::move(cloud));
-      objects += attached ? 1 : 0;
+      objects += mapper_.attachCloud(id, std::move(cloud)) ? 1 : 0;
     }
     std::lock_guard lock(queue_mutex_);
     closed = closing_;
     return !closed;
   });
-  auto published = std::make_shared<MapSnapshot>(*snapshot());
+  std::shared_ptr<MapSnapshot> published;
   if (read.ok() && objects == mapper_.objects().size()) {
+    published = std::make_shared<MapSnapshot>();
     published->objects = mapper_.objects();
-    published->point_clouds = Status::Ok();
+    published->map_version = mapper_.mapVersion();
     spdlog::info("map={} point clouds loaded objects={} points={} in {:.0f} ms", name_, objects, points,
                  msSince(started));
   } else {
@@ -208,13 +203,9 @@ void LiveMap::loadStoredClouds() {
                                      "backup (docs/OPERATIONS.md, Backup and restore), then restart semmapd");
       spdlog::error("{}", broken_.message());
     }
+    published = std::make_shared<MapSnapshot>(*snapshot());
     published->point_clouds = broken_;
   }
-  {
-    std::lock_guard lock(stats_mutex_);
-    stats_.loading_point_clouds = false;
-  }
-  clouds_pending_ = false;
   publish(std::move(published));
 }
 
@@ -224,6 +215,10 @@ MapStats LiveMap::stats() const {
     std::lock_guard lock(stats_mutex_);
     s = stats_;
   }
+  {
+    std::lock_guard lock(snapshot_mutex_);
+    s.loading_point_clouds = clouds_loading_;
+  }
   std::lock_guard lock(queue_mutex_);
   s.queue_depth = queue_.size() + parked_.size();
   s.frames_dropped = frames_dropped_;
@@ -231,8 +226,8 @@ MapStats LiveMap::stats() const {
   return s;
 }
 
-void LiveMap::writerLoop() {
-  if (clouds_pending_) loadStoredClouds();
+void LiveMap::writerLoop(bool read_clouds_first) {
+  if (read_clouds_first) loadStoredClouds();
   for (;;) {
     std::vector<Queued> batch, dropped;
     std::vector<std::function<void()>> now_queued;

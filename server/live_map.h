@@ -147,7 +147,7 @@ class LiveMap {
     FrameJob job;
     std::function<void()> on_queued;
   };
-  void writerLoop();
+  void writerLoop(bool read_clouds_first);
   // Reads the clouds of a map reloaded without them, then publishes a
   // snapshot that has them. If that fails or the map closes first, the map
   // takes no frames: applied to objects without their clouds, a frame would
@@ -163,7 +163,6 @@ class LiveMap {
   const LiveMapOptions options_;
   const std::shared_ptr<storage::MapStore> store_;  // null: memory only
   Mapper mapper_;  // touched by the writer thread only
-  bool clouds_pending_ = false;  // set before the writer starts, then writer thread only
   std::uint64_t frames_rejected_ = 0;  // writer thread only
   std::map<std::string, storage::RobotCounters> robots_;  // writer thread only
   Status broken_;  // writer thread only: set when the database can no longer be trusted

@@ -80,6 +80,7 @@ StatusOr<Mapper> Mapper::restore(MapperConfig config, ObjectMap objects, std::ui
 bool Mapper::attachCloud(ObjectId id, EvidenceCloud cloud) {
   const MapObject* stored = map_.find(id);
   if (!stored) return false;
+  if (stored->cloud.size() == 0 && cloud.size() == 0) return true;  // nothing to give: no copy of the object
   MapObject with_cloud = *stored;
   with_cloud.cloud = std::move(cloud);
   return map_.replace(std::move(with_cloud));
