@@ -34,6 +34,47 @@ constexpr std::array<std::array<int, 3>, 13> kForwardOffsets = {{{1, 0, 0},
                                                                  {0, 1, 1},
                                                                  {1, 1, 1}}};
 
+// The cells of consecutive points a block at a time: cellOf over the flat
+// coordinates of a block vectorizes (one conversion for four coordinates),
+// while per point it is a chain of scalar conversions that took most of the
+// voxel grid's time. Same cells as cellOf.
+class CellBlocks {
+ public:
+  CellBlocks(std::span<const Eigen::Vector3f> points, float inverse_size)
+      : coordinates_(points.empty() ? nullptr : points.data()->data()), size_(points.size()), inverse_size_(inverse_size) {
+    fill(0);
+  }
+  // Index one past the current block's last point.
+  std::size_t end() const { return end_; }
+  // Moves to the next block; returns its first index (size() at the end).
+  std::size_t next() {
+    fill(end_);
+    return begin_;
+  }
+  // The cell of point i of the current block.
+  Cell cell(std::size_t i) const {
+    const std::int32_t* c = cells_.data() + 3 * (i - begin_);
+    return {c[0], c[1], c[2]};
+  }
+
+ private:
+  static constexpr std::size_t kBlockPoints = 512;  // 6 KiB of cells: stays in L1
+  void fill(std::size_t begin) {
+    begin_ = begin;
+    end_ = std::min(size_, begin + kBlockPoints);
+    const float* in = coordinates_ + 3 * begin;
+    std::int32_t* out = cells_.data();
+    const float scale = inverse_size_;
+    for (std::size_t k = 0, n = 3 * (end_ - begin_); k < n; ++k) out[k] = floorToInt(in[k] * scale);
+  }
+  const float* coordinates_;  // x, y, z of each point (Eigen::Vector3f is three packed floats)
+  std::size_t size_;
+  float inverse_size_;
+  std::size_t begin_ = 0, end_ = 0;
+  std::array<std::int32_t, 3 * kBlockPoints> cells_;
+};
+static_assert(sizeof(Eigen::Vector3f) == 3 * sizeof(float), "CellBlocks reads points as packed floats");
+
 // The smallest and largest coordinates per axis of non-empty `cells`.
 std::pair<Cell, Cell> cellBounds(const std::vector<Cell>& cells) {
   Cell lo = cells.front(), hi = cells.front();
@@ -268,20 +309,26 @@ CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const in
                        nz = std::int64_t{max_.z} - min_.z + 1;
     // A depth frame's points fill a few percent of their box: a box of up
     // to kDenseCellsPerPoint cells per point (4 bytes each) costs less to
-    // clear than the hash lookups it saves.
+    // fill than the hash lookups it saves.
     constexpr std::int64_t kDenseCellsPerPoint = 64, kDenseMinCells = 1 << 16;
     const std::int64_t limit = std::max<std::int64_t>(kDenseMinCells, kDenseCellsPerPoint * static_cast<std::int64_t>(ids.size()));
     if (nx <= limit && ny <= limit && nz <= limit && nx * ny <= limit && nx * ny * nz <= limit) {
       extent_[0] = static_cast<std::uint32_t>(nx);
       extent_[1] = static_cast<std::uint32_t>(ny);
       extent_[2] = static_cast<std::uint32_t>(nz);
-      dense_.assign(static_cast<std::size_t>(nx * ny * nz), CellTable::kEmpty);
+      next_slot_.resize(static_cast<std::size_t>((nx + 1) * ny * nz));
+      // Slots are in the array's order: each entry up to a slot's own gets
+      // that slot.
+      std::size_t filled = 0;
       for (std::uint32_t slot = 0; slot < cells_.size(); ++slot) {
         const Cell& c = cells_[slot];
-        dense_[(static_cast<std::size_t>(c.z - min_.z) * extent_[1] + static_cast<std::size_t>(c.y - min_.y)) *
-                   extent_[0] +
-               static_cast<std::size_t>(c.x - min_.x)] = slot;
+        const std::size_t at = rowStart(static_cast<std::uint32_t>(c.y - min_.y), static_cast<std::uint32_t>(c.z - min_.z)) +
+                               static_cast<std::size_t>(c.x - min_.x);
+        std::fill(next_slot_.begin() + static_cast<std::ptrdiff_t>(filled), next_slot_.begin() + static_cast<std::ptrdiff_t>(at), slot);
+        next_slot_[at] = slot | kOccupied;
+        filled = at + 1;
       }
+      std::fill(next_slot_.begin() + static_cast<std::ptrdiff_t>(filled), next_slot_.end(), static_cast<std::uint32_t>(cells_.size()));
     }
   }
 }
@@ -302,24 +349,27 @@ Cloud voxelCentroids(std::span<const Eigen::Vector3f> points, double leaf_m) {
   Cell last_cell;
   Eigen::Vector3d run_sum = Eigen::Vector3d::Zero();
   std::uint32_t run_count = 0;
-  for (const Eigen::Vector3f& p : points) {
-    const Cell c = cellOf(p, inverse_leaf);
-    if (last == CellTable::kEmpty || !(c == last_cell)) {
-      if (last != CellTable::kEmpty) {
-        sums[last] = run_sum;
-        counts[last] = run_count;
+  CellBlocks blocks(points, inverse_leaf);
+  for (std::size_t first = 0; first < points.size(); first = blocks.next()) {
+    for (std::size_t i = first; i < blocks.end(); ++i) {
+      const Cell c = blocks.cell(i);
+      if (last == CellTable::kEmpty || !(c == last_cell)) {
+        if (last != CellTable::kEmpty) {
+          sums[last] = run_sum;
+          counts[last] = run_count;
+        }
+        last = table.findOrInsert(c);
+        last_cell = c;
+        if (last == sums.size()) {
+          sums.emplace_back(Eigen::Vector3d::Zero());
+          counts.push_back(0);
+        }
+        run_sum = sums[last];
+        run_count = counts[last];
       }
-      last = table.findOrInsert(c);
-      last_cell = c;
-      if (last == sums.size()) {
-        sums.emplace_back(Eigen::Vector3d::Zero());
-        counts.push_back(0);
-      }
-      run_sum = sums[last];
-      run_count = counts[last];
+      run_sum += points[i].cast<double>();
+      ++run_count;
     }
-    run_sum += p.cast<double>();
-    ++run_count;
   }
   sums[last] = run_sum;
   counts[last] = run_count;

@@ -129,7 +129,7 @@ class CellIndex {
   std::size_t memberCount() const { return members_.size(); }
   // The slot of a cell, or CellTable::kEmpty.
   std::uint32_t slotOf(const Cell& c) const {
-    if (dense_.empty()) {
+    if (next_slot_.empty()) {
       const std::uint32_t entry = table_.find(c);
       return entry == CellTable::kEmpty ? entry : slot_of_entry_[entry];
     }
@@ -139,42 +139,39 @@ class CellIndex {
                         y = static_cast<std::uint32_t>(c.y) - static_cast<std::uint32_t>(min_.y),
                         z = static_cast<std::uint32_t>(c.z) - static_cast<std::uint32_t>(min_.z);
     if (x >= extent_[0] || y >= extent_[1] || z >= extent_[2]) return CellTable::kEmpty;
-    return dense_[(static_cast<std::size_t>(z) * extent_[1] + y) * extent_[0] + x];
+    const std::uint32_t entry = next_slot_[rowStart(y, z) + x];
+    return entry & kOccupied ? entry & ~kOccupied : CellTable::kEmpty;
   }
   // The positions of the members of the cells `first` .. `first` + (cells
   // - 1, 0, 0) along x: one range, as slots are in cell order (empty if
   // those cells are).
   std::pair<std::uint32_t, std::uint32_t> rowPositions(const Cell& first, int cells) const {
-    std::uint32_t lowest = CellTable::kEmpty, highest = CellTable::kEmpty;
-    if (dense_.empty()) {
+    if (next_slot_.empty()) {
+      std::uint32_t lowest = CellTable::kEmpty, highest = CellTable::kEmpty;
       for (int dx = 0; dx < cells; ++dx) {
         const std::uint32_t slot = slotOf({first.x + dx, first.y, first.z});
         if (slot == CellTable::kEmpty) continue;
         if (lowest == CellTable::kEmpty) lowest = slot;
         highest = slot;
       }
-    } else {
-      // One row of the dense array (unsigned offsets: below the box wraps
-      // around to outside it).
-      const std::uint32_t y = static_cast<std::uint32_t>(first.y) - static_cast<std::uint32_t>(min_.y),
-                          z = static_cast<std::uint32_t>(first.z) - static_cast<std::uint32_t>(min_.z);
-      if (y >= extent_[1] || z >= extent_[2]) return {0, 0};
-      const std::int64_t x_first = std::int64_t{first.x} - min_.x;
-      const std::int64_t from = std::max<std::int64_t>(0, x_first),
-                         to = std::min<std::int64_t>(extent_[0], x_first + cells);
-      const std::uint32_t* row = dense_.data() + (static_cast<std::size_t>(z) * extent_[1] + y) * extent_[0];
-      for (std::int64_t x = from; x < to; ++x) {
-        if (row[x] == CellTable::kEmpty) continue;
-        if (lowest == CellTable::kEmpty) lowest = row[x];
-        highest = row[x];
-      }
+      if (lowest == CellTable::kEmpty) return {0, 0};
+      return {begin(lowest), end(highest)};
     }
-    if (lowest == CellTable::kEmpty) return {0, 0};
-    return {begin(lowest), end(highest)};
+    // Two loads: the first occupied slot at or after each end of the range
+    // (unsigned offsets: below the box wraps around to outside it).
+    const std::uint32_t y = static_cast<std::uint32_t>(first.y) - static_cast<std::uint32_t>(min_.y),
+                        z = static_cast<std::uint32_t>(first.z) - static_cast<std::uint32_t>(min_.z);
+    if (y >= extent_[1] || z >= extent_[2]) return {0, 0};
+    const std::int64_t x_first = std::int64_t{first.x} - min_.x;
+    const std::int64_t from = std::clamp<std::int64_t>(x_first, 0, extent_[0]),
+                       to = std::clamp<std::int64_t>(x_first + cells, 0, extent_[0]);
+    const std::size_t row = rowStart(y, z);
+    return {begin_[next_slot_[row + static_cast<std::size_t>(from)] & ~kOccupied],
+            begin_[next_slot_[row + static_cast<std::size_t>(to)] & ~kOccupied]};
   }
   Cell cellOfPoint(const Eigen::Vector3f& p) const { return cellOf(p, inverse_size_); }
   // Whether slotOf reads the dense array (else the hash table).
-  bool denseLookup() const { return !dense_.empty(); }
+  bool denseLookup() const { return !next_slot_.empty(); }
   // Bounding box of the occupied cells.
   const Cell& minCell() const { return min_; }
   const Cell& maxCell() const { return max_; }
@@ -189,10 +186,18 @@ class CellIndex {
   Cloud points_;                       // points by position
   std::vector<std::uint32_t> begin_;   // slot -> first member; size cells + 1
   Cell min_, max_;
-  // Slot by cell over the occupied box (x fastest), when the box is small
-  // enough to clear cheaply: a lookup is then one load instead of a hash and
-  // a probe, the hot step of the neighbour searches. Empty: use table_.
-  std::vector<std::uint32_t> dense_;
+  // Over the occupied box, rows along x with one extra entry at each row's
+  // end: the first slot at or after that cell in cell order (cellCount()
+  // past the last), with kOccupied set where it is that cell's own, when
+  // the box is small enough to fill cheaply. A lookup is then one load
+  // instead of a hash and a probe, and the members of a run of cells along
+  // x are the positions between two entries: the hot steps of the neighbour
+  // searches. Empty: use table_.
+  static constexpr std::uint32_t kOccupied = 0x80000000u;  // slots are < 2^31 (ids are int)
+  std::vector<std::uint32_t> next_slot_;
+  std::size_t rowStart(std::uint32_t y, std::uint32_t z) const {
+    return (static_cast<std::size_t>(z) * extent_[1] + y) * (std::size_t{extent_[0]} + 1);
+  }
   std::uint32_t extent_[3] = {0, 0, 0};
 };
 

@@ -38,16 +38,29 @@ Cloud backProject(const Frame& frame, const PreprocessConfig& config) {
   cloud.reserve(static_cast<std::size_t>(k.width) * k.height);
 
   if (std::holds_alternative<DepthImage>(frame.geometry)) {
+    // A row at a time: every pixel's map-frame point in arrays of their own
+    // (loops without branches, which vectorize), then the valid ones
+    // appended in order. The arithmetic is Eigen's R * p_camera + t on
+    // p_camera = ((u - cx) z / fx, (v - cy) z / fy, z), in its order, so
+    // the points are the same floats.
     const DepthView depth(frame);
     const float inv_fx = static_cast<float>(1.0 / k.fx), inv_fy = static_cast<float>(1.0 / k.fy);
     const float cx = static_cast<float>(k.cx), cy = static_cast<float>(k.cy);
+    const auto width = static_cast<std::size_t>(k.width);
+    std::vector<float> column_offset(width), z(width), x_map(width), y_map(width), z_map(width);
+    for (std::size_t u = 0; u < width; ++u) column_offset[u] = static_cast<float>(u) - cx;
     for (int v = 0; v < k.height; ++v) {
-      for (int u = 0; u < k.width; ++u) {
-        const float z = depth.depthAt(u, v);
-        if (z < min_z || z > max_z) continue;  // also rejects 0 = no measurement
-        const Eigen::Vector3f p_camera((static_cast<float>(u) - cx) * z * inv_fx,
-                                       (static_cast<float>(v) - cy) * z * inv_fy, z);
-        cloud.push_back(R * p_camera + t);
+      depth.row(v, z.data());
+      const float row_offset = static_cast<float>(v) - cy;
+      for (std::size_t u = 0; u < width; ++u) {
+        const float xc = column_offset[u] * z[u] * inv_fx, yc = row_offset * z[u] * inv_fy, zc = z[u];
+        x_map[u] = R(0, 0) * xc + (R(0, 1) * yc + R(0, 2) * zc) + t.x();
+        y_map[u] = R(1, 0) * xc + (R(1, 1) * yc + R(1, 2) * zc) + t.y();
+        z_map[u] = R(2, 0) * xc + (R(2, 1) * yc + R(2, 2) * zc) + t.z();
+      }
+      for (std::size_t u = 0; u < width; ++u) {
+        if (z[u] < min_z || z[u] > max_z) continue;  // also rejects 0 = no measurement
+        cloud.emplace_back(x_map[u], y_map[u], z_map[u]);
       }
     }
   } else {

@@ -160,6 +160,17 @@ TEST(ValidateFrame, RejectsTooManyDetections) {
   EXPECT_THAT(s.message(), HasSubstr("3 detections exceed the limit of 2"));
 }
 
+// DepthView::row gives every row's depthAt values, as back-projection reads them.
+void expectRowsEqualPixels(const DepthView& view) {
+  std::vector<float> row(static_cast<std::size_t>(view.width()), -1.0f);
+  for (int v = 0; v < view.height(); ++v) {
+    view.row(v, row.data());
+    for (int u = 0; u < view.width(); ++u) {
+      EXPECT_EQ(row[static_cast<std::size_t>(u)], view.depthAt(u, v)) << "u = " << u << ", v = " << v;
+    }
+  }
+}
+
 TEST(DepthView, MillimetresWithZeroAnd65535AsNoMeasurement) {
   Frame f = goodFrame();
   std::vector<std::uint16_t> mm(12, 1234);
@@ -175,6 +186,7 @@ TEST(DepthView, MillimetresWithZeroAnd65535AsNoMeasurement) {
   EXPECT_EQ(view.depthAt(1, 0), 0.0f);
   EXPECT_EQ(view.depthAt(2, 0), 0.0f);
   EXPECT_NEAR(view.depthAt(3, 1), 65.534f, 1e-4f);
+  expectRowsEqualPixels(view);
 }
 
 TEST(DepthView, MetresWithNonFiniteAndNonPositiveAsNoMeasurement) {
@@ -189,6 +201,7 @@ TEST(DepthView, MetresWithNonFiniteAndNonPositiveAsNoMeasurement) {
   EXPECT_FLOAT_EQ(view.depthAt(0, 0), 2.5f);
   for (int u = 1; u < 4; ++u) EXPECT_EQ(view.depthAt(u, 0), 0.0f) << "u = " << u;
   EXPECT_EQ(view.depthAt(0, 1), 0.0f);
+  expectRowsEqualPixels(view);
 }
 
 TEST(DepthView, OrganizedCloudGivesTheOpticalZ) {
@@ -199,6 +212,7 @@ TEST(DepthView, OrganizedCloudGivesTheOpticalZ) {
   const DepthView view(f);
   EXPECT_FLOAT_EQ(view.depthAt(0, 0), 1.75f);
   EXPECT_EQ(view.depthAt(1, 1), 0.0f);
+  expectRowsEqualPixels(view);
 }
 
 TEST(DepthView, OutsideTheImageIsNoMeasurement) {
