@@ -7,6 +7,7 @@
 #include <pcl/sample_consensus/ransac.h>
 
 #include <algorithm>
+#include <limits>
 #include <cmath>
 #include <mutex>
 #include <numeric>
@@ -33,7 +34,9 @@ Cloud backProject(const Frame& frame, const PreprocessConfig& config) {
   const PinholeIntrinsics& k = frame.intrinsics;
   const Eigen::Matrix3f R = frame.T_map_camera.topLeftCorner<3, 3>().cast<float>();
   const Eigen::Vector3f t = frame.T_map_camera.topRightCorner<3, 1>().cast<float>();
-  const float min_z = static_cast<float>(config.min_range_m), max_z = static_cast<float>(config.max_range_m);
+  // A depth of 0 is "no measurement" (DepthView), also when min_range_m is 0.
+  const float min_z = std::max(static_cast<float>(config.min_range_m), std::numeric_limits<float>::min());
+  const float max_z = static_cast<float>(config.max_range_m);
   Cloud cloud;
   cloud.reserve(static_cast<std::size_t>(k.width) * k.height);
 
@@ -59,7 +62,7 @@ Cloud backProject(const Frame& frame, const PreprocessConfig& config) {
         z_map[u] = R(2, 0) * xc + (R(2, 1) * yc + R(2, 2) * zc) + t.z();
       }
       for (std::size_t u = 0; u < width; ++u) {
-        if (z[u] < min_z || z[u] > max_z) continue;  // also rejects 0 = no measurement
+        if (z[u] < min_z || z[u] > max_z) continue;
         cloud.emplace_back(x_map[u], y_map[u], z_map[u]);
       }
     }

@@ -183,6 +183,22 @@ TEST(Preprocess, EmptyViewGivesNoPoints) {
   EXPECT_TRUE(pre->support_points.empty());
 }
 
+// A minimum range of 0 is valid: a pixel without a measurement (depth 0,
+// or a NaN point) must still give no point, not one at the camera.
+TEST(Preprocess, WithoutAMinimumRangeMissingDepthStillGivesNoPoints) {
+  const ts::SyntheticScene nothing;
+  PreprocessConfig config;
+  config.min_range_m = 0.0;
+  ASSERT_TRUE(config.validate().ok());
+  for (const ts::GeometryKind kind :
+       {ts::GeometryKind::kDepthMillimetres, ts::GeometryKind::kDepthMetres, ts::GeometryKind::kOrganizedCloud}) {
+    const StatusOr<PreprocessedFrame> pre =
+        preprocess(ts::makeFrame(nothing, ts::lookAt({0, 0, 1}, {1, 0, 1}), {}, 1, kind), config);
+    ASSERT_TRUE(pre.ok()) << pre.status();
+    EXPECT_EQ(pre->input_points, 0u) << "geometry " << static_cast<int>(kind);
+  }
+}
+
 TEST(PreprocessConfig, ValidateRejectsBadRanges) {
   PreprocessConfig c;
   EXPECT_TRUE(c.validate().ok());
