@@ -99,15 +99,14 @@ class NearestSelector {
   void start(float guess2) {
     const float scale = static_cast<float>(kBuckets) / (2.0f * guess2);
     scale_ = std::isfinite(scale) ? scale : 0.0f;  // a guess of 0: one bucket, all ranked
-    d2_.clear();
-    bucket_of_.clear();
+    size_ = 0;
     count_.fill(0);
   }
   // Adds the squared distances from p to the n points (xs, ys, zs).
   void addBlock(const Eigen::Vector3f& p, const float* xs, const float* ys, const float* zs, std::size_t n) {
-    const std::size_t first = d2_.size();
-    d2_.resize(first + n);
-    bucket_of_.resize(first + n);
+    const std::size_t first = size_;
+    makeRoom(n);
+    size_ += n;
     // Raw pointers, so that the loop vectorizes. Summed in the order of
     // Eigen's squaredNorm, so that the distances are the same floats as
     // add((p - q).squaredNorm()) and the kd-tree's.
@@ -134,12 +133,13 @@ class NearestSelector {
     for (std::size_t b = 0; b <= kBuckets; ++b) count_[b] += partial[0][b] + partial[1][b] + partial[2][b] + partial[3][b];
   }
   void add(float d) {
+    makeRoom(1);
     const std::uint32_t b = bucketOf(d, scale_);
-    d2_.push_back(d);
-    bucket_of_.push_back(b);
+    d2_[size_] = d;
+    bucket_of_[size_++] = b;
     ++count_[b];
   }
-  std::size_t size() const { return d2_.size(); }
+  std::size_t size() const { return size_; }
 
   // The want-th smallest candidate (requires size() >= want); also keeps
   // the want smallest for sumOfNearestDistances().
@@ -147,13 +147,13 @@ class NearestSelector {
     std::size_t below = 0;
     std::uint32_t nth = 0;
     while (below + count_[nth] < want_) below += count_[nth++];
-    ranked_.resize(count_[nth] + 1);
+    if (ranked_.size() < count_[nth] + 1) ranked_.resize(count_[nth] + 1);
     const float* values = d2_.data();
     const std::uint32_t* buckets = bucket_of_.data();
     float* into_ranked = ranked_.data();
     float* into_nearest = nearest_.data();
     std::size_t in_bucket = 0, in_lower = 0;
-    for (std::size_t i = 0, n = d2_.size(); i < n; ++i) {  // branch-free compactions
+    for (std::size_t i = 0; i < size_; ++i) {  // branch-free compactions
       const float v = values[i];
       into_ranked[in_bucket] = v;
       in_bucket += buckets[i] == nth ? 1 : 0;
@@ -190,8 +190,18 @@ class NearestSelector {
     return static_cast<std::uint32_t>(static_cast<std::int32_t>(x < kTop ? x : kTop));
   }
 
+  // Grows the candidate buffers (never shrunk, never cleared: size_ says
+  // how much of them holds this query's candidates) for n more.
+  void makeRoom(std::size_t n) {
+    if (size_ + n <= d2_.size()) return;
+    const std::size_t capacity = std::max(2 * d2_.size(), size_ + n);
+    d2_.resize(capacity);
+    bucket_of_.resize(capacity);
+  }
+
   std::size_t want_;
   float scale_ = 0.0f;  // bucket = squared distance * scale_, at most kBuckets
+  std::size_t size_ = 0;  // candidates of this query: the first size_ of d2_ and bucket_of_
   std::vector<float> d2_;
   std::vector<std::uint32_t> bucket_of_;
   std::array<std::uint32_t, kBuckets + 1> count_{};
@@ -542,23 +552,23 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
 
   // The base block is shared by every query of a cell: gather its points
   // once per cell, coordinates apart so that the distances vectorize.
-  std::vector<float> block_x, block_y, block_z;
+  // (Sized for the largest possible block, every point, so that the gather
+  // is plain stores.)
+  std::vector<float> block_x(index.memberCount()), block_y(index.memberCount()), block_z(index.memberCount());
   for (std::size_t s = 0; s < index.cellCount(); ++s) {
     bool has_query = false;
     for (std::uint32_t a = index.begin(s); a < index.end(s) && !has_query; ++a) has_query = query_of[index.idAt(a)] >= 0;
     if (!has_query) continue;
     const Cell& c = index.cell(s);
-    block_x.clear();
-    block_y.clear();
-    block_z.clear();
+    std::size_t block_size = 0;
     for (int dz = -kBaseRadius; dz <= kBaseRadius; ++dz) {
       for (int dy = -kBaseRadius; dy <= kBaseRadius; ++dy) {
         const auto [row_begin, row_end] = index.rowPositions(offset(c, -kBaseRadius, dy, dz), 2 * kBaseRadius + 1);
-        for (std::uint32_t b = row_begin; b < row_end; ++b) {
+        for (std::uint32_t b = row_begin; b < row_end; ++b, ++block_size) {
           const Eigen::Vector3f& q = index.pointAt(b);
-          block_x.push_back(q.x());
-          block_y.push_back(q.y());
-          block_z.push_back(q.z());
+          block_x[block_size] = q.x();
+          block_y[block_size] = q.y();
+          block_z[block_size] = q.z();
         }
       }
     }
@@ -567,7 +577,7 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
       if (q < 0) continue;
       const Eigen::Vector3f& p = index.pointAt(a);
       nearest.start(guess2);
-      nearest.addBlock(p, block_x.data(), block_y.data(), block_z.data(), block_x.size());
+      nearest.addBlock(p, block_x.data(), block_y.data(), block_z.data(), block_size);
       // Sometimes (sparse surroundings, a point near its block's side) the
       // block is too small: widen it shell by shell until the result is
       // exact. Far from everything (an outlier, a hint far too small), a
