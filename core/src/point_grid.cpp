@@ -428,12 +428,16 @@ std::vector<std::vector<int>> euclideanClusters(std::span<const Eigen::Vector3f>
   };
   // Links every point of `other` to the component of the whole cell `cell`
   // if any point of it is near: the first near point settles it.
+  // (The cell's root is looked up once and kept through its joins.)
   auto linkToWhole = [&](std::size_t cell, std::size_t other) {
+    std::uint32_t cell_root = root(index.begin(cell));
     for (std::uint32_t b = index.begin(other); b < index.end(other); ++b) {
-      if (root(b) == root(index.begin(cell))) continue;
+      const std::uint32_t b_root = root(b);
+      if (b_root == cell_root) continue;
       for (std::uint32_t a = index.begin(cell); a < index.end(cell); ++a) {
         if (near(a, b)) {
-          join(a, b);
+          parent[std::max(b_root, cell_root)] = std::min(b_root, cell_root);
+          cell_root = std::min(b_root, cell_root);
           break;
         }
       }
