@@ -122,17 +122,17 @@ class Mapper::FrameUpdate {
     const double leaf = config_.association.merge_voxel_leaf_m;
     const Cloud observed = voxelDownsample(obs.points, leaf);
     const Detection& detection = frame_.detections[obs.detection_index];
-    auto evidenceOf = [&](const MapObject& o) {
-      EvidenceCloud c = o.cloud;
+    auto evidenceOf = [&](EvidenceCloud c) {
       recordContradictions(c, observed, leaf, frame_, detection, depth_, config_.evidence);
       return c;
     };
     MapObject merged = *map_.find(matches.front());
-    EvidenceCloud cloud = fuseEvidence(evidenceOf(merged), singleObservation(observed), leaf);
+    // merged.cloud is replaced below: its evidence is taken, not copied.
+    EvidenceCloud cloud = fuseEvidence(evidenceOf(std::move(merged.cloud)), singleObservation(observed), leaf);
     merged.label_scores[obs.label] += obs.score;
     for (std::size_t i = 1; i < matches.size(); ++i) {
       const MapObject& other = *map_.find(matches[i]);
-      cloud = fuseEvidence(cloud, evidenceOf(other), leaf);
+      cloud = fuseEvidence(cloud, evidenceOf(other.cloud), leaf);
       for (const auto& [label, score] : other.label_scores) merged.label_scores[label] += score;
       merged.total_observations += other.total_observations;
       merged.first_seen_s = std::min(merged.first_seen_s, other.first_seen_s);

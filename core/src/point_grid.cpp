@@ -36,8 +36,8 @@ constexpr std::array<std::array<int, 3>, 13> kForwardOffsets = {{{1, 0, 0},
 
 // The cells of consecutive points a block at a time: cellOf over the flat
 // coordinates of a block vectorizes (one conversion for four coordinates),
-// while per point it is a chain of scalar conversions that took most of the
-// voxel grid's time. Same cells as cellOf.
+// while per point it is a chain of scalar conversions (the voxel grid took
+// 8-20 % longer that way on redkitchen frames). Same cells as cellOf.
 class CellBlocks {
  public:
   CellBlocks(std::span<const Eigen::Vector3f> points, float inverse_size)

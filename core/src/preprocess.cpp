@@ -7,8 +7,8 @@
 #include <pcl/sample_consensus/ransac.h>
 
 #include <algorithm>
-#include <limits>
 #include <cmath>
+#include <limits>
 #include <mutex>
 #include <numeric>
 #include <optional>
