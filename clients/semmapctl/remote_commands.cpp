@@ -483,12 +483,14 @@ int runMaps(int argc, char** argv) {
     printJson(toJson(*maps));
     return 0;
   }
-  std::printf("%-20s %8s %8s %8s %8s %6s\n", "MAP", "OBJECTS", "FRAMES", "REJECTED", "VERSION", "QUEUE");
+  // CLOUDS: "loading" while semmapd still reads a reloaded map's point
+  // clouds (frames wait, point-cloud queries may time out), else "ready".
+  std::printf("%-20s %8s %8s %8s %8s %6s %8s\n", "MAP", "OBJECTS", "FRAMES", "REJECTED", "VERSION", "QUEUE", "CLOUDS");
   for (const v1::MapInfo& m : maps->maps()) {
-    std::printf("%-20s %8llu %8llu %8llu %8llu %6u\n", m.name().c_str(),
+    std::printf("%-20s %8llu %8llu %8llu %8llu %6u %8s\n", m.name().c_str(),
                 static_cast<unsigned long long>(m.object_count()), static_cast<unsigned long long>(m.frames_applied()),
                 static_cast<unsigned long long>(m.frames_rejected()), static_cast<unsigned long long>(m.map_version()),
-                m.queue_depth());
+                m.queue_depth(), m.loading_point_clouds() ? "loading" : "ready");
   }
   return 0;
 }

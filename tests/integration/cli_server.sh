@@ -41,6 +41,7 @@ pid=$semmapd_pid server=$semmapd_grpc
 trap 'kill $pid 2>/dev/null || true' EXIT
 c() { "$ctl" --server "$server" "$@"; }
 c maps > "$out/maps.txt" && grep -q "^default" "$out/maps.txt"
+grep -q "CLOUDS" "$out/maps.txt" && grep -q "^default .* ready$" "$out/maps.txt"
 
 # A watcher started before the replay sees the first objects being created.
 c watch --count 3 > "$out/watch.txt" &
