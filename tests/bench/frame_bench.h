@@ -29,7 +29,8 @@ struct FrameBenchOptions {
   // Keep freed memory in the process (mallopt: no trimming, no mmap for
   // blocks below 32 MiB), so that buffers re-allocated every frame do not
   // page-fault again: shows how much of a stage is the allocator's and the
-  // kernel's rather than the pipeline's. Off = the allocator as semmapd has it.
+  // kernel's rather than the pipeline's. Off = glibc's default heap, as the
+  // process was started (semmapd itself re-execs with heap tunables, server/main.cpp).
   bool retain_freed_memory = false;
 };
 

@@ -162,10 +162,19 @@ def main():
     ours_median = get(frame, "ours_ms", "median")
     ratio = get(frame, "ratio_median")
     frames = get(frame, "frames")
-    rows.append(["whole frame median on one core", f"<= {GOAL_FRAME_MEDIAN_MS:g} ms", f"{f(ours_median)} ms",
+    # With freed memory retained both pipelines page-fault less, the
+    # reference (which allocates more per frame) much less: the ratio
+    # depends on the heap, so both runs are shown; the goal is judged on the
+    # default heap's.
+    retained_median = get(frame_retained, "ours_ms", "median")
+    retained_ratio = get(frame_retained, "ratio_median")
+    retained_note = (lambda value, unit: f" (memory retained: {f(value)}{unit})" if value is not None else "")
+    rows.append(["whole frame median on one core", f"<= {GOAL_FRAME_MEDIAN_MS:g} ms",
+                 f"{f(ours_median)} ms{retained_note(retained_median, ' ms')}",
                  status(None if ours_median is None else ours_median <= GOAL_FRAME_MEDIAN_MS)])
     rows.append(["faster than the reference, same run (reference / ours, median)", f">= {GOAL_FRAME_SPEEDUP:g}x",
-                 f"{f(ratio)}x", status(None if ratio is None else ratio >= GOAL_FRAME_SPEEDUP)])
+                 f"{f(ratio)}x{retained_note(retained_ratio, 'x')}",
+                 status(None if ratio is None else ratio >= GOAL_FRAME_SPEEDUP)])
     ours_eval = get(frame, "maps", "ours", "eval")
     if ours_eval:
         cells = eval_cells(ours_eval)
