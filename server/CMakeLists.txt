@@ -45,4 +45,4 @@ target_link_libraries(semmap_server
   PRIVATE gRPC::grpc++_reflection Boost::boost OpenSSL::SSL OpenSSL::Crypto Threads::Threads semmap_warnings)
 
 add_executable(semmapd main.cpp)
-target_link_libraries(semmapd PRIVATE semmap_server semmap_warnings)
+target_link_libraries(semmapd PRIVATE semmap_server absl::synchronization semmap_warnings)

@@ -1,4 +1,5 @@
 // semmapd: the semantic map server. See `semmapd --help`.
+#include <absl/synchronization/mutex.h>
 #include <spdlog/sinks/stdout_color_sinks.h>
 #include <spdlog/spdlog.h>
 
@@ -83,6 +84,11 @@ int main(int argc, char** argv) {
     return 0;
   }
   restartWithHugePageHeap(argv);
+  // Debian builds Abseil without NDEBUG, and then absl::Mutex records the
+  // order of every lock it takes to detect deadlocks: gRPC's locks, on every
+  // call (its graph code was ~2 % of semmapd's CPU serving queries).
+  // semmapd's own locks are std::mutex; the detector is a debugging aid.
+  absl::SetMutexDeadlockDetectionMode(absl::OnDeadlockCycle::kIgnore);
   const server::ServerConfig& config = args->config;
 
   auto logger = spdlog::stderr_color_mt("semmapd");
