@@ -4,8 +4,8 @@
 # when something is missing. Run as root (or with sudo available).
 set -euo pipefail
 
-# The engine (PCL, Eigen, Boost), semmapd (gRPC, protobuf, spdlog, toml++,
-# SQLite),
+# The engine (PCL, Eigen, Boost), semmapd (gRPC, protobuf, Abseil, spdlog,
+# toml++, SQLite),
 # semmapctl and the tests (GoogleTest, Python for the scripts' checks), the
 # Python client (Debian's grpcio and protobuf for /usr/bin/python3, pytest),
 # the dashboard's browser test (Chromium), the fuzz targets (clang and its
@@ -13,7 +13,7 @@ set -euo pipefail
 packages=(
   build-essential cmake ninja-build ccache pkg-config git
   libpcl-dev libeigen3-dev libboost-dev
-  libgrpc++-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
+  libgrpc++-dev libabsl-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
   libspdlog-dev libtomlplusplus-dev libsqlite3-dev
   libgtest-dev libgmock-dev
   nlohmann-json3-dev libpng-dev libssl-dev openssl
