@@ -111,6 +111,7 @@ void recordContradictions(EvidenceCloud& cloud, const Cloud& observation, double
   grid::CellTable observed(observation.size());
   for (const Eigen::Vector3f& p : observation) observed.findOrInsert(voxelOf(p, inv));
   auto nearObserved = [&](const grid::Cell& c) {
+    if (observed.find(c) != grid::CellTable::kEmpty) return true;  // the usual case, first
     for (std::int64_t dx = -1; dx <= 1; ++dx) {
       for (std::int64_t dy = -1; dy <= 1; ++dy) {
         for (std::int64_t dz = -1; dz <= 1; ++dz) {

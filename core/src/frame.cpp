@@ -1,5 +1,6 @@
 #include "semmap/core/frame.h"
 
+#include <algorithm>
 #include <cmath>
 #include <sstream>
 
@@ -138,6 +139,10 @@ DepthView::DepthView(const Frame& frame) : width_(frame.intrinsics.width), heigh
 }
 
 void DepthView::row(int v, float* out) const {
+  if (v < 0 || v >= height_) {  // outside the image: no measurement, as depthAt
+    std::fill(out, out + width_, 0.0f);
+    return;
+  }
   const std::size_t first = static_cast<std::size_t>(v) * static_cast<std::size_t>(width_);
   const auto width = static_cast<std::size_t>(width_);
   if (mm_) {

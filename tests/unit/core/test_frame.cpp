@@ -221,6 +221,11 @@ TEST(DepthView, OutsideTheImageIsNoMeasurement) {
   EXPECT_EQ(view.depthAt(-1, 0), 0.0f);
   EXPECT_EQ(view.depthAt(4, 0), 0.0f);
   EXPECT_EQ(view.depthAt(0, 3), 0.0f);
+  for (const int v : {-1, 3}) {
+    std::vector<float> row(4, -1.0f);
+    view.row(v, row.data());
+    EXPECT_EQ(row, std::vector<float>(4, 0.0f)) << "row " << v;
+  }
 }
 
 TEST(DepthView, RenderedMillimetresMetresAndCloudAgree) {

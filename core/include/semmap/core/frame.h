@@ -124,8 +124,8 @@ class DepthView {
     const float z = m_ ? m_[i] : cloud_[i].z();
     return (std::isfinite(z) && z > 0.0f) ? z : 0.0f;
   }
-  // depthAt(u, v) for every u of row v (0 <= v < height()) into out[0 .. width() - 1]:
-  // one loop per image, which vectorizes.
+  // depthAt(u, v) for every u of row v into out[0 .. width() - 1] (all 0
+  // for a row outside the image): one loop per row, which vectorizes.
   void row(int v, float* out) const;
   int width() const { return width_; }
   int height() const { return height_; }
