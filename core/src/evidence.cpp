@@ -115,6 +115,7 @@ void recordContradictions(EvidenceCloud& cloud, const Cloud& observation, double
     for (std::int64_t dx = -1; dx <= 1; ++dx) {
       for (std::int64_t dy = -1; dy <= 1; ++dy) {
         for (std::int64_t dz = -1; dz <= 1; ++dz) {
+          if (dx == 0 && dy == 0 && dz == 0) continue;  // looked at first
           const std::int64_t x = c.x + dx, y = c.y + dy, z = c.z + dz;  // beyond int32: no voxel there
           if (x != static_cast<std::int32_t>(x) || y != static_cast<std::int32_t>(y) || z != static_cast<std::int32_t>(z)) continue;
           if (observed.find({static_cast<std::int32_t>(x), static_cast<std::int32_t>(y), static_cast<std::int32_t>(z)}) !=

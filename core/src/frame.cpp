@@ -146,16 +146,9 @@ void DepthView::row(int v, float* out) const {
   const std::size_t first = static_cast<std::size_t>(v) * static_cast<std::size_t>(width_);
   const auto width = static_cast<std::size_t>(width_);
   if (mm_) {
-    const std::uint16_t* in = mm_ + first;
-    for (std::size_t u = 0; u < width; ++u) {
-      const std::uint16_t d = in[u];
-      out[u] = (d == 0 || d == 65535) ? 0.0f : static_cast<float>(d) * 0.001f;
-    }
-    return;
-  }
-  for (std::size_t u = 0; u < width; ++u) {
-    const float z = m_ ? m_[first + u] : cloud_[first + u].z();
-    out[u] = (std::isfinite(z) && z > 0.0f) ? z : 0.0f;
+    for (std::size_t u = 0; u < width; ++u) out[u] = fromMillimetres(mm_[first + u]);
+  } else {
+    for (std::size_t u = 0; u < width; ++u) out[u] = fromMetres(m_ ? m_[first + u] : cloud_[first + u].z());
   }
 }
 

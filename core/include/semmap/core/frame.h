@@ -117,12 +117,8 @@ class DepthView {
   float depthAt(int u, int v) const {
     if (u < 0 || v < 0 || u >= width_ || v >= height_) return 0.0f;
     const std::size_t i = static_cast<std::size_t>(v) * static_cast<std::size_t>(width_) + static_cast<std::size_t>(u);
-    if (mm_) {
-      const std::uint16_t d = mm_[i];
-      return (d == 0 || d == 65535) ? 0.0f : static_cast<float>(d) * 0.001f;
-    }
-    const float z = m_ ? m_[i] : cloud_[i].z();
-    return (std::isfinite(z) && z > 0.0f) ? z : 0.0f;
+    if (mm_) return fromMillimetres(mm_[i]);
+    return fromMetres(m_ ? m_[i] : cloud_[i].z());
   }
   // depthAt(u, v) for every u of row v into out[0 .. width() - 1] (all 0
   // for a row outside the image): one loop per row, which vectorizes.
@@ -131,6 +127,11 @@ class DepthView {
   int height() const { return height_; }
 
  private:
+  // A stored depth in metres, 0 for no measurement: millimetres 0 and 65535,
+  // metres that are not finite or not positive. (depthAt and row.)
+  static float fromMillimetres(std::uint16_t d) { return (d == 0 || d == 65535) ? 0.0f : static_cast<float>(d) * 0.001f; }
+  static float fromMetres(float z) { return (std::isfinite(z) && z > 0.0f) ? z : 0.0f; }
+
   const std::uint16_t* mm_ = nullptr;
   const float* m_ = nullptr;
   const Eigen::Vector3f* cloud_ = nullptr;
