@@ -226,6 +226,67 @@ double hausdorffDistance(const Polygon2& a, const Polygon2& b, double max_segmen
   return std::max(directed(la, lb), directed(lb, la));
 }
 
+namespace {
+
+// A polygon with at least 3 vertices as Boost's polygon, in a buffer of
+// this thread's that is reused (`slot` 0 or 1, for two at once): the
+// distance queries below run per candidate object and would otherwise
+// allocate each time.
+const geo::Polygon& scratchPolygon(const Polygon2& p, int slot) {
+  thread_local std::array<geo::Polygon, 2> scratch;
+  geo::Polygon& out = scratch[static_cast<std::size_t>(slot)];
+  out.outer().assign(p.begin(), p.end());
+  bg::correct(out);
+  return out;
+}
+
+using EdgeOf = bg::model::referring_segment<const Point2>;
+
+// Calls f(from, to) for each edge of a polygon's outer (open) ring, in the
+// ring's order and direction, as Boost's segment iteration.
+template <typename F>
+void forEachEdge(const geo::Polygon& polygon, F&& f) {
+  const auto& ring = polygon.outer();
+  for (std::size_t i = 0, j = ring.size() - 1; i < ring.size(); j = i++) f(ring[j], ring[i]);
+}
+
+// Whether two polygons (>= 3 vertices each) share a point: a vertex of one
+// covered by the other (containment or overlap), or two edges that cross.
+bool polygonsMeet(const geo::Polygon& a, const geo::Polygon& b) {
+  geo::Box ea, eb;
+  bg::envelope(a, ea);
+  bg::envelope(b, eb);
+  if (bg::disjoint(ea, eb)) return false;
+  for (const Point2& p : a.outer()) {
+    if (bg::covered_by(p, b)) return true;
+  }
+  for (const Point2& p : b.outer()) {
+    if (bg::covered_by(p, a)) return true;
+  }
+  bool crossing = false;
+  forEachEdge(a, [&](const Point2& a0, const Point2& a1) {
+    if (crossing) return;
+    geo::Box edge_box;
+    bg::envelope(EdgeOf(a0, a1), edge_box);
+    if (bg::disjoint(edge_box, eb)) return;
+    forEachEdge(b, [&](const Point2& b0, const Point2& b1) {
+      crossing = crossing || bg::intersects(EdgeOf(a0, a1), EdgeOf(b0, b1));
+    });
+  });
+  return crossing;
+}
+
+// The least distance from a vertex of `from` to an edge of `to`.
+double vertexToEdgeDistance(const geo::Polygon& from, const geo::Polygon& to) {
+  double best = std::numeric_limits<double>::infinity();
+  for (const Point2& p : from.outer()) {
+    forEachEdge(to, [&](const Point2& t0, const Point2& t1) { best = std::min(best, bg::distance(p, EdgeOf(t0, t1))); });
+  }
+  return best;
+}
+
+}  // namespace
+
 double pointPolygonDistance(const Point2& p, const Polygon2& polygon) {
   if (polygon.empty()) return std::numeric_limits<double>::infinity();
   if (polygon.size() < 3) {
@@ -233,12 +294,22 @@ double pointPolygonDistance(const Point2& p, const Polygon2& polygon) {
     if (l.size() == 1) return bg::distance(p, l.front());
     return bg::distance(p, l);
   }
-  return bg::distance(p, toBg(polygon));
+  return bg::distance(p, scratchPolygon(polygon, 0));
 }
 
+// bg::distance of two polygons, computed the same way (0 where they meet,
+// else the least vertex-to-edge distance with the same point-segment
+// strategy, so the same value) but without the R-tree of edges and the
+// sections it builds on every call: for hulls of a few dozen vertices the
+// direct loops are faster and allocate nothing.
 double polygonDistance(const Polygon2& a, const Polygon2& b) {
   if (a.empty() || b.empty()) return std::numeric_limits<double>::infinity();
-  if (a.size() >= 3 && b.size() >= 3) return bg::distance(toBg(a), toBg(b));
+  if (a.size() >= 3 && b.size() >= 3) {
+    const geo::Polygon& pa = scratchPolygon(a, 0);
+    const geo::Polygon& pb = scratchPolygon(b, 1);
+    if (polygonsMeet(pa, pb)) return 0.0;
+    return std::min(vertexToEdgeDistance(pa, pb), vertexToEdgeDistance(pb, pa));
+  }
   // Degenerate: fall back to vertex-to-shape distances.
   double best = std::numeric_limits<double>::infinity();
   for (const Point2& p : a) best = std::min(best, pointPolygonDistance(p, b));

@@ -1,13 +1,15 @@
 #include "semmap/core/label_policy.h"
 
 #include <algorithm>
-#include <cctype>
 
 namespace semmap {
 namespace {
 
-bool isSpace(char c) { return std::isspace(static_cast<unsigned char>(c)) != 0; }
-char lower(char c) { return static_cast<char>(std::tolower(static_cast<unsigned char>(c))); }
+// ASCII rules, as std::isspace / std::tolower in the "C" locale (semmap
+// never sets another), written out: label matching runs for every
+// candidate object of a query and the library calls were most of its cost.
+bool isSpace(char c) { return c == ' ' || (c >= '\t' && c <= '\r'); }
+char lower(char c) { return c >= 'A' && c <= 'Z' ? static_cast<char>(c - 'A' + 'a') : c; }
 
 // `label` trimmed and lower-cased equals `normalized`, without building the
 // normalized copy.
@@ -29,10 +31,10 @@ bool LabelQuery::matches(std::string_view label) const {
 
 std::string LabelPolicy::normalize(const std::string& label) {
   std::size_t b = 0, e = label.size();
-  while (b < e && std::isspace(static_cast<unsigned char>(label[b]))) ++b;
-  while (e > b && std::isspace(static_cast<unsigned char>(label[e - 1]))) --e;
+  while (b < e && isSpace(label[b])) ++b;
+  while (e > b && isSpace(label[e - 1])) --e;
   std::string out = label.substr(b, e - b);
-  std::transform(out.begin(), out.end(), out.begin(), [](unsigned char c) { return std::tolower(c); });
+  std::transform(out.begin(), out.end(), out.begin(), lower);
   return out;
 }
 

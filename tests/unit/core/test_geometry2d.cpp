@@ -2,6 +2,10 @@
 // Hausdorff and polygon distances.
 #include <gtest/gtest.h>
 
+#include <boost/geometry.hpp>
+#include <boost/geometry/geometries/point_xy.hpp>
+#include <boost/geometry/geometries/polygon.hpp>
+
 #include <algorithm>
 #include <cmath>
 #include <random>
@@ -218,6 +222,80 @@ TEST(PolygonDistance, GapOverlapAndContainment) {
   EXPECT_NEAR(polygonDistance(square(0, 0, 1), square(4, 5, 1)), 5.0, 1e-12);  // corner to corner: (3, 4)
   EXPECT_EQ(polygonDistance(square(0, 0, 1), square(0.5, 0.5, 1)), 0.0);
   EXPECT_EQ(polygonDistance(square(0, 0, 3), square(1, 1, 1)), 0.0);
+}
+
+// Random shapes of a few dozen vertices at random offsets: apart, touching
+// by chance, overlapping, one inside the other; convex (as footprints are)
+// and star-shaped (not convex).
+struct RandomShapes {
+  std::mt19937 rng{11};
+  std::uniform_real_distribution<double> unit{0.0, 1.0};
+
+  Polygon2 hull() {
+    std::vector<Point2> points(3 + rng() % 40);
+    const double cx = 3.0 * unit(rng), cy = 3.0 * unit(rng), r = 0.05 + unit(rng);
+    for (Point2& p : points) p = {cx + r * (2 * unit(rng) - 1), cy + r * (2 * unit(rng) - 1)};
+    return convexHull(points);
+  }
+  Polygon2 star() {
+    const std::size_t n = 5 + rng() % 20;
+    const double cx = 3.0 * unit(rng), cy = 3.0 * unit(rng), r = 0.05 + unit(rng);
+    Polygon2 p;
+    for (std::size_t i = 0; i < n; ++i) {
+      const double angle = 2.0 * kPi * static_cast<double>(i) / static_cast<double>(n);
+      const double radius = r * (i % 2 ? 0.3 + 0.7 * unit(rng) : 1.0);
+      p.push_back({cx + radius * std::cos(angle), cy + radius * std::sin(angle)});
+    }
+    return p;
+  }
+};
+
+// What Boost.Geometry's own polygon-to-polygon and point-to-polygon
+// distances give, on its own polygon type (counter-clockwise and open, as
+// Polygon2: the rounding of a point-segment distance depends on the edge's
+// direction).
+namespace bgm = boost::geometry::model;
+using BoostPolygon = bgm::polygon<bgm::d2::point_xy<double>, /*ClockWise=*/false, /*Closed=*/false>;
+
+BoostPolygon boostPolygon(const Polygon2& p) {
+  BoostPolygon out;
+  for (const Point2& q : p) out.outer().push_back({q.x, q.y});
+  boost::geometry::correct(out);
+  return out;
+}
+
+TEST(PolygonDistance, IsBoostGeometrysDistanceOnRandomShapes) {
+  RandomShapes shapes;
+  int apart = 0, meeting = 0;
+  for (int i = 0; i < 4000; ++i) {
+    Polygon2 a = i % 3 == 0 ? shapes.star() : shapes.hull();
+    const Polygon2 b = i % 5 == 0 ? shapes.star() : shapes.hull();
+    if (i % 7 == 0) std::reverse(a.begin(), a.end());  // clockwise: corrected first
+    const double expected = boost::geometry::distance(boostPolygon(a), boostPolygon(b));
+    ASSERT_EQ(polygonDistance(a, b), expected) << "pair " << i;
+    ASSERT_EQ(polygonDistance(b, a), expected) << "pair " << i;
+    (expected == 0.0 ? meeting : apart)++;
+  }
+  EXPECT_GT(apart, 500);
+  EXPECT_GT(meeting, 500);
+}
+
+TEST(PolygonDistance, CrossingShapesWithNoVertexInsideTheOtherMeet) {
+  const Polygon2 wide = {{0, 1}, {3, 1}, {3, 2}, {0, 2}}, tall = {{1, 0}, {2, 0}, {2, 3}, {1, 3}};
+  EXPECT_EQ(polygonDistance(wide, tall), 0.0);
+  EXPECT_EQ(polygonDistance(tall, wide), 0.0);
+}
+
+TEST(PointPolygonDistance, IsBoostGeometrysDistanceOnRandomShapes) {
+  RandomShapes shapes;
+  for (int i = 0; i < 2000; ++i) {
+    Polygon2 polygon = i % 2 ? shapes.star() : shapes.hull();
+    if (i % 7 == 0) std::reverse(polygon.begin(), polygon.end());
+    const Point2 p{3.0 * shapes.unit(shapes.rng), 3.0 * shapes.unit(shapes.rng)};
+    const double expected =
+        boost::geometry::distance(bgm::d2::point_xy<double>(p.x, p.y), boostPolygon(polygon));
+    ASSERT_EQ(pointPolygonDistance(p, polygon), expected) << "case " << i;
+  }
 }
 
 TEST(PointPolygonDistance, OutsideOnAndInside) {

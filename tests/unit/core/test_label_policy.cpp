@@ -63,6 +63,15 @@ TEST(LabelPolicyDefaults, ComparisonsIgnoreCaseAndSurroundingSpace) {
   EXPECT_EQ(LabelPolicy::normalize("  Coffee Cup\t"), "coffee cup");
 }
 
+TEST(LabelPolicy, NormalizesAsciiLettersAndSpaceOnly) {
+  EXPECT_EQ(LabelPolicy::normalize("\r\n\v\f Z@[`{ \t"), "z@[`{");
+  EXPECT_EQ(LabelPolicy::normalize("CAF\xC3\x89"), "caf\xC3\x89") << "UTF-8 bytes stay as they are";
+  const LabelQuery q = LabelPolicy().resolveQuery("Caf\xC3\xA9");
+  EXPECT_TRUE(q.matches("\tCAF\xC3\xA9\n"));
+  EXPECT_FALSE(q.matches("CAF\xC3\x89")) << "no case folding beyond ASCII";
+  EXPECT_FALSE(q.matches("caf\xC3\xA9x"));
+}
+
 TEST(LabelPolicy, AssociationGroupsAreTransitive) {
   LabelPolicy p;
   p.addAssociationGroup({"A", "B"});

@@ -47,7 +47,8 @@ class LabelPolicy {
   LabelQuery resolveQuery(const std::string& query) const;
   bool isSupportClass(const std::string& label) const;
 
-  // Lower-cased, trimmed form that every comparison uses.
+  // Trimmed and lower-cased form (ASCII letters and white space; other
+  // bytes, UTF-8 included, compare as they are) that every comparison uses.
   static std::string normalize(const std::string& label);
 
   Status validate() const;
