@@ -52,10 +52,11 @@ std::string usage() {
        "  --window N         frames in flight per stream (default 4, as semmapctl replay)\n"
        "  --shared-map       all streams of a run into one map (default: one map per stream)\n"
        "\n"
-       "query [--objects LIST] [--seconds S] [--clients N] [--no-grpc] [--semmapd PATH]\n"
+       "query [--objects LIST] [--seconds S] [--clients N] [--in-flight N] [--no-grpc] [--semmapd PATH]\n"
        "  --objects LIST     synthetic map sizes (default 1000,10000,100000)\n"
        "  --seconds S        per query kind and map size (default 2)\n"
-       "  --clients N        gRPC client threads (default 4)\n"
+       "  --clients N        gRPC client threads, each with its own connection (default 2)\n"
+       "  --in-flight N      calls each client thread keeps in flight (default 8)\n"
        "  --no-grpc          in-process queries only\n"
        "\n"
        "reload [--objects N] [--no-server] [--semmapd PATH]\n"
@@ -148,6 +149,12 @@ StatusOr<BenchReport> run(const std::string& command, const tools::Args& args, b
       if (n == 0) return Status::InvalidArgument("--clients needs at least 1");
       o.clients = n;
     }
+    if (args.has("--in-flight")) {
+      std::uint64_t n = 0;
+      if (!take(tools::parseCount(args.get("--in-flight"), "--in-flight"), n, error)) return error;
+      if (n == 0) return Status::InvalidArgument("--in-flight needs at least 1");
+      o.in_flight = n;
+    }
     usage_error = false;
     return semmap::bench::runQueryBench(o);
   }
@@ -176,7 +183,7 @@ const Accepted* acceptedOptions(const std::string& command) {
                               {"--json", "--help", "--retain-freed-memory"}};
   static const Accepted ingest{{"--data", "--frames", "--streams", "--window", "--semmapd"},
                                {"--json", "--help", "--shared-map"}};
-  static const Accepted query{{"--objects", "--seconds", "--clients", "--semmapd"}, {"--json", "--help", "--no-grpc"}};
+  static const Accepted query{{"--objects", "--seconds", "--clients", "--in-flight", "--semmapd"}, {"--json", "--help", "--no-grpc"}};
   static const Accepted reload{{"--objects", "--semmapd"}, {"--json", "--help", "--no-server"}};
   if (command == "frame") return &frame;
   if (command == "ingest") return &ingest;

@@ -197,7 +197,9 @@ def main():
     qps_near = get(query, "maps", GOAL_QUERY_OBJECTS, "grpc", "near", "qps")
     qps_nearest = get(query, "maps", GOAL_QUERY_OBJECTS, "grpc", "nearest", "qps")
     both = None if qps_near is None or qps_nearest is None else min(qps_near, qps_nearest) >= GOAL_GRPC_QPS
-    rows.append([f"queries/s over gRPC, {machine['cores']} cores ({get(query, 'clients')} clients, "
+    clients, in_flight = get(query, "clients"), get(query, "in_flight") or 1
+    calls = f"{clients * in_flight} calls in flight" if clients else "clients unknown"
+    rows.append([f"queries/s over gRPC, {machine['cores']} cores ({calls}, "
                  f"{int(GOAL_QUERY_OBJECTS):,} objects)", f">= {GOAL_GRPC_QPS:,.0f}",
                  f"near {f(qps_near, 0)} / nearest {f(qps_nearest, 0)}", status(both)])
     reload_s = get(reload_, "with_clouds", "reload_s")
@@ -325,7 +327,8 @@ def main():
         w("")
         if any("grpc" in m for m in query["maps"].values()):
             w(f"Over gRPC: the map stored with `MapStore` (without clouds) and served by a `semmapd` child process; "
-              f"{query['clients']} client threads, each with its own `semmap::client::Client`, call back to back "
+              f"{query['clients']} client threads, each with its own connection and completion queue, keep "
+              f"{query.get('in_flight', 1)} asynchronous calls in flight each (a reply starts the next call) "
               f"for {query['seconds']} s per kind; the clients run on the same {machine['cores']} cores as the "
               "server.")
             w("")

@@ -8,6 +8,8 @@
 #include <sstream>
 #include <thread>
 
+#include <grpcpp/grpcpp.h>
+
 #include "semmap/client/client.h"
 #include "semmap/core/queries.h"
 #include "server_process.h"
@@ -27,6 +29,7 @@ constexpr int kWarmupQueries = 20;            // first calls fill caches; not re
 constexpr std::size_t kMaxQueries = 200'000;  // per kind: enough samples for a p99
 constexpr std::uint64_t kInputSeed = 7;
 constexpr double kServerWaitS = 30.0;
+constexpr auto kCallTimeout = std::chrono::seconds(30);  // as semmap::client's default
 
 // One query's random inputs; each kind uses the fields it needs.
 struct QueryInput {
@@ -100,37 +103,73 @@ struct GrpcResult {
   LatencySummary latency;
 };
 
-// `clients` threads, each with its own Client (own channel), calling `call`
-// back to back for `seconds`.
-template <typename Call>
-GrpcResult measureGrpc(const std::string& address, const std::vector<QueryInput>& inputs, std::size_t clients,
-                       double seconds, Call&& call) {
+// `clients` threads, each with its own channel (its own connection) and
+// completion queue, each keeping `in_flight` calls in flight for `seconds`:
+// a call's reply starts the next, as many independent callers would. (One
+// blocking call per thread measures the client's thread switches more than
+// the server: on 2 cores that capped the server at a third of this.)
+// `start` begins one asynchronous call.
+template <typename Request, typename Response, typename Start>
+GrpcResult measureGrpc(const std::string& address, const std::vector<Request>& requests, std::size_t clients,
+                       std::size_t in_flight, double seconds, Start&& start) {
+  struct Call {
+    grpc::ClientContext context;
+    Response response;
+    grpc::Status status;
+    Clock::time_point started;
+    std::unique_ptr<grpc::ClientAsyncResponseReader<Response>> reader;
+  };
   std::mutex mutex;  // guards the merged results below
   std::vector<double> all_samples;
   std::size_t errors = 0;
   std::string first_error;
   const auto started = Clock::now() + std::chrono::milliseconds(200);  // after every thread has connected
   const auto deadline = started + std::chrono::duration_cast<Clock::duration>(std::chrono::duration<double>(seconds));
+  Clock::time_point last_reply = started;  // calls started before the deadline finish after it
   std::vector<std::thread> threads;
   for (std::size_t t = 0; t < clients; ++t) {
     threads.emplace_back([&, t] {
-      client::ClientOptions o;
-      o.server = address;
-      o.map = kMapName;
-      const client::Client c(o);
-      const Status connected = c.waitForServer(kServerWaitS);
+      grpc::ChannelArguments args;
+      args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);  // a connection of its own
+      const auto channel = grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
+      const auto stub = v1::QueryService::NewStub(channel);
       std::vector<double> samples;
       std::size_t my_errors = 0;
-      std::string my_first_error = connected.ok() ? "" : connected.toString();
+      std::string my_first_error;
+      const auto wait = std::chrono::duration_cast<std::chrono::system_clock::duration>(
+          std::chrono::duration<double>(kServerWaitS));
+      if (!channel->WaitForConnected(std::chrono::system_clock::now() + wait)) {
+        my_errors = 1;
+        my_first_error = "could not connect to " + address;
+      }
+      grpc::CompletionQueue queue;
+      std::size_t next = t, pending = 0;
+      auto begin = [&] {
+        auto* call = new Call;
+        call->started = Clock::now();
+        call->context.set_deadline(std::chrono::system_clock::now() + kCallTimeout);
+        call->reader = start(*stub, &call->context, requests[next % requests.size()], &queue);
+        call->reader->Finish(&call->response, &call->status, call);
+        next += clients;
+        ++pending;
+      };
       std::this_thread::sleep_until(started);
-      for (std::size_t i = t; connected.ok(); i += clients) {
-        const auto start = Clock::now();
-        if (start >= deadline) break;
-        const Status s = call(c, inputs[i % inputs.size()]);
-        samples.push_back(msBetween(start, Clock::now()));
-        if (!s.ok() && my_errors++ == 0) my_first_error = s.toString();
+      if (my_errors == 0) {
+        for (std::size_t i = 0; i < in_flight; ++i) begin();
+      }
+      void* tag;
+      bool ok;
+      Clock::time_point my_last_reply = started;
+      while (pending > 0 && queue.Next(&tag, &ok)) {
+        std::unique_ptr<Call> call(static_cast<Call*>(tag));
+        --pending;
+        my_last_reply = Clock::now();
+        samples.push_back(msBetween(call->started, my_last_reply));
+        if (!call->status.ok() && my_errors++ == 0) my_first_error = call->status.error_message();
+        if (my_last_reply < deadline) begin();
       }
       std::lock_guard lock(mutex);
+      last_reply = std::max(last_reply, my_last_reply);
       all_samples.insert(all_samples.end(), samples.begin(), samples.end());
       errors += my_errors;
       if (first_error.empty()) first_error = my_first_error;
@@ -138,7 +177,8 @@ GrpcResult measureGrpc(const std::string& address, const std::vector<QueryInput>
   }
   for (std::thread& t : threads) t.join();
   GrpcResult r;
-  r.qps = static_cast<double>(all_samples.size() - errors) / seconds;
+  const double elapsed_s = msBetween(started, last_reply) / 1000.0;
+  r.qps = elapsed_s > 0.0 ? static_cast<double>(all_samples.size() - errors) / elapsed_s : 0.0;
   r.errors = errors;
   r.first_error = first_error;
   r.latency = summarize(std::move(all_samples));
@@ -154,6 +194,7 @@ StatusOr<BenchReport> runQueryBench(const QueryBenchOptions& options) {
   nlohmann::json& j = report.json;
   j["benchmark"] = "query";
   j["clients"] = options.clients;
+  j["in_flight"] = options.in_flight;
   j["seconds"] = options.seconds;
   TextTable local({"objects", "near p50 ms", "near p99 ms", "nearest p50 ms", "nearest p99 ms", "region p50 ms",
                    "region p99 ms", "label p50 ms", "label p99 ms"});
@@ -221,28 +262,43 @@ StatusOr<BenchReport> runQueryBench(const QueryBenchOptions& options) {
     if (!server.ok()) return server.status().withContext("starting " + options.semmapd);
     m["semmapd_start_s"] = msBetween(server_started, Clock::now()) / 1000.0;
 
-    auto near_call = [](const client::Client& c, const QueryInput& in) {
-      v1::ObjectFilter reference;
-      reference.add_ids(in.reference.value);
-      return c.near(client::labelFilter({in.term}), reference, kNearWithinM).status();
-    };
-    auto nearest_call = [](const client::Client& c, const QueryInput& in) {
-      return c.nearest(in.point.x, in.point.y, kNearestK, client::labelFilter({in.term})).status();
-    };
+    std::vector<v1::NearRequest> near_requests;
+    std::vector<v1::NearestRequest> nearest_requests;
+    for (const QueryInput& in : inputs) {
+      v1::NearRequest& near = near_requests.emplace_back();
+      near.set_map(kMapName);
+      *near.mutable_subject() = client::labelFilter({in.term});
+      near.mutable_reference()->add_ids(in.reference.value);
+      near.set_within_m(kNearWithinM);
+      v1::NearestRequest& nearest = nearest_requests.emplace_back();
+      nearest.set_map(kMapName);
+      nearest.mutable_point()->set_x(in.point.x);
+      nearest.mutable_point()->set_y(in.point.y);
+      nearest.set_k(kNearestK);
+      *nearest.mutable_filter() = client::labelFilter({in.term});
+    }
     std::vector<std::string> remote_row = {std::to_string(n)};
-    const std::pair<const char*, std::function<Status(const client::Client&, const QueryInput&)>> calls[] = {
-        {"near", near_call}, {"nearest", nearest_call}};
-    for (const auto& [kind, call] : calls) {
-      const GrpcResult g = measureGrpc((*server)->address(), inputs, options.clients, options.seconds, call);
-      if (g.errors && g.errors == g.latency.count) {
-        return Status::Internal(std::string("every gRPC ") + kind + " query failed; the first: " + g.first_error);
+    auto record = [&](const char* kind, const GrpcResult& g) -> Status {
+      if (g.errors == g.latency.count) {  // none answered (or none connected)
+        return Status::Internal(std::string("no gRPC ") + kind + " query succeeded; the first error: " + g.first_error);
       }
       m["grpc"][kind] = {{"qps", g.qps}, {"errors", g.errors}, {"latency_ms", toJson(g.latency)}};
       if (g.errors) m["grpc"][kind]["first_error"] = g.first_error;
       remote_row.push_back(fixed(g.qps, 0));
       remote_row.push_back(fixed(g.latency.median, 3));
       remote_row.push_back(fixed(g.latency.p99, 3));
-    }
+      return Status::Ok();
+    };
+    SEMMAP_RETURN_IF_ERROR(record(
+        "near", measureGrpc<v1::NearRequest, v1::PairsResponse>(
+                    (*server)->address(), near_requests, options.clients, options.in_flight, options.seconds,
+                    [](v1::QueryService::Stub& stub, grpc::ClientContext* c, const v1::NearRequest& r,
+                       grpc::CompletionQueue* q) { return stub.AsyncNear(c, r, q); })));
+    SEMMAP_RETURN_IF_ERROR(record(
+        "nearest", measureGrpc<v1::NearestRequest, v1::NearestResponse>(
+                       (*server)->address(), nearest_requests, options.clients, options.in_flight, options.seconds,
+                       [](v1::QueryService::Stub& stub, grpc::ClientContext* c, const v1::NearestRequest& r,
+                          grpc::CompletionQueue* q) { return stub.AsyncNearest(c, r, q); })));
     remote_row.push_back(fixed(m["semmapd_start_s"].get<double>(), 2));
     remote.addRow(remote_row);
     (*server)->stop(SIGTERM);
@@ -253,8 +309,8 @@ StatusOr<BenchReport> runQueryBench(const QueryBenchOptions& options) {
         << "in process, one thread, " << options.seconds << " s per kind:\n"
         << local.render() << results_line.str();
   if (options.grpc) {
-    table << "\nover gRPC on loopback, " << options.clients << " client threads (own channel each), " << options.seconds
-          << " s per kind:\n"
+    table << "\nover gRPC on loopback, " << options.clients << " client threads (own connection each), "
+          << options.in_flight << " calls in flight per thread, " << options.seconds << " s per kind:\n"
           << remote.render();
   }
   report.table = table.str();

@@ -7,11 +7,11 @@
 //     region   findObjects: objects whose centroid lies in a 2 m circle
 //     label    findObjects: every object of a class term
 //   Over gRPC: the map stored with MapStore (without clouds) and served by a
-//   semmapd child process; `clients` threads, each with its own
-//   semmap::client::Client, call Near / Nearest (same inputs as above) for
-//   `seconds` each; queries per second over all threads.
+//   semmapd child process; `clients` threads, each with its own connection,
+//   keep `in_flight` asynchronous Near / Nearest calls (same inputs as above)
+//   in flight for `seconds` each; queries per second over all threads.
 //
-// JSON: {"benchmark": "query", "clients", "seconds",
+// JSON: {"benchmark": "query", "clients", "in_flight", "seconds",
 //        "maps": {"<objects>": {"build_s", "floor_side_m",
 //            "in_process_ms": {"near" | "nearest" | "region" | "label":
 //                              {"median", "p95", "p99", "mean", "max", "count", "mean_results"}},
@@ -28,12 +28,15 @@
 namespace semmap::bench {
 
 struct QueryBenchOptions {
-  static constexpr std::size_t kDefaultClients = 4;
+  // 16 calls at once: a few planners, dashboards and robots asking.
+  static constexpr std::size_t kDefaultClients = 2;
+  static constexpr std::size_t kDefaultInFlight = 8;
   static constexpr double kDefaultSeconds = 2.0;
 
   std::vector<std::size_t> objects = {1'000, 10'000, 100'000};
   double seconds = kDefaultSeconds;  // per query kind and map size, in process and over gRPC
   std::size_t clients = kDefaultClients;
+  std::size_t in_flight = kDefaultInFlight;  // calls each client keeps in flight
   bool grpc = true;
   std::string semmapd;  // the binary
 };
