@@ -276,11 +276,15 @@ bool polygonsMeet(const geo::Polygon& a, const geo::Polygon& b) {
   return crossing;
 }
 
-// The least distance from a vertex of `from` to an edge of `to`.
-double vertexToEdgeDistance(const geo::Polygon& from, const geo::Polygon& to) {
+// The least squared distance from a vertex of `from` to an edge of `to`:
+// Boost's comparable point-segment distance, whose square root is its
+// distance (the same projection), so one root serves the whole search.
+double vertexToEdgeSquaredDistance(const geo::Polygon& from, const geo::Polygon& to) {
   double best = std::numeric_limits<double>::infinity();
   for (const Point2& p : from.outer()) {
-    forEachEdge(to, [&](const Point2& t0, const Point2& t1) { best = std::min(best, bg::distance(p, EdgeOf(t0, t1))); });
+    forEachEdge(to, [&](const Point2& t0, const Point2& t1) {
+      best = std::min(best, bg::comparable_distance(p, EdgeOf(t0, t1)));
+    });
   }
   return best;
 }
@@ -308,7 +312,7 @@ double polygonDistance(const Polygon2& a, const Polygon2& b) {
     const geo::Polygon& pa = scratchPolygon(a, 0);
     const geo::Polygon& pb = scratchPolygon(b, 1);
     if (polygonsMeet(pa, pb)) return 0.0;
-    return std::min(vertexToEdgeDistance(pa, pb), vertexToEdgeDistance(pb, pa));
+    return std::sqrt(std::min(vertexToEdgeSquaredDistance(pa, pb), vertexToEdgeSquaredDistance(pb, pa)));
   }
   // Degenerate: fall back to vertex-to-shape distances.
   double best = std::numeric_limits<double>::infinity();
