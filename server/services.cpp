@@ -433,6 +433,15 @@ grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestReply>* IngestServiceImpl::
 
 // --- QueryService ---
 
+QueryServiceImpl::QueryServiceImpl(ServiceContext context) : context_(context) {
+  SetMessageAllocatorFor_ListObjects(&list_objects_messages_);
+  SetMessageAllocatorFor_GetObject(&get_object_messages_);
+  SetMessageAllocatorFor_Nearest(&nearest_messages_);
+  SetMessageAllocatorFor_Near(&near_messages_);
+  SetMessageAllocatorFor_On(&on_messages_);
+  SetMessageAllocatorFor_ListChanges(&list_changes_messages_);
+}
+
 // Answers a unary call with `method`'s result when the caller may make it
 // (`needed`), timed for the metrics.
 template <typename Call>

@@ -10,6 +10,7 @@
 #include <mutex>
 #include <set>
 
+#include "arena_messages.h"
 #include "auth.h"
 #include "config.h"
 #include "convert.h"
@@ -61,7 +62,7 @@ class IngestServiceImpl final : public v1::IngestService::CallbackService {
 
 class QueryServiceImpl final : public v1::QueryService::CallbackService {
  public:
-  explicit QueryServiceImpl(ServiceContext context) : context_(context) {}
+  explicit QueryServiceImpl(ServiceContext context);
   grpc::ServerUnaryReactor* ListObjects(grpc::CallbackServerContext* call, const v1::ListObjectsRequest* request,
                                         v1::ListObjectsResponse* response) override;
   grpc::ServerUnaryReactor* GetObject(grpc::CallbackServerContext* call, const v1::GetObjectRequest* request,
@@ -79,6 +80,12 @@ class QueryServiceImpl final : public v1::QueryService::CallbackService {
 
  private:
   ServiceContext context_;
+  ArenaMessages<v1::ListObjectsRequest, v1::ListObjectsResponse> list_objects_messages_;
+  ArenaMessages<v1::GetObjectRequest, v1::Object> get_object_messages_;
+  ArenaMessages<v1::NearestRequest, v1::NearestResponse> nearest_messages_;
+  ArenaMessages<v1::NearRequest, v1::PairsResponse> near_messages_;
+  ArenaMessages<v1::OnRequest, v1::PairsResponse> on_messages_;
+  ArenaMessages<v1::ListChangesRequest, v1::ListChangesResponse> list_changes_messages_;
 };
 
 class MapServiceImpl final : public v1::MapService::CallbackService {
