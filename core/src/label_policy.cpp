@@ -25,8 +25,29 @@ bool normalizesTo(std::string_view label, const std::string& normalized) {
 
 }  // namespace
 
+std::uint32_t labelFingerprint(std::string_view label) {
+  while (!label.empty() && isSpace(label.front())) label.remove_prefix(1);
+  while (!label.empty() && isSpace(label.back())) label.remove_suffix(1);
+  // 32-bit FNV-1a of the normalized bytes, without building them.
+  std::uint32_t h = 2166136261u;
+  for (char c : label) {
+    h ^= static_cast<unsigned char>(lower(c));
+    h *= 16777619u;
+  }
+  return h;
+}
+
 bool LabelQuery::matches(std::string_view label) const {
   return std::any_of(labels_.begin(), labels_.end(), [&](const std::string& l) { return normalizesTo(label, l); });
+}
+
+bool LabelQuery::mayMatch(std::uint32_t label_fingerprint) const {
+  return std::find(fingerprints_.begin(), fingerprints_.end(), label_fingerprint) != fingerprints_.end();
+}
+
+void LabelQuery::add(std::string normalized) {
+  fingerprints_.push_back(labelFingerprint(normalized));
+  labels_.push_back(std::move(normalized));
 }
 
 std::string LabelPolicy::normalize(const std::string& label) {
@@ -104,10 +125,10 @@ bool LabelPolicy::matchesQuery(const std::string& query, const std::string& labe
 
 LabelQuery LabelPolicy::resolveQuery(const std::string& query) const {
   LabelQuery q;
-  q.labels_.push_back(normalize(query));
+  q.add(normalize(query));
   if (const auto it = synonyms_.find(q.labels_.front()); it != synonyms_.end()) {
     for (const std::string& l : it->second) {
-      if (l != q.labels_.front()) q.labels_.push_back(l);
+      if (l != q.labels_.front()) q.add(l);
     }
   }
   return q;

@@ -6,15 +6,30 @@
 #include <limits>
 
 #include "geometry_adapters.h"
+#include "semmap/core/label_policy.h"
 
 namespace semmap {
 namespace {
 namespace bgi = boost::geometry::index;
-using IndexEntry = std::pair<geo::Box, ObjectId>;
+// An object as the index holds it: its box, and its label's fingerprint
+// so that a search for a class passes over other classes without reading
+// their objects (each one a cache miss in a large map).
+struct IndexEntry {
+  geo::Box box;
+  ObjectId id;
+  std::uint32_t label_fingerprint = 0;
+};
+
+IndexEntry entryOf(const MapObject& object);
+
+struct EntryBox {
+  using result_type = const geo::Box&;
+  result_type operator()(const IndexEntry& e) const { return e.box; }
+};
 
 struct EntryEqual {
   bool operator()(const IndexEntry& a, const IndexEntry& b) const {
-    return a.second == b.second && boost::geometry::equals(a.first, b.first);
+    return a.id == b.id && a.label_fingerprint == b.label_fingerprint && boost::geometry::equals(a.box, b.box);
   }
 };
 
@@ -27,6 +42,10 @@ geo::Box indexBox(const ObjectShapes& shapes) {
   geo::Box b = geo::envelope(shapes.footprint);
   boost::geometry::expand(b, shapes.centroid_2d);
   return b;
+}
+
+IndexEntry entryOf(const MapObject& object) {
+  return {indexBox(object.shapes), object.id, labelFingerprint(object.label)};
 }
 
 // Incremental nearest search starts with this many entries: one R*-tree
@@ -42,7 +61,7 @@ bool byId(const Slot& slot, ObjectId id) {
 
 struct ObjectMap::Index {
   // R*-tree as in the paper; 16 entries per node is Boost's usual choice.
-  bgi::rtree<IndexEntry, bgi::rstar<16>, bgi::indexable<IndexEntry>, EntryEqual> tree;
+  bgi::rtree<IndexEntry, bgi::rstar<16>, EntryBox, EntryEqual> tree;
 };
 
 ObjectMap::ObjectMap() : index_(std::make_unique<Index>()) {}
@@ -72,7 +91,7 @@ void ObjectMap::indexInsert(const MapObject& object) {
     unindexed_.insert(std::lower_bound(unindexed_.begin(), unindexed_.end(), object.id), object.id);
     return;
   }
-  index_->tree.insert({indexBox(object.shapes), object.id});
+  index_->tree.insert(entryOf(object));
 }
 
 void ObjectMap::indexRemove(const MapObject& object) {
@@ -81,7 +100,7 @@ void ObjectMap::indexRemove(const MapObject& object) {
     if (it != unindexed_.end() && *it == object.id) unindexed_.erase(it);
     return;
   }
-  index_->tree.remove(IndexEntry{indexBox(object.shapes), object.id});
+  index_->tree.remove(entryOf(object));
 }
 
 bool ObjectMap::restore(MapObject object) {
@@ -108,7 +127,7 @@ std::optional<ObjectMap> ObjectMap::restored(std::uint64_t next_id,
     if (o->shapes.footprint.empty()) {
       map.unindexed_.push_back(o->id);  // ascending, as the ids
     } else {
-      entries.emplace_back(indexBox(o->shapes), o->id);
+      entries.push_back(entryOf(*o));
     }
     const ObjectId id = o->id;
     map.objects_.push_back(Slot{id, std::move(o)});
@@ -137,11 +156,10 @@ bool ObjectMap::replace(MapObject object) {
   const auto it = locate(object.id);
   if (it == objects_.end() || it->id != object.id) return false;
   const MapObject& old = *it->object;
-  // Most updates (a likelihood, a sighting) keep the shapes: the index entry
-  // stays as it is.
+  // Most updates (a likelihood, a sighting) keep the shapes and the label:
+  // the index entry stays as it is.
   const bool same_entry = old.shapes.footprint.empty() == object.shapes.footprint.empty() &&
-                          (object.shapes.footprint.empty() ||
-                           boost::geometry::equals(indexBox(old.shapes), indexBox(object.shapes)));
+                          (object.shapes.footprint.empty() || EntryEqual()(entryOf(old), entryOf(object)));
   if (!same_entry) {
     indexRemove(old);
     indexInsert(object);
@@ -166,12 +184,12 @@ const MapObject* ObjectMap::find(ObjectId id) const {
 std::vector<ObjectId> ObjectMap::envelopeIntersects(const Box2& box) const {
   std::vector<ObjectId> ids;
   index_->tree.query(bgi::intersects(geo::Box(box.min, box.max)),
-                     boost::make_function_output_iterator([&](const IndexEntry& e) { ids.push_back(e.second); }));
+                     boost::make_function_output_iterator([&](const IndexEntry& e) { ids.push_back(e.id); }));
   std::sort(ids.begin(), ids.end());
   return ids;
 }
 
-void ObjectMap::visitByEnvelopeDistance(const Point2& p, const std::function<bool(ObjectId, double)>& visit) const {
+void ObjectMap::visitByEnvelopeDistance(const Point2& p, const std::function<bool(const Indexed&)>& visit) const {
   const auto& tree = index_->tree;
   const std::size_t n = tree.size();
   // Growing k-nearest queries: after a query for the k nearest, every entry
@@ -180,19 +198,23 @@ void ObjectMap::visitByEnvelopeDistance(const Point2& p, const std::function<boo
   // that of the last query, and a visitor that stops early (k nearest of a
   // class) never makes the index sort everything.
   double done_below = -std::numeric_limits<double>::infinity();  // entries closer than this were visited
-  std::vector<std::pair<double, ObjectId>> batch;
+  std::vector<Indexed> batch;
+  auto nearer = [](const Indexed& a, const Indexed& b) {
+    return a.envelope_distance_m != b.envelope_distance_m ? a.envelope_distance_m < b.envelope_distance_m : a.id < b.id;
+  };
   for (std::size_t k = kFirstNearestBatch; n > 0; k *= 2) {
     const bool everything = k >= n;
     batch.clear();
     tree.query(bgi::nearest(p, static_cast<unsigned>(std::min(k, n))),
-               boost::make_function_output_iterator(
-                   [&](const IndexEntry& e) { batch.emplace_back(boost::geometry::distance(p, e.first), e.second); }));
-    std::sort(batch.begin(), batch.end());
-    const double ring_end = everything ? std::numeric_limits<double>::infinity() : batch.back().first;
-    for (const auto& [distance, id] : batch) {
-      if (distance < done_below) continue;
-      if (!everything && distance >= ring_end) break;
-      if (!visit(id, distance)) return;
+               boost::make_function_output_iterator([&](const IndexEntry& e) {
+                 batch.push_back({e.id, boost::geometry::distance(p, e.box), e.label_fingerprint});
+               }));
+    std::sort(batch.begin(), batch.end(), nearer);
+    const double ring_end = everything ? std::numeric_limits<double>::infinity() : batch.back().envelope_distance_m;
+    for (const Indexed& entry : batch) {
+      if (entry.envelope_distance_m < done_below) continue;
+      if (!everything && entry.envelope_distance_m >= ring_end) break;
+      if (!visit(entry)) return;
     }
     if (everything) return;
     done_below = ring_end;

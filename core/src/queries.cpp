@@ -78,6 +78,12 @@ class Matcher {
     return !filter_.region || inRegion(o.shapes.centroid_2d, *filter_.region);
   }
 
+  // False when no object with a label of this fingerprint can match.
+  bool mayMatchLabel(std::uint32_t label_fingerprint) const {
+    return terms_.empty() ||
+           std::any_of(terms_.begin(), terms_.end(), [&](const LabelQuery& q) { return q.mayMatch(label_fingerprint); });
+  }
+
   // Ascending ids of the objects the filter can match, narrowed with the
   // ids or the R-tree (a region tests the footprint's centroid, which the
   // index box of every object holds); nullopt when every object has to be
@@ -186,11 +192,12 @@ StatusOr<std::vector<Neighbour>> nearestObjects(const ObjectMap& map, const Labe
     }
     return best;
   }
-  map.visitByEnvelopeDistance(point, [&](ObjectId id, double envelope_distance) {
+  map.visitByEnvelopeDistance(point, [&](const ObjectMap::Indexed& entry) {
     // Envelope distance bounds the footprint distance from below: once it
     // exceeds the k-th best, no later object can enter the result.
-    if (best.size() == k && envelope_distance > best.back().distance_m) return false;
-    const MapObject& o = *map.find(id);
+    if (best.size() == k && entry.envelope_distance_m > best.back().distance_m) return false;
+    if (!matcher.mayMatchLabel(entry.label_fingerprint)) return true;
+    const MapObject& o = *map.find(entry.id);
     if (matcher.matches(o)) consider(o);
     return true;
   });

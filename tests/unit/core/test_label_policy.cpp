@@ -72,6 +72,19 @@ TEST(LabelPolicy, NormalizesAsciiLettersAndSpaceOnly) {
   EXPECT_FALSE(q.matches("caf\xC3\xA9x"));
 }
 
+TEST(LabelFingerprint, IsTheNormalizedLabels) {
+  EXPECT_EQ(labelFingerprint(" Coffee CUP\t"), labelFingerprint("coffee cup"));
+  EXPECT_EQ(labelFingerprint("coffee cup"), labelFingerprint(LabelPolicy::normalize("  Coffee Cup ")));
+  EXPECT_NE(labelFingerprint("mug"), labelFingerprint("cup"));
+  EXPECT_NE(labelFingerprint("mug"), labelFingerprint("mugs"));
+  const LabelQuery cup = LabelPolicy::defaults().resolveQuery("cup");
+  for (const char* label : {"Mug", "Coffee cup", "CUP"}) {
+    EXPECT_TRUE(cup.mayMatch(labelFingerprint(label))) << label;
+    EXPECT_TRUE(cup.matches(label)) << label;
+  }
+  EXPECT_FALSE(cup.mayMatch(labelFingerprint("Chair")));
+}
+
 TEST(LabelPolicy, AssociationGroupsAreTransitive) {
   LabelPolicy p;
   p.addAssociationGroup({"A", "B"});

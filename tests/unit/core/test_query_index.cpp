@@ -358,11 +358,14 @@ TEST_P(RandomMap, EnvelopeDistanceVisitsEveryIndexedObjectOnceInOrder) {
     const Point2 p = randomPoint(rng);
     std::set<ObjectId> seen;
     double last = -1.0;
-    map_.visitByEnvelopeDistance(p, [&](ObjectId id, double d) {
+    map_.visitByEnvelopeDistance(p, [&](const ObjectMap::Indexed& entry) {
+      const ObjectId id = entry.id;
+      const double d = entry.envelope_distance_m;
       EXPECT_TRUE(seen.insert(id).second) << "visited twice: " << id.value;
       EXPECT_GE(d, last) << "out of order at " << id.value;
       EXPECT_LE(d, pointPolygonDistance(p, map_.find(id)->shapes.footprint) + 1e-12)
           << "an envelope distance bounds the footprint distance from below";
+      EXPECT_EQ(entry.label_fingerprint, labelFingerprint(map_.find(id)->label)) << id.value;
       last = d;
       return true;
     });
@@ -454,6 +457,31 @@ TEST(ObjectMapCopy, ReplacingWithTheSameShapesKeepsTheIndexRight) {
   EXPECT_EQ(map.envelopeIntersects({{0.2, 0.2}, {0.3, 0.3}}), std::vector<ObjectId>{id});
   ASSERT_TRUE(map.erase(id));
   EXPECT_TRUE(map.envelopeIntersects({{-10.0, -10.0}, {10.0, 10.0}}).empty());
+}
+
+TEST(ObjectMapCopy, RelabellingWithTheSameShapesUpdatesTheIndex) {
+  // The index holds each label's fingerprint, which nearest queries for a
+  // class read instead of the object: a new label must reach the index
+  // even when the shapes (the box) stay.
+  ObjectMap map;
+  MapObject o;
+  o.label = "Mug";
+  o.shapes = computeShapes({{0.0f, 0.0f, 0.0f}, {1.0f, 0.0f, 0.0f}, {0.0f, 1.0f, 0.0f}});
+  const ObjectId id = map.insert(o);
+  const LabelPolicy policy = LabelPolicy::defaults();
+  auto nearestOf = [&](const std::string& term) {
+    ObjectFilter f;
+    f.labels = {term};
+    const StatusOr<std::vector<Neighbour>> found = nearestObjects(map, policy, {5.0, 5.0}, 1, f);
+    EXPECT_TRUE(found.ok()) << found.status();
+    return found.ok() && found->size() == 1 ? found->front().id : ObjectId{};
+  };
+  EXPECT_EQ(nearestOf("cup"), id);
+  MapObject relabelled = *map.find(id);
+  relabelled.label = "Chair";
+  ASSERT_TRUE(map.replace(relabelled));
+  EXPECT_EQ(nearestOf("chair"), id);
+  EXPECT_EQ(nearestOf("cup"), ObjectId{});
 }
 
 }  // namespace

@@ -7,6 +7,7 @@
 // Immutable after construction in practice; const methods are thread-safe.
 #pragma once
 
+#include <cstdint>
 #include <map>
 #include <set>
 #include <string>
@@ -17,15 +18,27 @@
 
 namespace semmap {
 
+// A label's fingerprint: a 32-bit hash of its normalized form
+// (LabelPolicy::normalize). Labels that normalize alike have the same
+// fingerprint; different fingerprints mean different labels, so an index
+// holding them can pass over objects a query cannot match without reading
+// the objects.
+std::uint32_t labelFingerprint(std::string_view label);
+
 // A query term resolved against a policy once: the labels it finds.
 // matches() allocates nothing, so a filter can test many objects cheaply.
 class LabelQuery {
  public:
   bool matches(std::string_view label) const;
+  // False when no label with this fingerprint can match; true says only
+  // "maybe" (matches() decides).
+  bool mayMatch(std::uint32_t label_fingerprint) const;
 
  private:
   friend class LabelPolicy;
+  void add(std::string normalized);
   std::vector<std::string> labels_;  // normalized: the term itself and its synonyms
+  std::vector<std::uint32_t> fingerprints_;  // of labels_
 };
 
 class LabelPolicy {

@@ -161,10 +161,17 @@ class ObjectMap {
   // Ids (ascending) of objects with an empty footprint: they are not in the
   // index, so no envelope query finds them.
   const std::vector<ObjectId>& unindexed() const { return unindexed_; }
-  // Visits ids in order of increasing envelope distance to `p` (a lower
-  // bound of the footprint distance); `visit` returns false to stop. Touches
-  // only the part of the index up to the last visited distance.
-  void visitByEnvelopeDistance(const Point2& p, const std::function<bool(ObjectId, double)>& visit) const;
+  // An indexed object as the index holds it.
+  struct Indexed {
+    ObjectId id;
+    double envelope_distance_m = 0.0;
+    std::uint32_t label_fingerprint = 0;  // labelFingerprint(label)
+  };
+  // Visits indexed objects in order of increasing envelope distance to `p`
+  // (a lower bound of the footprint distance), ties by id; `visit` returns
+  // false to stop. Touches only the part of the index up to the last
+  // visited distance.
+  void visitByEnvelopeDistance(const Point2& p, const std::function<bool(const Indexed&)>& visit) const;
 
  private:
   struct Index;
