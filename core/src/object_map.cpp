@@ -20,6 +20,9 @@ struct IndexEntry {
   std::uint32_t label_fingerprint = 0;
 };
 
+static_assert(sizeof(IndexEntry) == 4 * sizeof(double) + sizeof(ObjectId) + 8,
+              "tests/bench/reload_bench.cpp's memory estimate counts an index entry at this size");
+
 IndexEntry entryOf(const MapObject& object);
 
 struct EntryBox {

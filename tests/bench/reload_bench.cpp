@@ -36,10 +36,11 @@ std::size_t mapNodeBytes() {
   return mallocBytes(32 + sizeof(Value));
 }
 
-// An R*-tree leaf holds up to 16 entries of (box, id); filled to ~11 on
-// average after insertions, so an entry costs 16/11 of its size (internal
-// nodes add a tenth of that, left out).
-constexpr double kRtreeBytesPerEntry = (4 * sizeof(double) + sizeof(ObjectId)) * 16.0 / 11.0;
+// An R*-tree leaf holds up to 16 entries of (box, id, 32-bit label
+// fingerprint padded to 8 bytes: core/src/object_map.cpp asserts the size);
+// filled to ~11 on average after insertions, so an entry costs 16/11 of its
+// size (internal nodes add a tenth of that, left out).
+constexpr double kRtreeBytesPerEntry = (4 * sizeof(double) + sizeof(ObjectId) + 8) * 16.0 / 11.0;
 
 // An ObjectMap holds each object in its own std::make_shared allocation
 // (libstdc++: a vtable pointer and two 32-bit counts before the object),
