@@ -11,11 +11,16 @@ namespace {
 bool isSpace(char c) { return c == ' ' || (c >= '\t' && c <= '\r'); }
 char lower(char c) { return c >= 'A' && c <= 'Z' ? static_cast<char>(c - 'A' + 'a') : c; }
 
+std::string_view trimmed(std::string_view label) {
+  while (!label.empty() && isSpace(label.front())) label.remove_prefix(1);
+  while (!label.empty() && isSpace(label.back())) label.remove_suffix(1);
+  return label;
+}
+
 // `label` trimmed and lower-cased equals `normalized`, without building the
 // normalized copy.
 bool normalizesTo(std::string_view label, const std::string& normalized) {
-  while (!label.empty() && isSpace(label.front())) label.remove_prefix(1);
-  while (!label.empty() && isSpace(label.back())) label.remove_suffix(1);
+  label = trimmed(label);
   if (label.size() != normalized.size()) return false;
   for (std::size_t i = 0; i < label.size(); ++i) {
     if (lower(label[i]) != normalized[i]) return false;
@@ -26,11 +31,9 @@ bool normalizesTo(std::string_view label, const std::string& normalized) {
 }  // namespace
 
 std::uint32_t labelFingerprint(std::string_view label) {
-  while (!label.empty() && isSpace(label.front())) label.remove_prefix(1);
-  while (!label.empty() && isSpace(label.back())) label.remove_suffix(1);
   // 32-bit FNV-1a of the normalized bytes, without building them.
   std::uint32_t h = 2166136261u;
-  for (char c : label) {
+  for (char c : trimmed(label)) {
     h ^= static_cast<unsigned char>(lower(c));
     h *= 16777619u;
   }
@@ -51,10 +54,7 @@ void LabelQuery::add(std::string normalized) {
 }
 
 std::string LabelPolicy::normalize(const std::string& label) {
-  std::size_t b = 0, e = label.size();
-  while (b < e && isSpace(label[b])) ++b;
-  while (e > b && isSpace(label[e - 1])) --e;
-  std::string out = label.substr(b, e - b);
+  std::string out(trimmed(label));
   std::transform(out.begin(), out.end(), out.begin(), lower);
   return out;
 }
