@@ -23,8 +23,6 @@ struct IndexEntry {
 static_assert(sizeof(IndexEntry) == 4 * sizeof(double) + sizeof(ObjectId) + 8,
               "tests/bench/reload_bench.cpp's memory estimate counts an index entry at this size");
 
-IndexEntry entryOf(const MapObject& object);
-
 struct EntryBox {
   using result_type = const geo::Box&;
   result_type operator()(const IndexEntry& e) const { return e.box; }
