@@ -135,13 +135,11 @@ GrpcResult measureGrpc(const std::string& address, const std::vector<Request>& r
       const auto stub = v1::QueryService::NewStub(channel);
       std::vector<double> samples;
       std::size_t my_errors = 0;
-      std::string my_first_error;
+      std::string my_first_error;  // of a call, or the connection
       const auto wait = std::chrono::duration_cast<std::chrono::system_clock::duration>(
           std::chrono::duration<double>(kServerWaitS));
-      if (!channel->WaitForConnected(std::chrono::system_clock::now() + wait)) {
-        my_errors = 1;
-        my_first_error = "could not connect to " + address;
-      }
+      const bool connected = channel->WaitForConnected(std::chrono::system_clock::now() + wait);
+      if (!connected) my_first_error = "could not connect to " + address;
       grpc::CompletionQueue queue;
       std::size_t next = t, pending = 0;
       auto begin = [&] {
@@ -154,7 +152,7 @@ GrpcResult measureGrpc(const std::string& address, const std::vector<Request>& r
         ++pending;
       };
       std::this_thread::sleep_until(started);
-      if (my_errors == 0) {
+      if (connected) {
         for (std::size_t i = 0; i < in_flight; ++i) begin();
       }
       void* tag;
