@@ -436,12 +436,17 @@ TEST(ObjectMapCopy, ACopyKeepsItsStateWhileTheOriginalChanges) {
   EXPECT_EQ(*findObjects(map, LabelPolicy::defaults(), far), std::vector<ObjectId>{first});
 }
 
-TEST(ObjectMapCopy, ReplacingWithTheSameShapesKeepsTheIndexRight) {
-  ObjectMap map;
+// A Mug over the unit right triangle at the origin.
+MapObject triangularMug() {
   MapObject o;
   o.label = "Mug";
   o.shapes = computeShapes({{0.0f, 0.0f, 0.0f}, {1.0f, 0.0f, 0.0f}, {0.0f, 1.0f, 0.0f}});
-  const ObjectId id = map.insert(o);
+  return o;
+}
+
+TEST(ObjectMapCopy, ReplacingWithTheSameShapesKeepsTheIndexRight) {
+  ObjectMap map;
+  const ObjectId id = map.insert(triangularMug());
   MapObject bumped = *map.find(id);
   bumped.likelihood = 0.7;
   ASSERT_TRUE(map.replace(bumped));
@@ -464,10 +469,7 @@ TEST(ObjectMapCopy, RelabellingWithTheSameShapesUpdatesTheIndex) {
   // class read instead of the object: a new label must reach the index
   // even when the shapes (the box) stay.
   ObjectMap map;
-  MapObject o;
-  o.label = "Mug";
-  o.shapes = computeShapes({{0.0f, 0.0f, 0.0f}, {1.0f, 0.0f, 0.0f}, {0.0f, 1.0f, 0.0f}});
-  const ObjectId id = map.insert(o);
+  const ObjectId id = map.insert(triangularMug());
   const LabelPolicy policy = LabelPolicy::defaults();
   auto nearestOf = [&](const std::string& term) {
     ObjectFilter f;
