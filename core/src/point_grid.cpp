@@ -352,37 +352,33 @@ Cloud voxelCentroids(std::span<const Eigen::Vector3f> points, double leaf_m) {
   sums.reserve(points.size() / 8 + 16);
   counts.reserve(points.size() / 8 + 16);
   // Consecutive pixels of an image row mostly fall into the same voxel:
-  // only a change of voxel needs the hash table, and a run of points in one
-  // voxel is summed in registers (in the same order, so the same sums)
-  // instead of through memory, one addition waiting for the last's store.
-  std::uint32_t last = CellTable::kEmpty;
-  Cell last_cell;
-  Eigen::Vector3d run_sum = Eigen::Vector3d::Zero();
-  std::uint32_t run_count = 0;
+  // only a change of voxel needs the hash table.
   CellBlocks blocks(points, inverse_leaf);
   for (std::size_t first = 0; first < points.size(); first = blocks.next()) {
-    for (std::size_t i = first; i < blocks.end(); ++i) {
+    for (std::size_t i = first; i < blocks.end();) {
+      // The run of points from i in the same voxel, summed (in the points'
+      // order, so the same sums) in scalar registers: sums of an Eigen
+      // vector went through memory, each addition waiting for the last's
+      // store (voxel grid 16 % slower on redkitchen frames).
       const Cell c = blocks.cell(i);
-      if (last == CellTable::kEmpty || !(c == last_cell)) {
-        if (last != CellTable::kEmpty) {
-          sums[last] = run_sum;
-          counts[last] = run_count;
-        }
-        last = table.findOrInsert(c);
-        last_cell = c;
-        if (last == sums.size()) {
-          sums.emplace_back(Eigen::Vector3d::Zero());
-          counts.push_back(0);
-        }
-        run_sum = sums[last];
-        run_count = counts[last];
+      const std::uint32_t slot = table.findOrInsert(c);
+      if (slot == sums.size()) {
+        sums.emplace_back(Eigen::Vector3d::Zero());
+        counts.push_back(0);
       }
-      run_sum += points[i].cast<double>();
-      ++run_count;
+      double x = sums[slot].x(), y = sums[slot].y(), z = sums[slot].z();
+      std::size_t end = i;
+      do {
+        x += static_cast<double>(points[end].x());
+        y += static_cast<double>(points[end].y());
+        z += static_cast<double>(points[end].z());
+        ++end;
+      } while (end < blocks.end() && blocks.cell(end) == c);
+      sums[slot] = {x, y, z};
+      counts[slot] += static_cast<std::uint32_t>(end - i);
+      i = end;
     }
   }
-  sums[last] = run_sum;
-  counts[last] = run_count;
   const std::vector<std::uint32_t> order = slotsInCellOrder(table.cells());
   Cloud out;
   out.reserve(order.size());
