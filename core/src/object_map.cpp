@@ -49,10 +49,6 @@ IndexEntry entryOf(const MapObject& object) {
   return {indexBox(object.shapes), object.id, labelFingerprint(object.label)};
 }
 
-// Incremental nearest search starts with this many entries: one R*-tree
-// node's worth (see Index), enough for a typical "k nearest of a class".
-constexpr std::size_t kFirstNearestBatch = 16;
-
 template <typename Slot>
 bool byId(const Slot& slot, ObjectId id) {
   return slot.id < id;
@@ -190,7 +186,9 @@ std::vector<ObjectId> ObjectMap::envelopeIntersects(const Box2& box) const {
   return ids;
 }
 
-void ObjectMap::visitByEnvelopeDistance(const Point2& p, const std::function<bool(const Indexed&)>& visit) const {
+void ObjectMap::visitByEnvelopeDistance(const Point2& p, const std::function<bool(const Indexed&)>& visit,
+                                        const std::function<bool(std::uint32_t)>& label_may_match,
+                                        std::size_t expected_visits) const {
   const auto& tree = index_->tree;
   const std::size_t n = tree.size();
   // Growing k-nearest queries: after a query for the k nearest, every entry
@@ -203,13 +201,21 @@ void ObjectMap::visitByEnvelopeDistance(const Point2& p, const std::function<boo
   auto nearer = [](const Indexed& a, const Indexed& b) {
     return a.envelope_distance_m != b.envelope_distance_m ? a.envelope_distance_m < b.envelope_distance_m : a.id < b.id;
   };
-  for (std::size_t k = kFirstNearestBatch; n > 0; k *= 2) {
-    const bool everything = k >= n;
+  auto collect = boost::make_function_output_iterator([&](const IndexEntry& e) {
+    batch.push_back({e.id, boost::geometry::distance(p, e.box), e.label_fingerprint});
+  });
+  for (std::size_t k = std::max<std::size_t>(expected_visits, 1); n > 0; k *= 2) {
     batch.clear();
-    tree.query(bgi::nearest(p, static_cast<unsigned>(std::min(k, n))),
-               boost::make_function_output_iterator([&](const IndexEntry& e) {
-                 batch.push_back({e.id, boost::geometry::distance(p, e.box), e.label_fingerprint});
-               }));
+    const auto count = static_cast<unsigned>(std::min(k, n));
+    if (label_may_match) {
+      tree.query(bgi::nearest(p, count) &&
+                     bgi::satisfies([&](const IndexEntry& e) { return label_may_match(e.label_fingerprint); }),
+                 collect);
+    } else {
+      tree.query(bgi::nearest(p, count), collect);
+    }
+    // Fewer than asked for: the search has run out of (matching) entries.
+    const bool everything = batch.size() < k || k >= n;
     std::sort(batch.begin(), batch.end(), nearer);
     const double ring_end = everything ? std::numeric_limits<double>::infinity() : batch.back().envelope_distance_m;
     for (const Indexed& entry : batch) {

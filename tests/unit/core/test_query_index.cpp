@@ -373,6 +373,40 @@ TEST_P(RandomMap, EnvelopeDistanceVisitsEveryIndexedObjectOnceInOrder) {
   }
 }
 
+TEST_P(RandomMap, EnvelopeDistanceWithALabelFilterVisitsTheUnfilteredOrderLessTheOtherLabels) {
+  std::mt19937_64 rng(seed() + 6);
+  std::vector<std::uint32_t> fingerprints;
+  for (const auto& [id, o] : map_.objects()) fingerprints.push_back(labelFingerprint(o.label));
+  ASSERT_FALSE(fingerprints.empty());
+  for (int trial = 0; trial < 20; ++trial) {
+    const Point2 p = randomPoint(rng);
+    const std::uint32_t wanted = fingerprints[rng() % fingerprints.size()];
+    std::vector<ObjectId> expected;
+    map_.visitByEnvelopeDistance(p, [&](const ObjectMap::Indexed& entry) {
+      if (entry.label_fingerprint == wanted) expected.push_back(entry.id);
+      return true;
+    });
+    ASSERT_FALSE(expected.empty()) << "trial " << trial;
+    // Every first search size, and visitors that stop early: the same
+    // sequence (or its start), and no other label ever visited.
+    for (const std::size_t expected_visits : {std::size_t{1}, std::size_t{3}, std::size_t{16}, std::size_t{100000}}) {
+      for (const std::size_t stop_after : {std::size_t{1}, expected.size() / 2 + 1, expected.size()}) {
+        std::vector<ObjectId> got;
+        map_.visitByEnvelopeDistance(
+            p,
+            [&](const ObjectMap::Indexed& entry) {
+              EXPECT_EQ(entry.label_fingerprint, wanted);
+              got.push_back(entry.id);
+              return got.size() < stop_after;
+            },
+            [&](std::uint32_t fingerprint) { return fingerprint == wanted; }, expected_visits);
+        EXPECT_EQ(got, std::vector<ObjectId>(expected.begin(), expected.begin() + static_cast<std::ptrdiff_t>(stop_after)))
+            << "trial " << trial << ", first search " << expected_visits << ", stop after " << stop_after;
+      }
+    }
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(Seeds, RandomMap,
                          ::testing::Combine(::testing::Values(1u, 2u, 3u), ::testing::Bool()));
 

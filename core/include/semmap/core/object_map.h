@@ -170,8 +170,15 @@ class ObjectMap {
   // Visits indexed objects in order of increasing envelope distance to `p`
   // (a lower bound of the footprint distance), ties by id; `visit` returns
   // false to stop. Touches only the part of the index up to the last
-  // visited distance.
-  void visitByEnvelopeDistance(const Point2& p, const std::function<bool(const Indexed&)>& visit) const;
+  // visited distance. With `label_may_match`, objects whose label
+  // fingerprint it rejects are passed over inside the index search and
+  // never visited: the search for the nearest of one class then ranks only
+  // that class's objects. `expected_visits` (how many objects the visitor
+  // will likely take) sizes the first index search; later ones double it.
+  static constexpr std::size_t kDefaultExpectedVisits = 16;  // one R*-tree node's worth
+  void visitByEnvelopeDistance(const Point2& p, const std::function<bool(const Indexed&)>& visit,
+                               const std::function<bool(std::uint32_t label_fingerprint)>& label_may_match = {},
+                               std::size_t expected_visits = kDefaultExpectedVisits) const;
 
  private:
   struct Index;
