@@ -207,9 +207,9 @@ StatusOr<std::vector<Neighbour>> nearestObjects(const ObjectMap& map, const Labe
         if (matcher.matches(o)) consider(o);
         return true;
       },
-      // The k nearest by envelope are usually among the k nearest by
-      // footprint; twice k leaves room for the few that are not (at 100,000
-      // objects, 3 nearest of a class: 30-40 % faster than 16 at first).
+      // The k nearest by footprint are usually among the 2 k nearest by
+      // envelope: the first index search asks for those (at 100,000
+      // objects, 3 nearest of a class: about 30 % faster than asking for 16).
       label_may_match, 2 * k);
   return best;
 }
