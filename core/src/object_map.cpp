@@ -178,10 +178,18 @@ const MapObject* ObjectMap::find(ObjectId id) const {
   return it == objects_.end() || it->id != id ? nullptr : it->object.get();
 }
 
-std::vector<ObjectId> ObjectMap::envelopeIntersects(const Box2& box) const {
+std::vector<ObjectId> ObjectMap::envelopeIntersects(const Box2& box,
+                                                    const std::function<bool(std::uint32_t)>& label_may_match) const {
   std::vector<ObjectId> ids;
-  index_->tree.query(bgi::intersects(geo::Box(box.min, box.max)),
-                     boost::make_function_output_iterator([&](const IndexEntry& e) { ids.push_back(e.id); }));
+  auto collect = boost::make_function_output_iterator([&](const IndexEntry& e) { ids.push_back(e.id); });
+  const geo::Box query(box.min, box.max);
+  if (label_may_match) {
+    index_->tree.query(bgi::intersects(query) &&
+                           bgi::satisfies([&](const IndexEntry& e) { return label_may_match(e.label_fingerprint); }),
+                       collect);
+  } else {
+    index_->tree.query(bgi::intersects(query), collect);
+  }
   std::sort(ids.begin(), ids.end());
   return ids;
 }

@@ -84,6 +84,13 @@ class Matcher {
     return terms_.empty() ||
            std::any_of(terms_.begin(), terms_.end(), [&](const LabelQuery& q) { return q.mayMatch(label_fingerprint); });
   }
+  // mayMatchLabel for the index's searches, which then pass over the other
+  // classes' entries without looking their objects up; empty when the
+  // filter takes every label.
+  std::function<bool(std::uint32_t)> indexLabelFilter() const {
+    if (terms_.empty()) return {};
+    return [this](std::uint32_t label_fingerprint) { return mayMatchLabel(label_fingerprint); };
+  }
 
   // Ascending ids of the objects the filter can match, narrowed with the
   // ids or the R-tree (a region tests the footprint's centroid, which the
@@ -97,7 +104,9 @@ class Matcher {
       }
       return present;
     }
-    if (filter_.region) return unite(map.envelopeIntersects(boundsOf(*filter_.region)), map.unindexed());
+    if (filter_.region) {
+      return unite(map.envelopeIntersects(boundsOf(*filter_.region), indexLabelFilter()), map.unindexed());
+    }
     return std::nullopt;
   }
 
@@ -193,10 +202,6 @@ StatusOr<std::vector<Neighbour>> nearestObjects(const ObjectMap& map, const Labe
     }
     return best;
   }
-  // A class filter is applied inside the index search (other classes are
-  // not ranked at all); without one every object may match.
-  std::function<bool(std::uint32_t)> label_may_match;
-  if (!filter.labels.empty()) label_may_match = [&](std::uint32_t fingerprint) { return matcher.mayMatchLabel(fingerprint); };
   map.visitByEnvelopeDistance(
       point,
       [&](const ObjectMap::Indexed& entry) {
@@ -210,7 +215,7 @@ StatusOr<std::vector<Neighbour>> nearestObjects(const ObjectMap& map, const Labe
       // The k nearest by footprint are usually among the 2 k nearest by
       // envelope: the first index search asks for those (at 100,000
       // objects, 3 nearest of a class: about 30 % faster than asking for 16).
-      label_may_match, 2 * k);
+      matcher.indexLabelFilter(), 2 * k);
   return best;
 }
 
@@ -229,9 +234,10 @@ StatusOr<std::vector<ObjectPair>> nearPairs(const ObjectMap& map, const LabelPol
   const Matcher& outer = from_a ? a_matcher : b_matcher;
   const Matcher& inner = from_a ? b_matcher : a_matcher;
   std::vector<ObjectPair> out;
+  const std::function<bool(std::uint32_t)> inner_labels = inner.indexLabelFilter();
   outer.forEachMatch(map, [&](const MapObject& x) {
     if (x.shapes.footprint.empty()) return true;
-    for (ObjectId yid : map.envelopeIntersects(grownBounds(x.shapes.footprint, radius_m))) {
+    for (ObjectId yid : map.envelopeIntersects(grownBounds(x.shapes.footprint, radius_m), inner_labels)) {
       if (yid == x.id) continue;
       const MapObject& y = *map.find(yid);
       if (!inner.matches(y)) continue;
@@ -266,10 +272,11 @@ StatusOr<std::vector<ObjectPair>> onPairs(const ObjectMap& map, const LabelPolic
   SEMMAP_RETURN_IF_ERROR(config.validate());
   const Matcher a_matcher(a_filter, labels), support_matcher(support_filter, labels);
   std::vector<ObjectPair> out;
+  const std::function<bool(std::uint32_t)> support_labels = support_matcher.indexLabelFilter();
   a_matcher.forEachMatch(map, [&](const MapObject& a) {
     const double a_area = polygonArea(a.shapes.footprint);
     if (a_area <= 0.0) return true;
-    for (ObjectId bid : map.envelopeIntersects(grownBounds(a.shapes.footprint, 0.0))) {
+    for (ObjectId bid : map.envelopeIntersects(grownBounds(a.shapes.footprint, 0.0), support_labels)) {
       if (bid == a.id) continue;
       const MapObject& b = *map.find(bid);
       if (!support_matcher.matches(b)) continue;

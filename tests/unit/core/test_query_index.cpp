@@ -407,6 +407,27 @@ TEST_P(RandomMap, EnvelopeDistanceWithALabelFilterVisitsTheUnfilteredOrderLessTh
   }
 }
 
+TEST_P(RandomMap, EnvelopeIntersectsWithALabelFilterFindsTheUnfilteredLessTheOtherLabels) {
+  std::mt19937_64 rng(seed() + 7);
+  std::vector<std::uint32_t> fingerprints;
+  for (const auto& [id, o] : map_.objects()) fingerprints.push_back(labelFingerprint(o.label));
+  ASSERT_FALSE(fingerprints.empty());
+  int found = 0;
+  for (int trial = 0; trial < 40; ++trial) {
+    const Point2 a = randomPoint(rng), b = randomPoint(rng);
+    const Box2 box{{std::min(a.x, b.x), std::min(a.y, b.y)}, {std::max(a.x, b.x), std::max(a.y, b.y)}};
+    const std::uint32_t wanted = fingerprints[rng() % fingerprints.size()];
+    std::vector<ObjectId> expected;
+    for (ObjectId id : map_.envelopeIntersects(box)) {
+      if (labelFingerprint(map_.find(id)->label) == wanted) expected.push_back(id);
+    }
+    EXPECT_EQ(map_.envelopeIntersects(box, [&](std::uint32_t fingerprint) { return fingerprint == wanted; }), expected)
+        << "trial " << trial;
+    found += expected.empty() ? 0 : 1;
+  }
+  EXPECT_GT(found, 5);
+}
+
 INSTANTIATE_TEST_SUITE_P(Seeds, RandomMap,
                          ::testing::Combine(::testing::Values(1u, 2u, 3u), ::testing::Bool()));
 

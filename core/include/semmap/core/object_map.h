@@ -156,8 +156,11 @@ class ObjectMap {
   // All objects in ascending id order.
   View objects() const { return View(objects_); }
 
-  // Ids (ascending) of objects whose footprint envelope intersects `box`.
-  std::vector<ObjectId> envelopeIntersects(const Box2& box) const;
+  // Ids (ascending) of objects whose footprint envelope intersects `box`;
+  // with `label_may_match`, only of those whose label fingerprint it accepts
+  // (tested inside the index search, on the index's entries).
+  std::vector<ObjectId> envelopeIntersects(
+      const Box2& box, const std::function<bool(std::uint32_t label_fingerprint)>& label_may_match = {}) const;
   // Ids (ascending) of objects with an empty footprint: they are not in the
   // index, so no envelope query finds them.
   const std::vector<ObjectId>& unindexed() const { return unindexed_; }
