@@ -106,7 +106,8 @@ bool ObjectMap::restore(MapObject object) {
   if (it != objects_.end() && it->id == object.id) return false;
   indexInsert(object);
   const ObjectId id = object.id;
-  objects_.insert(it, Slot{id, std::make_shared<const MapObject>(std::move(object))});
+  const std::uint32_t fingerprint = labelFingerprint(object.label);
+  objects_.insert(it, Slot{id, fingerprint, std::make_shared<const MapObject>(std::move(object))});
   return true;
 }
 
@@ -127,7 +128,8 @@ std::optional<ObjectMap> ObjectMap::restored(std::uint64_t next_id,
       entries.push_back(entryOf(*o));
     }
     const ObjectId id = o->id;
-    map.objects_.push_back(Slot{id, std::move(o)});
+    const std::uint32_t fingerprint = labelFingerprint(o->label);
+    map.objects_.push_back(Slot{id, fingerprint, std::move(o)});
   }
   // The range constructor packs the tree (STR bulk loading).
   map.index_->tree = decltype(map.index_->tree)(entries.begin(), entries.end());
@@ -145,7 +147,8 @@ ObjectId ObjectMap::insert(MapObject object) {
   const ObjectId id = object.id;
   indexInsert(object);
   // Every id in the map is below next_id_: the new object goes last.
-  objects_.push_back(Slot{id, std::make_shared<const MapObject>(std::move(object))});
+  const std::uint32_t fingerprint = labelFingerprint(object.label);
+  objects_.push_back(Slot{id, fingerprint, std::make_shared<const MapObject>(std::move(object))});
   return id;
 }
 
@@ -161,6 +164,7 @@ bool ObjectMap::replace(MapObject object) {
     indexRemove(old);
     indexInsert(object);
   }
+  if (object.label != old.label) it->label_fingerprint = labelFingerprint(object.label);
   it->object = std::make_shared<const MapObject>(std::move(object));
   return true;
 }

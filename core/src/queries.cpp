@@ -121,9 +121,8 @@ class Matcher {
       }
       return;
     }
-    for (const auto& [id, o] : map.objects()) {
-      if (matches(o) && !visit(o)) return;
-    }
+    map.visitObjects([&](std::uint32_t label_fingerprint) { return mayMatchLabel(label_fingerprint); },
+                     [&](const MapObject& o) { return !matches(o) || visit(o); });
   }
 
  private:

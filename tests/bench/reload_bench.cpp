@@ -44,9 +44,10 @@ constexpr double kRtreeBytesPerEntry = (4 * sizeof(double) + sizeof(ObjectId) + 
 
 // An ObjectMap holds each object in its own std::make_shared allocation
 // (libstdc++: a vtable pointer and two 32-bit counts before the object),
-// found through a sorted array of (id, pointer) slots.
+// found through a sorted array of (id, label fingerprint, pointer) slots.
 constexpr std::size_t kSharedControlBytes = sizeof(void*) + 2 * sizeof(std::int32_t);
-constexpr std::size_t kSlotBytes = sizeof(ObjectId) + sizeof(std::shared_ptr<const MapObject>);
+// id, label fingerprint (padded to 8), pointer (static_assert in object_map.h)
+constexpr std::size_t kSlotBytes = sizeof(ObjectId) + 8 + sizeof(std::shared_ptr<const MapObject>);
 
 // What one object costs in an ObjectMap, counted from its containers.
 double estimateObjectBytes(const MapObject& o) {

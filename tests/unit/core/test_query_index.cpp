@@ -533,12 +533,23 @@ TEST(ObjectMapCopy, RelabellingWithTheSameShapesUpdatesTheIndex) {
     EXPECT_TRUE(found.ok()) << found.status();
     return found.ok() && found->size() == 1 ? found->front().id : ObjectId{};
   };
+  // The map's array holds the fingerprint too, for scans of a class.
+  auto allOf = [&](const std::string& term) {
+    ObjectFilter f;
+    f.labels = {term};
+    const StatusOr<std::vector<ObjectId>> found = findObjects(map, policy, f);
+    EXPECT_TRUE(found.ok()) << found.status();
+    return found.ok() ? *found : std::vector<ObjectId>{};
+  };
   EXPECT_EQ(nearestOf("cup"), id);
+  EXPECT_EQ(allOf("cup"), std::vector<ObjectId>{id});
   MapObject relabelled = *map.find(id);
   relabelled.label = "Chair";
   ASSERT_TRUE(map.replace(relabelled));
   EXPECT_EQ(nearestOf("chair"), id);
   EXPECT_EQ(nearestOf("cup"), ObjectId{});
+  EXPECT_EQ(allOf("chair"), std::vector<ObjectId>{id});
+  EXPECT_TRUE(allOf("cup").empty());
 }
 
 }  // namespace

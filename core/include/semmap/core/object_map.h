@@ -65,11 +65,16 @@ struct Box2 {
 
 class ObjectMap {
   // The id next to its piece, so that a lookup's binary search reads one
-  // contiguous array instead of following a pointer per step.
+  // contiguous array instead of following a pointer per step; and its
+  // label's fingerprint, so that a scan for a class passes over the other
+  // classes without reading their objects.
   struct Slot {
     ObjectId id;
+    std::uint32_t label_fingerprint = 0;  // labelFingerprint(object->label)
     std::shared_ptr<const MapObject> object;
   };
+  static_assert(sizeof(Slot) == sizeof(ObjectId) + 8 + sizeof(std::shared_ptr<const MapObject>),
+                "tests/bench/reload_bench.cpp's memory estimate counts a slot at this size");
   using Pieces = std::vector<Slot>;  // ascending id
 
  public:
@@ -155,6 +160,16 @@ class ObjectMap {
   bool empty() const { return objects_.empty(); }
   // All objects in ascending id order.
   View objects() const { return View(objects_); }
+  // Calls visit(object) in ascending id order for the objects whose label
+  // fingerprint label_may_match(fingerprint) accepts, until visit returns
+  // false. The others are passed over on the map's own array, without
+  // reading them (each a cache miss in a large map).
+  template <typename LabelMayMatch, typename Visit>
+  void visitObjects(LabelMayMatch&& label_may_match, Visit&& visit) const {
+    for (const Slot& slot : objects_) {
+      if (label_may_match(slot.label_fingerprint) && !visit(*slot.object)) return;
+    }
+  }
 
   // Ids (ascending) of objects whose footprint envelope intersects `box`;
   // with `label_may_match`, only of those whose label fingerprint it accepts
