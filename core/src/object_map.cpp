@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <boost/geometry/index/rtree.hpp>
 #include <boost/iterator/function_output_iterator.hpp>
+#include <functional>
 #include <limits>
 
 #include "geometry_adapters.h"
@@ -45,8 +46,21 @@ geo::Box indexBox(const ObjectShapes& shapes) {
   return b;
 }
 
-IndexEntry entryOf(const MapObject& object) {
-  return {indexBox(object.shapes), object.id, labelFingerprint(object.label)};
+IndexEntry entryOf(const MapObject& object, std::uint32_t label_fingerprint) {
+  return {indexBox(object.shapes), object.id, label_fingerprint};
+}
+
+// tree.query(predicate, out), passing over the entries whose label
+// fingerprint label_may_match rejects (inside the search) when it is given.
+template <typename Tree, typename Predicate, typename Out>
+void queryByLabel(const Tree& tree, const Predicate& predicate,
+                  const std::function<bool(std::uint32_t)>& label_may_match, Out out) {
+  if (label_may_match) {
+    tree.query(predicate && bgi::satisfies([&](const IndexEntry& e) { return label_may_match(e.label_fingerprint); }),
+               out);
+  } else {
+    tree.query(predicate, out);
+  }
 }
 
 template <typename Slot>
@@ -83,30 +97,30 @@ ObjectMap::Pieces::const_iterator ObjectMap::locate(ObjectId id) const {
   return std::lower_bound(objects_.begin(), objects_.end(), id, byId<Slot>);
 }
 
-void ObjectMap::indexInsert(const MapObject& object) {
+void ObjectMap::indexInsert(const MapObject& object, std::uint32_t label_fingerprint) {
   if (object.shapes.footprint.empty()) {
     unindexed_.insert(std::lower_bound(unindexed_.begin(), unindexed_.end(), object.id), object.id);
     return;
   }
-  index_->tree.insert(entryOf(object));
+  index_->tree.insert(entryOf(object, label_fingerprint));
 }
 
-void ObjectMap::indexRemove(const MapObject& object) {
+void ObjectMap::indexRemove(const MapObject& object, std::uint32_t label_fingerprint) {
   if (object.shapes.footprint.empty()) {
     auto it = std::lower_bound(unindexed_.begin(), unindexed_.end(), object.id);
     if (it != unindexed_.end() && *it == object.id) unindexed_.erase(it);
     return;
   }
-  index_->tree.remove(entryOf(object));
+  index_->tree.remove(entryOf(object, label_fingerprint));
 }
 
 bool ObjectMap::restore(MapObject object) {
   if (object.id.value == 0 || object.id.value >= next_id_) return false;
   const auto it = locate(object.id);
   if (it != objects_.end() && it->id == object.id) return false;
-  indexInsert(object);
-  const ObjectId id = object.id;
   const std::uint32_t fingerprint = labelFingerprint(object.label);
+  indexInsert(object, fingerprint);
+  const ObjectId id = object.id;
   objects_.insert(it, Slot{id, fingerprint, std::make_shared<const MapObject>(std::move(object))});
   return true;
 }
@@ -122,13 +136,13 @@ std::optional<ObjectMap> ObjectMap::restored(std::uint64_t next_id,
   for (std::shared_ptr<const MapObject>& o : objects) {
     if (!o || o->id.value <= previous || o->id.value >= next_id) return std::nullopt;
     previous = o->id.value;
+    const std::uint32_t fingerprint = labelFingerprint(o->label);
     if (o->shapes.footprint.empty()) {
       map.unindexed_.push_back(o->id);  // ascending, as the ids
     } else {
-      entries.push_back(entryOf(*o));
+      entries.push_back(entryOf(*o, fingerprint));
     }
     const ObjectId id = o->id;
-    const std::uint32_t fingerprint = labelFingerprint(o->label);
     map.objects_.push_back(Slot{id, fingerprint, std::move(o)});
   }
   // The range constructor packs the tree (STR bulk loading).
@@ -145,9 +159,9 @@ bool ObjectMap::setNextId(std::uint64_t next_id) {
 ObjectId ObjectMap::insert(MapObject object) {
   object.id = ObjectId{next_id_++};
   const ObjectId id = object.id;
-  indexInsert(object);
-  // Every id in the map is below next_id_: the new object goes last.
   const std::uint32_t fingerprint = labelFingerprint(object.label);
+  indexInsert(object, fingerprint);
+  // Every id in the map is below next_id_: the new object goes last.
   objects_.push_back(Slot{id, fingerprint, std::make_shared<const MapObject>(std::move(object))});
   return id;
 }
@@ -156,15 +170,18 @@ bool ObjectMap::replace(MapObject object) {
   const auto it = locate(object.id);
   if (it == objects_.end() || it->id != object.id) return false;
   const MapObject& old = *it->object;
+  const std::uint32_t old_fingerprint = it->label_fingerprint;
+  const std::uint32_t fingerprint = object.label == old.label ? old_fingerprint : labelFingerprint(object.label);
   // Most updates (a likelihood, a sighting) keep the shapes and the label:
   // the index entry stays as it is.
-  const bool same_entry = old.shapes.footprint.empty() == object.shapes.footprint.empty() &&
-                          (object.shapes.footprint.empty() || EntryEqual()(entryOf(old), entryOf(object)));
+  const bool same_entry =
+      old.shapes.footprint.empty() == object.shapes.footprint.empty() &&
+      (object.shapes.footprint.empty() || EntryEqual()(entryOf(old, old_fingerprint), entryOf(object, fingerprint)));
   if (!same_entry) {
-    indexRemove(old);
-    indexInsert(object);
+    indexRemove(old, old_fingerprint);
+    indexInsert(object, fingerprint);
   }
-  if (object.label != old.label) it->label_fingerprint = labelFingerprint(object.label);
+  it->label_fingerprint = fingerprint;
   it->object = std::make_shared<const MapObject>(std::move(object));
   return true;
 }
@@ -172,7 +189,7 @@ bool ObjectMap::replace(MapObject object) {
 bool ObjectMap::erase(ObjectId id) {
   const auto it = locate(id);
   if (it == objects_.end() || it->id != id) return false;
-  indexRemove(*it->object);
+  indexRemove(*it->object, it->label_fingerprint);
   objects_.erase(it);
   return true;
 }
@@ -185,15 +202,8 @@ const MapObject* ObjectMap::find(ObjectId id) const {
 std::vector<ObjectId> ObjectMap::envelopeIntersects(const Box2& box,
                                                     const std::function<bool(std::uint32_t)>& label_may_match) const {
   std::vector<ObjectId> ids;
-  auto collect = boost::make_function_output_iterator([&](const IndexEntry& e) { ids.push_back(e.id); });
-  const geo::Box query(box.min, box.max);
-  if (label_may_match) {
-    index_->tree.query(bgi::intersects(query) &&
-                           bgi::satisfies([&](const IndexEntry& e) { return label_may_match(e.label_fingerprint); }),
-                       collect);
-  } else {
-    index_->tree.query(bgi::intersects(query), collect);
-  }
+  queryByLabel(index_->tree, bgi::intersects(geo::Box(box.min, box.max)), label_may_match,
+               boost::make_function_output_iterator([&](const IndexEntry& e) { ids.push_back(e.id); }));
   std::sort(ids.begin(), ids.end());
   return ids;
 }
@@ -218,14 +228,7 @@ void ObjectMap::visitByEnvelopeDistance(const Point2& p, const std::function<boo
   });
   for (std::size_t k = std::max<std::size_t>(expected_visits, 1); n > 0; k *= 2) {
     batch.clear();
-    const auto count = static_cast<unsigned>(std::min(k, n));
-    if (label_may_match) {
-      tree.query(bgi::nearest(p, count) &&
-                     bgi::satisfies([&](const IndexEntry& e) { return label_may_match(e.label_fingerprint); }),
-                 collect);
-    } else {
-      tree.query(bgi::nearest(p, count), collect);
-    }
+    queryByLabel(tree, bgi::nearest(p, static_cast<unsigned>(std::min(k, n))), label_may_match, collect);
     // Fewer than asked for: the search has run out of (matching) entries.
     const bool everything = batch.size() < k || k >= n;
     std::sort(batch.begin(), batch.end(), nearer);

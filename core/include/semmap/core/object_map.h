@@ -200,8 +200,9 @@ class ObjectMap {
 
  private:
   struct Index;
-  void indexInsert(const MapObject& object);
-  void indexRemove(const MapObject& object);
+  // label_fingerprint: labelFingerprint(object.label), as its slot holds it.
+  void indexInsert(const MapObject& object, std::uint32_t label_fingerprint);
+  void indexRemove(const MapObject& object, std::uint32_t label_fingerprint);
   Pieces::iterator locate(ObjectId id);
   Pieces::const_iterator locate(ObjectId id) const;
 
