@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <map>
+#include <optional>
 #include <set>
 #include <string_view>
 
@@ -76,6 +77,12 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
     const storage::MapCounters& c = stored->counters;
     SEMMAP_ASSIGN_OR_RETURN(Mapper restored,
                             Mapper::restore(config, std::move(stored->objects), c.map_version, c.frames_applied));
+    if (clouds_deferred) {
+      // Frames go on meanwhile: each first reads the clouds it can reach.
+      restored.deferClouds([store, map_name = name](const std::vector<ObjectId>& ids) {
+        return store->loadCloudsOf(map_name, ids);
+      });
+    }
     mapper.emplace(std::move(restored));
     stats.frames_applied = c.frames_applied;
     stats.frames_rejected = c.frames_rejected;
@@ -162,51 +169,57 @@ std::shared_ptr<const MapSnapshot> LiveMap::snapshotWithPointClouds(std::chrono:
   return snapshot_;
 }
 
-void LiveMap::publish(std::shared_ptr<MapSnapshot> snapshot) {
+void LiveMap::publish(std::shared_ptr<MapSnapshot> snapshot, bool clouds_settled) {
   {
     std::lock_guard lock(snapshot_mutex_);
     snapshot_ = std::move(snapshot);
-    clouds_loading_ = false;
+    if (clouds_settled) clouds_loading_ = false;
   }
   snapshot_published_.notify_all();
 }
 
-void LiveMap::loadStoredClouds() {
-  const auto started = Clock::now();
-  std::size_t objects = 0, points = 0;
-  bool closed = false;
-  const Status read = store_->loadClouds(name_, kCloudBatchObjects, [&](storage::MapStore::CloudBatch& batch) {
-    for (auto& [id, cloud] : batch) {
-      points += cloud.size();
-      objects += mapper_.attachCloud(id, std::move(cloud)) ? 1 : 0;
-    }
-    std::lock_guard lock(queue_mutex_);
-    closed = closing_;
-    return !closed;
-  });
-  std::shared_ptr<MapSnapshot> published;
-  if (read.ok() && objects == mapper_.objects().size()) {
-    published = std::make_shared<MapSnapshot>();
-    published->objects = mapper_.objects();
-    published->map_version = mapper_.mapVersion();
-    spdlog::info("map={} point clouds loaded objects={} points={} in {:.0f} ms", name_, objects, points,
-                 msSince(started));
-  } else {
-    if (closed) {
-      broken_ = Status::Unavailable("map '" + name_ + "' closed before it had read its point clouds");
+bool LiveMap::readStoredClouds(CloudReading& reading, bool closing) {
+  Status failed;
+  if (!closing) {
+    StatusOr<storage::MapStore::CloudBatch> batch = store_->loadCloudBatch(name_, reading.after, kCloudBatchObjects);
+    if (batch.ok()) {
+      // An object a frame has read meanwhile keeps its cloud (attachCloud
+      // refuses): the frame may have changed it since.
+      for (auto& [id, cloud] : *batch) {
+        const std::size_t points = cloud.size();
+        if (mapper_.attachCloud(id, std::move(cloud))) {
+          ++reading.objects;
+          reading.points += points;
+        }
+      }
+      if (batch->size() == kCloudBatchObjects) {
+        reading.after = batch->back().first;
+        return true;
+      }
     } else {
-      const Status cause = read.ok() ? Status::DataLoss(std::to_string(mapper_.objects().size() - objects) +
-                                                        " objects have no stored cloud")
-                                     : read;
-      broken_ = Status(cause.code(), "map '" + name_ + "' takes no frames and serves no point clouds: reading its "
-                                     "point clouds failed (" + cause.message() + "); restore the database from a "
-                                     "backup (docs/OPERATIONS.md, Backup and restore), then restart semmapd");
-      spdlog::error("{}", broken_.message());
+      failed = batch.status();
     }
-    published = std::make_shared<MapSnapshot>(*snapshot());
-    published->point_clouds = broken_;
   }
-  publish(std::move(published));
+  auto published = std::make_shared<MapSnapshot>();
+  published->objects = mapper_.objects();
+  published->map_version = mapper_.mapVersion();
+  if (closing) {
+    broken_ = Status::Unavailable("map '" + name_ + "' closed before it had read its point clouds");
+  } else if (failed.ok() && mapper_.cloudsAwaited() == 0) {
+    spdlog::info("map={} point clouds loaded objects={} points={} in {:.0f} ms", name_, reading.objects,
+                 reading.points, msSince(reading.started));
+  } else {
+    const Status cause =
+        failed.ok() ? Status::DataLoss(std::to_string(mapper_.cloudsAwaited()) + " objects have no stored cloud")
+                    : failed;
+    broken_ = Status(cause.code(), "map '" + name_ + "' takes no frames and serves no point clouds: reading its "
+                                   "point clouds failed (" + cause.message() + "); restore the database from a "
+                                   "backup (docs/OPERATIONS.md, Backup and restore), then restart semmapd");
+    spdlog::error("{}", broken_.message());
+  }
+  published->point_clouds = broken_;
+  publish(std::move(published), /*clouds_settled=*/true);
+  return false;
 }
 
 MapStats LiveMap::stats() const {
@@ -227,16 +240,21 @@ MapStats LiveMap::stats() const {
 }
 
 void LiveMap::writerLoop(bool read_clouds_first) {
-  if (read_clouds_first) loadStoredClouds();
+  std::optional<CloudReading> reading;
+  if (read_clouds_first) reading.emplace(CloudReading{Clock::now()});
+  bool clouds_turn = false;  // a batch of frames was applied: a batch of clouds comes next
   for (;;) {
     std::vector<Queued> batch, dropped;
     std::vector<std::function<void()>> now_queued;
     bool refuse = false;
     Status refusal;
+    bool frames_waiting = false, closing = false;
     {
       std::unique_lock lock(queue_mutex_);
-      queue_changed_.wait(lock, [&] { return !queue_.empty() || !dropped_.empty() || closing_; });
+      queue_changed_.wait(lock, [&] { return reading || !queue_.empty() || !dropped_.empty() || closing_; });
       dropped.swap(dropped_);
+      frames_waiting = !queue_.empty();
+      closing = closing_;
     }
     for (Queued& q : dropped) {
       q.job.done(FrameOutcome{Status::ResourceExhausted("frame " + std::to_string(q.job.frame.sequence) +
@@ -244,6 +262,16 @@ void LiveMap::writerLoop(bool read_clouds_first) {
                                                         "' was full and server.queue_full_policy is drop_oldest"),
                               {}, msSince(q.queued_at), 0.0, false});
     }
+    // The stored clouds are read a batch at a time while no frame waits, and
+    // after every batch of frames while frames keep coming (so that a busy
+    // map still gets them all): a frame reads the clouds it reaches itself,
+    // so it need not wait for all.
+    if (reading && (!frames_waiting || clouds_turn)) {
+      if (!readStoredClouds(*reading, closing)) reading.reset();
+      clouds_turn = false;
+      continue;
+    }
+    clouds_turn = reading.has_value();
     {
       std::unique_lock lock(queue_mutex_);
       if (queue_.empty()) {
@@ -432,7 +460,8 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
     auto next = std::make_shared<MapSnapshot>();
     next->objects = objects;
     next->map_version = mapper_.mapVersion();
-    publish(std::move(next));
+    next->point_clouds = before->point_clouds;  // until the stored clouds are read, or could not be
+    publish(std::move(next), /*clouds_settled=*/false);
   }
   {
     std::lock_guard lock(stats_mutex_);

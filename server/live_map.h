@@ -94,7 +94,7 @@ struct MapStats {
   std::size_t history_events = 0;    // change events held for Watch (server.watch_history_events)
   std::map<std::string, storage::RobotCounters> robots;  // by robot id
   double view_range_m = 0.0;  // how far the map's frames are used (preprocess.max_range_m)
-  bool loading_point_clouds = false;  // reloaded, its clouds still being read: frames wait
+  bool loading_point_clouds = false;  // reloaded, its clouds still being read (frames read what they reach)
 };
 
 class LiveMap {
@@ -102,7 +102,8 @@ class LiveMap {
   // A new map (stored in `store` first, when there is one), or with `stored`
   // the map as the database holds it. Starts the writer thread. A map stored
   // without its clouds (CloudLoading::kLater) is served at once: its writer
-  // reads the clouds first, and frames wait in the queue until it has.
+  // reads the clouds in batches while no frame waits, and a frame first reads
+  // those of the objects it can reach (Mapper::deferClouds).
   static StatusOr<std::shared_ptr<LiveMap>> create(std::string name, const MapperConfig& config,
                                                    const LiveMapOptions& options,
                                                    std::shared_ptr<storage::MapStore> store,
@@ -148,12 +149,19 @@ class LiveMap {
     std::function<void()> on_queued;
   };
   void writerLoop(bool read_clouds_first);
-  // Reads the clouds of a map reloaded without them, then publishes a
-  // snapshot that has them. If that fails or the map closes first, the map
-  // takes no frames: applied to objects without their clouds, a frame would
-  // store them without.
-  void loadStoredClouds();
-  void publish(std::shared_ptr<MapSnapshot> snapshot);
+  // How far a map reloaded without its clouds has read them.
+  struct CloudReading {
+    std::chrono::steady_clock::time_point started;
+    ObjectId after{0};  // the last object of the batches read
+    std::size_t objects = 0, points = 0;
+  };
+  // Reads the next batch of stored clouds into the mapper; true if more
+  // follow. After the last (or when `closing`), publishes a snapshot that
+  // has them all; if reading fails, one missed, or the map closes first,
+  // the map takes no frames and serves no clouds (broken_).
+  bool readStoredClouds(CloudReading& reading, bool closing);
+  // `clouds_settled`: the stored clouds are read (or will not be).
+  void publish(std::shared_ptr<MapSnapshot> snapshot, bool clouds_settled);
   void applyBatch(std::vector<Queued>& batch);
   // After a failed commit: the mapper goes back to what the database holds.
   Status rollBackToStored();

@@ -27,7 +27,8 @@ Status MapRegistry::loadStored() {
   if (!store_) return Status::Ok();
   const auto started = std::chrono::steady_clock::now();
   // The clouds, most of a large map's bytes, are read by each map's writer
-  // after the server has started: queries are answered meanwhile, frames wait.
+  // after the server has started: queries are answered meanwhile, and frames
+  // read the clouds they reach first.
   SEMMAP_ASSIGN_OR_RETURN(std::vector<storage::StoredMap> stored,
                           store_->loadAll(options_.history_events, storage::CloudLoading::kLater));
   std::size_t objects = 0;

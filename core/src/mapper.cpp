@@ -77,7 +77,15 @@ StatusOr<Mapper> Mapper::restore(MapperConfig config, ObjectMap objects, std::ui
   return mapper;
 }
 
+void Mapper::deferClouds(CloudSource source) {
+  cloud_source_ = std::move(source);
+  awaiting_cloud_.clear();
+  awaiting_cloud_.reserve(map_.size());
+  for (const auto& [id, o] : map_.objects()) awaiting_cloud_.insert(id.value);
+}
+
 bool Mapper::attachCloud(ObjectId id, EvidenceCloud cloud) {
+  if (awaiting_cloud_.erase(id.value) == 0) return false;
   const MapObject* stored = map_.find(id);
   if (!stored) return false;
   if (stored->cloud.size() == 0 && cloud.size() == 0) return true;  // nothing to give: no copy of the object
@@ -85,6 +93,49 @@ bool Mapper::attachCloud(ObjectId id, EvidenceCloud cloud) {
   with_cloud.cloud = std::move(cloud);
   return map_.replace(std::move(with_cloud));
 }
+
+Status Mapper::readAwaitedClouds(const Box2& reach) {
+  std::vector<ObjectId> wanted;
+  for (ObjectId id : map_.envelopeIntersects(reach)) {
+    if (awaiting_cloud_.count(id.value)) wanted.push_back(id);
+  }
+  if (wanted.empty()) return Status::Ok();
+  if (!cloud_source_) return Status::Internal("the map awaits point clouds but has no store to read them from");
+  SEMMAP_ASSIGN_OR_RETURN(StoredClouds clouds, cloud_source_(wanted));
+  for (auto& [id, cloud] : clouds) attachCloud(id, std::move(cloud));
+  for (ObjectId id : wanted) {
+    if (awaiting_cloud_.count(id.value)) {
+      return Status::DataLoss("object " + std::to_string(id.value) + " has no stored point cloud");
+    }
+  }
+  return Status::Ok();
+}
+
+namespace {
+
+// The square around the camera within which a frame can miss objects.
+Box2 cameraRangeBox(const Frame& frame, double range_m) {
+  const Point2 eye{frame.T_map_camera(0, 3), frame.T_map_camera(1, 3)};
+  return {{eye.x - range_m, eye.y - range_m}, {eye.x + range_m, eye.y + range_m}};
+}
+
+// What a frame can change: the objects in its camera's range (hits, misses)
+// and those its observations overlap (merges), whose envelopes meet the
+// points' bounding box.
+Box2 reachOf(const Frame& frame, double range_m, const PreprocessedFrame& pre) {
+  Box2 box = cameraRangeBox(frame, range_m);
+  for (const Cloud* cloud : {&pre.object_points, &pre.support_points}) {
+    for (const Eigen::Vector3f& p : *cloud) {
+      box.min.x = std::min(box.min.x, static_cast<double>(p.x()));
+      box.min.y = std::min(box.min.y, static_cast<double>(p.y()));
+      box.max.x = std::max(box.max.x, static_cast<double>(p.x()));
+      box.max.y = std::max(box.max.y, static_cast<double>(p.y()));
+    }
+  }
+  return box;
+}
+
+}  // namespace
 
 // The bookkeeping of one frame's changes to the map: which objects were
 // created, touched or removed, and which were observed (hit).
@@ -165,12 +216,8 @@ class Mapper::FrameUpdate {
     const CameraProjection camera(frame);
     // What preprocessing cannot observe can be no miss: same depth range.
     const SensorRange sensor{config_.preprocess.min_range_m, config_.preprocess.max_range_m};
-    const double range = sensor.max_m;
-    const Point2 eye{frame.T_map_camera(0, 3), frame.T_map_camera(1, 3)};
     std::set<ObjectId> candidates(hit_.begin(), hit_.end());
-    for (ObjectId id : map_.envelopeIntersects({{eye.x - range, eye.y - range}, {eye.x + range, eye.y + range}})) {
-      candidates.insert(id);
-    }
+    for (ObjectId id : map_.envelopeIntersects(cameraRangeBox(frame, sensor.max_m))) candidates.insert(id);
     for (ObjectId id : candidates) {
       const MapObject* current = map_.find(id);
       if (!current) continue;
@@ -309,6 +356,10 @@ StatusOr<FrameResult> Mapper::apply(const Frame& frame) {
   result.observations = observations.size();
   result.timings.assignment_ms = watch.lapMs();
 
+  // Before anything changes, so that a failed read leaves the map as it was.
+  if (!awaiting_cloud_.empty()) {
+    SEMMAP_RETURN_IF_ERROR(readAwaitedClouds(reachOf(frame, config_.preprocess.max_range_m, *pre)));
+  }
   FrameUpdate update(map_, config_, frame);
   for (const Observation& obs : observations) update.associate(obs);
   result.timings.association_ms = watch.lapMs();

@@ -472,28 +472,48 @@ StatusOr<std::vector<StoredMap>> MapStore::loadAll(std::size_t max_changes, Clou
 
 Status MapStore::loadClouds(const std::string& name, std::size_t batch_objects,
                             const std::function<bool(CloudBatch&)>& take) {
-  if (batch_objects == 0) return Status::InvalidArgument("loadClouds: batch_objects must be at least 1");
-  std::uint64_t after_id = 0;
+  ObjectId after{0};
   for (;;) {
-    CloudBatch batch;
-    {
-      std::lock_guard lock(state_->mutex);
-      SEMMAP_ASSIGN_OR_RETURN(Statement read,
-                              state_->db.prepare(std::string("SELECT id, cloud FROM ") + state_->cloud_table() +
-                                                 " WHERE map = ?1 AND id > ?2 ORDER BY id LIMIT ?3"));
-      read.bind(1, name).bind(2, asInt(after_id)).bind(3, asInt(batch_objects));
-      for (;;) {
-        SEMMAP_ASSIGN_OR_RETURN(const bool row, read.step());
-        if (!row) break;
-        SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read, name, path()));
-        batch.push_back(std::move(cloud));
-      }
-    }
+    SEMMAP_ASSIGN_OR_RETURN(CloudBatch batch, loadCloudBatch(name, after, batch_objects));
     if (batch.empty()) return Status::Ok();
-    after_id = batch.back().first.value;
+    after = batch.back().first;
     const bool last = batch.size() < batch_objects;
     if (!take(batch) || last) return Status::Ok();
   }
+}
+
+StatusOr<MapStore::CloudBatch> MapStore::loadCloudBatch(const std::string& name, ObjectId after,
+                                                        std::size_t batch_objects) {
+  if (batch_objects == 0) return Status::InvalidArgument("loadClouds: batch_objects must be at least 1");
+  CloudBatch batch;
+  std::lock_guard lock(state_->mutex);
+  SEMMAP_ASSIGN_OR_RETURN(Statement read,
+                          state_->db.prepare(std::string("SELECT id, cloud FROM ") + state_->cloud_table() +
+                                             " WHERE map = ?1 AND id > ?2 ORDER BY id LIMIT ?3"));
+  read.bind(1, name).bind(2, asInt(after.value)).bind(3, asInt(batch_objects));
+  for (;;) {
+    SEMMAP_ASSIGN_OR_RETURN(const bool row, read.step());
+    if (!row) return batch;
+    SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read, name, path()));
+    batch.push_back(std::move(cloud));
+  }
+}
+
+StatusOr<MapStore::CloudBatch> MapStore::loadCloudsOf(const std::string& name, const std::vector<ObjectId>& ids) {
+  CloudBatch found;
+  std::lock_guard lock(state_->mutex);
+  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.beginRead());
+  SEMMAP_ASSIGN_OR_RETURN(Statement read, state_->db.prepare(std::string("SELECT id, cloud FROM ") +
+                                                             state_->cloud_table() + " WHERE map = ?1 AND id = ?2"));
+  for (ObjectId id : ids) {
+    read.reset();
+    read.bind(1, name).bind(2, asInt(id.value));
+    SEMMAP_ASSIGN_OR_RETURN(const bool row, read.step());
+    if (!row) continue;
+    SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read, name, path()));
+    found.push_back(std::move(cloud));
+  }
+  return found;
 }
 
 Status MapStore::createMap(const std::string& name, const std::string& parameters, double created_unix_s) {

@@ -76,15 +76,16 @@ def check_query(bench):
         assert g["qps"] > 0, f"query: no gRPC {kind} query completed"
 
 
-def check_reload(bench):
-    j = run_json(bench, "reload", "--objects", "1000")
+def check_reload(bench, sample):
+    j = run_json(bench, "reload", "--objects", "1000", "--data", sample)
     require(j, {"benchmark", "objects", "with_clouds", "without_clouds"}, "reload")
     for variant in ("with_clouds", "without_clouds"):
         v = j[variant]
         require(v, {"points_per_object", "file_bytes", "file_bytes_per_object", "memory_bytes_per_object_estimate",
                     "rss_bytes_per_object", "objects_s", "reload_s", "semmapd_start_s", "semmapd_load_ms",
-                    "semmapd_clouds_s"}, f"reload.{variant}")
+                    "semmapd_first_frame_s", "semmapd_clouds_s"}, f"reload.{variant}")
         assert is_number(v["reload_s"]) and v["file_bytes"] > 0, f"reload.{variant}: {v}"
+        assert v["semmapd_first_frame_s"] >= v["semmapd_start_s"], f"reload.{variant}: {v}"
     assert j["with_clouds"]["file_bytes"] > j["without_clouds"]["file_bytes"], "reload: clouds take no space"
 
 
@@ -115,7 +116,7 @@ def main():
     check_usage_errors(bench)
     check_frame(bench, sample)
     check_query(bench)
-    check_reload(bench)
+    check_reload(bench, sample)
     check_ingest(bench, sample)
     print("bench_smoke: every subcommand ran and reported its keys")
 

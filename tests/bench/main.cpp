@@ -59,8 +59,9 @@ std::string usage() {
        "  --in-flight N      calls each client thread keeps in flight (default 8)\n"
        "  --no-grpc          in-process queries only\n"
        "\n"
-       "reload [--objects N] [--no-server] [--semmapd PATH]\n"
+       "reload [--objects N] [--data DIR] [--no-server] [--semmapd PATH]\n"
        "  --objects N        objects in the synthetic map (default 100000)\n"
+       "  --data DIR         dataset whose first frame semmapd gets right after its start\n"
        "  --no-server        skip timing semmapd's start with the map\n"
        "\n"
        "  --semmapd PATH     the server binary (default ";
@@ -161,6 +162,7 @@ StatusOr<BenchReport> run(const std::string& command, const tools::Args& args, b
   if (command == "reload") {
     semmap::bench::ReloadBenchOptions o;
     o.semmapd = semmapd;
+    o.data_dir = args.get("--data", kDefaultData);
     o.server = args.flags.count("--no-server") == 0;
     if (args.has("--objects")) {
       std::uint64_t n = 0;
@@ -184,7 +186,7 @@ const Accepted* acceptedOptions(const std::string& command) {
   static const Accepted ingest{{"--data", "--frames", "--streams", "--window", "--semmapd"},
                                {"--json", "--help", "--shared-map"}};
   static const Accepted query{{"--objects", "--seconds", "--clients", "--in-flight", "--semmapd"}, {"--json", "--help", "--no-grpc"}};
-  static const Accepted reload{{"--objects", "--semmapd"}, {"--json", "--help", "--no-server"}};
+  static const Accepted reload{{"--objects", "--data", "--semmapd"}, {"--json", "--help", "--no-server"}};
   if (command == "frame") return &frame;
   if (command == "ingest") return &ingest;
   if (command == "query") return &query;

@@ -205,17 +205,19 @@ def main():
     reload_s = get(reload_, "with_clouds", "reload_s")
     start_s = get(reload_, "with_clouds", "semmapd_start_s")
     clouds_s = get(reload_, "with_clouds", "semmapd_clouds_s")
+    first_frame_s = get(reload_, "with_clouds", "semmapd_first_frame_s")
     measured_objects = get(reload_, "objects")
     # The goal is the server's restart: semmapd's start with the file until
-    # it answers queries. Frames wait until it has also read the clouds,
-    # which is reported beside it and does not meet the goal by itself.
-    restart_s = start_s if start_s is not None else get(reload_, "with_clouds", "objects_s")
+    # it answers queries and applies frames (a frame reads the clouds it
+    # reaches first). Until it has read every cloud, point-cloud queries
+    # wait: reported beside it, and not met by the restart alone.
+    restart_s = first_frame_s if first_frame_s is not None else get(reload_, "with_clouds", "objects_s")
     met = None if restart_s is None or measured_objects != GOAL_RELOAD_OBJECTS else restart_s <= GOAL_RELOAD_S
     rows.append([f"reload of {GOAL_RELOAD_OBJECTS:,} objects (with clouds)", f"<= {GOAL_RELOAD_S:g} s",
-                 f"semmapd answers queries {f(start_s)} s after exec; takes frames and serves point clouds after "
-                 f"{f(clouds_s)} s; in process, whole map with clouds (MapStore::open + loadAll, 4 KiB pages) "
-                 f"{f(reload_s)} s ({measured_objects} objects)",
-                 status(met) + ("" if met is None else "; with clouds read: " +
+                 f"semmapd answers queries {f(start_s)} s after exec and has applied a frame {f(first_frame_s)} s "
+                 f"after exec; serves point clouds after {f(clouds_s)} s; in process, whole map with clouds "
+                 f"(MapStore::open + loadAll, 4 KiB pages) {f(reload_s)} s ({measured_objects} objects)",
+                 status(met) + ("" if met is None else "; every cloud read: " +
                                 status(None if clouds_s is None else clouds_s <= GOAL_RELOAD_S))])
     w(table(["goal", "target", "this run", "status"], rows))
     w("")
@@ -359,7 +361,9 @@ def main():
           "bulk-loaded: what semmapd reads before it serves), *reload s* = the same with clouds, the whole map. "
           "`semmapd` started with the file: *start s* from exec until it listens and answers queries, *load ms* "
           "as semmapd logs it, *clouds s* from exec until it logs that the map's point clouds are read (its "
-          "writer reads them after the start; frames wait for them, point-cloud queries wait up to 10 s). "
+          "writer reads them after the start, in batches between frames; point-cloud queries wait for them up "
+          "to 10 s), *first frame s* from exec until it has applied a frame sent as soon as it listens (the "
+          "frame reads the clouds of the objects it can reach first). "
           "semmapd puts its heap on transparent huge pages (server/main.cpp): with 4 KiB pages most of a large "
           "reload is page faults. Huge pages need free 2 MiB blocks of memory: where other work has just "
           "fragmented it (here: the in-process loads just before), the kernel compacts memory first or falls "
@@ -372,9 +376,10 @@ def main():
             rows.append([title, f(v["points_per_object"], 0), f(v["file_bytes_per_object"], 0),
                          f(v["memory_bytes_per_object_estimate"], 0), f(v["rss_bytes_per_object"], 0), f(v["write_s"]),
                          f(v.get("objects_s"), 3), f(v["reload_s"], 3), f(v["semmapd_start_s"]),
-                         f(v["semmapd_load_ms"], 0), f(v.get("semmapd_clouds_s"))])
+                         f(v["semmapd_load_ms"], 0), f(v.get("semmapd_first_frame_s")), f(v.get("semmapd_clouds_s"))])
         w(table(["map", "points / object", "file B / object", "memory B / object (estimate)", "RSS B / object",
-                 "write s", "objects s", "reload s", "semmapd start s", "semmapd load ms", "semmapd clouds s"], rows))
+                 "write s", "objects s", "reload s", "semmapd start s", "semmapd load ms", "semmapd first frame s",
+                 "semmapd clouds s"], rows))
         w("")
 
     w("## What the reference reproduces, and what it leaves out")

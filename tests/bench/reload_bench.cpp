@@ -9,6 +9,9 @@
 #include <sstream>
 #include <thread>
 
+#include "dataset.h"
+#include "remote_replay.h"
+#include "semmap/client/client.h"
 #include "semmap/storage/map_store.h"
 #include "server_process.h"
 #include "synthetic_map.h"
@@ -82,7 +85,27 @@ struct VariantResult {
   std::vector<std::string> row;
 };
 
-StatusOr<VariantResult> runVariant(const ReloadBenchOptions& options, bool with_clouds, const std::string& dir) {
+// Sends `frame` over one Ingest stream and waits for its reply.
+Status ingestOne(const std::string& address, const v1::Frame& frame) {
+  client::ClientOptions options;
+  options.server = address;
+  const client::Client client(options);
+  std::unique_ptr<client::IngestStream> stream = client.ingest();
+  if (!stream->send(frame)) return stream->finish().withContext("sending a frame");
+  const std::optional<v1::IngestReply> reply = stream->receive();
+  stream->closeSend();
+  while (stream->receive()) {
+  }
+  SEMMAP_RETURN_IF_ERROR(stream->finish());
+  if (!reply) return Status::Internal("the Ingest stream ended without a reply");
+  if (reply->status().code() != v1::FrameStatus::OK) {
+    return Status::Internal("frame refused: " + reply->status().message());
+  }
+  return Status::Ok();
+}
+
+StatusOr<VariantResult> runVariant(const ReloadBenchOptions& options, const v1::Frame& frame, bool with_clouds,
+                                   const std::string& dir) {
   const std::string db = dir + (with_clouds ? "/with-clouds.db" : "/without-clouds.db");
   nlohmann::json j;
   {
@@ -144,12 +167,16 @@ StatusOr<VariantResult> runVariant(const ReloadBenchOptions& options, bool with_
   j["semmapd_start_s"] = nullptr;
   j["semmapd_load_ms"] = nullptr;
   j["semmapd_clouds_s"] = nullptr;
+  j["semmapd_first_frame_s"] = nullptr;
   if (options.server) {
     const auto started = Clock::now();
     StatusOr<std::unique_ptr<test_support::ServerProcess>> server =
         test_support::ServerProcess::start(options.semmapd, {"--db", db}, db + ".semmapd.log");
     if (!server.ok()) return server.status().withContext("starting " + options.semmapd);
     j["semmapd_start_s"] = msBetween(started, Clock::now()) / 1000.0;
+    // A robot that sends a frame as soon as semmapd listens.
+    SEMMAP_RETURN_IF_ERROR(ingestOne((*server)->address(), frame).withContext("the first frame after the start"));
+    j["semmapd_first_frame_s"] = msBetween(started, Clock::now()) / 1000.0;
     // semmapd logs "loaded maps=1 objects=N from db=... in T ms" before it
     // listens, then "map=bench point clouds loaded ..." once it takes frames.
     std::smatch m;
@@ -184,6 +211,7 @@ StatusOr<VariantResult> runVariant(const ReloadBenchOptions& options, bool with_
            fixed(j["reload_s"].get<double>(), 3),
            optionalFixed(j["semmapd_start_s"], 1.0, 2),
            optionalFixed(j["semmapd_load_ms"], 1.0, 0),
+           optionalFixed(j["semmapd_first_frame_s"], 1.0, 2),
            optionalFixed(j["semmapd_clouds_s"], 1.0, 2)};
   r.json = std::move(j);
   return r;
@@ -198,11 +226,21 @@ StatusOr<BenchReport> runReloadBench(const ReloadBenchOptions& options) {
   BenchReport report;
   report.json["benchmark"] = "reload";
   report.json["objects"] = options.objects;
+  v1::Frame frame;
+  if (options.server) {
+    StatusOr<tools::Dataset> dataset = tools::loadDataset(options.data_dir);
+    if (!dataset.ok()) return dataset.status();
+    if (dataset->frames.empty()) return Status::InvalidArgument("dataset " + options.data_dir + " has no frames");
+    StatusOr<v1::Frame> f = tools::loadWireFrame(*dataset, 0, kMapName, "reload-bench");
+    if (!f.ok()) return f.status();
+    frame = std::move(*f);
+    report.json["frame"] = options.data_dir + ", frame 0";
+  }
   TextTable table({"map", "points/object", "file B/object", "memory B/object (estimate)", "RSS B/object", "write s",
                    "objects s (open + loadAll, no clouds)", "reload s (open + loadAll)", "semmapd start s",
-                   "semmapd load ms", "semmapd clouds s"});
+                   "semmapd load ms", "semmapd first frame s", "semmapd clouds s"});
   for (bool with_clouds : {true, false}) {
-    StatusOr<VariantResult> v = runVariant(options, with_clouds, scratch->path());
+    StatusOr<VariantResult> v = runVariant(options, frame, with_clouds, scratch->path());
     if (!v.ok()) return v.status();
     report.json[with_clouds ? "with_clouds" : "without_clouds"] = v->json;
     table.addRow(v->row);

@@ -10,14 +10,16 @@
 //     in another store the whole map with clouds (reload_s);
 //   - semmapd with that file (unless --no-server): seconds from exec until it
 //     listens and answers queries (semmapd_start_s), the load time semmapd
-//     logs itself, and seconds from exec until it logs that the map's point
-//     clouds are read and it takes frames (semmapd_clouds_s).
+//     logs itself, seconds from exec until it has applied a frame sent as
+//     soon as it listens (the dataset's first frame: semmapd_first_frame_s),
+//     and until it logs that it has read every point cloud (semmapd_clouds_s).
 //
 // JSON: {"benchmark": "reload", "objects",
 //        "with_clouds" | "without_clouds": {"points_per_object", "write_s", "file_bytes",
 //            "file_bytes_per_object", "memory_bytes_per_object_estimate", "rss_bytes_per_object",
 //            "objects_s", "open_s", "load_s", "reload_s", "semmapd_start_s", "semmapd_load_ms",
-//            "semmapd_clouds_s"}}
+//            "semmapd_first_frame_s", "semmapd_clouds_s"},
+//        "frame": which frame semmapd got (absent with --no-server)}
 // (the semmapd_* keys are null with --no-server)
 #pragma once
 
@@ -33,7 +35,8 @@ struct ReloadBenchOptions {
 
   std::size_t objects = kDefaultObjects;
   bool server = true;
-  std::string semmapd;  // the binary
+  std::string semmapd;   // the binary
+  std::string data_dir;  // its first frame is sent to semmapd right after the start
 };
 
 StatusOr<BenchReport> runReloadBench(const ReloadBenchOptions& options);

@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <iterator>
+#include <map>
 #include <set>
 
 #include "semmap/core/mapper.h"
@@ -441,31 +443,40 @@ TEST(Mapper, ARestoredMapContinuesExactlyAsTheOriginal) {
   EXPECT_EQ(original.objects().nextId(), restored->objects().nextId());
 }
 
+// `mapper`'s objects without their clouds, as storage reads them first.
+ObjectMap withoutClouds(const Mapper& mapper) {
+  ObjectMap cloudless;
+  EXPECT_TRUE(cloudless.setNextId(mapper.objects().nextId()));
+  for (const auto& [id, o] : mapper.objects().objects()) {
+    MapObject copy = o;
+    copy.cloud = EvidenceCloud{};
+    EXPECT_TRUE(cloudless.restore(std::move(copy)));
+  }
+  return cloudless;
+}
+
 TEST(Mapper, CloudsAttachedAfterARestoreWithoutThemContinueAsTheOriginal) {
   Mapper original = makeMapper();
   const auto frame = chairFrameFrom;
   for (int i = 0; i < 4; ++i) applyOk(original, frame(i));
 
   // What a server that reads clouds after it starts serving does.
-  ObjectMap cloudless;
-  ASSERT_TRUE(cloudless.setNextId(original.objects().nextId()));
-  for (const auto& [id, o] : original.objects().objects()) {
-    MapObject copy = o;
-    copy.cloud = EvidenceCloud{};
-    ASSERT_TRUE(cloudless.restore(std::move(copy)));
-  }
   StatusOr<Mapper> restored =
-      Mapper::restore(MapperConfig{}, std::move(cloudless), original.mapVersion(), original.framesApplied());
+      Mapper::restore(MapperConfig{}, withoutClouds(original), original.mapVersion(), original.framesApplied());
   ASSERT_TRUE(restored.ok());
+  restored->deferClouds({});
+  EXPECT_EQ(restored->cloudsAwaited(), original.objects().size());
   for (const auto& [id, o] : original.objects().objects()) {
     const MapObject before = *restored->objects().find(id);
     ASSERT_TRUE(restored->attachCloud(id, o.cloud));
+    EXPECT_FALSE(restored->attachCloud(id, o.cloud)) << "it has its cloud already";
     const MapObject& after = *restored->objects().find(id);
     EXPECT_EQ(after.cloud.points, o.cloud.points);
     EXPECT_EQ(after.cloud.observations, o.cloud.observations);
     EXPECT_EQ(after.version, before.version) << "attaching a cloud is no change to the object";
   }
   EXPECT_EQ(restored->mapVersion(), original.mapVersion());
+  EXPECT_EQ(restored->cloudsAwaited(), 0u);
   EXPECT_FALSE(restored->attachCloud(ObjectId{original.objects().nextId()}, {})) << "no such object";
 
   const FrameResult a = applyOk(original, frame(4)), b = applyOk(*restored, frame(4));
@@ -476,6 +487,99 @@ TEST(Mapper, CloudsAttachedAfterARestoreWithoutThemContinueAsTheOriginal) {
     ASSERT_NE(r, nullptr);
     EXPECT_EQ(r->cloud.points, o.cloud.points);
     EXPECT_EQ(r->version, o.version);
+  }
+}
+
+// A chair in the room seen from pose i, and a second one 28 m away, seen
+// from its own camera: a frame of one cannot reach the other.
+const ts::SceneBox kFarChair = ts::boxOnFloor(30.0, 0.0, kChairSize);
+Frame farChairFrame(int i) {
+  ts::SyntheticScene scene;
+  scene.setFloor({26, -4}, {34, 4}).addBox(kFarChair);
+  const Eigen::Matrix4d T = ts::lookAt({28.0, -0.3 + 0.1 * i, 1.3}, {30.0, 0.0, 0.3});
+  return ts::makeFrame(scene, T, {ts::detectionOf("Chair", ts::defaultIntrinsics(), T, kFarChair)}, 100 + i);
+}
+
+TEST(Mapper, AFrameOnAMapRestoredWithoutCloudsFirstReadsTheCloudsItReachesAndContinuesAsTheOriginal) {
+  Mapper original = makeMapper();
+  for (int i = 0; i < 4; ++i) applyOk(original, chairFrameFrom(i));
+  for (int i = 0; i < 3; ++i) applyOk(original, farChairFrame(i));
+  ASSERT_EQ(original.objects().size(), 2u);
+  const ObjectId near_chair = original.objects().objects().begin()->first;
+  const ObjectId far_chair = std::next(original.objects().objects().begin())->first;
+  ASSERT_TRUE(allPointsOn(*original.objects().find(far_chair), kFarChair));
+  std::map<ObjectId, EvidenceCloud> stored;
+  for (const auto& [id, o] : original.objects().objects()) stored[id] = o.cloud;
+
+  StatusOr<Mapper> deferred =
+      Mapper::restore(MapperConfig{}, withoutClouds(original), original.mapVersion(), original.framesApplied());
+  ASSERT_TRUE(deferred.ok());
+  std::vector<std::vector<ObjectId>> asked;
+  deferred->deferClouds([&](const std::vector<ObjectId>& ids) -> StatusOr<Mapper::StoredClouds> {
+    asked.push_back(ids);
+    Mapper::StoredClouds out;
+    for (ObjectId id : ids) out.emplace_back(id, stored.at(id));
+    return out;
+  });
+  EXPECT_EQ(deferred->cloudsAwaited(), 2u);
+
+  const FrameResult a = applyOk(original, chairFrameFrom(4)), b = applyOk(*deferred, chairFrameFrom(4));
+  EXPECT_EQ(asked, (std::vector<std::vector<ObjectId>>{{near_chair}})) << "only what the frame reaches, once";
+  EXPECT_EQ(deferred->cloudsAwaited(), 1u);
+  EXPECT_EQ(a.map_version, b.map_version);
+  EXPECT_EQ(idsOf(a.changes.updated), idsOf(b.changes.updated));
+  ASSERT_EQ(idsOf(b.changes.updated), std::vector<ObjectId>{near_chair});
+  const MapObject& x = *original.objects().find(near_chair);
+  const MapObject& y = *deferred->objects().find(near_chair);
+  EXPECT_EQ(x.version, y.version);
+  EXPECT_EQ(x.existence.window(), y.existence.window());
+  EXPECT_EQ(x.cloud.points, y.cloud.points);
+  EXPECT_EQ(x.cloud.observations, y.cloud.observations);
+  EXPECT_EQ(x.cloud.contradictions, y.cloud.contradictions);
+  EXPECT_EQ(deferred->objects().find(far_chair)->cloud.size(), 0u) << "not read: out of the frame's reach";
+
+  // The background read catches up: what a frame read (and changed) stays.
+  EXPECT_FALSE(deferred->attachCloud(near_chair, stored.at(near_chair)));
+  EXPECT_EQ(deferred->objects().find(near_chair)->cloud.points, x.cloud.points);
+  EXPECT_TRUE(deferred->attachCloud(far_chair, stored.at(far_chair)));
+  EXPECT_EQ(deferred->cloudsAwaited(), 0u);
+  const FrameResult c = applyOk(original, farChairFrame(3)), d = applyOk(*deferred, farChairFrame(3));
+  EXPECT_EQ(asked.size(), 1u) << "nothing left to read";
+  EXPECT_EQ(idsOf(c.changes.updated), idsOf(d.changes.updated));
+  EXPECT_EQ(original.objects().find(far_chair)->cloud.points, deferred->objects().find(far_chair)->cloud.points);
+}
+
+TEST(Mapper, AFrameWhoseCloudsCannotBeReadIsRefusedAndChangesNothing) {
+  Mapper original = makeMapper();
+  for (int i = 0; i < 4; ++i) applyOk(original, chairFrameFrom(i));
+  const ObjectId chair = original.objects().objects().begin()->first;
+  struct Case {
+    const char* what;
+    Mapper::CloudSource source;
+    const char* message;
+  };
+  const std::vector<Case> cases = {
+      {"the store fails", [](const std::vector<ObjectId>&) -> StatusOr<Mapper::StoredClouds> {
+         return Status::DataLoss("damaged point cloud blob");
+       }, "damaged point cloud blob"},
+      {"the store has no cloud for it", [](const std::vector<ObjectId>&) -> StatusOr<Mapper::StoredClouds> {
+         return Mapper::StoredClouds{};
+       }, "has no stored point cloud"},
+  };
+  for (const Case& c : cases) {
+    SCOPED_TRACE(c.what);
+    StatusOr<Mapper> deferred =
+        Mapper::restore(MapperConfig{}, withoutClouds(original), original.mapVersion(), original.framesApplied());
+    ASSERT_TRUE(deferred.ok());
+    deferred->deferClouds(c.source);
+    const StatusOr<FrameResult> r = deferred->apply(chairFrameFrom(4));
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.status().code(), StatusCode::kDataLoss);
+    EXPECT_NE(r.status().message().find(c.message), std::string::npos) << r.status().message();
+    EXPECT_EQ(deferred->mapVersion(), original.mapVersion());
+    EXPECT_EQ(deferred->framesApplied(), original.framesApplied());
+    EXPECT_EQ(deferred->objects().find(chair)->version, original.objects().find(chair)->version);
+    EXPECT_EQ(deferred->cloudsAwaited(), 1u);
   }
 }
 

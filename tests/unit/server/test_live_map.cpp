@@ -367,43 +367,74 @@ std::shared_ptr<const MapSnapshot> storeChairMap(const std::shared_ptr<storage::
   return served;
 }
 
-TEST(LiveMap, AMapReloadedWithoutItsCloudsReadsThemBeforeItAppliesAFrame) {
+TEST(LiveMap, AMapReloadedWithoutItsCloudsAppliesFramesWhileItReadsThemAndLosesNone) {
   const std::string path = tempDb("clouds-later.db");
   std::shared_ptr<storage::MapStore> store = openStore(path);
   const auto before = storeChairMap(store, 4);
   ASSERT_TRUE(before && before->objects.size() == 1u);
   const MapObject& chair_before = before->objects.objects().begin()->second;
   ASSERT_GT(chair_before.cloud.size(), 0u);
+  // Copies of the chair far from the camera, so that the clouds take several
+  // batches to read; the chair itself moves to the last batch, which a frame
+  // sent at once comes before (whichever comes first, nothing may be lost).
+  std::vector<MapObject> far;
+  MapObject chair = chair_before;
+  {
+    auto full = store->loadMap("kitchen", 0);
+    ASSERT_TRUE(full.ok()) << full.status();
+    storage::MapCommit more;
+    more.counters = full->counters;
+    for (int i = 0; i < 700; ++i) {
+      MapObject o = chair_before;
+      o.id = ObjectId{more.counters.next_object_id++};
+      const float dx = 50.0f + static_cast<float>(i);
+      for (Eigen::Vector3f& p : o.cloud.points) p.x() += dx;
+      for (Point2& p : o.shapes.footprint) p.x += dx;
+      o.shapes.obb.center.x += dx;
+      o.shapes.centroid_2d.x += dx;
+      o.shapes.centroid_3d.x() += dx;
+      far.push_back(std::move(o));
+    }
+    for (const MapObject& o : far) more.upserts.push_back(&o);
+    chair.id = ObjectId{more.counters.next_object_id++};
+    more.upserts.push_back(&chair);
+    more.removed.push_back(chair_before.id);
+    ASSERT_TRUE(store->commit("kitchen", more).ok());
+  }
 
   auto stored = store->loadMap("kitchen", 1000, storage::CloudLoading::kLater);
   ASSERT_TRUE(stored.ok()) << stored.status();
   auto map = LiveMap::create("kitchen", MapperConfig{}, LiveMapOptions{8, 1000, 4, ""}, store, std::move(*stored));
   ASSERT_TRUE(map.ok()) << map.status();
-  // Queued at once: it must wait for the clouds, or it would store the chair
-  // with only this frame's points.
+  // Queued at once: it reads the chair's cloud first, or it would store the
+  // chair with only this frame's points.
   Outcomes outcomes;
   ASSERT_TRUE((*map)->submit(outcomes.job(chairFrame(5)), nullptr).ok());
-  EXPECT_EQ((*map)->snapshot()->objects.size(), 1u) << "the objects are served from the start";
+  EXPECT_EQ((*map)->snapshot()->objects.size(), 1u + far.size()) << "the objects are served from the start";
+  outcomes.waitFor(1);
+  ASSERT_TRUE(outcomes.done[0].second.status.ok()) << outcomes.done[0].second.status;
+  EXPECT_TRUE(outcomes.done[0].second.durable);
 
   const auto with_clouds = (*map)->snapshotWithPointClouds(std::chrono::seconds(60));
   ASSERT_TRUE(with_clouds->point_clouds.ok()) << with_clouds->point_clouds;
-  const MapObject& chair = with_clouds->objects.objects().begin()->second;
-  if (with_clouds->map_version == before->map_version) {
-    EXPECT_EQ(chair.cloud.points, chair_before.cloud.points);
-    EXPECT_EQ(chair.cloud.observations, chair_before.cloud.observations);
-    EXPECT_EQ(chair.version, chair_before.version);
-  }
-  outcomes.waitFor(1);
-  ASSERT_TRUE(outcomes.done[0].second.status.ok()) << outcomes.done[0].second.status;
   EXPECT_FALSE((*map)->stats().loading_point_clouds);
-  const MapObject& updated = (*map)->snapshot()->objects.objects().begin()->second;
+  const MapObject& updated = *with_clouds->objects.find(chair.id);
   EXPECT_EQ(updated.existence.observations(), 5) << "the frame updated the stored chair";
   EXPECT_GE(updated.cloud.size(), chair_before.cloud.size()) << "its points were fused into the stored cloud";
+  for (const MapObject& o : far) {
+    const MapObject* served = with_clouds->objects.find(o.id);
+    ASSERT_NE(served, nullptr);
+    ASSERT_EQ(served->cloud.points, o.cloud.points) << "object " << o.id.value;
+    EXPECT_EQ(served->version, o.version);
+  }
   (*map)->close(Status::Unavailable("test"), true);
 
   auto reread = store->loadMap("kitchen", 0);
   ASSERT_TRUE(reread.ok());
-  EXPECT_EQ(reread->objects.objects().begin()->second.cloud.points, updated.cloud.points) << "and stored with it";
+  EXPECT_EQ(reread->objects.find(chair.id)->cloud.points, updated.cloud.points) << "and stored with it";
+  for (const MapObject& o : far) {
+    ASSERT_EQ(reread->objects.find(o.id)->cloud.points, o.cloud.points) << "object " << o.id.value << " kept its cloud";
+  }
 }
 
 TEST(LiveMap, AMapWhoseCloudsCannotBeReadRefusesFramesAndPointCloudsButAnswersTheRest) {

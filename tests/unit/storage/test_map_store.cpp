@@ -424,6 +424,41 @@ TEST(MapStore, ObjectsLoadWithoutCloudsAndTheCloudsFollowInBatchesInIdOrder) {
             StatusCode::kInvalidArgument);
 }
 
+TEST(MapStore, CloudsAreReadByIdAndInBatchesResumedAfterAnId) {
+  auto store = MapStore::open(tempPath("clouds-of.db"));
+  ASSERT_TRUE(store.ok());
+  const std::vector<MapObject> stored = storeSpacedObjects(**store, "kitchen", 5);
+  storeSpacedObjects(**store, "other", 2);
+  auto expectStored = [&](const MapStore::CloudBatch::value_type& got, const MapObject& want) {
+    EXPECT_EQ(got.first, want.id);
+    EXPECT_EQ(got.second.points, want.cloud.points);
+    EXPECT_EQ(got.second.observations, want.cloud.observations);
+    EXPECT_EQ(got.second.contradictions, want.cloud.contradictions);
+  };
+
+  const ObjectId missing{stored.back().id.value + 100};
+  auto some = (*store)->loadCloudsOf("kitchen", {stored[3].id, missing, stored[0].id});
+  ASSERT_TRUE(some.ok()) << some.status();
+  ASSERT_EQ(some->size(), 2u) << "an id without a stored cloud is left out";
+  expectStored((*some)[0], stored[3]);
+  expectStored((*some)[1], stored[0]);
+  auto none = (*store)->loadCloudsOf("other", {stored[3].id});  // "other" holds objects 1 and 3 only
+  ASSERT_TRUE(none.ok());
+  EXPECT_TRUE(none->empty()) << "another map's objects are not this one's";
+  EXPECT_TRUE((*store)->loadCloudsOf("kitchen", {})->empty());
+
+  auto first = (*store)->loadCloudBatch("kitchen", ObjectId{0}, 2);
+  ASSERT_TRUE(first.ok()) << first.status();
+  ASSERT_EQ(first->size(), 2u);
+  expectStored((*first)[1], stored[1]);
+  auto rest = (*store)->loadCloudBatch("kitchen", first->back().first, 10);
+  ASSERT_TRUE(rest.ok());
+  ASSERT_EQ(rest->size(), 3u) << "resumed after the last id read: objects 3 to 5";
+  for (std::size_t i = 0; i < rest->size(); ++i) expectStored((*rest)[i], stored[i + 2]);
+  EXPECT_TRUE((*store)->loadCloudBatch("kitchen", stored.back().id, 10)->empty());
+  EXPECT_EQ((*store)->loadCloudBatch("kitchen", ObjectId{0}, 0).status().code(), StatusCode::kInvalidArgument);
+}
+
 TEST(MapStore, ADamagedCloudFoundLaterIsDataLossNamingItsObject) {
   const std::string path = tempPath("later-blob.db");
   {

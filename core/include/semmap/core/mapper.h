@@ -10,6 +10,9 @@
 #pragma once
 
 #include <cstdint>
+#include <functional>
+#include <unordered_set>
+#include <utility>
 #include <vector>
 
 #include "semmap/core/assignment.h"
@@ -86,12 +89,25 @@ class Mapper {
   // counters, as the last applied frame left them.
   static StatusOr<Mapper> restore(MapperConfig config, ObjectMap objects, std::uint64_t map_version,
                                   std::uint64_t frames_applied);
-  // Gives a restored object its stored cloud, for a map restored without
-  // clouds (a server answers queries before it has read them all): neither
-  // the object's version nor the map's changes. False if there is no such
-  // object. Applying a frame before every object has its cloud would fuse
-  // observations into empty clouds: the caller must not.
+
+  // The stored clouds of the objects asked for (any order; an object left
+  // out has none stored), from the store a map was restored from.
+  using StoredClouds = std::vector<std::pair<ObjectId, EvidenceCloud>>;
+  using CloudSource = std::function<StatusOr<StoredClouds>(const std::vector<ObjectId>& ids)>;
+  // For a map restored without its objects' clouds (a server answers
+  // queries and takes frames before it has read them all): every object now
+  // awaits its cloud. attachCloud gives one; a frame first takes from
+  // `source` the clouds of the objects it can reach (those whose envelope
+  // meets its camera's range or its points) and fails, changing nothing,
+  // if that read fails or misses one.
+  void deferClouds(CloudSource source);
+  // Gives an object that awaits its cloud the stored one: neither the
+  // object's version nor the map's changes. False if no object with that id
+  // awaits one (none has it, or a frame has already read the object's cloud
+  // and may have changed it since).
   bool attachCloud(ObjectId id, EvidenceCloud cloud);
+  // Objects that still await their cloud.
+  std::size_t cloudsAwaited() const { return awaiting_cloud_.size(); }
 
   // Validates the frame, then runs the whole pipeline. On error the map is
   // unchanged.
@@ -106,9 +122,13 @@ class Mapper {
  private:
   explicit Mapper(MapperConfig config) : config_(std::move(config)) {}
   class FrameUpdate;
+  // Reads the awaited clouds of the objects whose envelope meets `reach`.
+  Status readAwaitedClouds(const Box2& reach);
 
   MapperConfig config_;
   ObjectMap map_;
+  std::unordered_set<std::uint64_t> awaiting_cloud_;  // ObjectId values
+  CloudSource cloud_source_;
   std::uint64_t map_version_ = 0;
   std::uint64_t frames_applied_ = 0;
 };

@@ -123,6 +123,14 @@ class MapStore {
   // DATA_LOSS naming the object.
   using CloudBatch = std::vector<std::pair<ObjectId, EvidenceCloud>>;
   Status loadClouds(const std::string& name, std::size_t batch_objects, const std::function<bool(CloudBatch&)>& take);
+  // One such batch: the stored clouds of the first `batch_objects` objects
+  // of map `name` with ids above `after` (fewer: the last batch), ascending
+  // id, read as one state of the file. A writer that changes the map between
+  // batches gets each object as stored when its batch is read.
+  StatusOr<CloudBatch> loadCloudBatch(const std::string& name, ObjectId after, std::size_t batch_objects);
+  // The stored clouds of the objects `ids` of map `name` (an id without one
+  // is left out), read as one state of the file.
+  StatusOr<CloudBatch> loadCloudsOf(const std::string& name, const std::vector<ObjectId>& ids);
 
   Status createMap(const std::string& name, const std::string& parameters, double created_unix_s);
   Status deleteMap(const std::string& name);
