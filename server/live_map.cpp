@@ -106,6 +106,7 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
   auto snapshot = std::make_shared<MapSnapshot>();
   snapshot->objects = map->mapper_.objects();
   snapshot->map_version = map->mapper_.mapVersion();
+  snapshot->clouds_in_store = clouds_deferred;
   if (clouds_deferred) {
     snapshot->point_clouds = Status::Unavailable(
         "map '" + map->name_ + "' is still reading its point clouds from the database (semmapd has just started); "
@@ -161,6 +162,19 @@ StatusOr<LiveMap::Admission> LiveMap::submit(FrameJob job, std::function<void()>
 std::shared_ptr<const MapSnapshot> LiveMap::snapshot() const {
   std::lock_guard lock(snapshot_mutex_);
   return snapshot_;
+}
+
+StatusOr<EvidenceCloud> LiveMap::storedCloud(ObjectId id, std::uint64_t version) const {
+  if (!store_) return Status::Internal("map '" + name_ + "' keeps no database to read clouds from");
+  SEMMAP_ASSIGN_OR_RETURN(std::optional<storage::MapStore::VersionedCloud> stored, store_->loadCloudOf(name_, id));
+  if (!stored) {
+    return Status::NotFound("object " + std::to_string(id.value) + " of map '" + name_ + "' is no longer stored");
+  }
+  if (stored->object_version != version) {
+    return Status::Unavailable("object " + std::to_string(id.value) + " of map '" + name_ +
+                               "' changed while its point cloud was read; retry");
+  }
+  return std::move(stored->cloud);
 }
 
 std::shared_ptr<const MapSnapshot> LiveMap::snapshotWithPointClouds(std::chrono::milliseconds timeout) const {
@@ -461,6 +475,7 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
     next->objects = objects;
     next->map_version = mapper_.mapVersion();
     next->point_clouds = before->point_clouds;  // until the stored clouds are read, or could not be
+    next->clouds_in_store = before->clouds_in_store;
     publish(std::move(next), /*clouds_settled=*/false);
   }
   {

@@ -58,9 +58,12 @@ struct MapSnapshot {
   ObjectMap objects;
   std::uint64_t map_version = 0;
   // OK when the objects hold their clouds. A map reloaded at start is served
-  // before its clouds are read: until then UNAVAILABLE, or why reading them
-  // failed.
+  // before its clouds are read: until then UNAVAILABLE with clouds_in_store
+  // set, or why reading them failed.
   Status point_clouds;
+  // The writer is still reading the stored clouds: an object without a cloud
+  // here has its cloud in the database (LiveMap::storedCloud).
+  bool clouds_in_store = false;
 };
 
 struct FrameOutcome {
@@ -126,6 +129,11 @@ class LiveMap {
   // The newest snapshot once its point clouds are there (or could not be
   // read), waiting at most `timeout` for the writer to read them.
   std::shared_ptr<const MapSnapshot> snapshotWithPointClouds(std::chrono::milliseconds timeout) const;
+  // Object `id`'s cloud as stored with its version `version`, for a
+  // point-cloud query on a snapshot with clouds_in_store. UNAVAILABLE if the
+  // object has changed since that snapshot (a newer one has its cloud),
+  // NOT_FOUND if it is no longer stored.
+  StatusOr<EvidenceCloud> storedCloud(ObjectId id, std::uint64_t version) const;
   EventLog& events() { return events_; }
   const std::string& name() const { return name_; }
   const MapperConfig& config() const { return config_; }

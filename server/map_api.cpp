@@ -12,21 +12,29 @@ StatusOr<MapApi::View> MapApi::view(
   SEMMAP_ASSIGN_OR_RETURN(const std::string name, mapNameFromProto(map_name, config_.default_map));
   SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> live, maps_.get(name));
   SEMMAP_ASSIGN_OR_RETURN(const Representations what, representationsFromProto(representations));
-  std::shared_ptr<const MapSnapshot> snapshot =
-      what.cloud ? live->snapshotWithPointClouds(kPointCloudWait) : live->snapshot();
-  if (what.cloud) SEMMAP_RETURN_IF_ERROR(snapshot->point_clouds);
+  std::shared_ptr<const MapSnapshot> snapshot = live->snapshot();
+  // Clouds not read yet come from the database (encode).
+  if (what.cloud && !snapshot->clouds_in_store) SEMMAP_RETURN_IF_ERROR(snapshot->point_clouds);
   return View{std::move(live), std::move(snapshot), what};
 }
 
-void MapApi::View::encode(ObjectId id, v1::Object* out) const {
-  objectToProto(*snapshot->objects.find(id), what, map->config().evidence, out);
+Status MapApi::View::encode(ObjectId id, v1::Object* out) const {
+  const MapObject& o = *snapshot->objects.find(id);
+  if (what.cloud && snapshot->clouds_in_store && o.cloud.size() == 0) {
+    MapObject with_cloud = o;
+    SEMMAP_ASSIGN_OR_RETURN(with_cloud.cloud, map->storedCloud(id, o.version));
+    objectToProto(with_cloud, what, map->config().evidence, out);
+    return Status::Ok();
+  }
+  objectToProto(o, what, map->config().evidence, out);
+  return Status::Ok();
 }
 
 Status MapApi::listObjects(const v1::ListObjectsRequest& request, v1::ListObjectsResponse* response) const {
   SEMMAP_ASSIGN_OR_RETURN(const View v, view(request.map(), request.representations()));
   SEMMAP_ASSIGN_OR_RETURN(const ObjectFilter filter, filterFromProto(request.filter(), "filter", config_.query_limits));
   SEMMAP_ASSIGN_OR_RETURN(const std::vector<ObjectId> ids, findObjects(v.snapshot->objects, v.labels(), filter));
-  for (ObjectId id : ids) v.encode(id, response->add_objects());
+  for (ObjectId id : ids) SEMMAP_RETURN_IF_ERROR(v.encode(id, response->add_objects()));
   response->set_map_version(v.snapshot->map_version);
   return Status::Ok();
 }
@@ -38,8 +46,7 @@ Status MapApi::getObject(const v1::GetObjectRequest& request, v1::Object* respon
                             "' (at version " + std::to_string(v.snapshot->map_version) +
                             "; it may have been removed)");
   }
-  v.encode(ObjectId{request.id()}, response);
-  return Status::Ok();
+  return v.encode(ObjectId{request.id()}, response);
 }
 
 Status MapApi::nearest(const v1::NearestRequest& request, v1::NearestResponse* response) const {
@@ -53,21 +60,22 @@ Status MapApi::nearest(const v1::NearestRequest& request, v1::NearestResponse* r
                                          request.k(), filter));
   for (const Neighbour& n : found) {
     v1::Neighbour* out = response->add_neighbours();
-    v.encode(n.id, out->mutable_object());
+    SEMMAP_RETURN_IF_ERROR(v.encode(n.id, out->mutable_object()));
     out->set_distance_m(n.distance_m);
   }
   response->set_map_version(v.snapshot->map_version);
   return Status::Ok();
 }
 
-void MapApi::View::encodePairs(const std::vector<ObjectPair>& pairs, v1::PairsResponse* response) const {
+Status MapApi::View::encodePairs(const std::vector<ObjectPair>& pairs, v1::PairsResponse* response) const {
   for (const ObjectPair& p : pairs) {
     v1::ObjectPair* out = response->add_pairs();
-    encode(p.a, out->mutable_subject());
-    encode(p.b, out->mutable_reference());
+    SEMMAP_RETURN_IF_ERROR(encode(p.a, out->mutable_subject()));
+    SEMMAP_RETURN_IF_ERROR(encode(p.b, out->mutable_reference()));
     out->set_distance_m(p.distance_m);
   }
   response->set_map_version(snapshot->map_version);
+  return Status::Ok();
 }
 
 Status MapApi::near(const v1::NearRequest& request, v1::PairsResponse* response) const {
@@ -76,8 +84,7 @@ Status MapApi::near(const v1::NearRequest& request, v1::PairsResponse* response)
   SEMMAP_ASSIGN_OR_RETURN(const ObjectFilter reference, filterFromProto(request.reference(), "reference", config_.query_limits));
   SEMMAP_ASSIGN_OR_RETURN(const std::vector<ObjectPair> pairs,
                           nearPairs(v.snapshot->objects, v.labels(), subject, reference, request.within_m()));
-  v.encodePairs(pairs, response);
-  return Status::Ok();
+  return v.encodePairs(pairs, response);
 }
 
 Status MapApi::on(const v1::OnRequest& request, v1::PairsResponse* response) const {
@@ -86,8 +93,7 @@ Status MapApi::on(const v1::OnRequest& request, v1::PairsResponse* response) con
   SEMMAP_ASSIGN_OR_RETURN(const ObjectFilter support, filterFromProto(request.support(), "support", config_.query_limits));
   SEMMAP_ASSIGN_OR_RETURN(const std::vector<ObjectPair> pairs,
                           onPairs(v.snapshot->objects, v.labels(), subject, support, config_.on));
-  v.encodePairs(pairs, response);
-  return Status::Ok();
+  return v.encodePairs(pairs, response);
 }
 
 Status MapApi::listChanges(const v1::ListChangesRequest& request, v1::ListChangesResponse* response) const {

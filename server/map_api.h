@@ -50,13 +50,10 @@ class MapApi {
     std::shared_ptr<const MapSnapshot> snapshot;
     Representations what;
     const LabelPolicy& labels() const { return map->config().labels; }
-    void encode(ObjectId id, v1::Object* out) const;
-    void encodePairs(const std::vector<ObjectPair>& pairs, v1::PairsResponse* out) const;
+    // Fails only for a point cloud still in the database that cannot be read.
+    Status encode(ObjectId id, v1::Object* out) const;
+    Status encodePairs(const std::vector<ObjectPair>& pairs, v1::PairsResponse* out) const;
   };
-  // A query that wants point clouds of a map still reading them (just
-  // reloaded) waits for them this long, then is UNAVAILABLE; every other
-  // query is answered at once.
-  static constexpr std::chrono::milliseconds kPointCloudWait{10'000};
   StatusOr<View> view(const std::string& map_name, const google::protobuf::RepeatedField<int>& representations) const;
   StatusOr<std::shared_ptr<LiveMap>> existingMap(const std::string& name) const;
 

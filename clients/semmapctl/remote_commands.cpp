@@ -484,7 +484,7 @@ int runMaps(int argc, char** argv) {
     return 0;
   }
   // CLOUDS: "loading" while semmapd still reads a reloaded map's point
-  // clouds (point-cloud queries may time out), else "ready".
+  // clouds into memory, else "ready".
   std::printf("%-20s %8s %8s %8s %8s %6s %8s\n", "MAP", "OBJECTS", "FRAMES", "REJECTED", "VERSION", "QUEUE", "CLOUDS");
   for (const v1::MapInfo& m : maps->maps()) {
     std::printf("%-20s %8llu %8llu %8llu %8llu %6u %8s\n", m.name().c_str(),

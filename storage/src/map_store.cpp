@@ -516,6 +516,19 @@ StatusOr<MapStore::CloudBatch> MapStore::loadCloudsOf(const std::string& name, c
   return found;
 }
 
+StatusOr<std::optional<MapStore::VersionedCloud>> MapStore::loadCloudOf(const std::string& name, ObjectId id) {
+  std::lock_guard lock(state_->mutex);
+  SEMMAP_ASSIGN_OR_RETURN(Statement read,
+                          state_->db.prepare(std::string("SELECT o.id, c.cloud, o.version FROM objects o JOIN ") +
+                                             state_->cloud_table() +
+                                             " c ON c.map = o.map AND c.id = o.id WHERE o.map = ?1 AND o.id = ?2"));
+  read.bind(1, name).bind(2, asInt(id.value));
+  SEMMAP_ASSIGN_OR_RETURN(const bool row, read.step());
+  if (!row) return std::optional<VersionedCloud>();
+  SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read, name, path()));
+  return std::optional<VersionedCloud>(VersionedCloud{static_cast<std::uint64_t>(read.columnInt(2)), std::move(cloud.second)});
+}
+
 Status MapStore::createMap(const std::string& name, const std::string& parameters, double created_unix_s) {
   std::lock_guard lock(state_->mutex);
   SEMMAP_ASSIGN_OR_RETURN(

@@ -83,9 +83,10 @@ def check_reload(bench, sample):
         v = j[variant]
         require(v, {"points_per_object", "file_bytes", "file_bytes_per_object", "memory_bytes_per_object_estimate",
                     "rss_bytes_per_object", "objects_s", "reload_s", "semmapd_start_s", "semmapd_load_ms",
-                    "semmapd_first_frame_s", "semmapd_clouds_s"}, f"reload.{variant}")
+                    "semmapd_first_frame_s", "semmapd_first_cloud_s", "semmapd_clouds_s"}, f"reload.{variant}")
         assert is_number(v["reload_s"]) and v["file_bytes"] > 0, f"reload.{variant}: {v}"
-        assert v["semmapd_first_frame_s"] >= v["semmapd_start_s"], f"reload.{variant}: {v}"
+        assert v["semmapd_first_cloud_s"] >= v["semmapd_first_frame_s"] >= v["semmapd_start_s"], \
+            f"reload.{variant}: {v}"
     assert j["with_clouds"]["file_bytes"] > j["without_clouds"]["file_bytes"], "reload: clouds take no space"
 
 

@@ -206,19 +206,20 @@ def main():
     start_s = get(reload_, "with_clouds", "semmapd_start_s")
     clouds_s = get(reload_, "with_clouds", "semmapd_clouds_s")
     first_frame_s = get(reload_, "with_clouds", "semmapd_first_frame_s")
+    first_cloud_s = get(reload_, "with_clouds", "semmapd_first_cloud_s")
     measured_objects = get(reload_, "objects")
     # The goal is the server's restart: semmapd's start with the file until
-    # it answers queries and applies frames (a frame reads the clouds it
-    # reaches first). Until it has read every cloud, point-cloud queries
-    # wait: reported beside it, and not met by the restart alone.
-    restart_s = first_frame_s if first_frame_s is not None else get(reload_, "with_clouds", "objects_s")
+    # it answers every query (a cloud not read yet comes from the database)
+    # and applies frames (a frame reads the clouds it reaches first). When
+    # its writer has every cloud in memory is reported beside it.
+    restart_s = first_cloud_s if first_cloud_s is not None else get(reload_, "with_clouds", "objects_s")
     met = None if restart_s is None or measured_objects != GOAL_RELOAD_OBJECTS else restart_s <= GOAL_RELOAD_S
     rows.append([f"reload of {GOAL_RELOAD_OBJECTS:,} objects (with clouds)", f"<= {GOAL_RELOAD_S:g} s",
-                 f"semmapd answers queries {f(start_s)} s after exec and has applied a frame {f(first_frame_s)} s "
-                 f"after exec; serves point clouds after {f(clouds_s)} s; in process, whole map with clouds "
-                 f"(MapStore::open + loadAll, 4 KiB pages) {f(reload_s)} s ({measured_objects} objects)",
-                 status(met) + ("" if met is None else "; every cloud read: " +
-                                status(None if clouds_s is None else clouds_s <= GOAL_RELOAD_S))])
+                 f"semmapd answers queries {f(start_s)} s after exec, has applied a frame {f(first_frame_s)} s and "
+                 f"served the point cloud it reads last {f(first_cloud_s)} s after exec; every cloud in memory after "
+                 f"{f(clouds_s)} s; in process, whole map with clouds (MapStore::open + loadAll, 4 KiB pages) "
+                 f"{f(reload_s)} s ({measured_objects} objects)",
+                 status(met)])
     w(table(["goal", "target", "this run", "status"], rows))
     w("")
 
@@ -360,10 +361,11 @@ def main():
           "default heap: *objects s* = `MapStore::open` + `loadAll` without clouds (objects decoded, R-tree "
           "bulk-loaded: what semmapd reads before it serves), *reload s* = the same with clouds, the whole map. "
           "`semmapd` started with the file: *start s* from exec until it listens and answers queries, *load ms* "
-          "as semmapd logs it, *clouds s* from exec until it logs that the map's point clouds are read (its "
-          "writer reads them after the start, in batches between frames; point-cloud queries wait for them up "
-          "to 10 s), *first frame s* from exec until it has applied a frame sent as soon as it listens (the "
-          "frame reads the clouds of the objects it can reach first). "
+          "as semmapd logs it, *first frame s* from exec until it has applied a frame sent as soon as it listens "
+          "(the frame reads the clouds of the objects it can reach first), *last cloud query s* until it has "
+          "answered a query for the point cloud of the object it reads last, asked right after that frame (a "
+          "cloud not read yet comes from the database), *clouds s* from exec until it logs that every point "
+          "cloud is in memory (its writer reads them after the start, in batches between frames). "
           "semmapd puts its heap on transparent huge pages (server/main.cpp): with 4 KiB pages most of a large "
           "reload is page faults. Huge pages need free 2 MiB blocks of memory: where other work has just "
           "fragmented it (here: the in-process loads just before), the kernel compacts memory first or falls "
@@ -376,10 +378,11 @@ def main():
             rows.append([title, f(v["points_per_object"], 0), f(v["file_bytes_per_object"], 0),
                          f(v["memory_bytes_per_object_estimate"], 0), f(v["rss_bytes_per_object"], 0), f(v["write_s"]),
                          f(v.get("objects_s"), 3), f(v["reload_s"], 3), f(v["semmapd_start_s"]),
-                         f(v["semmapd_load_ms"], 0), f(v.get("semmapd_first_frame_s")), f(v.get("semmapd_clouds_s"))])
+                         f(v["semmapd_load_ms"], 0), f(v.get("semmapd_first_frame_s")),
+                         f(v.get("semmapd_first_cloud_s")), f(v.get("semmapd_clouds_s"))])
         w(table(["map", "points / object", "file B / object", "memory B / object (estimate)", "RSS B / object",
                  "write s", "objects s", "reload s", "semmapd start s", "semmapd load ms", "semmapd first frame s",
-                 "semmapd clouds s"], rows))
+                 "semmapd last cloud query s", "semmapd clouds s"], rows))
         w("")
 
     w("## What the reference reproduces, and what it leaves out")

@@ -12,6 +12,7 @@
 #include "dataset.h"
 #include "remote_replay.h"
 #include "semmap/client/client.h"
+#include "semmap/core/evidence.h"
 #include "semmap/storage/map_store.h"
 #include "server_process.h"
 #include "synthetic_map.h"
@@ -104,10 +105,28 @@ Status ingestOne(const std::string& address, const v1::Frame& frame) {
   return Status::Ok();
 }
 
+// Asks for object `id`'s point cloud; fails unless it comes with `points`
+// points.
+Status queryCloud(const std::string& address, std::uint64_t id, std::size_t points) {
+  client::ClientOptions options;
+  options.server = address;
+  options.map = kMapName;
+  const client::Client client(options);
+  SEMMAP_ASSIGN_OR_RETURN(const v1::Object o, client.getObject(id, {v1::REPRESENTATION_POINT_CLOUD}));
+  if (o.cloud().point_count() != points) {
+    return Status::Internal("object " + std::to_string(id) + " came with " + std::to_string(o.cloud().point_count()) +
+                            " points, stored with " + std::to_string(points));
+  }
+  return Status::Ok();
+}
+
 StatusOr<VariantResult> runVariant(const ReloadBenchOptions& options, const v1::Frame& frame, bool with_clouds,
                                    const std::string& dir) {
   const std::string db = dir + (with_clouds ? "/with-clouds.db" : "/without-clouds.db");
   nlohmann::json j;
+  // The object whose cloud semmapd reads last.
+  std::uint64_t last_object = 0;
+  std::size_t last_object_points = 0;
   {
     SyntheticMapOptions map_options;
     map_options.objects = options.objects;
@@ -118,6 +137,8 @@ StatusOr<VariantResult> runVariant(const ReloadBenchOptions& options, const v1::
     for (const auto& [id, o] : map.objects()) {
       estimate += estimateObjectBytes(o);
       points += o.cloud.size();
+      last_object = id.value;  // ascending
+      last_object_points = shapePoints(o.cloud, EvidenceConfig{}).size();  // what semmapd serves of it
     }
     j["points_per_object"] = static_cast<double>(points) / static_cast<double>(options.objects);
     j["memory_bytes_per_object_estimate"] = estimate / static_cast<double>(options.objects);
@@ -168,6 +189,7 @@ StatusOr<VariantResult> runVariant(const ReloadBenchOptions& options, const v1::
   j["semmapd_load_ms"] = nullptr;
   j["semmapd_clouds_s"] = nullptr;
   j["semmapd_first_frame_s"] = nullptr;
+  j["semmapd_first_cloud_s"] = nullptr;
   if (options.server) {
     const auto started = Clock::now();
     StatusOr<std::unique_ptr<test_support::ServerProcess>> server =
@@ -177,6 +199,9 @@ StatusOr<VariantResult> runVariant(const ReloadBenchOptions& options, const v1::
     // A robot that sends a frame as soon as semmapd listens.
     SEMMAP_RETURN_IF_ERROR(ingestOne((*server)->address(), frame).withContext("the first frame after the start"));
     j["semmapd_first_frame_s"] = msBetween(started, Clock::now()) / 1000.0;
+    SEMMAP_RETURN_IF_ERROR(queryCloud((*server)->address(), last_object, last_object_points)
+                               .withContext("a point-cloud query after the first frame"));
+    j["semmapd_first_cloud_s"] = msBetween(started, Clock::now()) / 1000.0;
     // semmapd logs "loaded maps=1 objects=N from db=... in T ms" before it
     // listens, then "map=bench point clouds loaded ..." once it takes frames.
     std::smatch m;
@@ -212,6 +237,7 @@ StatusOr<VariantResult> runVariant(const ReloadBenchOptions& options, const v1::
            optionalFixed(j["semmapd_start_s"], 1.0, 2),
            optionalFixed(j["semmapd_load_ms"], 1.0, 0),
            optionalFixed(j["semmapd_first_frame_s"], 1.0, 2),
+           optionalFixed(j["semmapd_first_cloud_s"], 1.0, 2),
            optionalFixed(j["semmapd_clouds_s"], 1.0, 2)};
   r.json = std::move(j);
   return r;
@@ -238,7 +264,7 @@ StatusOr<BenchReport> runReloadBench(const ReloadBenchOptions& options) {
   }
   TextTable table({"map", "points/object", "file B/object", "memory B/object (estimate)", "RSS B/object", "write s",
                    "objects s (open + loadAll, no clouds)", "reload s (open + loadAll)", "semmapd start s",
-                   "semmapd load ms", "semmapd first frame s", "semmapd clouds s"});
+                   "semmapd load ms", "semmapd first frame s", "semmapd last object's cloud s", "semmapd clouds s"});
   for (bool with_clouds : {true, false}) {
     StatusOr<VariantResult> v = runVariant(options, frame, with_clouds, scratch->path());
     if (!v.ok()) return v.status();

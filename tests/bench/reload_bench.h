@@ -12,13 +12,15 @@
 //     listens and answers queries (semmapd_start_s), the load time semmapd
 //     logs itself, seconds from exec until it has applied a frame sent as
 //     soon as it listens (the dataset's first frame: semmapd_first_frame_s),
-//     and until it logs that it has read every point cloud (semmapd_clouds_s).
+//     until it has answered a query for the point cloud of the object it
+//     reads last, asked right after that frame (semmapd_first_cloud_s), and
+//     until it logs that it has read every point cloud (semmapd_clouds_s).
 //
 // JSON: {"benchmark": "reload", "objects",
 //        "with_clouds" | "without_clouds": {"points_per_object", "write_s", "file_bytes",
 //            "file_bytes_per_object", "memory_bytes_per_object_estimate", "rss_bytes_per_object",
 //            "objects_s", "open_s", "load_s", "reload_s", "semmapd_start_s", "semmapd_load_ms",
-//            "semmapd_first_frame_s", "semmapd_clouds_s"},
+//            "semmapd_first_frame_s", "semmapd_first_cloud_s", "semmapd_clouds_s"},
 //        "frame": which frame semmapd got (absent with --no-server)}
 // (the semmapd_* keys are null with --no-server)
 #pragma once

@@ -460,8 +460,8 @@ class MapInfo:
     last_update_unix_s: float  # server wall clock of the last applied frame
     queue_depth: int  # frames waiting
     robots: Tuple[RobotStats, ...]  # ascending robot id
-    # Reloaded at start and still reading its point clouds: point-cloud
-    # queries wait up to 10 s (frames are applied meanwhile).
+    # Reloaded at start and still reading its point clouds into memory
+    # (queries and frames are served meanwhile).
     loading_point_clouds: bool = False
 
 

@@ -411,6 +411,13 @@ TEST(LiveMap, AMapReloadedWithoutItsCloudsAppliesFramesWhileItReadsThemAndLosesN
   Outcomes outcomes;
   ASSERT_TRUE((*map)->submit(outcomes.job(chairFrame(5)), nullptr).ok());
   EXPECT_EQ((*map)->snapshot()->objects.size(), 1u + far.size()) << "the objects are served from the start";
+  // What a point-cloud query reads for an object whose cloud is not read yet.
+  auto cloud = (*map)->storedCloud(far[3].id, far[3].version);
+  ASSERT_TRUE(cloud.ok()) << cloud.status();
+  EXPECT_EQ(cloud->points, far[3].cloud.points);
+  EXPECT_EQ((*map)->storedCloud(far[3].id, far[3].version + 1).status().code(), StatusCode::kUnavailable)
+      << "the object changed since the query's snapshot";
+  EXPECT_EQ((*map)->storedCloud(chair_before.id, chair_before.version).status().code(), StatusCode::kNotFound);
   outcomes.waitFor(1);
   ASSERT_TRUE(outcomes.done[0].second.status.ok()) << outcomes.done[0].second.status;
   EXPECT_TRUE(outcomes.done[0].second.durable);

@@ -131,6 +131,13 @@ class MapStore {
   // The stored clouds of the objects `ids` of map `name` (an id without one
   // is left out), read as one state of the file.
   StatusOr<CloudBatch> loadCloudsOf(const std::string& name, const std::vector<ObjectId>& ids);
+  // Object `id`'s stored cloud with the version of the object stored with
+  // it; nullopt if map `name` has no such object.
+  struct VersionedCloud {
+    std::uint64_t object_version = 0;
+    EvidenceCloud cloud;
+  };
+  StatusOr<std::optional<VersionedCloud>> loadCloudOf(const std::string& name, ObjectId id);
 
   Status createMap(const std::string& name, const std::string& parameters, double created_unix_s);
   Status deleteMap(const std::string& name);
