@@ -330,6 +330,7 @@ void visitParams(Config& c, Visit&& visit) {
   param("max_planes", planes.max_planes, "planes removed per orientation and frame");
   param("ransac_sample_points", planes.ransac_sample_points,
         "score RANSAC hypotheses on this many random points, inliers then among all (0 = all points, faster when set)");
+  param("random_seed", planes.random_seed, "seed of those random points (the same frame always gives the same planes)");
   param("component_tolerance_m", planes.component_tolerance_m, "gap that splits a plane's inliers into pieces, m");
   param("min_piece_points", planes.min_piece_points, "voxels a further piece needs to go with its plane");
   param("min_piece_width_m", planes.min_piece_width_m, "narrow side a further piece needs to go with its plane, m");

@@ -25,10 +25,6 @@ namespace {
 
 using pclb::PclCloud;
 
-// Seed of the plane fit's random subset of points: fixed, so that the same
-// frame always gives the same planes (as PCL's fixed RANSAC seed).
-constexpr std::uint32_t kPlaneSampleSeed = 12345;
-
 // Valid measurements within range, in the map frame, in image order.
 Cloud backProject(const Frame& frame, const PreprocessConfig& config) {
   const PinholeIntrinsics& k = frame.intrinsics;
@@ -144,7 +140,7 @@ std::optional<FittedPlane> fitPlane(const PclCloud::Ptr& cloud, const std::vecto
   auto scored = std::make_shared<pcl::Indices>();
   if (sample_size > 0 && candidates.size() > sample_size) {
     scored->reserve(sample_size);
-    std::mt19937 rng(kPlaneSampleSeed);
+    std::mt19937 rng(static_cast<std::uint32_t>(config.random_seed));
     std::sample(candidates.begin(), candidates.end(), std::back_inserter(*scored), sample_size, rng);
   } else {
     *scored = candidates;
@@ -268,6 +264,7 @@ Status PreprocessConfig::validate() const {
   if (planes.ransac_sample_points < 0 || (planes.ransac_sample_points > 0 && planes.ransac_sample_points < 3)) {
     return Status::InvalidArgument("preprocess: planes.ransac_sample_points must be 0 (all points) or >= 3");
   }
+  if (planes.random_seed < 0) return Status::InvalidArgument("preprocess: planes.random_seed must be >= 0");
   if (planes.min_piece_points < 1 || !(planes.min_piece_width_m >= 0.0)) {
     return Status::InvalidArgument("preprocess: planes.min_piece_points must be >= 1, min_piece_width_m >= 0");
   }

@@ -41,7 +41,7 @@ def is_number(v):
 
 
 def check_frame(bench, sample):
-    j = run_json(bench, "frame", "--data", sample, "--frames", "3")
+    j = run_json(bench, "frame", "--data", sample, "--frames", "3", "--seeds", "2")
     require(j, {"benchmark", "frames", "ours_ms", "reference_ms", "ratio_median", "stages",
                 "reference_components_ms", "components_ms", "maps", "command"}, "frame")
     assert j["frames"] == 3, f"frame: ran {j['frames']} frames, asked for 3"
@@ -58,6 +58,10 @@ def check_frame(bench, sample):
         require(j["maps"][side], {"objects", "eval"}, f"frame.maps.{side}")
         # The sample ships its ground truth, so both maps are scored.
         require(j["maps"][side]["eval"], {"gt", "tp", "fp", "polygon"}, f"frame.maps.{side}.eval")
+    seeds = j["maps"]["ours_other_seeds"]
+    assert [s["seed"] for s in seeds] == [1, 2], f"frame: other seeds {seeds}"
+    for s in seeds:
+        require(s["eval"], {"gt", "tp", "fp", "polygon"}, f"frame.maps.ours_other_seeds[{s['seed']}].eval")
     assert j["maps"]["ours"]["objects"] > 0, "frame: three frames of the sample should give objects"
 
 

@@ -89,6 +89,26 @@ MapScore scoreMap(const std::vector<storage::MapFeature>& features,
   return s;
 }
 
+// The map features of `mapper`'s objects, for scoring.
+std::vector<storage::MapFeature> featuresOf(const Mapper& mapper) {
+  std::vector<storage::MapFeature> features;
+  for (const auto& [id, o] : mapper.objects().objects()) {
+    features.push_back({std::to_string(id.value), o.label, o.shapes.footprint, o.shapes.obb, o.likelihood});
+  }
+  return features;
+}
+
+// Ours with `config` over the first `total` frames (rejected ones skipped), untimed.
+StatusOr<std::vector<storage::MapFeature>> mapWith(const MapperConfig& config, const tools::Dataset& dataset,
+                                                    std::size_t total) {
+  SEMMAP_ASSIGN_OR_RETURN(Mapper mapper, Mapper::create(config));
+  for (std::size_t n = 0; n < total; ++n) {
+    SEMMAP_ASSIGN_OR_RETURN(const Frame frame, tools::loadFrame(dataset, n));
+    (void)mapper.apply(frame);  // a frame refused here was refused in the timed run too
+  }
+  return featuresOf(mapper);
+}
+
 Status retainFreedMemory() {
   // glibc's largest mmap threshold on 64-bit: blocks below it come from the
   // heap, which with trimming off is never handed back to the kernel.
@@ -187,10 +207,8 @@ StatusOr<BenchReport> runFrameBench(const FrameBenchOptions& options) {
                        fixed(ratio(s.median, so.median), 2)});
   }
 
-  std::vector<storage::MapFeature> ours_features, reference_features;
-  for (const auto& [id, o] : mapper->objects().objects()) {
-    ours_features.push_back({std::to_string(id.value), o.label, o.shapes.footprint, o.shapes.obb, o.likelihood});
-  }
+  const std::vector<storage::MapFeature> ours_features = featuresOf(*mapper);
+  std::vector<storage::MapFeature> reference_features;
   for (const ReferenceObject& o : reference.objects()) {
     reference_features.push_back({std::to_string(o.id), o.label, o.footprint, o.obb, o.likelihood});
   }
@@ -198,6 +216,20 @@ StatusOr<BenchReport> runFrameBench(const FrameBenchOptions& options) {
   const MapScore reference_score = scoreMap(reference_features, ground_truth);
   j["maps"]["ours"] = {{"objects", ours_score.objects}, {"eval", ours_score.eval}};
   j["maps"]["reference"] = {{"objects", reference_score.objects}, {"eval", reference_score.eval}};
+  std::string other_seeds;
+  if (ground_truth && options.seeds > 0) {
+    j["maps"]["ours_other_seeds"] = nlohmann::json::array();
+    for (std::size_t seed = 1; seed <= options.seeds; ++seed) {
+      MapperConfig config = defaults;
+      config.preprocess.planes.random_seed = static_cast<int>(seed);
+      StatusOr<std::vector<storage::MapFeature>> features = mapWith(config, *dataset, total);
+      if (!features.ok()) return features.status().withContext("plane-sample seed " + std::to_string(seed));
+      const MapScore score = scoreMap(*features, ground_truth);
+      j["maps"]["ours_other_seeds"].push_back({{"seed", seed}, {"objects", score.objects}, {"eval", score.eval}});
+      other_seeds += "                   ours, plane-sample seed " + std::to_string(seed) + ": " + score.summary + "\n";
+      std::cerr << "semmap-bench frame: plane-sample seed " << seed << "/" << options.seeds << " mapped\n";
+    }
+  }
 
   std::ostringstream table;
   table << "frame pipeline: " << ours.size() << " frames of " << options.data_dir << " (" << rejected
@@ -207,7 +239,8 @@ StatusOr<BenchReport> runFrameBench(const FrameBenchOptions& options) {
         << stages.render() << "\n"
         << components.render() << "\n"
         << "map after the run: ours " << ours_score.summary << "\n"
-        << "                   reference " << reference_score.summary << "\n";
+        << "                   reference " << reference_score.summary << "\n"
+        << other_seeds;
   report.table = table.str();
   return report;
 }

@@ -11,7 +11,8 @@
 //                   {"ours_ms": {...}, "reference_ms": {...}, "ratio_median"}},
 //        "reference_components_ms": {"voxel_grid" | "planes" | "outlier_removal" | "visible_area_hull": {...}},
 //        "components_ms": {"voxel_grid" | "planes" | "outlier_removal": {...}},   // ours' same steps
-//        "maps": {"ours" | "reference": {"objects", "eval"}}}   // eval null without ground_truth.json
+//        "maps": {"ours" | "reference": {"objects", "eval"},   // eval null without ground_truth.json
+//                 "ours_other_seeds": [{"seed", "objects", "eval"}]}}   // with ground truth and --seeds
 #pragma once
 
 #include <cstddef>
@@ -32,6 +33,12 @@ struct FrameBenchOptions {
   // kernel's rather than the pipeline's. Off = glibc's default heap, as the
   // process was started (semmapd itself re-execs with heap tunables, server/main.cpp).
   bool retain_freed_memory = false;
+  // After the timed run, ours again (untimed) with plane-sample seeds 1 ..
+  // seeds instead of the default (PlaneRemovalConfig::random_seed): how far
+  // the mapping metrics move with the random subset alone, i.e. what a
+  // change of one or two in TP or FP means. Only with ground truth.
+  static constexpr std::size_t kDefaultSeeds = 4;
+  std::size_t seeds = kDefaultSeeds;
 };
 
 StatusOr<BenchReport> runFrameBench(const FrameBenchOptions& options);

@@ -35,6 +35,7 @@ std::string usage() {
       "  reload   bytes per object (with and without clouds) and reload time of a stored map\n"
       "\n"
       "frame [--data DIR] [--frames N] [--detections FILE] [--pin-cpu CPU] [--retain-freed-memory]\n"
+      "      [--seeds N]\n"
       "  --data DIR         dataset folder (default ";
   s += kDefaultData;
   s += ")\n"
@@ -45,6 +46,8 @@ std::string usage() {
        "  --retain-freed-memory  keep freed memory in the process (no page faults for buffers\n"
        "                     re-allocated every frame); default: the heap as the process\n"
        "                     was started (semmapd sets GLIBC_TUNABLES of its own)\n"
+       "  --seeds N          then map again (untimed) with plane-sample seeds 1..N, for the\n"
+       "                     mapping metrics' spread (default 4; 0 = none)\n"
        "\n"
        "ingest [--data DIR] [--frames N] [--streams LIST] [--window N] [--shared-map] [--semmapd PATH]\n"
        "  --frames N         frames per stream (default 50)\n"
@@ -106,6 +109,11 @@ StatusOr<BenchReport> run(const std::string& command, const tools::Args& args, b
       o.pin_cpu = static_cast<int>(cpu);
     }
     o.retain_freed_memory = args.flags.count("--retain-freed-memory") > 0;
+    if (args.has("--seeds")) {
+      std::uint64_t seeds = 0;
+      if (!take(tools::parseCount(args.get("--seeds"), "--seeds"), seeds, error)) return error;
+      o.seeds = seeds;
+    }
     usage_error = false;
     return semmap::bench::runFrameBench(o);
   }
@@ -181,7 +189,7 @@ struct Accepted {
   std::set<std::string> valued, flags;
 };
 const Accepted* acceptedOptions(const std::string& command) {
-  static const Accepted frame{{"--data", "--frames", "--detections", "--pin-cpu"},
+  static const Accepted frame{{"--data", "--frames", "--detections", "--pin-cpu", "--seeds"},
                               {"--json", "--help", "--retain-freed-memory"}};
   static const Accepted ingest{{"--data", "--frames", "--streams", "--window", "--semmapd"},
                                {"--json", "--help", "--shared-map"}};

@@ -61,17 +61,31 @@ BASELINE_MAP = {"source": "7828b5e", "frames": 500, "tp": 9, "fp": 14, "iou": 0.
                 "com_m": 0.025}
 
 
-def map_status(ev):
-    """Which metrics are worse than the baseline's (at its printed precision)."""
+METRIC_NAMES = {"tp": "TP", "fp": "FP", "iou": "IoU", "hausdorff_m": "Hausdorff", "com_m": "CoM"}
+HIGHER_IS_BETTER = {"tp": True, "fp": False, "iou": True, "hausdorff_m": False, "com_m": False}
+
+
+def map_metrics(ev):
+    """The compared metrics of one map's eval, at the baseline's printed precision."""
     p = ev.get("polygon") or {}
-    now = {"tp": ev["tp"], "fp": ev["fp"], "iou": round(p.get("iou", {}).get("mean", 0.0), 3),
-           "hausdorff_m": round(p.get("hausdorff_m", {}).get("mean", 0.0), 3),
-           "com_m": round(p.get("com_m", {}).get("mean", 0.0), 3)}
-    higher_is_better = {"tp": True, "fp": False, "iou": True, "hausdorff_m": False, "com_m": False}
-    names = {"tp": "TP", "fp": "FP", "iou": "IoU", "hausdorff_m": "Hausdorff", "com_m": "CoM"}
-    worse = [names[k] for k, up in higher_is_better.items()
-             if (now[k] < BASELINE_MAP[k] if up else now[k] > BASELINE_MAP[k])]
-    return "**met**" if not worse else "not met: " + ", ".join(worse) + " worse"
+    return {"tp": ev["tp"], "fp": ev["fp"], "iou": round(p.get("iou", {}).get("mean", 0.0), 3),
+            "hausdorff_m": round(p.get("hausdorff_m", {}).get("mean", 0.0), 3),
+            "com_m": round(p.get("com_m", {}).get("mean", 0.0), 3)}
+
+
+def map_status(ev, seed_evals):
+    """Which metrics are worse than the baseline's, and for those how they
+    vary with the plane-sample seed alone (the other seeds' range)."""
+    now = map_metrics(ev)
+    worse = [k for k, up in HIGHER_IS_BETTER.items() if (now[k] < BASELINE_MAP[k] if up else now[k] > BASELINE_MAP[k])]
+    if not worse:
+        return "**met**"
+    text = "not met: " + ", ".join(METRIC_NAMES[k] for k in worse) + " worse"
+    if seed_evals:
+        others = [map_metrics(e) for e in seed_evals]
+        text += " (with the other plane-sample seeds: " + "; ".join(
+            f"{METRIC_NAMES[k]} {min(o[k] for o in others):g} to {max(o[k] for o in others):g}" for k in worse) + ")"
+    return text
 
 
 def f(value, decimals=2):
@@ -176,6 +190,7 @@ def main():
                  f"{f(ratio)}x{retained_note(retained_ratio, 'x')}",
                  status(None if ratio is None else ratio >= GOAL_FRAME_SPEEDUP)])
     ours_eval = get(frame, "maps", "ours", "eval")
+    seed_evals = [s["eval"] for s in (get(frame, "maps", "ours_other_seeds") or []) if s.get("eval")]
     if ours_eval:
         cells = eval_cells(ours_eval)
         rows.append(["mapping metrics on redkitchen no worse",
@@ -184,7 +199,7 @@ def main():
                      f"CoM {BASELINE_MAP['com_m']} m)",
                      f"TP {cells[0]}, FP {cells[1]}, IoU {cells[2]}, Hausdorff {cells[3]} m, CoM {cells[4]} m "
                      f"({frames} frames)",
-                     map_status(ours_eval) if frames == BASELINE_MAP["frames"] else
+                     map_status(ours_eval, seed_evals) if frames == BASELINE_MAP["frames"] else
                      f"not compared: the baseline is over {BASELINE_MAP['frames']} frames"])
     fps4 = get(ingest, "streams", "4", "frames_per_s")
     rows.append([f"ingest over gRPC, 4 streams, {machine['cores']} cores", f">= {GOAL_INGEST_4_STREAMS_FPS:g} frames/s",
@@ -260,12 +275,16 @@ def main():
                  "reference / ours (median)"], rows))
         w("")
         w("The maps both pipelines built in this run, scored like `semmapctl eval` (all objects, no likelihood "
-          "threshold):")
+          "threshold); then ours again (untimed) with other seeds of the random subset its plane fit scores "
+          "hypotheses on (`mapper.preprocess.planes.random_seed`, default 12345): how far the metrics move with "
+          "that alone, the yardstick for any change of them.")
         w("")
         rows = []
         for side in ("ours", "reference"):
             m = frame["maps"][side]
             rows.append([side, m["objects"]] + eval_cells(m["eval"]))
+        for s in get(frame, "maps", "ours_other_seeds") or []:
+            rows.append([f"ours, plane-sample seed {s['seed']}", s["objects"]] + eval_cells(s["eval"]))
         w(table(["map", "objects", "TP", "FP", "polygon IoU", "Hausdorff m", "CoM m"], rows))
         w("")
         if frame_retained:

@@ -8,7 +8,7 @@
 #                                            [--results DIR]
 #   --build DIR   build directory holding tests/bench/semmap-bench and server/semmapd (default: build)
 #   --frames N    frames for `frame` (default: all of the dataset)
-#   --data DIR    dataset for `frame` and `ingest` (default: semmap-bench's, ../shared/data/redkitchen)
+#   --data DIR    dataset for `frame`, `ingest` and `reload` (default: semmap-bench's, ../shared/data/redkitchen)
 #   --out FILE    where to write (default: docs/PERFORMANCE.md)
 #   --quick       tiny inputs (about a minute), to check the script itself; not figures to publish
 #   --results DIR keep the JSON results in DIR (re-render with tests/bench/performance_md.py DIR)
@@ -59,6 +59,7 @@ ingest_args=(ingest)
 [[ -n "$data" ]] && ingest_args+=(--data "$data")
 query_args=(query)
 reload_args=(reload)
+[[ -n "$data" ]] && reload_args+=(--data "$data")
 if [[ -n "$quick" ]]; then
   [[ -z "$frames" ]] && frame_args+=(--frames 5)
   ingest_args+=(--frames 4)
@@ -86,7 +87,7 @@ commit="$(git rev-parse --short HEAD 2>/dev/null || echo unknown)$(git diff --qu
 run frame "${frame_args[@]}"
 # The same frames with freed memory kept in the process: how much of each
 # stage is page faults of buffers re-allocated every frame.
-run frame_retained "${frame_args[@]}" --retain-freed-memory
+run frame_retained "${frame_args[@]}" --retain-freed-memory --seeds 0
 run ingest "${ingest_args[@]}"
 run query "${query_args[@]}"
 run reload "${reload_args[@]}"

@@ -50,9 +50,9 @@ double distanceToNearestSolid(const RoomCorner& room, const Eigen::Vector3f& p) 
   return best;
 }
 
-PreprocessedFrame preprocessOk(const Frame& frame) {
+PreprocessedFrame preprocessOk(const Frame& frame, const PreprocessConfig& config = {}) {
   EXPECT_TRUE(validateFrame(frame).ok());
-  StatusOr<PreprocessedFrame> pre = preprocess(frame, PreprocessConfig{});
+  StatusOr<PreprocessedFrame> pre = preprocess(frame, config);
   EXPECT_TRUE(pre.ok()) << pre.status();
   return pre.ok() ? std::move(pre).value() : PreprocessedFrame{};
 }
@@ -114,6 +114,20 @@ void expectRoomInterpretation(const RoomCorner& room, const PreprocessedFrame& p
 TEST(Preprocess, RemovesFloorAndWallKeepsTableTopAsSupportAndBoxesAsClusters) {
   const RoomCorner room;
   expectRoomInterpretation(room, preprocessOk(room.frame(ts::GeometryKind::kDepthMetres)));
+}
+
+TEST(Preprocess, ThePlaneSampleSeedPicksTheSubsetNotTheInterpretation) {
+  const RoomCorner room;
+  const Frame frame = room.frame(ts::GeometryKind::kDepthMetres);
+  PreprocessConfig config;
+  config.planes.ransac_sample_points = 500;  // fewer than the room's voxels: the seed matters
+  const PreprocessedFrame a = preprocessOk(frame, config), again = preprocessOk(frame, config);
+  EXPECT_EQ(a.object_points, again.object_points) << "the same seed, the same planes";
+  EXPECT_EQ(a.support_points, again.support_points);
+  ASSERT_GT(a.voxel_points, 500u);
+  expectRoomInterpretation(room, a);
+  config.planes.random_seed = 7;
+  expectRoomInterpretation(room, preprocessOk(frame, config));
 }
 
 TEST(Preprocess, MillimetreDepthGivesTheSameInterpretation) {
@@ -209,6 +223,9 @@ TEST(PreprocessConfig, ValidateRejectsBadRanges) {
   EXPECT_EQ(c.validate().code(), StatusCode::kInvalidArgument);
   c = {};
   c.planes.axis_tolerance_deg = 60.0;
+  EXPECT_EQ(c.validate().code(), StatusCode::kInvalidArgument);
+  c = {};
+  c.planes.random_seed = -1;
   EXPECT_EQ(c.validate().code(), StatusCode::kInvalidArgument);
 }
 

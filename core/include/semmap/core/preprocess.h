@@ -31,6 +31,11 @@ struct PlaneRemovalConfig {
   // FP 13, IoU 0.696, CoM 0.031 m at 55.6 ms median a frame; 0 gives TP 9,
   // FP 15, IoU 0.678, CoM 0.034 m at 110 ms.
   static constexpr int kDefaultRansacSamplePoints = 2000;
+  // Seed of that random subset: the same frame always gives the same planes
+  // (as PCL's RANSAC, which draws its hypotheses with a fixed seed of its
+  // own). Another seed draws another subset: how much the mapping metrics
+  // move with it is their run-to-run spread (semmap-bench frame --seeds).
+  static constexpr int kDefaultRandomSeed = 12345;
   static constexpr double kDefaultComponentToleranceM = 0.05;  // plane inliers are split into connected pieces
   static constexpr int kDefaultMinPiecePoints = 50;            // 0.02 m^2 at 2 cm
   static constexpr double kDefaultMinPieceWidthM = 0.10;       // thinner pieces are slices of other structures
@@ -45,6 +50,7 @@ struct PlaneRemovalConfig {
   int min_wall_points = kDefaultMinWallPoints;
   int max_planes = kDefaultMaxPlanes;
   int ransac_sample_points = kDefaultRansacSamplePoints;
+  int random_seed = kDefaultRandomSeed;
   // A plane counts when its largest connected piece of inliers has the
   // min_*_points above; then all its pieces with at least min_piece_points,
   // a narrow side of at least min_piece_width_m and voxels filling at least
