@@ -278,6 +278,9 @@ void visitParams(Config& c, Visit&& visit) {
   param("db_path", c.db_path, "the SQLite file that holds every map (\"\" = in memory only, lost at exit)");
   param("commit_batch_frames", c.commit_batch_frames,
         "most frames per transaction: frames already queued are committed (and acknowledged) together");
+  param("frame_threads", c.frame_threads,
+        "threads, of all maps together, that preprocess the frames of those batches in parallel; the map updates "
+        "stay in order (0 = one per core)");
   param("change_log_retention", c.change_log_retention, "change-log entries kept per map in the database");
   param("http_address", c.http_address, "HTTP/JSON API and dashboard listen address HOST:PORT, or \"off\"");
   param("http_threads", c.http_threads, "threads serving HTTP (asynchronous: open event streams hold none)");

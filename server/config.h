@@ -99,6 +99,9 @@ struct ServerConfig {
   static constexpr const char* kDefaultMapName = "default";
   static constexpr const char* kDefaultDbPath = "semmap.db";  // beside where semmapd runs; "" keeps maps in memory only
   static constexpr std::size_t kDefaultCommitBatchFrames = 8;  // frames queued together share one transaction
+  // Threads, of all maps together, that prepare the frames of a batch (all
+  // but the map update) in parallel; 0 = one per CPU core.
+  static constexpr std::size_t kDefaultFrameThreads = 0;
   static constexpr std::size_t kDefaultChangeLogRetention = 100'000;  // change-log entries kept per map on disk
   static constexpr const char* kDefaultHttpAddress = "127.0.0.1:8080";  // the HTTP/JSON API and dashboard; "off" = none
   static constexpr std::size_t kDefaultHttpThreads = 2;  // asynchronous: open event streams hold no thread
@@ -119,6 +122,7 @@ struct ServerConfig {
   std::string default_map = kDefaultMapName;
   std::string db_path = kDefaultDbPath;
   std::size_t commit_batch_frames = kDefaultCommitBatchFrames;
+  std::size_t frame_threads = kDefaultFrameThreads;
   std::size_t change_log_retention = kDefaultChangeLogRetention;
   std::string http_address = kDefaultHttpAddress;
   std::size_t http_threads = kDefaultHttpThreads;

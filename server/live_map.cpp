@@ -2,6 +2,7 @@
 
 #include <spdlog/spdlog.h>
 
+#include <atomic>
 #include <cmath>
 #include <map>
 #include <optional>
@@ -324,6 +325,7 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
     }
     return;
   }
+  std::vector<StatusOr<PreparedFrame>> prepared = prepareFrames(batch);
   const std::shared_ptr<const MapSnapshot> before = snapshot();
   // The latest state of every object this batch touched, for the events of
   // later frames (a removal's last state) and for the commit.
@@ -355,9 +357,11 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
                                           "' already keeps " + std::to_string(robots_.size()) +
                                           " robots, its limit server.max_robots_per_map; frames from a new robot "
                                           "are not taken");
+    } else if (!prepared[i].ok()) {
+      applied = prepared[i].status();
     } else {
       try {
-        applied = mapper_.apply(frame);
+        applied = mapper_.apply(frame, std::move(*prepared[i]));
       } catch (const std::exception& e) {
         // PCL and the standard library may throw (bad_alloc); one frame must
         // not take the server down.
@@ -492,6 +496,47 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
   }
   for (auto& [version, events] : frame_events) events_.append(version, std::move(events));
   for (std::size_t i = 0; i < batch.size(); ++i) batch[i].job.done(std::move(outcomes[i]));
+}
+
+// Threads of every map preparing frames now. A writer adds helpers only up
+// to prepare_threads of them in all, so that when several maps keep every
+// core busy nobody adds threads that would only take turns with them.
+std::atomic<std::size_t> preparing_threads{0};
+
+std::vector<StatusOr<PreparedFrame>> LiveMap::prepareFrames(const std::vector<Queued>& batch) const {
+  std::vector<StatusOr<PreparedFrame>> prepared(batch.size(), Status::Internal("not prepared"));
+  std::atomic<std::size_t> next{0};
+  auto work = [&] {
+    for (std::size_t i; (i = next++) < batch.size();) {
+      const Frame& frame = batch[i].job.frame;
+      if (!batch[i].job.refused.ok()) continue;
+      try {
+        prepared[i] = mapper_.prepare(frame);
+      } catch (const std::exception& e) {
+        // PCL and the standard library may throw (bad_alloc); one frame must
+        // not take the server down.
+        spdlog::error("map={} robot={} seq={}: the pipeline threw: {}", name_, frame.robot_id, frame.sequence,
+                      e.what());
+        prepared[i] = Status::Internal("frame " + std::to_string(frame.sequence) + ": the pipeline failed: " + e.what());
+      }
+    }
+  };
+  // This thread and helpers, each taking the next frame.
+  const std::size_t busy = ++preparing_threads;  // with this one
+  const std::size_t free = options_.prepare_threads > busy ? options_.prepare_threads - busy : 0;
+  const std::size_t helper_count = std::min(free, batch.size() - 1);
+  preparing_threads += helper_count;
+  std::vector<std::thread> helpers;
+  for (std::size_t t = 0; t < helper_count; ++t) {
+    helpers.emplace_back([&] {
+      work();
+      --preparing_threads;
+    });
+  }
+  work();
+  --preparing_threads;
+  for (std::thread& t : helpers) t.join();
+  return prepared;
 }
 
 Status LiveMap::rollBackToStored() {

@@ -48,6 +48,12 @@ struct LiveMapOptions {
   // more is RESOURCE_EXHAUSTED, so that made-up robot ids cannot grow the
   // map's tables without bound.
   std::size_t max_robots = 1024;
+  // Threads, of all maps together, that prepare the frames of batches
+  // (Mapper::prepare: all but the map update, which then runs frame after
+  // frame in order): a map's writer adds helpers for a batch while fewer
+  // are preparing, so one map taking several robots' frames uses the cores
+  // that other maps leave idle.
+  std::size_t prepare_threads = 1;
 };
 
 // The state queries read: a consistent copy, never half a frame. Publishing
@@ -171,6 +177,9 @@ class LiveMap {
   // `clouds_settled`: the stored clouds are read (or will not be).
   void publish(std::shared_ptr<MapSnapshot> snapshot, bool clouds_settled);
   void applyBatch(std::vector<Queued>& batch);
+  // Mapper::prepare of every frame of `batch` not refused already, on up to
+  // options_.prepare_threads threads.
+  std::vector<StatusOr<PreparedFrame>> prepareFrames(const std::vector<Queued>& batch) const;
   // After a failed commit: the mapper goes back to what the database holds.
   Status rollBackToStored();
 

@@ -2,9 +2,11 @@
 
 #include <spdlog/spdlog.h>
 
+#include <algorithm>
 #include <chrono>
 #include <mutex>
 #include <optional>
+#include <thread>
 
 #include "grpc_server.h"
 #include "http_server.h"
@@ -19,6 +21,11 @@ QueueFullPolicy queueFullPolicy(const std::string& name) {  // validated by Serv
   return QueueFullPolicy::kBlock;
 }
 
+std::size_t frameThreads(const ServerConfig& c) {
+  if (c.frame_threads > 0) return c.frame_threads;
+  return std::max(1u, std::thread::hardware_concurrency());
+}
+
 }  // namespace
 
 struct SemmapServer::State {
@@ -27,7 +34,7 @@ struct SemmapServer::State {
         store(std::move(db)),
         maps(c.mapper,
              LiveMapOptions{c.queue_capacity, c.watch_history_events, c.commit_batch_frames, toToml(c),
-                            queueFullPolicy(c.queue_full_policy), c.max_robots_per_map},
+                            queueFullPolicy(c.queue_full_policy), c.max_robots_per_map, frameThreads(c)},
              store, MapRegistryLimits{c.max_maps, c.create_maps_on_ingest}),
         api(maps, config),
         auth(config.auth.tokens),

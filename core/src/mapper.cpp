@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <set>
 
 #include "geometry_adapters.h"
@@ -119,11 +120,10 @@ Box2 cameraRangeBox(const Frame& frame, double range_m) {
   return {{eye.x - range_m, eye.y - range_m}, {eye.x + range_m, eye.y + range_m}};
 }
 
-// What a frame can change: the objects in its camera's range (hits, misses)
-// and those its observations overlap (merges), whose envelopes meet the
-// points' bounding box.
-Box2 reachOf(const Frame& frame, double range_m, const PreprocessedFrame& pre) {
-  Box2 box = cameraRangeBox(frame, range_m);
+// The xy box of the frame's object and support points (inverted if none).
+Box2 pointsBox(const PreprocessedFrame& pre) {
+  constexpr double kInf = std::numeric_limits<double>::infinity();
+  Box2 box{{kInf, kInf}, {-kInf, -kInf}};
   for (const Cloud* cloud : {&pre.object_points, &pre.support_points}) {
     for (const Eigen::Vector3f& p : *cloud) {
       box.min.x = std::min(box.min.x, static_cast<double>(p.x()));
@@ -132,6 +132,18 @@ Box2 reachOf(const Frame& frame, double range_m, const PreprocessedFrame& pre) {
       box.max.y = std::max(box.max.y, static_cast<double>(p.y()));
     }
   }
+  return box;
+}
+
+// What a frame can change: the objects in its camera's range (hits, misses)
+// and those its observations overlap (merges), whose envelopes meet the
+// points' box.
+Box2 reachOf(const Frame& frame, double range_m, const Box2& points_box) {
+  Box2 box = cameraRangeBox(frame, range_m);
+  box.min.x = std::min(box.min.x, points_box.min.x);
+  box.min.y = std::min(box.min.y, points_box.min.y);
+  box.max.x = std::max(box.max.x, points_box.max.x);
+  box.max.y = std::max(box.max.y, points_box.max.y);
   return box;
 }
 
@@ -331,37 +343,52 @@ class Mapper::FrameUpdate {
 };
 
 StatusOr<FrameResult> Mapper::apply(const Frame& frame) {
+  SEMMAP_ASSIGN_OR_RETURN(PreparedFrame prepared, prepare(frame));
+  return apply(frame, std::move(prepared));
+}
+
+StatusOr<PreparedFrame> Mapper::prepare(const Frame& frame) const {
   SEMMAP_RETURN_IF_ERROR(validateFrame(frame, config_.limits));
   Stopwatch total, watch;
-  FrameResult result;
+  PreparedFrame out;
+  StageTimings& t = out.timings;
 
   StatusOr<PreprocessedFrame> pre = preprocess(frame, config_.preprocess);
   if (!pre.ok()) return pre.status();
-  result.timings.transform_ms = pre->timings.transform_ms;
-  result.timings.voxel_ms = pre->timings.voxel_ms;
-  result.timings.planes_ms = pre->timings.planes_ms;
-  result.timings.outliers_ms = pre->timings.outliers_ms;
-  result.timings.preprocess_ms = pre->timings.voxel_ms + pre->timings.planes_ms + pre->timings.outliers_ms;
+  t.transform_ms = pre->timings.transform_ms;
+  t.voxel_ms = pre->timings.voxel_ms;
+  t.planes_ms = pre->timings.planes_ms;
+  t.outliers_ms = pre->timings.outliers_ms;
+  t.preprocess_ms = pre->timings.voxel_ms + pre->timings.planes_ms + pre->timings.outliers_ms;
   watch.lapMs();
 
   const Clusters object_clusters = findClusters(pre->object_points, config_.clustering);
   const bool wants_supports = std::any_of(frame.detections.begin(), frame.detections.end(),
                                           [&](const Detection& d) { return config_.labels.isSupportClass(d.label); });
   const Clusters support_clusters = wants_supports ? findClusters(pre->support_points, config_.clustering) : Clusters{};
-  result.timings.segmentation_ms = watch.lapMs();
+  t.segmentation_ms = watch.lapMs();
 
-  const std::vector<Observation> observations =
+  out.observations =
       assignDetections(frame, {&pre->object_points, &object_clusters}, {&pre->support_points, &support_clusters},
                        config_.labels, config_.assignment);
-  result.observations = observations.size();
-  result.timings.assignment_ms = watch.lapMs();
+  out.points_box = pointsBox(*pre);
+  t.assignment_ms = watch.lapMs();
+  t.total_ms = total.lapMs();
+  return out;
+}
 
-  // Before anything changes, so that a failed read leaves the map as it was.
+StatusOr<FrameResult> Mapper::apply(const Frame& frame, PreparedFrame prepared) {
+  Stopwatch total, watch;
+  FrameResult result;
+  result.timings = prepared.timings;
+  result.observations = prepared.observations.size();
+  // Before anything changes, so that a failed read leaves the map as it was
+  // (its time counts as association's).
   if (!awaiting_cloud_.empty()) {
-    SEMMAP_RETURN_IF_ERROR(readAwaitedClouds(reachOf(frame, config_.preprocess.max_range_m, *pre)));
+    SEMMAP_RETURN_IF_ERROR(readAwaitedClouds(reachOf(frame, config_.preprocess.max_range_m, prepared.points_box)));
   }
   FrameUpdate update(map_, config_, frame);
-  for (const Observation& obs : observations) update.associate(obs);
+  for (const Observation& obs : prepared.observations) update.associate(obs);
   result.timings.association_ms = watch.lapMs();
   update.updateLikelihoods();
   result.timings.likelihood_ms = watch.lapMs();
@@ -372,7 +399,7 @@ StatusOr<FrameResult> Mapper::apply(const Frame& frame) {
   ++frames_applied_;
   if (!result.changes.empty()) ++map_version_;
   result.map_version = map_version_;
-  result.timings.total_ms = total.lapMs();
+  result.timings.total_ms = prepared.timings.total_ms + total.lapMs();
   return result;
 }
 

@@ -31,11 +31,14 @@ Frame chairFrame(std::uint64_t sequence) {
   return ts::makeFrame(scene, T, {ts::detectionOf("Chair", ts::defaultIntrinsics(), T, kChair)}, sequence);
 }
 
-std::shared_ptr<LiveMap> makeMap(std::size_t queue_capacity) {
-  auto map = LiveMap::create("test", MapperConfig{}, LiveMapOptions{queue_capacity, 1000}, nullptr);
+// A map in memory only.
+std::shared_ptr<LiveMap> makeMap(const LiveMapOptions& options) {
+  auto map = LiveMap::create("test", MapperConfig{}, options, nullptr);
   EXPECT_TRUE(map.ok()) << map.status();
   return map.ok() ? *map : nullptr;
 }
+
+std::shared_ptr<LiveMap> makeMap(std::size_t queue_capacity) { return makeMap(LiveMapOptions{queue_capacity, 1000}); }
 
 // Collects outcomes in the order the writer produced them.
 struct Outcomes {
@@ -109,9 +112,8 @@ TEST(LiveMap, ARejectedFrameIsAnsweredAndChangesNothing) {
 TEST(LiveMap, RobotCountersAreBoundedWhateverClientsSend) {
   LiveMapOptions options{4, 1000};
   options.max_robots = 2;
-  auto created = LiveMap::create("robots", MapperConfig{}, options, nullptr);
-  ASSERT_TRUE(created.ok()) << created.status();
-  const std::shared_ptr<LiveMap> map = *created;
+  const std::shared_ptr<LiveMap> map = makeMap(options);
+  ASSERT_TRUE(map);
   Outcomes outcomes;
   auto from = [](std::string robot, std::uint64_t sequence) {
     Frame f = chairFrame(sequence);
@@ -182,9 +184,7 @@ TEST(LiveMap, AFullQueueParksTheNextFrameUntilASlotFrees) {
 std::shared_ptr<LiveMap> makeMap(std::size_t queue_capacity, QueueFullPolicy policy) {
   LiveMapOptions options{queue_capacity, 1000};
   options.queue_full_policy = policy;
-  auto map = LiveMap::create("test", MapperConfig{}, options, nullptr);
-  EXPECT_TRUE(map.ok()) << map.status();
-  return map.ok() ? *map : nullptr;
+  return makeMap(options);
 }
 
 TEST(LiveMap, RejectPolicyRefusesTheNewFrameWhenTheQueueIsFull) {
@@ -225,6 +225,47 @@ TEST(LiveMap, DropOldestPolicyAnswersTheOldestWaitingFrameAndQueuesTheNew) {
   EXPECT_TRUE(by_seq.at(3).ok());
   EXPECT_TRUE(by_seq.at(4).ok());
   EXPECT_EQ(map->stats().frames_applied, 3u);
+}
+
+TEST(LiveMap, FramesOfABatchArePreparedInParallelAndAppliedInOrderAsOneAtATime) {
+  LiveMapOptions options{16, 1000};
+  options.prepare_threads = 3;
+  const std::shared_ptr<LiveMap> map = makeMap(options);
+  ASSERT_TRUE(map);
+  std::vector<Frame> frames;
+  for (std::uint64_t i = 1; i <= 7; ++i) frames.push_back(chairFrame(i));
+  frames[3].intrinsics.fx = -1.0;  // frame 4: validation refuses it
+  WriterGate gate;
+  Outcomes outcomes;
+  ASSERT_TRUE(map->submit(gate.job(frames[0]), nullptr).ok());
+  gate.entered.get_future().wait();  // the writer holds frame 1: frames 2 to 7 queue up as one batch
+  for (std::size_t i = 1; i < frames.size(); ++i) ASSERT_TRUE(map->submit(outcomes.job(frames[i]), nullptr).ok());
+  gate.release.set_value();
+  outcomes.waitFor(frames.size() - 1);
+
+  // The same frames one at a time, without a server.
+  StatusOr<Mapper> alone = Mapper::create(MapperConfig{});
+  ASSERT_TRUE(alone.ok());
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    const StatusOr<FrameResult> expected = alone->apply(frames[i]);
+    if (i == 0) continue;
+    const auto& [sequence, outcome] = outcomes.done[i - 1];
+    EXPECT_EQ(sequence, frames[i].sequence) << "answered in submission order";
+    ASSERT_EQ(outcome.status.code(), expected.status().code()) << "frame " << sequence << ": " << outcome.status;
+    if (!expected.ok()) continue;
+    EXPECT_EQ(outcome.result.map_version, expected->map_version);
+    EXPECT_EQ(outcome.result.observations, expected->observations);
+  }
+  EXPECT_EQ(outcomes.done[2].second.status.code(), StatusCode::kInvalidArgument);
+  const auto snapshot = map->snapshot();
+  ASSERT_EQ(snapshot->objects.size(), alone->objects().size());
+  for (const auto& [id, o] : alone->objects().objects()) {
+    const MapObject* served = snapshot->objects.find(id);
+    ASSERT_NE(served, nullptr);
+    EXPECT_EQ(served->version, o.version);
+    EXPECT_EQ(served->existence.window(), o.existence.window());
+    EXPECT_EQ(served->cloud.points, o.cloud.points);
+  }
 }
 
 TEST(LiveMap, ClosingWithoutDrainRefusesQueuedFramesWithTheReason) {

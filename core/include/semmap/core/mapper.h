@@ -3,10 +3,10 @@
 //   frame -> validate -> preprocess -> segment -> assign boxes -> associate /
 //   update -> likelihood -> refine -> change set
 //
-// Threading: a Mapper is not thread-safe. It has exactly one writer; callers
-// that query concurrently must serialize with apply() (the server copies
-// snapshots). Ownership: the Mapper owns its ObjectMap; references returned
-// by objects() are valid until the next apply().
+// Threading: a Mapper is not thread-safe, but for prepare(). It has exactly
+// one writer; callers that query concurrently must serialize with apply()
+// (the server copies snapshots). Ownership: the Mapper owns its ObjectMap;
+// references returned by objects() are valid until the next apply().
 #pragma once
 
 #include <cstdint>
@@ -74,6 +74,15 @@ struct StageTimings {
   double total_ms = 0.0;
 };
 
+// A frame's work that does not read the map (Mapper::prepare): what its
+// detections observed, the xy box its points span, and the stage times so
+// far (total_ms: of this part).
+struct PreparedFrame {
+  std::vector<Observation> observations;
+  Box2 points_box;
+  StageTimings timings;
+};
+
 struct FrameResult {
   ChangeSet changes;
   StageTimings timings;
@@ -110,8 +119,17 @@ class Mapper {
   std::size_t cloudsAwaited() const { return awaiting_cloud_.size(); }
 
   // Validates the frame, then runs the whole pipeline. On error the map is
-  // unchanged.
+  // unchanged. The same as apply(frame, prepare(frame)).
   StatusOr<FrameResult> apply(const Frame& frame);
+  // The part of the pipeline that does not read the map: validation,
+  // preprocessing, segmentation and box assignment, most of a frame's time.
+  // Reads only the configuration, so it is safe to call from several
+  // threads at once, also while apply() runs: a server prepares the frames
+  // waiting for a map in parallel, then applies them in order.
+  StatusOr<PreparedFrame> prepare(const Frame& frame) const;
+  // The rest, on the map: association, likelihood, refinement. `prepared`
+  // is prepare(frame) of a mapper with this configuration.
+  StatusOr<FrameResult> apply(const Frame& frame, PreparedFrame prepared);
 
   const ObjectMap& objects() const { return map_; }
   const MapperConfig& config() const { return config_; }
