@@ -1,6 +1,6 @@
 #!/usr/bin/python3
 """Renders docs/PERFORMANCE.md from the JSON that update_performance_md.sh
-collected (RESULTS_DIR/{frame,ingest,query,reload}.json, their .run.json with
+collected (RESULTS_DIR/{frame,frame_retained,ingest,ingest_shared,query,reload}.json, their .run.json with
 command and duration, machine.json). Prints the Markdown on stdout.
 
 Every figure comes from those files; the only numbers written here are the
@@ -126,9 +126,9 @@ def main():
         sys.exit(__doc__)
     d = sys.argv[1]
     machine = load(d, "machine")
-    frame, frame_retained, ingest, query, reload_ = (
-        load(d, n) for n in ("frame", "frame_retained", "ingest", "query", "reload"))
-    runs = {n: load(d, n + ".run") for n in ("frame", "frame_retained", "ingest", "query", "reload")}
+    names = ("frame", "frame_retained", "ingest", "ingest_shared", "query", "reload")
+    frame, frame_retained, ingest, ingest_shared, query, reload_ = (load(d, n) for n in names)
+    runs = {n: load(d, n + ".run") for n in names}
     md = []
     w = md.append
 
@@ -163,7 +163,7 @@ def main():
     w("")
     w("```sh")
     w(machine["script"])
-    for name in ("frame", "frame_retained", "ingest", "query", "reload"):
+    for name in names:
         if runs[name]:
             w(f"{runs[name]['command']}   # {runs[name]['seconds']} s")
     w("```")
@@ -311,18 +311,23 @@ def main():
         w("")
         w(f"A `semmapd` child process on loopback with a fresh database; each stream replays the first "
           f"{ingest['frames_per_stream']} frames of `{ingest['dataset']}` with their depth PNGs as they are, at most "
-          f"{ingest['window']} frames ahead of the replies (as `semmapctl replay`); maps: "
-          f"{ingest['maps']}. frames/s = frames answered / (last reply - first send); the ack latency is send to "
-          "reply per frame and includes the wait behind the frames sent ahead and the database commit.")
+          f"{ingest['window']} frames ahead of the replies (as `semmapctl replay`). frames/s = frames answered / "
+          "(last reply - first send); the ack latency is send to reply per frame and includes the wait behind the "
+          "frames sent ahead and the database commit. First each stream into a map of its own, then all streams "
+          "into one map (several robots sharing it: one writer applies the frames in order, and prepares a "
+          "batch of waiting frames on the cores other maps leave idle, `server.frame_threads`).")
         w("")
         rows = []
-        for n, r in sorted(ingest["streams"].items(), key=lambda kv: int(kv[0])):
-            s = r["server_ms"]
-            rows.append([n, r["frames"], r["rejected"], f(r["seconds"]), f(r["frames_per_s"]),
-                         f(r["ack_latency_ms"]["median"], 1), f(r["ack_latency_ms"]["p99"], 1),
-                         f(s["decode"]["median"], 1), f(s["pipeline"]["median"], 1), f(s["queue"]["median"], 1),
-                         f(s["commit"]["median"], 1)])
-        w(table(["streams", "frames", "rejected", "seconds", "frames/s", "ack p50 ms", "ack p99 ms",
+        for run_, maps in ((ingest, "one per stream"), (ingest_shared, "one for all")):
+            if not run_:
+                continue
+            for n, r in sorted(run_["streams"].items(), key=lambda kv: int(kv[0])):
+                s = r["server_ms"]
+                rows.append([maps, n, r["frames"], r["rejected"], f(r["seconds"]), f(r["frames_per_s"]),
+                             f(r["ack_latency_ms"]["median"], 1), f(r["ack_latency_ms"]["p99"], 1),
+                             f(s["decode"]["median"], 1), f(s["pipeline"]["median"], 1), f(s["queue"]["median"], 1),
+                             f(s["commit"]["median"], 1)])
+        w(table(["maps", "streams", "frames", "rejected", "seconds", "frames/s", "ack p50 ms", "ack p99 ms",
                  "server decode ms", "server pipeline ms", "server queue ms", "server commit ms"], rows))
         w("")
         w("(server columns: medians of the per-stage timings semmapd returns with each reply)")

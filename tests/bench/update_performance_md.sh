@@ -89,6 +89,7 @@ run frame "${frame_args[@]}"
 # stage is page faults of buffers re-allocated every frame.
 run frame_retained "${frame_args[@]}" --retain-freed-memory --seeds 0
 run ingest "${ingest_args[@]}"
+run ingest_shared "${ingest_args[@]}" --shared-map
 run query "${query_args[@]}"
 run reload "${reload_args[@]}"
 load_after="$(cut -d' ' -f1-3 /proc/loadavg)"
