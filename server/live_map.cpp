@@ -8,6 +8,8 @@
 #include <optional>
 #include <set>
 #include <string_view>
+#include <system_error>
+#include <thread>
 
 namespace semmap::server {
 namespace {
@@ -498,13 +500,18 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
   for (std::size_t i = 0; i < batch.size(); ++i) batch[i].job.done(std::move(outcomes[i]));
 }
 
+namespace {
+
 // Threads of every map preparing frames now. A writer adds helpers only up
 // to prepare_threads of them in all, so that when several maps keep every
 // core busy nobody adds threads that would only take turns with them.
 std::atomic<std::size_t> preparing_threads{0};
 
+}  // namespace
+
 std::vector<StatusOr<PreparedFrame>> LiveMap::prepareFrames(const std::vector<Queued>& batch) const {
   std::vector<StatusOr<PreparedFrame>> prepared(batch.size(), Status::Internal("not prepared"));
+  if (batch.empty()) return prepared;
   std::atomic<std::size_t> next{0};
   auto work = [&] {
     for (std::size_t i; (i = next++) < batch.size();) {
@@ -528,10 +535,17 @@ std::vector<StatusOr<PreparedFrame>> LiveMap::prepareFrames(const std::vector<Qu
   preparing_threads += helper_count;
   std::vector<std::thread> helpers;
   for (std::size_t t = 0; t < helper_count; ++t) {
-    helpers.emplace_back([&] {
-      work();
-      --preparing_threads;
-    });
+    try {
+      helpers.emplace_back([&] {
+        work();
+        --preparing_threads;
+      });
+    } catch (const std::system_error& e) {  // no thread to be had: fewer helpers, the frames still get done
+      spdlog::warn("map={}: could not start a thread to prepare frames ({}); going on with {}", name_, e.what(),
+                   helpers.size());
+      preparing_threads -= helper_count - t;
+      break;
+    }
   }
   work();
   --preparing_threads;
