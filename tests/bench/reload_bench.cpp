@@ -203,7 +203,8 @@ StatusOr<VariantResult> runVariant(const ReloadBenchOptions& options, const v1::
                                .withContext("a point-cloud query after the first frame"));
     j["semmapd_first_cloud_s"] = msBetween(started, Clock::now()) / 1000.0;
     // semmapd logs "loaded maps=1 objects=N from db=... in T ms" before it
-    // listens, then "map=bench point clouds loaded ..." once it takes frames.
+    // listens, then "map=bench point clouds loaded ..." once its writer has
+    // every cloud in memory.
     std::smatch m;
     std::string log = (*server)->log();
     if (std::regex_search(log, m, std::regex("loaded maps=\\d+ objects=\\d+ from db=\\S+ in (\\d+) ms"))) {
