@@ -48,6 +48,19 @@ storage::StoredChange toStored(const ChangeEvent& e) {
   return c;
 }
 
+// step() on `frame` of map `map`, or INTERNAL if it throws: PCL and the
+// standard library may (bad_alloc), and one frame must not take the server
+// down.
+template <typename Step>
+auto guarded(const std::string& map, const Frame& frame, Step&& step) -> decltype(step()) {
+  try {
+    return step();
+  } catch (const std::exception& e) {
+    spdlog::error("map={} robot={} seq={}: the pipeline threw: {}", map, frame.robot_id, frame.sequence, e.what());
+    return Status::Internal("frame " + std::to_string(frame.sequence) + ": the pipeline failed: " + e.what());
+  }
+}
+
 ChangeEvent fromStored(storage::StoredChange c) {
   ChangeEvent e;
   e.kind = c.kind == storage::StoredChange::Kind::kCreated   ? ChangeEvent::Kind::kCreated
@@ -362,15 +375,7 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
     } else if (!prepared[i].ok()) {
       applied = prepared[i].status();
     } else {
-      try {
-        applied = mapper_.apply(frame, std::move(*prepared[i]));
-      } catch (const std::exception& e) {
-        // PCL and the standard library may throw (bad_alloc); one frame must
-        // not take the server down.
-        spdlog::error("map={} robot={} seq={}: the pipeline threw: {}", name_, frame.robot_id, frame.sequence,
-                      e.what());
-        applied = Status::Internal("frame " + std::to_string(frame.sequence) + ": the pipeline failed: " + e.what());
-      }
+      applied = guarded(name_, frame, [&] { return mapper_.apply(frame, std::move(*prepared[i])); });
     }
     if (!applied.ok()) {
       outcome.status = applied.status();
@@ -517,15 +522,7 @@ std::vector<StatusOr<PreparedFrame>> LiveMap::prepareFrames(const std::vector<Qu
     for (std::size_t i; (i = next++) < batch.size();) {
       const Frame& frame = batch[i].job.frame;
       if (!batch[i].job.refused.ok()) continue;
-      try {
-        prepared[i] = mapper_.prepare(frame);
-      } catch (const std::exception& e) {
-        // PCL and the standard library may throw (bad_alloc); one frame must
-        // not take the server down.
-        spdlog::error("map={} robot={} seq={}: the pipeline threw: {}", name_, frame.robot_id, frame.sequence,
-                      e.what());
-        prepared[i] = Status::Internal("frame " + std::to_string(frame.sequence) + ": the pipeline failed: " + e.what());
-      }
+      prepared[i] = guarded(name_, frame, [&] { return mapper_.prepare(frame); });
     }
   };
   // This thread and helpers, each taking the next frame.
