@@ -37,7 +37,9 @@ namespace {
 // observations divided among the robots in proportion to their counts, the
 // largest remainders rounded up, so that the counts add up to the part's
 // total (and keep adding up when it merges back) instead of drifting by a
-// rounding with every split; at least one each, since the robot did see it.
+// rounding with every split; at least one each, since the robot did see it
+// (a part observed less often than the object has robots then counts more
+// observations than the part's own estimate: the caller takes their sum).
 std::map<std::string, Sighting> shareOfSightings(const std::map<std::string, Sighting>& whole,
                                                  std::uint64_t part_observations) {
   std::map<std::string, Sighting> part = whole;
@@ -279,8 +281,11 @@ class Mapper::FrameUpdate {
         // A split-off part was observed at least as often as its best-observed
         // voxel; copying the whole object's count would inflate the sum every
         // time the part merges back.
-        split.total_observations = split.cloud.mostObservations();
-        split.seen_by = shareOfSightings(o.seen_by, split.total_observations);
+        const std::uint64_t part_observations = split.cloud.mostObservations();
+        split.seen_by = shareOfSightings(o.seen_by, part_observations);
+        std::uint64_t robots_observations = 0;
+        for (const auto& [robot, sighting] : split.seen_by) robots_observations += sighting.observations;
+        split.total_observations = robots_observations > 0 ? robots_observations : part_observations;
         split.version = 1;
         const ObjectId new_id = map_.insert(std::move(split));
         created_.insert(new_id);

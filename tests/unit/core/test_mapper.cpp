@@ -320,10 +320,21 @@ TEST(Mapper, RefinementSplitsAWronglyMergedPairOfChairs) {
     return d;
   };
 
+  // Every frame from another robot, and the left chair arrives in the last
+  // two frames: its part is observed less often than the merged object has
+  // robots, so it cannot give each of them an observation of their own.
+  ts::SyntheticScene right_only = room();
+  right_only.addBox(right);
+  auto frameOf = [&](int i) {
+    const Eigen::Matrix4d T = viewFrom(i);
+    Frame f = i < 5 ? ts::makeFrame(right_only, T, {ts::detectionOf("Chair", k, T, right)}, i + 1)
+                    : ts::makeFrame(scene, T, {bothChairs(T)}, i + 1);
+    f.robot_id = "robot-" + std::to_string(i);
+    return f;
+  };
   ObjectId merged_id;
   for (int i = 0; i < 6; ++i) {
-    const Eigen::Matrix4d T = viewFrom(i);
-    applyOk(mapper, ts::makeFrame(scene, T, {bothChairs(T)}, i + 1));
+    applyOk(mapper, frameOf(i));
     const MapObject* o = onlyObject(mapper);
     ASSERT_NE(o, nullptr) << "frame " << i << ": expected one merged object, have " << mapper.objects().size();
     EXPECT_EQ(o->merges_since_refinement, i);
@@ -333,8 +344,7 @@ TEST(Mapper, RefinementSplitsAWronglyMergedPairOfChairs) {
   EXPECT_FALSE(allPointsOn(merged, left));
   EXPECT_FALSE(allPointsOn(merged, right));
 
-  const Eigen::Matrix4d T = viewFrom(6);
-  const FrameResult r = applyOk(mapper, ts::makeFrame(scene, T, {bothChairs(T)}, 7));
+  const FrameResult r = applyOk(mapper, frameOf(6));
   ASSERT_EQ(mapper.objects().size(), 2u) << "refinement after the 6th merge splits the object";
   ASSERT_EQ(r.changes.created.size(), 1u);
   EXPECT_EQ(idsOf(r.changes.updated), std::vector<ObjectId>{merged_id}) << "the biggest part keeps the id";
@@ -342,6 +352,9 @@ TEST(Mapper, RefinementSplitsAWronglyMergedPairOfChairs) {
   for (const auto& [id, o] : mapper.objects().objects()) {
     EXPECT_EQ(o.label, "Chair");
     EXPECT_EQ(o.merges_since_refinement, 0);
+    std::uint64_t robots_sum = 0;
+    for (const auto& [robot, sighting] : o.seen_by) robots_sum += sighting.observations;
+    EXPECT_EQ(robots_sum, o.total_observations) << "the robots' observations add up to the object's";
     on_left += allPointsOn(o, left) ? 1 : 0;
     on_right += allPointsOn(o, right) ? 1 : 0;
   }
