@@ -342,6 +342,8 @@ void visitParams(Config& c, Visit&& visit) {
   param("enabled", m.preprocess.outliers.enabled, "remove statistical outliers");
   param("mean_k", m.preprocess.outliers.mean_k, "neighbours per point in the outlier statistics");
   param("stddev_mul", m.preprocess.outliers.stddev_mul, "outliers lie beyond mean + this many standard deviations");
+  param("statistic_cell_m", m.preprocess.outliers.statistic_cell_m,
+        "the points of one cell of this edge share its first point's outlier statistic, m (0 = each its own, as PCL)");
 
   table = "mapper.clustering";
   param("tolerance_m", m.clustering.tolerance_m, "largest gap between points of one cluster, m");

@@ -211,26 +211,43 @@ void removePlanes(const Cloud& points, const PclCloud::Ptr& cloud, PlaneKind kin
   }
 }
 
-// pcl::StatisticalOutlierRemoval's decision on `ids` (ascending indices
-// into `points`): a point goes when its mean distance to its mean_k nearest
-// neighbours (among all voxels, as PCL searches its whole input cloud)
-// exceeds the mean of those distances plus stddev_mul standard deviations.
-// The exact kNN runs on a hash grid (point_grid.h) instead of a kd-tree.
-std::vector<int> statisticalInliers(const Cloud& points, const std::vector<int>& ids, const PreprocessConfig& config) {
-  const int k = config.outliers.mean_k;
-  // The k-th neighbour distance on a surface sampled at the voxel leaf
+}  // namespace
+
+std::vector<int> statisticalInliers(const Cloud& points, const std::vector<int>& ids, const OutlierRemovalConfig& config,
+                                    double point_spacing_m) {
+  const int k = config.mean_k;
+  if (ids.size() < 2) return ids;  // no spread to measure
+  // Which point's statistic each of `ids` takes: its own, or its cell's
+  // first's.
+  std::vector<int> measured;
+  std::vector<std::uint32_t> measured_of(ids.size());
+  if (config.statistic_cell_m > 0.0) {
+    const auto inverse_cell = static_cast<float>(1.0 / config.statistic_cell_m);
+    grid::CellTable cells(ids.size() / 2 + 16);
+    for (std::size_t n = 0; n < ids.size(); ++n) {
+      const std::uint32_t slot = cells.findOrInsert(grid::cellOf(points[static_cast<std::size_t>(ids[n])], inverse_cell));
+      if (slot == measured.size()) measured.push_back(ids[n]);
+      measured_of[n] = slot;
+    }
+  } else {
+    measured = ids;
+    std::iota(measured_of.begin(), measured_of.end(), 0u);
+  }
+  // The k-th neighbour distance on a surface sampled at the point spacing
   // (k + 1 points on a disc of that radius) sizes the grid; only speed
   // depends on it.
-  const double kth_distance_m = config.voxel_leaf_m * std::sqrt((k + 1) / M_PI);
-  const std::vector<float> distances = grid::meanNeighbourDistances(points, ids, k, kth_distance_m);
+  const double kth_distance_m = point_spacing_m * std::sqrt((k + 1) / M_PI);
+  const std::vector<float> measured_distances = grid::meanNeighbourDistances(points, measured, k, kth_distance_m);
+  std::vector<float> distances(ids.size());
+  for (std::size_t n = 0; n < ids.size(); ++n) distances[n] = measured_distances[measured_of[n]];
   double sum = 0.0, sq_sum = 0.0;
   for (float d : distances) {
     sum += d;
     sq_sum += static_cast<double>(d) * d;
   }
   const auto n = static_cast<double>(distances.size());
-  const double stddev = std::sqrt((sq_sum - sum * sum / n) / (n - 1.0));
-  const double threshold = sum / n + config.outliers.stddev_mul * stddev;
+  const double stddev = std::sqrt(std::max(0.0, sq_sum - sum * sum / n) / (n - 1.0));
+  const double threshold = sum / n + config.stddev_mul * stddev;
   std::vector<int> kept;
   kept.reserve(ids.size());
   for (std::size_t i = 0; i < ids.size(); ++i) {
@@ -238,8 +255,6 @@ std::vector<int> statisticalInliers(const Cloud& points, const std::vector<int>&
   }
   return kept;
 }
-
-}  // namespace
 
 Status PreprocessConfig::validate() const {
   if (!(min_range_m >= 0.0) || !(max_range_m > min_range_m)) {
@@ -273,6 +288,9 @@ Status PreprocessConfig::validate() const {
   }
   if (outliers.enabled && (outliers.mean_k <= 0 || !(outliers.stddev_mul > 0.0))) {
     return Status::InvalidArgument("preprocess: outliers.mean_k and outliers.stddev_mul must be > 0");
+  }
+  if (!(outliers.statistic_cell_m >= 0.0) || !std::isfinite(outliers.statistic_cell_m)) {
+    return Status::InvalidArgument("preprocess: outliers.statistic_cell_m must be >= 0 (0: every point its own statistic)");
   }
   return Status::Ok();
 }
@@ -324,7 +342,7 @@ StatusOr<PreprocessedFrame> preprocess(const Frame& frame, const PreprocessConfi
   out.timings.planes_ms = watch.lapMs();
 
   if (config.outliers.enabled && static_cast<int>(rest.size()) > config.outliers.mean_k) {
-    out.object_points = pclb::fromPcl(*voxels, statisticalInliers(voxel_points, rest, config));
+    out.object_points = pclb::fromPcl(*voxels, statisticalInliers(voxel_points, rest, config.outliers, config.voxel_leaf_m));
   } else {
     out.object_points = pclb::fromPcl(*voxels, rest);
   }

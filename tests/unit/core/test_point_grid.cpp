@@ -17,10 +17,12 @@
 #include <map>
 #include <numeric>
 #include <random>
+#include <tuple>
 
 #include "plane_model.h"
 #include "point_grid.h"
 #include "semmap/core/cloud_filters.h"
+#include "semmap/core/preprocess.h"
 #include "semmap/core/segmentation.h"
 
 namespace semmap {
@@ -167,6 +169,81 @@ TEST(PointGrid, MeanNeighbourDistancesEqualPclStatisticalOutlierRemoval) {
       EXPECT_EQ(kept_ours, std::vector<int>(kept_pcl.begin(), kept_pcl.end())) << "seed " << seed << ", kth " << kth;
     }
   }
+}
+
+pcl::Indices pclStatisticalInliers(const Cloud& points, const std::vector<int>& ids, int k, double stddev_mul) {
+  pcl::StatisticalOutlierRemoval<pcl::PointXYZ> sor;
+  sor.setInputCloud(toPcl(points));
+  sor.setIndices(std::make_shared<pcl::Indices>(ids));
+  sor.setMeanK(k);
+  sor.setStddevMulThresh(stddev_mul);
+  pcl::Indices kept;
+  sor.filter(kept);
+  std::sort(kept.begin(), kept.end());
+  return kept;
+}
+
+// The preprocessing stage's filter with every point its own statistic is
+// PCL's filter.
+TEST(StatisticalInliers, WithoutAStatisticCellKeepWhatPclKeeps) {
+  OutlierRemovalConfig config;
+  config.statistic_cell_m = 0.0;
+  for (unsigned seed = 1; seed <= 2; ++seed) {
+    const Cloud points = voxelDownsample(randomScene(seed, 8, 1500, 0.04, 1500), 0.02);
+    std::vector<int> ids;
+    for (int i = 0; i < static_cast<int>(points.size()); i += 3) ids.push_back(i);
+    for (const double stddev_mul : {1.0, 2.0}) {
+      config.stddev_mul = stddev_mul;
+      const std::vector<int> ours = statisticalInliers(points, ids, config, 0.02);
+      const pcl::Indices theirs = pclStatisticalInliers(points, ids, config.mean_k, stddev_mul);
+      EXPECT_LT(ours.size(), ids.size()) << "the scene must have outliers";
+      EXPECT_EQ(ours, std::vector<int>(theirs.begin(), theirs.end())) << "seed " << seed << ", stddev_mul " << stddev_mul;
+    }
+  }
+}
+
+// With the default statistic cell, the points of a cell are kept or removed
+// together, the decisions are mostly PCL's, and a stray point alone in its
+// cell is still judged by its own neighbours.
+TEST(StatisticalInliers, PointsOfOneStatisticCellShareTheirDecision) {
+  const OutlierRemovalConfig config;
+  ASSERT_GT(config.statistic_cell_m, 0.0);
+  Cloud points = voxelDownsample(randomScene(3, 8, 1500, 0.04, 1500), 0.02);
+  const auto stray = static_cast<int>(points.size());
+  points.emplace_back(5.0f, 5.0f, 5.0f);  // far from everything, alone in its cell
+  std::vector<int> ids(points.size());
+  std::iota(ids.begin(), ids.end(), 0);
+  const std::vector<int> kept = statisticalInliers(points, ids, config, 0.02);
+  EXPECT_FALSE(std::binary_search(kept.begin(), kept.end(), stray));
+
+  std::map<std::tuple<int, int, int>, std::pair<int, int>> kept_and_all_by_cell;
+  const auto inverse = static_cast<float>(1.0 / config.statistic_cell_m);
+  for (int i : ids) {
+    const grid::Cell c = grid::cellOf(points[static_cast<std::size_t>(i)], inverse);
+    auto& [kept_in_cell, in_cell] = kept_and_all_by_cell[{c.x, c.y, c.z}];
+    kept_in_cell += std::binary_search(kept.begin(), kept.end(), i) ? 1 : 0;
+    ++in_cell;
+  }
+  std::size_t shared_cells = 0;
+  for (const auto& [cell, counts] : kept_and_all_by_cell) {
+    EXPECT_TRUE(counts.first == 0 || counts.first == counts.second) << "a cell's points split";
+    shared_cells += counts.second > 1 ? 1 : 0;
+  }
+  EXPECT_GT(shared_cells, 100u) << "the scene must have cells of several points";
+
+  const pcl::Indices exact = pclStatisticalInliers(points, ids, config.mean_k, config.stddev_mul);
+  std::vector<int> disagree;
+  std::set_symmetric_difference(kept.begin(), kept.end(), exact.begin(), exact.end(), std::back_inserter(disagree));
+  EXPECT_GT(ids.size() - exact.size(), 100u) << "the scene must have outliers";
+  EXPECT_LT(disagree.size(), ids.size() / 10) << "most decisions are PCL's";
+}
+
+TEST(StatisticalInliers, FewPointsAreAllKept) {
+  const Cloud points = {{0, 0, 0}, {1, 0, 0}, {0, 5, 0}};
+  EXPECT_EQ(statisticalInliers(points, {}, OutlierRemovalConfig{}, 0.02), std::vector<int>{});
+  EXPECT_EQ(statisticalInliers(points, {2}, OutlierRemovalConfig{}, 0.02), std::vector<int>{2});
+  EXPECT_EQ(statisticalInliers(points, {0, 1, 2}, OutlierRemovalConfig{}, 0.02).size(), 3u)
+      << "fewer points than mean_k: no statistic, nothing removed";
 }
 
 // The mean distance to the k nearest by brute force: every distance, ranked.

@@ -227,6 +227,11 @@ TEST(PreprocessConfig, ValidateRejectsBadRanges) {
   c = {};
   c.planes.random_seed = -1;
   EXPECT_EQ(c.validate().code(), StatusCode::kInvalidArgument);
+  c = {};
+  c.outliers.statistic_cell_m = -0.01;
+  EXPECT_EQ(c.validate().code(), StatusCode::kInvalidArgument);
+  c.outliers.statistic_cell_m = 0.0;  // every point its own statistic
+  EXPECT_TRUE(c.validate().ok());
 }
 
 TEST(FindClusters, SeparatesGroupsFartherApartThanTheTolerance) {

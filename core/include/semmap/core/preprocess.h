@@ -65,13 +65,26 @@ struct PlaneRemovalConfig {
 };
 
 struct OutlierRemovalConfig {
-  // PCL StatisticalOutlierRemoval tutorial values; the filter computes what
-  // PCL's does (exact mean kNN distances), on a hash grid.
+  // PCL StatisticalOutlierRemoval tutorial values. With statistic_cell_m 0
+  // the filter decides what PCL's does (exact mean k-NN distance of every
+  // point, on a hash grid).
   static constexpr int kDefaultMeanK = 50;
   static constexpr double kDefaultStddevMul = 1.0;
+  // The points of one cell of this edge (on a grid from the map origin)
+  // share the mean k-NN distance of the first of them: a point's statistic
+  // is taken at 4 cm (two voxel leaves), where a surface's hardly changes,
+  // and a stray point, usually alone in its cell, keeps its own. Issue 7: the
+  // exact statistic was the largest stage of a frame. Measured on
+  // redkitchen (500 frames, plane-sample seeds 12345 and 1-4, semmapctl
+  // eval): 0.04 m gives TP 8-9, FP 12-15, polygon IoU 0.698-0.717,
+  // Hausdorff 0.085-0.096 m, CoM 0.028-0.033 m, outlier removal 3.2-3.3 ms
+  // a frame; 0 (exact) TP 8-9, FP 12-15, IoU 0.676-0.730, Hausdorff
+  // 0.083-0.103 m, CoM 0.026-0.034 m, 6.3-7.3 ms (alternating runs).
+  static constexpr double kDefaultStatisticCellM = 0.04;
   bool enabled = true;
   int mean_k = kDefaultMeanK;
   double stddev_mul = kDefaultStddevMul;
+  double statistic_cell_m = kDefaultStatisticCellM;  // 0: every point its own statistic (exact, as PCL)
 };
 
 struct PreprocessConfig {
@@ -107,5 +120,16 @@ struct PreprocessedFrame {
 
 // Expects a frame that passed validateFrame().
 StatusOr<PreprocessedFrame> preprocess(const Frame& frame, const PreprocessConfig& config);
+
+// The outlier stage on its own: the points of `ids` (ascending indices into
+// `points`) that pcl::StatisticalOutlierRemoval's rule keeps. A point goes
+// when its mean distance to its mean_k nearest neighbours (among all of
+// `points`, as PCL searches its whole input cloud) exceeds the mean of those
+// distances over `ids` plus stddev_mul standard deviations; with a
+// statistic cell, a point's distance is its cell's first point's. Exact k-NN
+// on a hash grid (point_grid.h) instead of a kd-tree; point_spacing_m (the
+// voxel leaf) only sizes that grid. Ascending.
+std::vector<int> statisticalInliers(const Cloud& points, const std::vector<int>& ids, const OutlierRemovalConfig& config,
+                                    double point_spacing_m);
 
 }  // namespace semmap
