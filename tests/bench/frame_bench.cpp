@@ -98,15 +98,28 @@ std::vector<storage::MapFeature> featuresOf(const Mapper& mapper) {
   return features;
 }
 
-// Ours with `config` over the first `total` frames (rejected ones skipped), untimed.
-StatusOr<std::vector<storage::MapFeature>> mapWith(const MapperConfig& config, const tools::Dataset& dataset,
-                                                    std::size_t total) {
+struct MapRun {
+  std::vector<storage::MapFeature> features;
+  std::vector<StageTimings> timings;  // of the applied frames
+};
+
+// Ours with `config` over the first `total` frames (rejected ones skipped).
+StatusOr<MapRun> mapWith(const MapperConfig& config, const tools::Dataset& dataset, std::size_t total) {
   SEMMAP_ASSIGN_OR_RETURN(Mapper mapper, Mapper::create(config));
+  MapRun run;
   for (std::size_t n = 0; n < total; ++n) {
     SEMMAP_ASSIGN_OR_RETURN(const Frame frame, tools::loadFrame(dataset, n));
-    (void)mapper.apply(frame);  // a frame refused here was refused in the timed run too
+    StatusOr<FrameResult> result = mapper.apply(frame);
+    if (result.ok()) run.timings.push_back(result->timings);  // a refused frame was refused in the timed run too
   }
-  return featuresOf(mapper);
+  run.features = featuresOf(mapper);
+  return run;
+}
+
+LatencySummary summarizeStage(const std::vector<StageTimings>& timings, double StageTimings::*stage) {
+  std::vector<double> v;
+  for (const StageTimings& t : timings) v.push_back(t.*stage);
+  return summarize(std::move(v));
 }
 
 Status retainFreedMemory() {
@@ -216,19 +229,33 @@ StatusOr<BenchReport> runFrameBench(const FrameBenchOptions& options) {
   const MapScore reference_score = scoreMap(reference_features, ground_truth);
   j["maps"]["ours"] = {{"objects", ours_score.objects}, {"eval", ours_score.eval}};
   j["maps"]["reference"] = {{"objects", reference_score.objects}, {"eval", reference_score.eval}};
-  std::string other_seeds;
+  std::string extra_maps;  // table lines of the maps made after the timed run
   if (ground_truth && options.seeds > 0) {
     j["maps"]["ours_other_seeds"] = nlohmann::json::array();
     for (std::size_t seed = 1; seed <= options.seeds; ++seed) {
       MapperConfig config = defaults;
       config.preprocess.planes.random_seed = static_cast<int>(seed);
-      StatusOr<std::vector<storage::MapFeature>> features = mapWith(config, *dataset, total);
-      if (!features.ok()) return features.status().withContext("plane-sample seed " + std::to_string(seed));
-      const MapScore score = scoreMap(*features, ground_truth);
+      StatusOr<MapRun> run = mapWith(config, *dataset, total);
+      if (!run.ok()) return run.status().withContext("plane-sample seed " + std::to_string(seed));
+      const MapScore score = scoreMap(run->features, ground_truth);
       j["maps"]["ours_other_seeds"].push_back({{"seed", seed}, {"objects", score.objects}, {"eval", score.eval}});
-      other_seeds += "                   ours, plane-sample seed " + std::to_string(seed) + ": " + score.summary + "\n";
+      extra_maps += "                   ours, plane-sample seed " + std::to_string(seed) + ": " + score.summary + "\n";
       std::cerr << "semmap-bench frame: plane-sample seed " << seed << "/" << options.seeds << " mapped\n";
     }
+    MapperConfig exact = defaults;
+    exact.preprocess.outliers.statistic_cell_m = 0.0;
+    StatusOr<MapRun> run = mapWith(exact, *dataset, total);
+    if (!run.ok()) return run.status().withContext("exact outlier statistic");
+    const MapScore score = scoreMap(run->features, ground_truth);
+    const LatencySummary frame_ms = summarizeStage(run->timings, &StageTimings::total_ms);
+    const LatencySummary outliers_ms = summarizeStage(run->timings, &StageTimings::outliers_ms);
+    j["maps"]["ours_exact_outliers"] = {{"objects", score.objects},
+                                        {"eval", score.eval},
+                                        {"frame_ms", toJson(frame_ms)},
+                                        {"outlier_removal_ms", toJson(outliers_ms)}};
+    extra_maps += "                   ours, exact outlier statistic: " + score.summary + "; frame median " +
+                   fixed(frame_ms.median, 2) + " ms, outlier removal " + fixed(outliers_ms.median, 2) + " ms\n";
+    std::cerr << "semmap-bench frame: exact outlier statistic mapped\n";
   }
 
   std::ostringstream table;
@@ -240,7 +267,7 @@ StatusOr<BenchReport> runFrameBench(const FrameBenchOptions& options) {
         << components.render() << "\n"
         << "map after the run: ours " << ours_score.summary << "\n"
         << "                   reference " << reference_score.summary << "\n"
-        << other_seeds;
+        << extra_maps;
   report.table = table.str();
   return report;
 }

@@ -12,7 +12,9 @@
 //        "reference_components_ms": {"voxel_grid" | "planes" | "outlier_removal" | "visible_area_hull": {...}},
 //        "components_ms": {"voxel_grid" | "planes" | "outlier_removal": {...}},   // ours' same steps
 //        "maps": {"ours" | "reference": {"objects", "eval"},   // eval null without ground_truth.json
-//                 "ours_other_seeds": [{"seed", "objects", "eval"}]}}   // with ground truth and --seeds
+//                 "ours_other_seeds": [{"seed", "objects", "eval"}],   // with ground truth and --seeds
+//                 "ours_exact_outliers": {"objects", "eval", "frame_ms": {...}, "outlier_removal_ms": {...}}}}
+//                    // with ground truth and --seeds: ours with every point's own outlier statistic
 #pragma once
 
 #include <cstddef>
@@ -36,7 +38,10 @@ struct FrameBenchOptions {
   // After the timed run, ours again (untimed) with plane-sample seeds 1 ..
   // seeds instead of the default (PlaneRemovalConfig::random_seed): how far
   // the mapping metrics move with the random subset alone, i.e. what a
-  // change of one or two in TP or FP means. Only with ground truth.
+  // change of one or two in TP or FP means. Only with ground truth. Then,
+  // at the default seed, ours with every point's own outlier statistic
+  // (OutlierRemovalConfig::statistic_cell_m 0, PCL's rule): the map and
+  // frame time the default's 4 cm statistic cell trades against.
   static constexpr std::size_t kDefaultSeeds = 4;
   std::size_t seeds = kDefaultSeeds;
 };

@@ -285,8 +285,20 @@ def main():
             rows.append([side, m["objects"]] + eval_cells(m["eval"]))
         for s in get(frame, "maps", "ours_other_seeds") or []:
             rows.append([f"ours, plane-sample seed {s['seed']}", s["objects"]] + eval_cells(s["eval"]))
+        exact = get(frame, "maps", "ours_exact_outliers")
+        if exact and exact.get("eval"):
+            rows.append(["ours, exact outlier statistic (`statistic_cell_m = 0`)", exact["objects"]] +
+                        eval_cells(exact["eval"]))
         w(table(["map", "objects", "TP", "FP", "polygon IoU", "Hausdorff m", "CoM m"], rows))
         w("")
+        if exact:
+            w("The last row is ours at the default seed with every point's own outlier statistic (PCL's rule; "
+              "`mapper.preprocess.outliers.statistic_cell_m = 0`) instead of the default's one per 4 cm cell: "
+              f"its frame median {f(exact['frame_ms']['median'])} ms, outlier removal "
+              f"{f(exact['outlier_removal_ms']['median'])} ms, against {f(get(frame, 'ours_ms', 'median'))} and "
+              f"{f(get(frame, 'components_ms', 'outlier_removal', 'median'))} ms in the timed run (mapped right "
+              "after it, on the same thread).")
+            w("")
         if frame_retained:
             w("The same frames again with `--retain-freed-memory` (freed memory stays in the process, so buffers "
               "allocated anew every frame do not page-fault again): the difference is what the allocator and the "
