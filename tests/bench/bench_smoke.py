@@ -63,7 +63,8 @@ def check_frame(bench, sample):
     for s in seeds:
         require(s["eval"], {"gt", "tp", "fp", "polygon"}, f"frame.maps.ours_other_seeds[{s['seed']}].eval")
     exact = j["maps"]["ours_exact_outliers"]
-    require(exact, {"objects", "eval", "frame_ms", "outlier_removal_ms"}, "frame.maps.ours_exact_outliers")
+    require(exact, {"objects", "eval", "frame_ms", "outlier_removal_ms", "default_frame_ms",
+                    "default_outlier_removal_ms"}, "frame.maps.ours_exact_outliers")
     require(exact["frame_ms"], SUMMARY_KEYS, "frame.maps.ours_exact_outliers.frame_ms")
     assert exact["frame_ms"]["count"] == 3, f"frame: the exact-statistic map ran {exact['frame_ms']['count']} frames"
     assert j["maps"]["ours"]["objects"] > 0, "frame: three frames of the sample should give objects"

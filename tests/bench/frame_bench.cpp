@@ -103,17 +103,28 @@ struct MapRun {
   std::vector<StageTimings> timings;  // of the applied frames
 };
 
-// Ours with `config` over the first `total` frames (rejected ones skipped).
-StatusOr<MapRun> mapWith(const MapperConfig& config, const tools::Dataset& dataset, std::size_t total) {
-  SEMMAP_ASSIGN_OR_RETURN(Mapper mapper, Mapper::create(config));
-  MapRun run;
+// Ours with each of `configs` over the first `total` frames (rejected ones
+// skipped): every frame goes through each mapper in turn, the order
+// reversed every other frame, so that their stage times see the same phase
+// of the machine and the same caches.
+StatusOr<std::vector<MapRun>> mapAlternating(const std::vector<MapperConfig>& configs, const tools::Dataset& dataset,
+                                             std::size_t total) {
+  std::vector<Mapper> mappers;
+  for (const MapperConfig& config : configs) {
+    SEMMAP_ASSIGN_OR_RETURN(Mapper mapper, Mapper::create(config));
+    mappers.push_back(std::move(mapper));
+  }
+  std::vector<MapRun> runs(configs.size());
   for (std::size_t n = 0; n < total; ++n) {
     SEMMAP_ASSIGN_OR_RETURN(const Frame frame, tools::loadFrame(dataset, n));
-    StatusOr<FrameResult> result = mapper.apply(frame);
-    if (result.ok()) run.timings.push_back(result->timings);  // a refused frame was refused in the timed run too
+    for (std::size_t turn = 0; turn < mappers.size(); ++turn) {
+      const std::size_t m = n % 2 == 0 ? turn : mappers.size() - 1 - turn;
+      StatusOr<FrameResult> result = mappers[m].apply(frame);
+      if (result.ok()) runs[m].timings.push_back(result->timings);  // a refused frame was refused in the timed run too
+    }
   }
-  run.features = featuresOf(mapper);
-  return run;
+  for (std::size_t m = 0; m < mappers.size(); ++m) runs[m].features = featuresOf(mappers[m]);
+  return runs;
 }
 
 LatencySummary summarizeStage(const std::vector<StageTimings>& timings, double StageTimings::*stage) {
@@ -235,26 +246,33 @@ StatusOr<BenchReport> runFrameBench(const FrameBenchOptions& options) {
     for (std::size_t seed = 1; seed <= options.seeds; ++seed) {
       MapperConfig config = defaults;
       config.preprocess.planes.random_seed = static_cast<int>(seed);
-      StatusOr<MapRun> run = mapWith(config, *dataset, total);
-      if (!run.ok()) return run.status().withContext("plane-sample seed " + std::to_string(seed));
-      const MapScore score = scoreMap(run->features, ground_truth);
+      StatusOr<std::vector<MapRun>> runs = mapAlternating({config}, *dataset, total);
+      if (!runs.ok()) return runs.status().withContext("plane-sample seed " + std::to_string(seed));
+      const MapScore score = scoreMap(runs->front().features, ground_truth);
       j["maps"]["ours_other_seeds"].push_back({{"seed", seed}, {"objects", score.objects}, {"eval", score.eval}});
       extra_maps += "                   ours, plane-sample seed " + std::to_string(seed) + ": " + score.summary + "\n";
       std::cerr << "semmap-bench frame: plane-sample seed " << seed << "/" << options.seeds << " mapped\n";
     }
     MapperConfig exact = defaults;
     exact.preprocess.outliers.statistic_cell_m = 0.0;
-    StatusOr<MapRun> run = mapWith(exact, *dataset, total);
-    if (!run.ok()) return run.status().withContext("exact outlier statistic");
-    const MapScore score = scoreMap(run->features, ground_truth);
-    const LatencySummary frame_ms = summarizeStage(run->timings, &StageTimings::total_ms);
-    const LatencySummary outliers_ms = summarizeStage(run->timings, &StageTimings::outliers_ms);
+    StatusOr<std::vector<MapRun>> runs = mapAlternating({defaults, exact}, *dataset, total);
+    if (!runs.ok()) return runs.status().withContext("exact outlier statistic");
+    const MapRun &default_run = (*runs)[0], &exact_run = (*runs)[1];
+    const MapScore score = scoreMap(exact_run.features, ground_truth);
+    const LatencySummary frame_ms = summarizeStage(exact_run.timings, &StageTimings::total_ms);
+    const LatencySummary outliers_ms = summarizeStage(exact_run.timings, &StageTimings::outliers_ms);
+    const LatencySummary default_frame_ms = summarizeStage(default_run.timings, &StageTimings::total_ms);
+    const LatencySummary default_outliers_ms = summarizeStage(default_run.timings, &StageTimings::outliers_ms);
     j["maps"]["ours_exact_outliers"] = {{"objects", score.objects},
                                         {"eval", score.eval},
                                         {"frame_ms", toJson(frame_ms)},
-                                        {"outlier_removal_ms", toJson(outliers_ms)}};
+                                        {"outlier_removal_ms", toJson(outliers_ms)},
+                                        {"default_frame_ms", toJson(default_frame_ms)},
+                                        {"default_outlier_removal_ms", toJson(default_outliers_ms)}};
     extra_maps += "                   ours, exact outlier statistic: " + score.summary + "; frame median " +
-                   fixed(frame_ms.median, 2) + " ms, outlier removal " + fixed(outliers_ms.median, 2) + " ms\n";
+                  fixed(frame_ms.median, 2) + " ms, outlier removal " + fixed(outliers_ms.median, 2) +
+                  " ms (the default, taking the frames in turn with it: " + fixed(default_frame_ms.median, 2) +
+                  " ms, " + fixed(default_outliers_ms.median, 2) + " ms)\n";
     std::cerr << "semmap-bench frame: exact outlier statistic mapped\n";
   }
 

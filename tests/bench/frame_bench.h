@@ -13,8 +13,10 @@
 //        "components_ms": {"voxel_grid" | "planes" | "outlier_removal": {...}},   // ours' same steps
 //        "maps": {"ours" | "reference": {"objects", "eval"},   // eval null without ground_truth.json
 //                 "ours_other_seeds": [{"seed", "objects", "eval"}],   // with ground truth and --seeds
-//                 "ours_exact_outliers": {"objects", "eval", "frame_ms": {...}, "outlier_removal_ms": {...}}}}
-//                    // with ground truth and --seeds: ours with every point's own outlier statistic
+//                 "ours_exact_outliers": {"objects", "eval", "frame_ms": {...}, "outlier_removal_ms": {...},
+//                                         "default_frame_ms": {...}, "default_outlier_removal_ms": {...}}}}
+//                    // with ground truth and --seeds: ours with every point's own outlier statistic, and the
+//                    // default configuration's times in the same run (the two take every frame in turn)
 #pragma once
 
 #include <cstddef>
@@ -40,8 +42,10 @@ struct FrameBenchOptions {
   // the mapping metrics move with the random subset alone, i.e. what a
   // change of one or two in TP or FP means. Only with ground truth. Then,
   // at the default seed, ours with every point's own outlier statistic
-  // (OutlierRemovalConfig::statistic_cell_m 0, PCL's rule): the map and
-  // frame time the default's 4 cm statistic cell trades against.
+  // (OutlierRemovalConfig::statistic_cell_m 0, PCL's rule), taking every
+  // frame in turn with the default configuration: the map and frame time
+  // the default's 4 cm statistic cell trades against, both timed alike
+  // (in the timed run, each of ours' frames follows a reference frame).
   static constexpr std::size_t kDefaultSeeds = 4;
   std::size_t seeds = kDefaultSeeds;
 };

@@ -293,11 +293,15 @@ def main():
         w("")
         if exact:
             w("The last row is ours at the default seed with every point's own outlier statistic (PCL's rule; "
-              "`mapper.preprocess.outliers.statistic_cell_m = 0`) instead of the default's one per 4 cm cell: "
-              f"its frame median {f(exact['frame_ms']['median'])} ms, outlier removal "
-              f"{f(exact['outlier_removal_ms']['median'])} ms, against {f(get(frame, 'ours_ms', 'median'))} and "
-              f"{f(get(frame, 'components_ms', 'outlier_removal', 'median'))} ms in the timed run (mapped right "
-              "after it, on the same thread).")
+              "`mapper.preprocess.outliers.statistic_cell_m = 0`) instead of the default's one per 4 cm cell, mapped "
+              "after the timed run with a default mapper taking every frame in turn (the order swapped every other "
+              f"frame): frame median {f(exact['frame_ms']['median'])} ms against the default's "
+              f"{f(get(exact, 'default_frame_ms', 'median'))} ms, outlier removal "
+              f"{f(exact['outlier_removal_ms']['median'])} ms against "
+              f"{f(get(exact, 'default_outlier_removal_ms', 'median'))} ms." +
+              (" The default's median here is below the timed run's: there each of ours' frames follows a reference "
+               "frame, here one of ours'." if (get(exact, "default_frame_ms", "median") or 1e9) <
+               (get(frame, "ours_ms", "median") or 0) else ""))
             w("")
         if frame_retained:
             w("The same frames again with `--retain-freed-memory` (freed memory stays in the process, so buffers "
