@@ -235,8 +235,12 @@ std::vector<int> statisticalInliers(const Cloud& points, const std::vector<int>&
   }
   // The k-th neighbour distance on a surface sampled at the point spacing
   // (k + 1 points on a disc of that radius) sizes the grid; only speed
-  // depends on it.
-  const double kth_distance_m = point_spacing_m * std::sqrt((k + 1) / M_PI);
+  // depends on it, so a spacing that cannot size one takes the default
+  // voxel leaf's.
+  const double spacing_m = point_spacing_m > 0.0 && std::isfinite(point_spacing_m)
+                               ? point_spacing_m
+                               : PreprocessConfig::kDefaultVoxelLeafM;
+  const double kth_distance_m = spacing_m * std::sqrt((k + 1) / M_PI);
   const std::vector<float> measured_distances = grid::meanNeighbourDistances(points, measured, k, kth_distance_m);
   std::vector<float> distances(ids.size());
   for (std::size_t n = 0; n < ids.size(); ++n) distances[n] = measured_distances[measured_of[n]];

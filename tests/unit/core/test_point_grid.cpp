@@ -14,6 +14,7 @@
 #include <pcl/segmentation/extract_clusters.h>
 
 #include <algorithm>
+#include <limits>
 #include <map>
 #include <numeric>
 #include <random>
@@ -244,6 +245,19 @@ TEST(StatisticalInliers, FewPointsAreAllKept) {
   EXPECT_EQ(statisticalInliers(points, {2}, OutlierRemovalConfig{}, 0.02), std::vector<int>{2});
   EXPECT_EQ(statisticalInliers(points, {0, 1, 2}, OutlierRemovalConfig{}, 0.02).size(), 3u)
       << "fewer points than mean_k: no statistic, nothing removed";
+}
+
+// The spacing only sizes the search grid: any, even one that cannot, gives
+// the same decisions.
+TEST(StatisticalInliers, ThePointSpacingChangesNoDecision) {
+  const Cloud points = voxelDownsample(randomScene(4, 8, 1500, 0.04, 1500), 0.02);
+  std::vector<int> ids(points.size());
+  std::iota(ids.begin(), ids.end(), 0);
+  const std::vector<int> kept = statisticalInliers(points, ids, OutlierRemovalConfig{}, 0.02);
+  EXPECT_LT(kept.size(), ids.size());
+  for (const double spacing : {0.005, 0.1, 0.0, -1.0, std::numeric_limits<double>::infinity()}) {
+    EXPECT_EQ(statisticalInliers(points, ids, OutlierRemovalConfig{}, spacing), kept) << "spacing " << spacing;
+  }
 }
 
 // The mean distance to the k nearest by brute force: every distance, ranked.

@@ -128,7 +128,8 @@ StatusOr<PreprocessedFrame> preprocess(const Frame& frame, const PreprocessConfi
 // distances over `ids` plus stddev_mul standard deviations; with a
 // statistic cell, a point's distance is its cell's first point's. Exact k-NN
 // on a hash grid (point_grid.h) instead of a kd-tree; point_spacing_m (the
-// voxel leaf) only sizes that grid. Ascending.
+// voxel leaf) only sizes that grid. `config` as validate() accepts it.
+// Ascending.
 std::vector<int> statisticalInliers(const Cloud& points, const std::vector<int>& ids, const OutlierRemovalConfig& config,
                                     double point_spacing_m);
 
