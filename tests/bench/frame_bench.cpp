@@ -80,7 +80,8 @@ MapScore scoreMap(const std::vector<storage::MapFeature>& features,
   if (!gt) return s;
   const tools::EvalResult r = tools::evaluate(*gt, features, LabelPolicy::defaults());
   s.eval = tools::evalToJson(r);
-  s.eval.erase("matches");  // per-object detail: semmapctl eval prints it
+  // Per-object scores ("matches") stay: PERFORMANCE.md compares shapes over
+  // the ground-truth objects matched by both this map and the baseline's.
   s.summary += ", TP " + std::to_string(r.tp) + "/" + std::to_string(r.gt) + ", FP " + std::to_string(r.fp);
   if (r.tp > 0) {  // shape scores are over the matches
     s.summary += ", polygon IoU " + fixed(r.polygon.iou.mean, 3) + ", Hausdorff " +

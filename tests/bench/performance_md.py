@@ -56,9 +56,20 @@ def load(directory, name):
 
 # The mapping metrics of the engine before the issue 7 optimisations, from
 # the same benchmark (the first generated docs/PERFORMANCE.md): what "no
-# worse" is measured against.
+# worse" is measured against. "matches": its polygon IoU, Hausdorff m and
+# CoM m per matched ground-truth object (its map replayed again at 7828b5e
+# and scored with `semmapctl eval --json`, which gives the summary above):
+# shape means over two maps' matches compare different objects when the
+# maps match different ones, so shapes are compared over the objects both
+# match.
 BASELINE_MAP = {"source": "7828b5e", "frames": 500, "tp": 9, "fp": 14, "iou": 0.696, "hausdorff_m": 0.089,
-                "com_m": 0.025}
+                "com_m": 0.025,
+                "matches": {"table_1": (0.887, 0.157, 0.048), "chair_1": (0.748, 0.115, 0.024),
+                            "chair_2": (0.660, 0.044, 0.008), "chair_3": (0.588, 0.063, 0.040),
+                            "chair_4": (0.682, 0.163, 0.040), "mug_1": (0.736, 0.057, 0.016),
+                            "mug_2": (0.554, 0.042, 0.012), "box_1": (0.780, 0.092, 0.023),
+                            "remote_1": (0.628, 0.071, 0.018)}}
+SHAPE_METRICS = ("iou", "hausdorff_m", "com_m")
 
 
 METRIC_NAMES = {"tp": "TP", "fp": "FP", "iou": "IoU", "hausdorff_m": "Hausdorff", "com_m": "CoM"}
@@ -73,17 +84,48 @@ def map_metrics(ev):
             "com_m": round(p.get("com_m", {}).get("mean", 0.0), 3)}
 
 
+def common_shapes(ev):
+    """Shape means over the ground-truth objects both this map and the
+    baseline match: (objects, {metric: (this map, baseline)}), or None when
+    the eval has no per-object scores."""
+    matches = {m["gt"]: m["polygon"] for m in ev.get("matches") or []}
+    common = sorted(set(matches) & set(BASELINE_MAP["matches"]))
+    if not matches or not common:
+        return None
+    out = {}
+    for i, k in enumerate(SHAPE_METRICS):
+        now = round(sum(matches[g][k] for g in common) / len(common), 3)
+        before = round(sum(BASELINE_MAP["matches"][g][i] for g in common) / len(common), 3)
+        out[k] = (now, before)
+    return common, out
+
+
 def map_status(ev, seed_evals):
-    """Which metrics are worse than the baseline's, and for those how they
-    vary with the plane-sample seed alone (the other seeds' range)."""
+    """Which metrics are worse than the baseline's (TP and FP as counts,
+    shapes over the objects both maps match), and for those how they vary
+    with the plane-sample seed alone (the other seeds' range)."""
     now = map_metrics(ev)
-    worse = [k for k, up in HIGHER_IS_BETTER.items() if (now[k] < BASELINE_MAP[k] if up else now[k] > BASELINE_MAP[k])]
-    if not worse:
-        return "**met**"
-    text = "not met: " + ", ".join(METRIC_NAMES[k] for k in worse) + " worse"
-    if seed_evals:
+    worse = [k for k in ("tp", "fp") if (now[k] < BASELINE_MAP[k] if HIGHER_IS_BETTER[k] else now[k] > BASELINE_MAP[k])]
+    common = common_shapes(ev)
+    if common is None:  # no per-object scores: the means over all matches
+        worse += [k for k in SHAPE_METRICS
+                  if (now[k] < BASELINE_MAP[k] if HIGHER_IS_BETTER[k] else now[k] > BASELINE_MAP[k])]
+    else:
+        worse += [k for k, (a, b) in common[1].items() if (a < b if HIGHER_IS_BETTER[k] else a > b)]
+    text = "**met**" if not worse else "not met: " + ", ".join(METRIC_NAMES[k] for k in worse) + " worse"
+    if common is not None:
+        objects, shapes = common
+        matched = {m["gt"] for m in ev.get("matches") or []}
+        only_here = sorted(matched - set(BASELINE_MAP["matches"]))
+        only_before = sorted(set(BASELINE_MAP["matches"]) - matched)
+        text += (f" (shapes over the {len(objects)} objects both maps match, this map vs "
+                 f"{BASELINE_MAP['source']}: " +
+                 ", ".join(f"{METRIC_NAMES[k]} {a:g} vs {b:g}" for k, (a, b) in shapes.items()) +
+                 (f"; matched only here: {', '.join(only_here)}" if only_here else "") +
+                 (f"; only by {BASELINE_MAP['source']}: {', '.join(only_before)}" if only_before else "") + ")")
+    if worse and seed_evals:
         others = [map_metrics(e) for e in seed_evals]
-        text += " (with the other plane-sample seeds: " + "; ".join(
+        text += " (with the other plane-sample seeds, over all their matches: " + "; ".join(
             f"{METRIC_NAMES[k]} {min(o[k] for o in others):g} to {max(o[k] for o in others):g}" for k in worse) + ")"
     return text
 
@@ -196,7 +238,7 @@ def main():
         rows.append(["mapping metrics on redkitchen no worse",
                      f"no worse than before the optimisation ({BASELINE_MAP['source']}: TP {BASELINE_MAP['tp']}, "
                      f"FP {BASELINE_MAP['fp']}, IoU {BASELINE_MAP['iou']}, Hausdorff {BASELINE_MAP['hausdorff_m']} m, "
-                     f"CoM {BASELINE_MAP['com_m']} m)",
+                     f"CoM {BASELINE_MAP['com_m']} m; shapes compared over the objects both maps match)",
                      f"TP {cells[0]}, FP {cells[1]}, IoU {cells[2]}, Hausdorff {cells[3]} m, CoM {cells[4]} m "
                      f"({frames} frames)",
                      map_status(ours_eval, seed_evals) if frames == BASELINE_MAP["frames"] else
