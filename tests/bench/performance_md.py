@@ -124,8 +124,16 @@ def map_status(ev, seed_evals):
                  (f"; matched only here: {', '.join(only_here)}" if only_here else "") +
                  (f"; only by {BASELINE_MAP['source']}: {', '.join(only_before)}" if only_before else "") + ")")
     if worse and seed_evals:
-        others = [map_metrics(e) for e in seed_evals]
-        text += " (with the other plane-sample seeds, over all their matches: " + "; ".join(
+        # Each metric as it was judged: counts, or shapes over the objects
+        # each seed's map and the baseline both match.
+        def judged(e):
+            m = map_metrics(e)
+            c = common_shapes(e) if common is not None else None
+            if c is not None:
+                m.update({k: a for k, (a, b) in c[1].items()})
+            return m
+        others = [judged(e) for e in seed_evals]
+        text += " (with the other plane-sample seeds: " + "; ".join(
             f"{METRIC_NAMES[k]} {min(o[k] for o in others):g} to {max(o[k] for o in others):g}" for k in worse) + ")"
     return text
 
