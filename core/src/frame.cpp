@@ -18,6 +18,9 @@ Status FrameLimits::validate() const {
   if (!(rigid_tolerance > 0)) return Status::InvalidArgument("frame limits: rigid_tolerance must be > 0");
   if (max_detections == 0) return Status::InvalidArgument("frame limits: max_detections must be > 0");
   if (max_label_length == 0) return Status::InvalidArgument("frame limits: max_label_length must be > 0");
+  if (!(max_camera_distance_m > 0) || !std::isfinite(max_camera_distance_m)) {
+    return Status::InvalidArgument("frame limits: max_camera_distance_m must be finite and > 0");
+  }
   return Status::Ok();
 }
 
@@ -49,6 +52,14 @@ Status validateFrame(const Frame& frame, const FrameLimits& limits) {
     std::ostringstream m;
     m << at << ": T_map_camera's rotation is not rigid (max |R^T R - I| = " << orthogonality_error
       << ", det = " << R.determinant() << "); send a proper rotation";
+    return Status::InvalidArgument(m.str());
+  }
+  const double camera_distance_m = T.topRightCorner<3, 1>().norm();
+  if (camera_distance_m > limits.max_camera_distance_m) {
+    std::ostringstream m;
+    m << at << ": T_map_camera puts the camera " << camera_distance_m << " m from the map origin, farther than "
+      << limits.max_camera_distance_m << " m (mapper.limits.max_camera_distance_m); is the pose in metres and in "
+      << "the map frame?";
     return Status::InvalidArgument(m.str());
   }
 

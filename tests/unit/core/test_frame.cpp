@@ -92,6 +92,25 @@ TEST(ValidateFrame, RejectsReflection) {
   expectRejected(f, "not rigid");
 }
 
+// A pose in millimetres or in another frame (GPS, a world frame far from
+// the map) puts the camera implausibly far away: refused with the limit's
+// name, not mapped with grid coordinates out of range.
+TEST(ValidateFrame, RejectsACameraFartherFromTheMapOriginThanTheLimit) {
+  Frame f = goodFrame();
+  f.T_map_camera(0, 3) = 0.6 * FrameLimits::kDefaultMaxCameraDistanceM;
+  f.T_map_camera(1, 3) = 0.6 * FrameLimits::kDefaultMaxCameraDistanceM;  // 0.85 of it away: accepted
+  EXPECT_TRUE(validateFrame(f).ok());
+  f.T_map_camera(2, 3) = 0.6 * FrameLimits::kDefaultMaxCameraDistanceM;  // 1.04 of it
+  expectRejected(f, "mapper.limits.max_camera_distance_m");
+  FrameLimits limits;
+  limits.max_camera_distance_m = 10.0;
+  f = goodFrame();
+  f.T_map_camera(0, 3) = 12.0;
+  EXPECT_EQ(validateFrame(f, limits).code(), StatusCode::kInvalidArgument);
+  limits.max_camera_distance_m = 0.0;
+  EXPECT_EQ(limits.validate().code(), StatusCode::kInvalidArgument);
+}
+
 TEST(ValidateFrame, RejectsBadLastRow) {
   Frame f = goodFrame();
   f.T_map_camera(3, 0) = 0.5;

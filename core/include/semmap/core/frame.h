@@ -68,11 +68,17 @@ struct FrameLimits {
   static constexpr double kDefaultRigidTolerance = 1e-3;
   static constexpr std::size_t kDefaultMaxDetections = 256;
   static constexpr std::size_t kDefaultMaxLabelLength = 128;
+  // Farthest camera position from the map origin: 100 km, beyond any
+  // building or campus map. Keeps the grid cell coordinates the pipeline
+  // computes (int32, cells of a millimetre and more) in range, so a pose in
+  // the wrong unit or frame is refused instead of mapped as garbage.
+  static constexpr double kDefaultMaxCameraDistanceM = 1e5;
 
   int max_image_side = kDefaultMaxImageSide;
   double rigid_tolerance = kDefaultRigidTolerance;
   std::size_t max_detections = kDefaultMaxDetections;
   std::size_t max_label_length = kDefaultMaxLabelLength;  // detection labels and the robot id, bytes
+  double max_camera_distance_m = kDefaultMaxCameraDistanceM;
 
   Status validate() const;
 };
