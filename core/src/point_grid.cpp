@@ -343,17 +343,18 @@ CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const in
   }
 }
 
-Cloud voxelCentroids(std::span<const Eigen::Vector3f> points, double leaf_m) {
-  if (points.empty()) return {};
-  const float inverse_leaf = 1.0f / static_cast<float>(leaf_m);
-  CellTable table(points.size() / 8 + 16);
-  std::vector<Eigen::Vector3d> sums;
-  std::vector<std::uint32_t> counts;
-  sums.reserve(points.size() / 8 + 16);
-  counts.reserve(points.size() / 8 + 16);
+VoxelAccumulator::VoxelAccumulator(double leaf_m, std::size_t expected_points)
+    : inverse_leaf_(1.0f / static_cast<float>(leaf_m)), table_(expected_points / 8 + 16) {
+  sums_.reserve(expected_points / 8 + 16);
+  counts_.reserve(expected_points / 8 + 16);
+}
+
+void VoxelAccumulator::add(std::span<const Eigen::Vector3f> points) {
+  if (points.empty()) return;
+  points_added_ += points.size();
   // Consecutive pixels of an image row mostly fall into the same voxel:
   // only a change of voxel needs the hash table.
-  CellBlocks blocks(points, inverse_leaf);
+  CellBlocks blocks(points, inverse_leaf_);
   for (std::size_t first = 0; first < points.size(); first = blocks.next()) {
     for (std::size_t i = first; i < blocks.end();) {
       // The run of points from i in the same voxel, summed (in the points'
@@ -361,12 +362,12 @@ Cloud voxelCentroids(std::span<const Eigen::Vector3f> points, double leaf_m) {
       // vector went through memory, each addition waiting for the last's
       // store (voxel grid 16 % slower on redkitchen frames).
       const Cell c = blocks.cell(i);
-      const std::uint32_t slot = table.findOrInsert(c);
-      if (slot == sums.size()) {
-        sums.emplace_back(Eigen::Vector3d::Zero());
-        counts.push_back(0);
+      const std::uint32_t slot = table_.findOrInsert(c);
+      if (slot == sums_.size()) {
+        sums_.emplace_back(Eigen::Vector3d::Zero());
+        counts_.push_back(0);
       }
-      double x = sums[slot].x(), y = sums[slot].y(), z = sums[slot].z();
+      double x = sums_[slot].x(), y = sums_[slot].y(), z = sums_[slot].z();
       std::size_t end = i;
       do {
         x += static_cast<double>(points[end].x());
@@ -374,16 +375,26 @@ Cloud voxelCentroids(std::span<const Eigen::Vector3f> points, double leaf_m) {
         z += static_cast<double>(points[end].z());
         ++end;
       } while (end < blocks.end() && blocks.cell(end) == c);
-      sums[slot] = {x, y, z};
-      counts[slot] += static_cast<std::uint32_t>(end - i);
+      sums_[slot] = {x, y, z};
+      counts_[slot] += static_cast<std::uint32_t>(end - i);
       i = end;
     }
   }
-  const std::vector<std::uint32_t> order = slotsInCellOrder(table.cells());
+}
+
+Cloud VoxelAccumulator::centroids() const {
+  if (sums_.empty()) return {};
+  const std::vector<std::uint32_t> order = slotsInCellOrder(table_.cells());
   Cloud out;
   out.reserve(order.size());
-  for (std::uint32_t s : order) out.push_back((sums[s] / static_cast<double>(counts[s])).cast<float>());
+  for (std::uint32_t s : order) out.push_back((sums_[s] / static_cast<double>(counts_[s])).cast<float>());
   return out;
+}
+
+Cloud voxelCentroids(std::span<const Eigen::Vector3f> points, double leaf_m) {
+  VoxelAccumulator voxels(leaf_m, points.size());
+  voxels.add(points);
+  return voxels.centroids();
 }
 
 std::vector<std::vector<int>> euclideanClusters(std::span<const Eigen::Vector3f> points, std::span<const int> ids,

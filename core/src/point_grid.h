@@ -207,6 +207,27 @@ class CellIndex {
 // pcl::VoxelGrid with default settings.
 Cloud voxelCentroids(std::span<const Eigen::Vector3f> points, double leaf_m);
 
+// voxelCentroids over points given a chunk at a time (a depth image's rows
+// as they are back-projected, so that the full-resolution cloud is never
+// allocated): the same voxels and centroids as voxelCentroids over the
+// chunks in order.
+class VoxelAccumulator {
+ public:
+  // `expected_points` only sizes the table.
+  VoxelAccumulator(double leaf_m, std::size_t expected_points);
+  void add(std::span<const Eigen::Vector3f> points);
+  std::size_t pointsAdded() const { return points_added_; }
+  // The centroids, in voxelCentroids' order.
+  Cloud centroids() const;
+
+ private:
+  float inverse_leaf_;
+  CellTable table_;
+  std::vector<Eigen::Vector3d> sums_;  // by table slot
+  std::vector<std::uint32_t> counts_;
+  std::size_t points_added_ = 0;
+};
+
 // Connected components of the graph "distance < tolerance_m" over
 // points[ids] (what pcl::EuclideanClusterExtraction computes with a
 // kd-tree): components with min_points..max_points points, each as

@@ -25,16 +25,35 @@ namespace {
 
 using pclb::PclCloud;
 
-// Valid measurements within range, in the map frame, in image order.
-Cloud backProject(const Frame& frame, const PreprocessConfig& config) {
+// The frame's valid measurements within range, in the map frame, voxel
+// downsampled (config.voxel_leaf_m): the voxel grid takes them a chunk of
+// rows at a time as they are back-projected, so the full-resolution cloud
+// (3.7 MB at 640x480) is never allocated. Allocated anew every frame, the
+// heap sometimes handed it back to the kernel in between, and the frame
+// paid its page faults again: transform's p95 was 9 ms against a 0.8 ms
+// median in semmap-bench frame (default heap, 500 redkitchen frames).
+// Fills the transform and voxel timings.
+Cloud backProjectToVoxels(const Frame& frame, const PreprocessConfig& config, std::size_t& input_points,
+                          PreprocessTimings& timings) {
   const PinholeIntrinsics& k = frame.intrinsics;
   const Eigen::Matrix3f R = frame.T_map_camera.topLeftCorner<3, 3>().cast<float>();
   const Eigen::Vector3f t = frame.T_map_camera.topRightCorner<3, 1>().cast<float>();
   // A depth of 0 is "no measurement" (DepthView), also when min_range_m is 0.
   const float min_z = std::max(static_cast<float>(config.min_range_m), std::numeric_limits<float>::min());
   const float max_z = static_cast<float>(config.max_range_m);
-  Cloud cloud;
-  cloud.reserve(static_cast<std::size_t>(k.width) * k.height);
+  const auto width = static_cast<std::size_t>(k.width);
+  constexpr std::size_t kChunkRows = 16;  // 10k points at 640 pixels a row: 120 KB, stays in cache
+  const std::size_t chunk_points = width * kChunkRows;
+  grid::VoxelAccumulator voxels(config.voxel_leaf_m, width * static_cast<std::size_t>(k.height));
+  Cloud chunk;
+  chunk.reserve(chunk_points);
+  Stopwatch watch;
+  auto addChunk = [&] {
+    timings.transform_ms += watch.lapMs();
+    voxels.add(chunk);
+    chunk.clear();
+    timings.voxel_ms += watch.lapMs();
+  };
 
   if (std::holds_alternative<DepthImage>(frame.geometry)) {
     // A row at a time: every pixel's map-frame point in arrays of their own
@@ -45,7 +64,6 @@ Cloud backProject(const Frame& frame, const PreprocessConfig& config) {
     const DepthView depth(frame);
     const float inv_fx = static_cast<float>(1.0 / k.fx), inv_fy = static_cast<float>(1.0 / k.fy);
     const float cx = static_cast<float>(k.cx), cy = static_cast<float>(k.cy);
-    const auto width = static_cast<std::size_t>(k.width);
     std::vector<float> column_offset(width), z(width), x_map(width), y_map(width), z_map(width);
     for (std::size_t u = 0; u < width; ++u) column_offset[u] = static_cast<float>(u) - cx;
     for (int v = 0; v < k.height; ++v) {
@@ -59,16 +77,22 @@ Cloud backProject(const Frame& frame, const PreprocessConfig& config) {
       }
       for (std::size_t u = 0; u < width; ++u) {
         if (z[u] < min_z || z[u] > max_z) continue;
-        cloud.emplace_back(x_map[u], y_map[u], z_map[u]);
+        chunk.emplace_back(x_map[u], y_map[u], z_map[u]);
       }
+      if (chunk.size() + width > chunk_points) addChunk();
     }
   } else {
     for (const Eigen::Vector3f& p : std::get<OrganizedCloud>(frame.geometry).points_camera) {
       if (!p.allFinite() || p.z() < min_z || p.z() > max_z) continue;
-      cloud.push_back(R * p + t);
+      chunk.push_back(R * p + t);
+      if (chunk.size() == chunk_points) addChunk();
     }
   }
-  return cloud;
+  addChunk();
+  input_points = voxels.pointsAdded();
+  Cloud out = voxels.centroids();
+  timings.voxel_ms += watch.lapMs();
+  return out;
 }
 
 enum class PlaneKind { kFloor, kSupport, kWall };
@@ -305,17 +329,13 @@ StatusOr<PreprocessedFrame> preprocess(const Frame& frame, const PreprocessConfi
   static std::once_flag quiet_pcl;
   std::call_once(quiet_pcl, [] { pcl::console::setVerbosityLevel(pcl::console::L_ALWAYS); });
   PreprocessedFrame out;
-  Stopwatch watch;
-  const Cloud cloud = backProject(frame, config);
-  out.input_points = cloud.size();
-  out.timings.transform_ms = watch.lapMs();
-
   // Hash over voxel coordinates (point_grid.h): pcl::VoxelGrid's voxels and
   // centroids without sorting every point.
-  const Cloud voxel_points = grid::voxelCentroids(cloud, config.voxel_leaf_m);
+  const Cloud voxel_points = backProjectToVoxels(frame, config, out.input_points, out.timings);
+  Stopwatch watch;
   const PclCloud::Ptr voxels = pclb::toPcl(voxel_points);  // for PCL's RANSAC
   out.voxel_points = voxels->size();
-  out.timings.voxel_ms = watch.lapMs();
+  out.timings.voxel_ms += watch.lapMs();
 
   // The floor is searched among the low points only (the map's floor is
   // near z = 0), so a large table top can never hide it; then support

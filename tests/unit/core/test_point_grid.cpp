@@ -135,6 +135,23 @@ TEST(PointGrid, VoxelCentroidsEqualPclVoxelGrid) {
   }
 }
 
+// Chunk by chunk, as back-projection feeds it, the voxel grid gives exactly
+// what it gives over the whole cloud at once.
+TEST(PointGrid, VoxelAccumulatorOverChunksEqualsVoxelCentroids) {
+  const Cloud points = randomScene(5, 10, 2000, 0.05, 5000);
+  const Cloud whole = grid::voxelCentroids(points, 0.02);
+  for (const std::size_t chunk : {std::size_t{1}, std::size_t{7}, std::size_t{513}, points.size()}) {
+    grid::VoxelAccumulator voxels(0.02, 100);  // a table far too small at first: it grows
+    voxels.add({});
+    for (std::size_t first = 0; first < points.size(); first += chunk) {
+      voxels.add(std::span<const Eigen::Vector3f>(points).subspan(first, std::min(chunk, points.size() - first)));
+    }
+    EXPECT_EQ(voxels.pointsAdded(), points.size());
+    EXPECT_EQ(voxels.centroids(), whole) << "chunks of " << chunk;
+  }
+  EXPECT_TRUE(grid::VoxelAccumulator(0.02, 0).centroids().empty());
+}
+
 TEST(PointGrid, MeanNeighbourDistancesEqualPclStatisticalOutlierRemoval) {
   constexpr int kK = 50;
   for (unsigned seed = 1; seed <= 2; ++seed) {
