@@ -128,9 +128,11 @@ StatusOr<std::vector<MapRun>> mapAlternating(const std::vector<MapperConfig>& co
   return runs;
 }
 
-LatencySummary summarizeStage(const std::vector<StageTimings>& timings, double StageTimings::*stage) {
+// One stage's times over the frames (ours' StageTimings or the reference's).
+template <typename Timings>
+LatencySummary summarizeStage(const std::vector<Timings>& timings, double Timings::*stage) {
   std::vector<double> v;
-  for (const StageTimings& t : timings) v.push_back(t.*stage);
+  for (const Timings& t : timings) v.push_back(t.*stage);
   return summarize(std::move(v));
 }
 
@@ -200,10 +202,7 @@ StatusOr<BenchReport> runFrameBench(const FrameBenchOptions& options) {
   TextTable stages({"stage", "ours median ms", "ours p95 ms", "reference median ms", "reference p95 ms",
                     "ratio (reference / ours, median)"});
   for (const StageColumn& stage : kStages) {
-    std::vector<double> a, b;
-    for (const StageTimings& t : ours) a.push_back(t.*stage.ours);
-    for (const ReferenceTimings& t : theirs) b.push_back(t.*stage.reference);
-    const LatencySummary sa = summarize(std::move(a)), sb = summarize(std::move(b));
+    const LatencySummary sa = summarizeStage(ours, stage.ours), sb = summarizeStage(theirs, stage.reference);
     j["stages"][stage.name] = {
         {"ours_ms", toJson(sa)}, {"reference_ms", toJson(sb)}, {"ratio_median", ratio(sb.median, sa.median)}};
     stages.addRow({stage.name, fixed(sa.median, 2), fixed(sa.p95, 2), fixed(sb.median, 2), fixed(sb.p95, 2),
@@ -216,17 +215,13 @@ StatusOr<BenchReport> runFrameBench(const FrameBenchOptions& options) {
   TextTable components({"reference component", "median ms", "p95 ms", "ours median ms", "ours p95 ms",
                          "ratio (reference / ours, median)"});
   for (const ComponentColumn& c : kReferenceComponents) {
-    std::vector<double> v;
-    for (const ReferenceTimings& t : theirs) v.push_back(t.*c.reference);
-    const LatencySummary s = summarize(std::move(v));
+    const LatencySummary s = summarizeStage(theirs, c.reference);
     j["reference_components_ms"][c.name] = toJson(s);
     if (!c.ours) {
       components.addRow({c.title, fixed(s.median, 2), fixed(s.p95, 2), "-", "-", "-"});
       continue;
     }
-    std::vector<double> w;
-    for (const StageTimings& t : ours) w.push_back(t.*c.ours);
-    const LatencySummary so = summarize(std::move(w));
+    const LatencySummary so = summarizeStage(ours, c.ours);
     j["components_ms"][c.name] = toJson(so);
     components.addRow({c.title, fixed(s.median, 2), fixed(s.p95, 2), fixed(so.median, 2), fixed(so.p95, 2),
                        fixed(ratio(s.median, so.median), 2)});

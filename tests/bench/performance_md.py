@@ -100,18 +100,21 @@ def common_shapes(ev):
     return common, out
 
 
+def is_worse(metric, value, baseline):
+    return value < baseline if HIGHER_IS_BETTER[metric] else value > baseline
+
+
 def map_status(ev, seed_evals):
     """Which metrics are worse than the baseline's (TP and FP as counts,
     shapes over the objects both maps match), and for those how they vary
     with the plane-sample seed alone (the other seeds' range)."""
     now = map_metrics(ev)
-    worse = [k for k in ("tp", "fp") if (now[k] < BASELINE_MAP[k] if HIGHER_IS_BETTER[k] else now[k] > BASELINE_MAP[k])]
+    worse = [k for k in ("tp", "fp") if is_worse(k, now[k], BASELINE_MAP[k])]
     common = common_shapes(ev)
     if common is None:  # no per-object scores: the means over all matches
-        worse += [k for k in SHAPE_METRICS
-                  if (now[k] < BASELINE_MAP[k] if HIGHER_IS_BETTER[k] else now[k] > BASELINE_MAP[k])]
+        worse += [k for k in SHAPE_METRICS if is_worse(k, now[k], BASELINE_MAP[k])]
     else:
-        worse += [k for k, (a, b) in common[1].items() if (a < b if HIGHER_IS_BETTER[k] else a > b)]
+        worse += [k for k, (a, b) in common[1].items() if is_worse(k, a, b)]
     text = "**met**" if not worse else "not met: " + ", ".join(METRIC_NAMES[k] for k in worse) + " worse"
     if common is not None:
         objects, shapes = common
