@@ -450,22 +450,38 @@ std::vector<std::vector<int>> euclideanClusters(std::span<const Eigen::Vector3f>
       }
     }
   };
+  // First every cell's own links, so that the second pass finds most cells
+  // whole (a cell of edge = tolerance on a surface usually is): two whole
+  // cells then need one root comparison, and a link only when they are
+  // still apart.
   for (std::size_t s = 0; s < index.cellCount(); ++s) {
-    const std::uint32_t b0 = index.begin(s), e0 = index.end(s);
-    for (std::uint32_t a = b0; a < e0; ++a) {
-      for (std::uint32_t b = a + 1; b < e0; ++b) {
+    for (std::uint32_t a = index.begin(s); a < index.end(s); ++a) {
+      for (std::uint32_t b = a + 1; b < index.end(s); ++b) {
         if (near(a, b)) join(a, b);
       }
     }
+  }
+  for (std::size_t s = 0; s < index.cellCount(); ++s) {
+    const std::uint32_t b0 = index.begin(s), e0 = index.end(s);
     const Cell& c = index.cell(s);
     for (const auto& o : kForwardOffsets) {
       const std::uint32_t t = index.slotOf(offset(c, o[0], o[1], o[2]));
       if (t == CellTable::kEmpty) continue;
       // Only links between different components change the result: a cell
       // that is one component needs one link per component of the other.
-      if (isWhole(s)) {
+      const bool s_whole = isWhole(s), t_whole = isWhole(t);
+      if (s_whole && t_whole) {
+        if (root(b0) == root(index.begin(t))) continue;
+        [&] {
+          for (std::uint32_t a = b0; a < e0; ++a) {
+            for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) {
+              if (near(a, b)) return join(a, b);
+            }
+          }
+        }();
+      } else if (s_whole) {
         linkToWhole(s, t);
-      } else if (isWhole(t)) {
+      } else if (t_whole) {
         linkToWhole(t, s);
       } else {
         for (std::uint32_t a = b0; a < e0; ++a) {
