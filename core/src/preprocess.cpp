@@ -97,13 +97,16 @@ Cloud backProjectToVoxels(const Frame& frame, const PreprocessConfig& config, st
 
 enum class PlaneKind { kFloor, kSupport, kWall };
 
-// The pieces of a plane's inliers that are the surface itself. The plane
-// counts only if its largest connected piece has at least `min_points`; then
-// every piece of at least min_piece_points whose narrow side (in the plane)
-// is at least min_piece_width_m and whose voxels fill at least
-// min_piece_fill of its outline belongs to it: a table top or wall split by
-// what stands in front of it stays one surface, while a slice through an
-// object (a backrest at table height) goes back to the object points.
+// The pieces of a plane's inliers that are the surface itself: every
+// connected piece of at least min_piece_points whose narrow side (in the
+// plane) is at least min_piece_width_m and whose voxels fill at least
+// min_piece_fill of its outline. A table top or wall split by what stands in
+// front of it stays one surface, while a slice through an object (a
+// backrest at table height) goes back to the object points. The plane counts
+// only if its largest such piece has at least `min_points`: a plane through
+// table legs and the foot of boxes (a band above the floor) has a large
+// piece, but a sparse one, and its small pieces that pass (a box's two faces
+// cut at one height) are not a surface on their own.
 std::vector<int> surfacePieces(const Cloud& cloud, const pcl::Indices& inliers, const pcl::ModelCoefficients& plane,
                                const PlaneRemovalConfig& config, int min_points, double voxel_leaf_m) {
   // Connected pieces on a hash grid (point_grid.h): the same components as
@@ -111,7 +114,7 @@ std::vector<int> surfacePieces(const Cloud& cloud, const pcl::Indices& inliers, 
   const std::vector<std::vector<int>> pieces =  // largest first
       grid::euclideanClusters(cloud, inliers, config.component_tolerance_m, std::max(1, config.min_piece_points),
                               std::numeric_limits<int>::max());
-  if (pieces.empty() || static_cast<int>(pieces.front().size()) < min_points) return {};
+  bool has_large_surface = false;
 
   // In-plane 2D axes: xy for a horizontal plane; the horizontal direction
   // along the plane and z for a vertical one.
@@ -124,7 +127,8 @@ std::vector<int> surfacePieces(const Cloud& cloud, const pcl::Indices& inliers, 
   }
   const double leaf_area = voxel_leaf_m * voxel_leaf_m;
   std::vector<int> out;
-  for (const auto& piece : pieces) {
+  for (const auto& piece : pieces) {  // largest first
+    if (!has_large_surface && static_cast<int>(piece.size()) < min_points) return {};
     std::vector<Point2> in_plane;
     in_plane.reserve(piece.size());
     for (int i : piece) {
@@ -137,6 +141,7 @@ std::vector<int> surfacePieces(const Cloud& cloud, const pcl::Indices& inliers, 
     // top edge and sides cut by a wall's band) is a sparse frame around it.
     if (static_cast<double>(piece.size()) * leaf_area < config.min_piece_fill * polygonArea(hull)) continue;
     out.insert(out.end(), piece.begin(), piece.end());
+    has_large_surface = true;  // the largest piece that passes has min_points (see above)
   }
   return out;
 }
