@@ -1,6 +1,7 @@
 // Private: PCL's axis-constrained plane models for RANSAC with a faster
-// inlier count and selection, bit-identical to PCL's. Included by
-// preprocess.cpp and the unit test that checks them against PCL's.
+// inlier count and selection, bit-identical to PCL's, and the random subset
+// RANSAC scores on. Included by preprocess.cpp and the unit test that checks
+// them.
 #pragma once
 
 #include <pcl/point_cloud.h>
@@ -8,9 +9,11 @@
 #include <pcl/sample_consensus/sac_model_parallel_plane.h>
 #include <pcl/sample_consensus/sac_model_perpendicular_plane.h>
 
+#include <bit>
 #include <cmath>
 #include <cstdint>
 #include <memory>
+#include <random>
 #include <utility>
 #include <vector>
 
@@ -108,6 +111,33 @@ class ContiguousPlaneModel final : public Base {
   std::vector<float> x_, y_, z_;
   mutable std::vector<float> distances_;  // scratch of the const count
 };
+
+// `count` of `values` (fewer than there are), every subset equally likely,
+// in their order. Floyd's algorithm draws `count` positions (one random
+// number each), marked in a bitmap and read back in order: std::sample's
+// selection sampling draws one per value, and the values are the plane's
+// candidates, often ten times the sample.
+inline std::vector<int> sampleInOrder(const std::vector<int>& values, std::size_t count, std::mt19937& rng) {
+  const std::size_t n = values.size();
+  std::vector<std::uint64_t> taken((n + 63) / 64, 0);
+  auto take = [&](std::size_t i) {  // false if already taken
+    const std::uint64_t bit = std::uint64_t{1} << (i % 64);
+    const bool fresh = (taken[i / 64] & bit) == 0;
+    taken[i / 64] |= bit;
+    return fresh;
+  };
+  for (std::size_t j = n - count; j < n; ++j) {
+    if (!take(std::uniform_int_distribution<std::size_t>(0, j)(rng))) take(j);
+  }
+  std::vector<int> out;
+  out.reserve(count);
+  for (std::size_t w = 0; w < taken.size(); ++w) {
+    for (std::uint64_t bits = taken[w]; bits != 0; bits &= bits - 1) {
+      out.push_back(values[w * 64 + static_cast<std::size_t>(std::countr_zero(bits))]);
+    }
+  }
+  return out;
+}
 
 using ContiguousPerpendicularPlane =
     ContiguousPlaneModel<pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ>>;

@@ -168,9 +168,8 @@ std::optional<FittedPlane> fitPlane(const PclCloud::Ptr& cloud, const std::vecto
   const auto sample_size = static_cast<std::size_t>(config.ransac_sample_points);
   auto scored = std::make_shared<pcl::Indices>();
   if (sample_size > 0 && candidates.size() > sample_size) {
-    scored->reserve(sample_size);
     std::mt19937 rng(static_cast<std::uint32_t>(config.random_seed));
-    std::sample(candidates.begin(), candidates.end(), std::back_inserter(*scored), sample_size, rng);
+    *scored = sampleInOrder(candidates, sample_size, rng);
   } else {
     *scored = candidates;
   }

@@ -2,7 +2,7 @@
 // what the PCL components give: voxel centroids as pcl::VoxelGrid, clusters
 // as pcl::EuclideanClusterExtraction, mean k-nearest-neighbour distances as
 // pcl::StatisticalOutlierRemoval uses them; the plane models' inlier count
-// (core/src/plane_model.h) is PCL's. Random clouds of several
+// (core/src/plane_model.h) is PCL's and its sample is uniform. Random clouds of several
 // densities (uniform noise, clumps, a noisy plane), fixed seeds.
 #include <gtest/gtest.h>
 #include <pcl/filters/statistical_outlier_removal.h>
@@ -440,6 +440,39 @@ TEST(PlaneModel, HorizontalPlaneCountIsPcls) {
 
 TEST(PlaneModel, VerticalPlaneCountIsPcls) {
   expectPclCount<ContiguousParallelPlane, pcl::SampleConsensusModelParallelPlane<pcl::PointXYZ>>(10.0);
+}
+
+
+TEST(PlaneModel, SampleIsOrderedDistinctAndUniform) {
+  std::vector<int> values(1000);
+  std::iota(values.begin(), values.end(), 0);
+  for (int& v : values) v = 3 * v + 7;  // values, not positions, come back
+  std::mt19937 rng(12345);
+  std::vector<int> taken(values.size(), 0);
+  constexpr int kDraws = 2000;
+  for (int draw = 0; draw < kDraws; ++draw) {
+    const std::vector<int> sample = sampleInOrder(values, 100, rng);
+    ASSERT_EQ(sample.size(), 100u);
+    ASSERT_TRUE(std::adjacent_find(sample.begin(), sample.end(), std::greater_equal<int>()) == sample.end())
+        << "not strictly ascending";
+    for (int v : sample) {
+      ASSERT_EQ((v - 7) % 3, 0);
+      ++taken[static_cast<std::size_t>((v - 7) / 3)];
+    }
+  }
+  // Each value is in a sample with probability 0.1: 200 of 2000 draws
+  // expected, standard deviation 13.4; the first and the last ones too
+  // (Floyd's algorithm treats the last positions differently).
+  for (std::size_t i = 0; i < taken.size(); ++i) EXPECT_NEAR(taken[i], 200, 70) << "value " << i;
+
+  // Every 2 of 4 equally often: 6 subsets, 6000 draws.
+  std::map<std::vector<int>, int> subsets;
+  for (int draw = 0; draw < 6000; ++draw) ++subsets[sampleInOrder({1, 2, 3, 4}, 2, rng)];
+  ASSERT_EQ(subsets.size(), 6u);
+  for (const auto& [subset, n] : subsets) EXPECT_NEAR(n, 1000, 150);
+  // count 0 and count n - 1 are the edges of the range.
+  EXPECT_TRUE(sampleInOrder(values, 0, rng).empty());
+  EXPECT_EQ(sampleInOrder(values, values.size() - 1, rng).size(), values.size() - 1);
 }
 
 }  // namespace

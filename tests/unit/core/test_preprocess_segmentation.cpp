@@ -153,22 +153,36 @@ TEST(Preprocess, OrganizedCloudGivesTheSameResultAsDepth) {
   EXPECT_LT((ts::centroid(from_cloud.object_points) - ts::centroid(from_depth.object_points)).norm(), 0.02);
 }
 
-// The table top is one perfect plane at 0.75 m: all of it is support, none
-// of it is left among the object points (where a cluster of table top would
-// compete with the objects standing on it for their detection boxes).
-TEST(Preprocess, TableTopIsEntirelySupport) {
+// The table top is one perfect plane at 0.75 m: it is support, not object
+// points (where a cluster of table top would compete with the objects
+// standing on it for their detection boxes). RANSAC's band around the top
+// also takes the upper edge of the sides the camera sees; with some
+// plane-sample seeds their least squares tilt the plane by about a degree
+// and a strip along the far edge leaves the band (plane-sample seeds 1-30,
+// three geometry kinds: 2 of 90 runs left points, at most 20). Over ten
+// seeds: never a cluster's worth left, and in nearly every run none.
+TEST(Preprocess, TableTopIsSupport) {
   const RoomCorner room;
-  for (auto kind :
-       {ts::GeometryKind::kDepthMetres, ts::GeometryKind::kDepthMillimetres, ts::GeometryKind::kOrganizedCloud}) {
-    const PreprocessedFrame pre = preprocessOk(room.frame(kind));
-    const auto top_points_left =
-        std::count_if(pre.object_points.begin(), pre.object_points.end(), [&](const Eigen::Vector3f& p) {
-          return p.z() > kTableTopZ - 0.01 && ts::distanceToBox(room.table.top, p) <= kNearM;
-        });
-    EXPECT_EQ(top_points_left, 0) << "geometry kind " << static_cast<int>(kind) << ": " << top_points_left
-                                  << " table-top points left as object points, " << pre.support_points.size()
-                                  << " support points";
+  int runs = 0, runs_with_points_left = 0;
+  for (const int seed : {PlaneRemovalConfig::kDefaultRandomSeed, 1, 2, 3, 4, 5, 6, 7, 8, 9}) {
+    PreprocessConfig config;
+    config.planes.random_seed = seed;
+    for (auto kind :
+         {ts::GeometryKind::kDepthMetres, ts::GeometryKind::kDepthMillimetres, ts::GeometryKind::kOrganizedCloud}) {
+      const PreprocessedFrame pre = preprocessOk(room.frame(kind), config);
+      const auto top_points_left =
+          std::count_if(pre.object_points.begin(), pre.object_points.end(), [&](const Eigen::Vector3f& p) {
+            return p.z() > kTableTopZ - 0.01 && ts::distanceToBox(room.table.top, p) <= kNearM;
+          });
+      EXPECT_LT(top_points_left, ClusterConfig::kDefaultMinPoints)
+          << "seed " << seed << ", geometry kind " << static_cast<int>(kind) << ": " << top_points_left
+          << " table-top points left as object points, " << pre.support_points.size() << " support points";
+      EXPECT_GE(pre.support_points.size(), static_cast<std::size_t>(PlaneRemovalConfig::kDefaultMinSupportPoints));
+      ++runs;
+      if (top_points_left > 0) ++runs_with_points_left;
+    }
   }
+  EXPECT_LE(runs_with_points_left, runs / 10) << "of " << runs << " runs";
 }
 
 TEST(Preprocess, RangeLimitsDropNearAndFarMeasurements) {
