@@ -328,10 +328,10 @@ void visitParams(Config& c, Visit&& visit) {
   param("max_iterations", planes.max_iterations, "RANSAC draws per plane");
   param("axis_tolerance_deg", planes.axis_tolerance_deg, "how far a plane may tilt from horizontal or vertical, deg");
   param("floor_max_height_m", planes.floor_max_height_m, "a horizontal plane below this height is the floor, m");
-  param("min_floor_points", planes.min_floor_points, "voxels the floor's largest piece needs");
+  param("min_floor_points", planes.min_floor_points, "voxels the floor's largest surface piece needs");
   param("min_support_points", planes.min_support_points,
-        "voxels a support surface's (table top's) largest piece needs");
-  param("min_wall_points", planes.min_wall_points, "voxels a wall's largest piece needs");
+        "voxels a support surface's (table top's) largest surface piece needs");
+  param("min_wall_points", planes.min_wall_points, "voxels a wall's largest surface piece needs");
   param("max_planes", planes.max_planes, "planes removed per orientation and frame");
   param("ransac_sample_points", planes.ransac_sample_points,
         "score RANSAC hypotheses on this many random points, inliers then among all (0 = all points, faster when set)");

@@ -51,13 +51,14 @@ struct PlaneRemovalConfig {
   int max_planes = kDefaultMaxPlanes;
   int ransac_sample_points = kDefaultRansacSamplePoints;
   int random_seed = kDefaultRandomSeed;
-  // A plane counts when its largest connected piece of inliers has the
-  // min_*_points above; then all its pieces with at least min_piece_points,
-  // a narrow side of at least min_piece_width_m and voxels filling at least
-  // min_piece_fill of their outline are removed with it. A table top or a
-  // wall split by what stands in front of it stays one surface, while a
-  // slice through an object (a backrest at table height, a box cut by a
-  // wall's band) goes back to the object points.
+  // A plane's surface pieces are its connected pieces of inliers with at
+  // least min_piece_points, a narrow side of at least min_piece_width_m and
+  // voxels filling at least min_piece_fill of their outline; the plane
+  // counts when its largest surface piece has the min_*_points above, and
+  // then all its surface pieces are removed. A table top or a wall split by
+  // what stands in front of it stays one surface, while a slice through an
+  // object (a backrest at table height, a box cut by a wall's band) goes
+  // back to the object points.
   double component_tolerance_m = kDefaultComponentToleranceM;
   int min_piece_points = kDefaultMinPiecePoints;
   double min_piece_width_m = kDefaultMinPieceWidthM;
