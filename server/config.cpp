@@ -314,7 +314,7 @@ void visitParams(Config& c, Visit&& visit) {
   param("max_image_side", m.limits.max_image_side, "largest image width or height accepted, pixels");
   param("rigid_tolerance", m.limits.rigid_tolerance, "largest entry of |R^T R - I| accepted in a camera pose");
   param("max_camera_distance_m", m.limits.max_camera_distance_m,
-        "farthest camera position from the map origin accepted, m");
+        "farthest camera position from the map origin accepted, m (at most 1e6)");
   param("max_detections", m.limits.max_detections, "most detections accepted per frame");
   param("max_label_length", m.limits.max_label_length, "longest detection label (and robot id) accepted, bytes");
 

@@ -18,8 +18,9 @@ Status FrameLimits::validate() const {
   if (!(rigid_tolerance > 0)) return Status::InvalidArgument("frame limits: rigid_tolerance must be > 0");
   if (max_detections == 0) return Status::InvalidArgument("frame limits: max_detections must be > 0");
   if (max_label_length == 0) return Status::InvalidArgument("frame limits: max_label_length must be > 0");
-  if (!(max_camera_distance_m > 0) || !std::isfinite(max_camera_distance_m)) {
-    return Status::InvalidArgument("frame limits: max_camera_distance_m must be finite and > 0");
+  if (!(max_camera_distance_m > 0) || !(max_camera_distance_m <= kMaxCoordinateM / 2)) {
+    static_assert(kMaxCoordinateM / 2 == 1e6, "the message says 1e6");
+    return Status::InvalidArgument("frame limits: max_camera_distance_m must be > 0 and <= 1e6 m (grid cells are int32)");
   }
   return Status::Ok();
 }

@@ -14,7 +14,9 @@
 namespace semmap {
 
 Status AssociationConfig::validate() const {
-  if (!(merge_voxel_leaf_m > 0.0)) return Status::InvalidArgument("association: merge_voxel_leaf_m must be > 0");
+  if (!(merge_voxel_leaf_m >= kMinCellSizeM)) {
+    return Status::InvalidArgument("association: merge_voxel_leaf_m must be >= 0.001 m");
+  }
   return Status::Ok();
 }
 

@@ -289,10 +289,13 @@ std::vector<int> statisticalInliers(const Cloud& points, const std::vector<int>&
 }
 
 Status PreprocessConfig::validate() const {
-  if (!(min_range_m >= 0.0) || !(max_range_m > min_range_m)) {
-    return Status::InvalidArgument("preprocess: need 0 <= min_range_m < max_range_m");
+  if (!(min_range_m >= 0.0) || !(max_range_m > min_range_m) || !(max_range_m <= kMaxCoordinateM / 2)) {
+    static_assert(kMaxCoordinateM / 2 == 1e6, "the message says 1e6");
+    return Status::InvalidArgument("preprocess: need 0 <= min_range_m < max_range_m <= 1e6 m");
   }
-  if (!(voxel_leaf_m > 0.0)) return Status::InvalidArgument("preprocess: voxel_leaf_m must be > 0");
+  // Grid cells of less than a millimetre could overflow their int32 coordinates (types.h).
+  static_assert(kMinCellSizeM == 0.001, "the messages say 0.001 m");
+  if (!(voxel_leaf_m >= kMinCellSizeM)) return Status::InvalidArgument("preprocess: voxel_leaf_m must be >= 0.001 m");
   if (!(planes.distance_threshold_m > 0.0)) {
     return Status::InvalidArgument("preprocess: planes.distance_threshold_m must be > 0");
   }
@@ -305,8 +308,8 @@ Status PreprocessConfig::validate() const {
   if (planes.min_floor_points <= 0 || planes.min_support_points <= 0 || planes.min_wall_points <= 0) {
     return Status::InvalidArgument("preprocess: planes.min_*_points must be > 0");
   }
-  if (!(planes.component_tolerance_m > 0.0)) {
-    return Status::InvalidArgument("preprocess: planes.component_tolerance_m must be > 0");
+  if (!(planes.component_tolerance_m >= kMinCellSizeM)) {
+    return Status::InvalidArgument("preprocess: planes.component_tolerance_m must be >= 0.001 m");
   }
   if (planes.ransac_sample_points < 0 || (planes.ransac_sample_points > 0 && planes.ransac_sample_points < 3)) {
     return Status::InvalidArgument("preprocess: planes.ransac_sample_points must be 0 (all points) or >= 3");
@@ -321,8 +324,10 @@ Status PreprocessConfig::validate() const {
   if (outliers.enabled && (outliers.mean_k <= 0 || !(outliers.stddev_mul > 0.0))) {
     return Status::InvalidArgument("preprocess: outliers.mean_k and outliers.stddev_mul must be > 0");
   }
-  if (!(outliers.statistic_cell_m >= 0.0) || !std::isfinite(outliers.statistic_cell_m)) {
-    return Status::InvalidArgument("preprocess: outliers.statistic_cell_m must be >= 0 (0: every point its own statistic)");
+  if (!(outliers.statistic_cell_m == 0.0 || outliers.statistic_cell_m >= kMinCellSizeM) ||
+      !std::isfinite(outliers.statistic_cell_m)) {
+    return Status::InvalidArgument(
+        "preprocess: outliers.statistic_cell_m must be 0 (every point its own statistic) or >= 0.001 m");
   }
   return Status::Ok();
 }

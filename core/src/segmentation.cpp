@@ -7,7 +7,7 @@
 namespace semmap {
 
 Status ClusterConfig::validate() const {
-  if (!(tolerance_m > 0.0)) return Status::InvalidArgument("clustering: tolerance_m must be > 0");
+  if (!(tolerance_m >= kMinCellSizeM)) return Status::InvalidArgument("clustering: tolerance_m must be >= 0.001 m");
   if (min_points < 1 || max_points < min_points) {
     return Status::InvalidArgument("clustering: need 1 <= min_points <= max_points");
   }

@@ -109,6 +109,10 @@ TEST(ValidateFrame, RejectsACameraFartherFromTheMapOriginThanTheLimit) {
   EXPECT_EQ(validateFrame(f, limits).code(), StatusCode::kInvalidArgument);
   limits.max_camera_distance_m = 0.0;
   EXPECT_EQ(limits.validate().code(), StatusCode::kInvalidArgument);
+  limits.max_camera_distance_m = kMaxCoordinateM / 2;  // grid cells of 1 mm still fit int32
+  EXPECT_TRUE(limits.validate().ok());
+  limits.max_camera_distance_m = kMaxCoordinateM;
+  EXPECT_EQ(limits.validate().code(), StatusCode::kInvalidArgument);
 }
 
 TEST(ValidateFrame, RejectsBadLastRow) {

@@ -6,6 +6,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "semmap/core/preprocess.h"
 #include "semmap/core/segmentation.h"
@@ -246,6 +247,27 @@ TEST(PreprocessConfig, ValidateRejectsBadRanges) {
   EXPECT_EQ(c.validate().code(), StatusCode::kInvalidArgument);
   c.outliers.statistic_cell_m = 0.0;  // every point its own statistic
   EXPECT_TRUE(c.validate().ok());
+  // Cells under a millimetre could overflow the grids' int32 cell
+  // coordinates; so could points farther than the coordinate bound.
+  c = {};
+  c.voxel_leaf_m = 0.0005;
+  EXPECT_EQ(c.validate().code(), StatusCode::kInvalidArgument);
+  c.voxel_leaf_m = kMinCellSizeM;
+  EXPECT_TRUE(c.validate().ok());
+  c = {};
+  c.outliers.statistic_cell_m = 1e-6;
+  EXPECT_EQ(c.validate().code(), StatusCode::kInvalidArgument);
+  c = {};
+  c.planes.component_tolerance_m = 1e-6;
+  EXPECT_EQ(c.validate().code(), StatusCode::kInvalidArgument);
+  c = {};
+  c.max_range_m = std::numeric_limits<double>::infinity();
+  EXPECT_EQ(c.validate().code(), StatusCode::kInvalidArgument);
+  c.max_range_m = kMaxCoordinateM;
+  EXPECT_EQ(c.validate().code(), StatusCode::kInvalidArgument);
+  ClusterConfig clustering;
+  clustering.tolerance_m = 1e-6;
+  EXPECT_EQ(clustering.validate().code(), StatusCode::kInvalidArgument);
 }
 
 TEST(FindClusters, SeparatesGroupsFartherApartThanTheTolerance) {

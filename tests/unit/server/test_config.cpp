@@ -449,12 +449,12 @@ TEST(ConfigValidate, BadValuesAreRejectedWithTheFieldNamed) {
   EXPECT_THAT(parseError({"--server.shutdown_grace_s=-1"}), HasSubstr("server.shutdown_grace_s must be > 0"));
   EXPECT_THAT(parseError({"--server.default_map="}), HasSubstr("server.default_map must not be empty"));
   EXPECT_THAT(parseError({"--mapper.preprocess.voxel_leaf_m=0"}),
-              HasSubstr("mapper.preprocess: voxel_leaf_m must be > 0"));
+              HasSubstr("mapper.preprocess: voxel_leaf_m must be >= 0.001 m"));
   EXPECT_THAT(parseError({"--mapper.preprocess.planes.axis_tolerance_deg=50"}),
               HasSubstr("mapper.preprocess: planes.axis_tolerance_deg must be in (0, 45)"));
   EXPECT_THAT(parseError({"--mapper.clustering.min_points=0"}), HasSubstr("mapper.clustering: need 1 <= min_points"));
   EXPECT_THAT(parseError({"--mapper.refinement.clustering.tolerance_m=0"}),
-              HasSubstr("mapper.refinement: clustering: tolerance_m must be > 0"));
+              HasSubstr("mapper.refinement: clustering: tolerance_m must be >= 0.001 m"));
   EXPECT_THAT(parseError({"--mapper.limits.max_detections=0"}), HasSubstr("mapper.limits: "));
   EXPECT_THAT(parseError({"--mapper.existence.min_observations=40"}),
               HasSubstr("mapper.existence: likelihood: min_observations must be in [1, window_size]"));

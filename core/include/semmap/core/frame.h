@@ -69,9 +69,9 @@ struct FrameLimits {
   static constexpr std::size_t kDefaultMaxDetections = 256;
   static constexpr std::size_t kDefaultMaxLabelLength = 128;
   // Farthest camera position from the map origin: 100 km, beyond any
-  // building or campus map. Keeps the grid cell coordinates the pipeline
-  // computes (int32, cells of a millimetre and more) in range, so a pose in
-  // the wrong unit or frame is refused instead of mapped as garbage.
+  // building or campus map, so a pose in the wrong unit or frame is refused
+  // instead of mapped as garbage. At most kMaxCoordinateM / 2 (types.h): the
+  // grid cells' coordinates stay in range.
   static constexpr double kDefaultMaxCameraDistanceM = 1e5;
 
   int max_image_side = kDefaultMaxImageSide;

@@ -20,6 +20,15 @@ struct ObjectId {
 // has no alignment requirement, so a std::vector of it is safe and compact.
 using Cloud = std::vector<Eigen::Vector3f>;
 
+// The engine's grids (voxels, cluster, piece and statistic cells) index cells
+// by int32 coordinates: cells of at least kMinCellSizeM within kMaxCoordinateM
+// of the map origin stay in range (2e6 m / 1 mm = 2e9 < 2^31). The configs'
+// cell sizes, the camera's distance from the origin and the sensor range are
+// validated against them (a camera at most half of it from the origin, points
+// at most the other half from the camera).
+inline constexpr double kMinCellSizeM = 0.001;
+inline constexpr double kMaxCoordinateM = 2e6;
+
 // A point of the map's xy plane, metres.
 struct Point2 {
   double x = 0.0;
