@@ -127,12 +127,28 @@ void recordContradictions(EvidenceCloud& cloud, const Cloud& observation, double
     }
     return false;
   };
+  // The points inside the detection first, then their pixels' depths in a
+  // loop of their own: the reads are scattered over the depth image, mostly
+  // cache misses, and without the projection's branches in between they
+  // overlap (a third of this function's time was waiting for them).
+  struct InDetection {
+    std::size_t point;
+    int u, v;
+    float depth_m;
+  };
+  std::vector<InDetection> inside;
+  inside.reserve(cloud.points.size());
   const CameraProjection camera(frame);
   for (std::size_t i = 0; i < cloud.points.size(); ++i) {
     const auto px = camera.project(cloud.points[i]);
     if (!px || !detectionCovers(detection, px->u, px->v, frame.intrinsics)) continue;
-    const float measured = depth.depthAt(static_cast<int>(std::lround(px->u)), static_cast<int>(std::lround(px->v)));
-    if (measured <= 0.0f || std::abs(measured - px->depth_m) > config.surface_tolerance_m) continue;
+    inside.push_back({i, static_cast<int>(std::lround(px->u)), static_cast<int>(std::lround(px->v)), px->depth_m});
+  }
+  std::vector<float> measured(inside.size());
+  for (std::size_t k = 0; k < inside.size(); ++k) measured[k] = depth.depthAt(inside[k].u, inside[k].v);
+  for (std::size_t k = 0; k < inside.size(); ++k) {
+    if (measured[k] <= 0.0f || std::abs(measured[k] - inside[k].depth_m) > config.surface_tolerance_m) continue;
+    const std::size_t i = inside[k].point;
     if (!nearObserved(voxelOf(cloud.points[i], inv))) ++cloud.contradictions[i];
   }
 }
