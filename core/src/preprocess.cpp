@@ -41,6 +41,14 @@ Cloud backProjectToVoxels(const Frame& frame, const PreprocessConfig& config, st
   // A depth of 0 is "no measurement" (DepthView), also when min_range_m is 0.
   const float min_z = std::max(static_cast<float>(config.min_range_m), std::numeric_limits<float>::min());
   const float max_z = static_cast<float>(config.max_range_m);
+  // A point farther than kMaxCoordinateM from the map origin is beyond what
+  // the grids can index (types.h): valid intrinsics can still put it there
+  // (an fx of 1e-6 spreads a row over thousands of kilometres). Dropped;
+  // false for NaN too.
+  constexpr auto kBound = static_cast<float>(kMaxCoordinateM);
+  auto withinBound = [&](float x, float y, float z) {
+    return std::abs(x) <= kBound && std::abs(y) <= kBound && std::abs(z) <= kBound;
+  };
   const auto width = static_cast<std::size_t>(k.width);
   constexpr std::size_t kChunkRows = 16;  // 10k points at 640 pixels a row: 120 KB, stays in cache
   const std::size_t chunk_points = width * kChunkRows;
@@ -62,6 +70,13 @@ Cloud backProjectToVoxels(const Frame& frame, const PreprocessConfig& config, st
     // p_camera = ((u - cx) z / fx, (v - cy) z / fy, z), in its order, so
     // the points are the same floats.
     const DepthView depth(frame);
+    // Whether any pixel within range can land beyond the bound: usually not,
+    // and then the per-pixel test is skipped.
+    const double corner_x = std::max(std::abs(k.cx), std::abs(k.width - 1 - k.cx)) / k.fx,
+                 corner_y = std::max(std::abs(k.cy), std::abs(k.height - 1 - k.cy)) / k.fy;
+    const bool may_leave_bound =
+        t.cast<double>().norm() + config.max_range_m * std::sqrt(corner_x * corner_x + corner_y * corner_y + 1.0) >
+        kMaxCoordinateM;
     const float inv_fx = static_cast<float>(1.0 / k.fx), inv_fy = static_cast<float>(1.0 / k.fy);
     const float cx = static_cast<float>(k.cx), cy = static_cast<float>(k.cy);
     std::vector<float> column_offset(width), z(width), x_map(width), y_map(width), z_map(width);
@@ -77,6 +92,7 @@ Cloud backProjectToVoxels(const Frame& frame, const PreprocessConfig& config, st
       }
       for (std::size_t u = 0; u < width; ++u) {
         if (z[u] < min_z || z[u] > max_z) continue;
+        if (may_leave_bound && !withinBound(x_map[u], y_map[u], z_map[u])) continue;
         chunk.emplace_back(x_map[u], y_map[u], z_map[u]);
       }
       if (chunk.size() + width > chunk_points) addChunk();
@@ -84,7 +100,9 @@ Cloud backProjectToVoxels(const Frame& frame, const PreprocessConfig& config, st
   } else {
     for (const Eigen::Vector3f& p : std::get<OrganizedCloud>(frame.geometry).points_camera) {
       if (!p.allFinite() || p.z() < min_z || p.z() > max_z) continue;
-      chunk.push_back(R * p + t);
+      const Eigen::Vector3f p_map = R * p + t;
+      if (!withinBound(p_map.x(), p_map.y(), p_map.z())) continue;
+      chunk.push_back(p_map);
       if (chunk.size() == chunk_points) addChunk();
     }
   }

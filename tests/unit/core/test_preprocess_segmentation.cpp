@@ -186,6 +186,27 @@ TEST(Preprocess, TableTopIsSupport) {
   EXPECT_LE(runs_with_points_left, runs / 10) << "of " << runs << " runs";
 }
 
+// Valid but extreme intrinsics (a focal length of a millionth of a pixel)
+// spread a row over thousands of kilometres: points beyond kMaxCoordinateM,
+// which no grid can index, are dropped, the rest is mapped as usual.
+TEST(Preprocess, PointsBeyondTheCoordinateBoundAreDropped) {
+  const RoomCorner room;
+  for (auto kind : {ts::GeometryKind::kDepthMetres, ts::GeometryKind::kOrganizedCloud}) {
+    Frame frame = room.frame(kind);
+    frame.intrinsics.fx = frame.intrinsics.fy = 1e-6;
+    if (kind == ts::GeometryKind::kOrganizedCloud) {  // the camera-frame points as such intrinsics would give
+      for (Eigen::Vector3f& p : std::get<OrganizedCloud>(frame.geometry).points_camera) p.head<2>() *= 1e9f;
+    }
+    ASSERT_TRUE(validateFrame(frame).ok());
+    const PreprocessedFrame pre = preprocessOk(frame);
+    const PreprocessedFrame usual = preprocessOk(room.frame(kind));
+    EXPECT_LT(pre.input_points, usual.input_points / 10) << "geometry kind " << static_cast<int>(kind);
+    for (const Cloud* cloud : {&pre.object_points, &pre.support_points}) {
+      for (const Eigen::Vector3f& p : *cloud) ASSERT_LE(p.cwiseAbs().maxCoeff(), kMaxCoordinateM) << p.transpose();
+    }
+  }
+}
+
 TEST(Preprocess, RangeLimitsDropNearAndFarMeasurements) {
   const RoomCorner room;
   PreprocessConfig config;
