@@ -470,16 +470,8 @@ std::vector<std::vector<int>> euclideanClusters(std::span<const Eigen::Vector3f>
       // Only links between different components change the result: a cell
       // that is one component needs one link per component of the other.
       const bool s_whole = isWhole(s), t_whole = isWhole(t);
-      if (s_whole && t_whole) {
-        if (root(b0) == root(index.begin(t))) continue;
-        [&] {
-          for (std::uint32_t a = b0; a < e0; ++a) {
-            for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) {
-              if (near(a, b)) return join(a, b);
-            }
-          }
-        }();
-      } else if (s_whole) {
+      if (s_whole && t_whole && root(b0) == root(index.begin(t))) continue;  // one component already
+      if (s_whole) {
         linkToWhole(s, t);
       } else if (t_whole) {
         linkToWhole(t, s);

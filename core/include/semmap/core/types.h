@@ -24,8 +24,9 @@ using Cloud = std::vector<Eigen::Vector3f>;
 // by int32 coordinates: cells of at least kMinCellSizeM within kMaxCoordinateM
 // of the map origin stay in range (2e6 m / 1 mm = 2e9 < 2^31). The configs'
 // cell sizes, the camera's distance from the origin and the sensor range are
-// validated against them (a camera at most half of it from the origin, points
-// at most the other half from the camera).
+// validated against them (a camera at most half of it from the origin, depths
+// at most the other half), and back-projection drops the points beyond it
+// (extreme intrinsics spread a row wider than its depth).
 inline constexpr double kMinCellSizeM = 0.001;
 inline constexpr double kMaxCoordinateM = 2e6;
 
