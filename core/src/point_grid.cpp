@@ -34,47 +34,6 @@ constexpr std::array<std::array<int, 3>, 13> kForwardOffsets = {{{1, 0, 0},
                                                                  {0, 1, 1},
                                                                  {1, 1, 1}}};
 
-// The cells of consecutive points a block at a time: cellOf over the flat
-// coordinates of a block vectorizes (one conversion for four coordinates),
-// while per point it is a chain of scalar conversions (the voxel grid took
-// 8-20 % longer that way on redkitchen frames). Same cells as cellOf.
-class CellBlocks {
- public:
-  CellBlocks(std::span<const Eigen::Vector3f> points, float inverse_size)
-      : coordinates_(points.empty() ? nullptr : points.data()->data()), size_(points.size()), inverse_size_(inverse_size) {
-    fill(0);
-  }
-  // Index one past the current block's last point.
-  std::size_t end() const { return end_; }
-  // Moves to the next block; returns its first index (size() at the end).
-  std::size_t next() {
-    fill(end_);
-    return begin_;
-  }
-  // The cell of point i of the current block.
-  Cell cell(std::size_t i) const {
-    const std::int32_t* c = cells_.data() + 3 * (i - begin_);
-    return {c[0], c[1], c[2]};
-  }
-
- private:
-  static constexpr std::size_t kBlockPoints = 512;  // 6 KiB of cells: stays in L1
-  void fill(std::size_t begin) {
-    begin_ = begin;
-    end_ = std::min(size_, begin + kBlockPoints);
-    const float* in = coordinates_ + 3 * begin;
-    std::int32_t* out = cells_.data();
-    const float scale = inverse_size_;
-    for (std::size_t k = 0, n = 3 * (end_ - begin_); k < n; ++k) out[k] = floorToInt(in[k] * scale);
-  }
-  const float* coordinates_;  // x, y, z of each point (Eigen::Vector3f is three packed floats)
-  std::size_t size_;
-  float inverse_size_;
-  std::size_t begin_ = 0, end_ = 0;
-  std::array<std::int32_t, 3 * kBlockPoints> cells_;
-};
-static_assert(sizeof(Eigen::Vector3f) == 3 * sizeof(float), "CellBlocks reads points as packed floats");
-
 // The smallest and largest coordinates per axis of non-empty `cells`.
 std::pair<Cell, Cell> cellBounds(const std::vector<Cell>& cells) {
   Cell lo = cells.front(), hi = cells.front();
@@ -344,41 +303,88 @@ CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const in
 }
 
 VoxelAccumulator::VoxelAccumulator(double leaf_m, std::size_t expected_points)
-    : inverse_leaf_(1.0f / static_cast<float>(leaf_m)), table_(expected_points / 8 + 16) {
+    : inverse_leaf_(1.0f / static_cast<float>(leaf_m)),
+      table_(expected_points / 8 + 16),
+      cell_x_(kBlockPoints),
+      cell_y_(kBlockPoints),
+      cell_z_(kBlockPoints),
+      run_start_(kBlockPoints + 1),
+      run_hash_(kBlockPoints) {
   sums_.reserve(expected_points / 8 + 16);
   counts_.reserve(expected_points / 8 + 16);
 }
 
 void VoxelAccumulator::add(std::span<const Eigen::Vector3f> points) {
-  if (points.empty()) return;
-  points_added_ += points.size();
-  // Consecutive pixels of an image row mostly fall into the same voxel:
-  // only a change of voxel needs the hash table.
-  CellBlocks blocks(points, inverse_leaf_);
-  for (std::size_t first = 0; first < points.size(); first = blocks.next()) {
-    for (std::size_t i = first; i < blocks.end();) {
-      // The run of points from i in the same voxel, summed (in the points'
-      // order, so the same sums) in scalar registers: sums of an Eigen
-      // vector went through memory, each addition waiting for the last's
-      // store (voxel grid 16 % slower on redkitchen frames).
-      const Cell c = blocks.cell(i);
-      const std::uint32_t slot = table_.findOrInsert(c);
-      if (slot == sums_.size()) {
-        sums_.emplace_back(Eigen::Vector3d::Zero());
-        counts_.push_back(0);
-      }
-      double x = sums_[slot].x(), y = sums_[slot].y(), z = sums_[slot].z();
-      std::size_t end = i;
-      do {
-        x += static_cast<double>(points[end].x());
-        y += static_cast<double>(points[end].y());
-        z += static_cast<double>(points[end].z());
-        ++end;
-      } while (end < blocks.end() && blocks.cell(end) == c);
-      sums_[slot] = {x, y, z};
-      counts_[slot] += static_cast<std::uint32_t>(end - i);
-      i = end;
+  x_.resize(kBlockPoints);
+  y_.resize(kBlockPoints);
+  z_.resize(kBlockPoints);
+  for (std::size_t first = 0; first < points.size(); first += kBlockPoints) {
+    const std::size_t n = std::min(kBlockPoints, points.size() - first);
+    for (std::size_t i = 0; i < n; ++i) {
+      x_[i] = points[first + i].x();
+      y_[i] = points[first + i].y();
+      z_[i] = points[first + i].z();
     }
+    addBlock(x_.data(), y_.data(), z_.data(), n);
+  }
+}
+
+void VoxelAccumulator::add(const float* x, const float* y, const float* z, std::size_t n) {
+  for (std::size_t first = 0; first < n; first += kBlockPoints) {
+    addBlock(x + first, y + first, z + first, std::min(kBlockPoints, n - first));
+  }
+}
+
+void VoxelAccumulator::addBlock(const float* x, const float* y, const float* z, std::size_t n) {
+  if (n == 0) return;
+  points_added_ += n;
+  // Consecutive pixels of an image row mostly fall into the same voxel:
+  // only a change of voxel (a run's first point) needs the hash table.
+  // Each step in a loop of its own, so that the cells vectorize and the
+  // run boundaries are found without a branch per point; the lookups then
+  // go run by run, each run's table entry prefetched a few runs ahead (the
+  // lookups' latency, not their number, was most of the voxel grid's time;
+  // with back-projection's branch-free appending, transform and voxel grid
+  // went from 4.14 to 3.86 ms a redkitchen frame, alternating replays).
+  const float scale = inverse_leaf_;
+  std::int32_t* cx = cell_x_.data();
+  std::int32_t* cy = cell_y_.data();
+  std::int32_t* cz = cell_z_.data();
+  for (std::size_t i = 0; i < n; ++i) {
+    cx[i] = floorToInt(x[i] * scale);
+    cy[i] = floorToInt(y[i] * scale);
+    cz[i] = floorToInt(z[i] * scale);
+  }
+  std::uint32_t* start = run_start_.data();
+  std::size_t runs = 1;
+  start[0] = 0;
+  for (std::size_t i = 1; i < n; ++i) {  // branch-free compaction
+    start[runs] = static_cast<std::uint32_t>(i);
+    runs += (cx[i] != cx[i - 1]) | (cy[i] != cy[i - 1]) | (cz[i] != cz[i - 1]);
+  }
+  start[runs] = static_cast<std::uint32_t>(n);
+  std::uint64_t* hash = run_hash_.data();
+  for (std::size_t r = 0; r < runs; ++r) hash[r] = CellTable::hash({cx[start[r]], cy[start[r]], cz[start[r]]});
+  constexpr std::size_t kPrefetchRuns = 4;
+  for (std::size_t r = 0; r < runs; ++r) {
+    if (r + kPrefetchRuns < runs) table_.prefetch(hash[r + kPrefetchRuns]);
+    const std::uint32_t first = start[r], end = start[r + 1];
+    const std::uint32_t slot = table_.findOrInsert({cx[first], cy[first], cz[first]}, hash[r]);
+    if (slot == sums_.size()) {
+      sums_.emplace_back(Eigen::Vector3d::Zero());
+      counts_.push_back(0);
+    }
+    // The run summed in the points' order (so the same sums as point by
+    // point) in scalar registers: sums of an Eigen vector went through
+    // memory, each addition waiting for the last's store.
+    double sx = sums_[slot].x(), sy = sums_[slot].y(), sz = sums_[slot].z();
+    for (std::uint32_t i = first; i < end; ++i) {
+      sx += static_cast<double>(x[i]);
+      sy += static_cast<double>(y[i]);
+      sz += static_cast<double>(z[i]);
+    }
+    sums_[slot] = {sx, sy, sz};
+    counts_[slot] += end - first;
   }
 }
 

@@ -60,8 +60,25 @@ class CellTable {
   explicit CellTable(std::size_t expected_cells = 1024);
   // The slot of `c`, inserting it with the next slot number if absent.
   // Inline: the voxel grid's and the cell index's hot step.
-  std::uint32_t findOrInsert(const Cell& c) {
-    std::size_t i = hash(c) & mask_;
+  std::uint32_t findOrInsert(const Cell& c) { return findOrInsert(c, hash(c)); }
+  // The same with c's hash computed ahead (a batch of cells at a time,
+  // each prefetched some lookups before its own): the table's loads then
+  // need not wait for the hash, nor for memory.
+  static std::uint64_t hash(const Cell& c) {
+    // The three coordinates combined with large odd multipliers, then
+    // MurmurHash3's 64-bit finalizer, so that the low bits the table uses
+    // depend on every coordinate bit (lattice coordinates are dense).
+    std::uint64_t h = static_cast<std::uint32_t>(c.x) * 0x9E3779B97F4A7C15ull +
+                      static_cast<std::uint32_t>(c.y) * 0xC2B2AE3D27D4EB4Full +
+                      static_cast<std::uint32_t>(c.z) * 0x165667B19E3779F9ull;
+    h ^= h >> 33;
+    h *= 0xff51afd7ed558ccdull;
+    h ^= h >> 33;
+    return h;
+  }
+  void prefetch(std::uint64_t hash) const { __builtin_prefetch(table_.data() + (hash & mask_)); }
+  std::uint32_t findOrInsert(const Cell& c, std::uint64_t hash) {
+    std::size_t i = hash & mask_;
     while (true) {
       const std::uint32_t slot = table_[i];
       if (slot == kEmpty) break;
@@ -87,18 +104,6 @@ class CellTable {
   const std::vector<Cell>& cells() const { return cells_; }  // by slot
 
  private:
-  static std::size_t hash(const Cell& c) {
-    // The three coordinates combined with large odd multipliers, then
-    // MurmurHash3's 64-bit finalizer, so that the low bits the table uses
-    // depend on every coordinate bit (lattice coordinates are dense).
-    std::uint64_t h = static_cast<std::uint32_t>(c.x) * 0x9E3779B97F4A7C15ull +
-                      static_cast<std::uint32_t>(c.y) * 0xC2B2AE3D27D4EB4Full +
-                      static_cast<std::uint32_t>(c.z) * 0x165667B19E3779F9ull;
-    h ^= h >> 33;
-    h *= 0xff51afd7ed558ccdull;
-    h ^= h >> 33;
-    return static_cast<std::size_t>(h);
-  }
   void grow();
 
   std::vector<std::uint32_t> table_;  // slot or kEmpty, size a power of two
@@ -216,16 +221,27 @@ class VoxelAccumulator {
   // `expected_points` only sizes the table.
   VoxelAccumulator(double leaf_m, std::size_t expected_points);
   void add(std::span<const Eigen::Vector3f> points);
+  // The points (x[i], y[i], z[i]), i < n: the same as add() of them.
+  void add(const float* x, const float* y, const float* z, std::size_t n);
   std::size_t pointsAdded() const { return points_added_; }
   // The centroids, in voxelCentroids' order.
   Cloud centroids() const;
 
  private:
+  static constexpr std::size_t kBlockPoints = 1024;  // ~30 KiB of scratch below: stays in L1/L2
+  void addBlock(const float* x, const float* y, const float* z, std::size_t n);
+
   float inverse_leaf_;
   CellTable table_;
   std::vector<Eigen::Vector3d> sums_;  // by table slot
   std::vector<std::uint32_t> counts_;
   std::size_t points_added_ = 0;
+  // Scratch of addBlock, by point: cell coordinates; by run: first point
+  // (one more at the end), cell hash; and add()'s coordinates.
+  std::vector<std::int32_t> cell_x_, cell_y_, cell_z_;
+  std::vector<std::uint32_t> run_start_;
+  std::vector<std::uint64_t> run_hash_;
+  std::vector<float> x_, y_, z_;
 };
 
 // Connected components of the graph "distance < tolerance_m" over

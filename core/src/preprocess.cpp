@@ -53,13 +53,14 @@ Cloud backProjectToVoxels(const Frame& frame, const PreprocessConfig& config, st
   constexpr std::size_t kChunkRows = 16;  // 10k points at 640 pixels a row: 120 KB, stays in cache
   const std::size_t chunk_points = width * kChunkRows;
   grid::VoxelAccumulator voxels(config.voxel_leaf_m, width * static_cast<std::size_t>(k.height));
-  Cloud chunk;
-  chunk.reserve(chunk_points);
+  // The chunk's points, coordinates apart (what the voxel grid reads).
+  std::vector<float> chunk_x(chunk_points), chunk_y(chunk_points), chunk_z(chunk_points);
+  std::size_t chunk_size = 0;
   Stopwatch watch;
   auto addChunk = [&] {
     timings.transform_ms += watch.lapMs();
-    voxels.add(chunk);
-    chunk.clear();
+    voxels.add(chunk_x.data(), chunk_y.data(), chunk_z.data(), chunk_size);
+    chunk_size = 0;
     timings.voxel_ms += watch.lapMs();
   };
 
@@ -90,20 +91,31 @@ Cloud backProjectToVoxels(const Frame& frame, const PreprocessConfig& config, st
         y_map[u] = R(1, 0) * xc + (R(1, 1) * yc + R(1, 2) * zc) + t.y();
         z_map[u] = R(2, 0) * xc + (R(2, 1) * yc + R(2, 2) * zc) + t.z();
       }
+      // The valid ones appended without a branch per pixel (each written,
+      // the end advanced only past a valid one).
+      float* into_x = chunk_x.data() + chunk_size;
+      float* into_y = chunk_y.data() + chunk_size;
+      float* into_z = chunk_z.data() + chunk_size;
+      std::size_t valid = 0;
       for (std::size_t u = 0; u < width; ++u) {
-        if (z[u] < min_z || z[u] > max_z) continue;
-        if (may_leave_bound && !withinBound(x_map[u], y_map[u], z_map[u])) continue;
-        chunk.emplace_back(x_map[u], y_map[u], z_map[u]);
+        into_x[valid] = x_map[u];
+        into_y[valid] = y_map[u];
+        into_z[valid] = z_map[u];
+        const bool in_range = z[u] >= min_z && z[u] <= max_z;
+        valid += (in_range && (!may_leave_bound || withinBound(x_map[u], y_map[u], z_map[u]))) ? 1 : 0;
       }
-      if (chunk.size() + width > chunk_points) addChunk();
+      chunk_size += valid;
+      if (chunk_size + width > chunk_points) addChunk();
     }
   } else {
     for (const Eigen::Vector3f& p : std::get<OrganizedCloud>(frame.geometry).points_camera) {
       if (!p.allFinite() || p.z() < min_z || p.z() > max_z) continue;
       const Eigen::Vector3f p_map = R * p + t;
       if (!withinBound(p_map.x(), p_map.y(), p_map.z())) continue;
-      chunk.push_back(p_map);
-      if (chunk.size() == chunk_points) addChunk();
+      chunk_x[chunk_size] = p_map.x();
+      chunk_y[chunk_size] = p_map.y();
+      chunk_z[chunk_size] = p_map.z();
+      if (++chunk_size == chunk_points) addChunk();
     }
   }
   addChunk();

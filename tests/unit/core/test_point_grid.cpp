@@ -152,6 +152,58 @@ TEST(PointGrid, VoxelAccumulatorOverChunksEqualsVoxelCentroids) {
   EXPECT_TRUE(grid::VoxelAccumulator(0.02, 0).centroids().empty());
 }
 
+// Points in scan order, as a depth image's rows give them (runs of
+// consecutive points in one voxel, which the voxel grid looks up once per
+// run), added as coordinate arrays in chunks of any size: every voxel's
+// centroid is the mean of its points summed in their order, voxels in
+// cellLess order.
+TEST(PointGrid, VoxelAccumulatorOverScanOrderedCoordinatesEqualsPointByPointSums) {
+  // A curved surface scanned row by row at 4 mm a sample: each 2 cm voxel
+  // is met in runs of about five points on about five rows; then some
+  // scattered points.
+  std::mt19937 rng(6);
+  std::normal_distribution<float> noise(0.0f, 0.002f);
+  Cloud points;
+  for (int row = 0; row < 150; ++row) {
+    for (int column = 0; column < 400; ++column) {
+      const float x = -0.8f + 0.004f * static_cast<float>(column), y = 0.5f + 0.004f * static_cast<float>(row);
+      points.emplace_back(x, y, 0.7f + 0.2f * std::sin(3.0f * x) * std::cos(2.0f * y) + noise(rng));
+    }
+  }
+  const Cloud scattered = randomScene(6, 4, 500, 0.05, 2000);
+  points.insert(points.end(), scattered.begin(), scattered.end());
+  constexpr double kLeaf = 0.02;
+  const auto inverse = static_cast<float>(1.0 / kLeaf);
+  std::map<std::tuple<std::int32_t, std::int32_t, std::int32_t>, std::pair<Eigen::Vector3d, int>> voxels_by_zyx;
+  for (const Eigen::Vector3f& p : points) {
+    const grid::Cell c = grid::cellOf(p, inverse);
+    auto& [sum, count] = voxels_by_zyx.try_emplace({c.z, c.y, c.x}, Eigen::Vector3d::Zero(), 0).first->second;
+    sum = Eigen::Vector3d(sum.x() + static_cast<double>(p.x()), sum.y() + static_cast<double>(p.y()),
+                          sum.z() + static_cast<double>(p.z()));
+    ++count;
+  }
+  Cloud expected;
+  for (const auto& [cell, voxel] : voxels_by_zyx) expected.push_back((voxel.first / voxel.second).cast<float>());
+  ASSERT_LT(expected.size(), points.size() / 5) << "the scan has runs";
+
+  std::vector<float> x, y, z;
+  for (const Eigen::Vector3f& p : points) {
+    x.push_back(p.x());
+    y.push_back(p.y());
+    z.push_back(p.z());
+  }
+  for (const std::size_t chunk : {std::size_t{1}, std::size_t{400}, std::size_t{6400}, points.size()}) {
+    grid::VoxelAccumulator voxels(kLeaf, 16);  // a table far too small at first: it grows
+    for (std::size_t first = 0; first < points.size(); first += chunk) {
+      const std::size_t n = std::min(chunk, points.size() - first);
+      voxels.add(x.data() + first, y.data() + first, z.data() + first, n);
+    }
+    EXPECT_EQ(voxels.pointsAdded(), points.size());
+    EXPECT_EQ(voxels.centroids(), expected) << "chunks of " << chunk;
+  }
+  EXPECT_EQ(grid::voxelCentroids(points, kLeaf), expected);
+}
+
 TEST(PointGrid, MeanNeighbourDistancesEqualPclStatisticalOutlierRemoval) {
   constexpr int kK = 50;
   for (unsigned seed = 1; seed <= 2; ++seed) {
