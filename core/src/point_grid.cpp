@@ -546,6 +546,7 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
   // The k + 1 nearest include the query itself (distance 0), which PCL
   // drops as its first result: their sum is that of the k others.
   const std::size_t want = static_cast<std::size_t>(k) + 1;
+  constexpr double kInfinity = std::numeric_limits<double>::infinity();
   NearestSelector nearest(want);
   float guess2 = static_cast<float>(typical_kth_distance_m * typical_kth_distance_m);
   // Whether the k + 1 nearest candidates are the k + 1 nearest of all
@@ -557,19 +558,33 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
     return r > span_cells || std::sqrt(static_cast<double>(guess2)) <= clearance(p, c, r);
   };
   // Adds the points of the cells at Chebyshev distance exactly r from c
-  // (the shell that widens the block from radius r - 1 to r).
-  auto addShell = [&](const Eigen::Vector3f& p, const Cell& c, int r) {
+  // (the shell that widens the block from radius r - 1 to r) that can lie
+  // within `reach` of p (every cell of it for an infinite reach).
+  auto addShell = [&](const Eigen::Vector3f& p, const Cell& c, int r, double reach) {
+    // The squared distance from v to cell i along an axis.
+    auto gap2 = [&](float v, std::int32_t i) {
+      const double low = i * cell;
+      const double g = std::max({0.0, low - v, v - (low + cell)});
+      return g * g;
+    };
+    const double reach2 = reach * reach;
     auto addRow = [&](const Cell& first, int cells) {
       const auto [row_begin, row_end] = index.rowPositions(first, cells);
       for (std::uint32_t b = row_begin; b < row_end; ++b) nearest.add((p - index.pointAt(b)).squaredNorm());
     };
     for (int dz = -r; dz <= r; ++dz) {
+      const double gap_z2 = gap2(p.z(), c.z + dz);
       for (int dy = -r; dy <= r; ++dy) {
-        if (dz == -r || dz == r || dy == -r || dy == r) {  // on a face: the whole row
-          addRow(offset(c, -r, dy, dz), 2 * r + 1);
+        const double left2 = reach2 - gap_z2 - gap2(p.y(), c.y + dy);
+        if (left2 < 0.0) continue;
+        if (dz == -r || dz == r || dy == -r || dy == r) {  // on a face: the row's cells within reach
+          int first = -r, last = r;
+          while (first <= last && gap2(p.x(), c.x + first) > left2) ++first;
+          while (last >= first && gap2(p.x(), c.x + last) > left2) --last;
+          if (first <= last) addRow(offset(c, first, dy, dz), last - first + 1);
         } else {  // inside: the row's two ends
-          addRow(offset(c, -r, dy, dz), 1);
-          addRow(offset(c, r, dy, dz), 1);
+          if (gap2(p.x(), c.x - r) <= left2) addRow(offset(c, -r, dy, dz), 1);
+          if (gap2(p.x(), c.x + r) <= left2) addRow(offset(c, r, dy, dz), 1);
         }
       }
     }
@@ -611,7 +626,20 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
       for (int r = kBaseRadius; !settled(p, c, r);) {
         const std::int64_t next_block_cells = std::int64_t{2 * r + 3} * (2 * r + 3) * (2 * r + 3);
         if (next_block_cells <= static_cast<std::int64_t>(points.size())) {
-          addShell(p, c, ++r);
+          // The candidates' (k+1)-th nearest bounds the true one: when that
+          // bound lies inside the next block, the cells of the next shell
+          // farther than it hold none of the k + 1 nearest, and the block
+          // with the shell's other cells gives the exact result. (A tenth of
+          // the queries widen once; most need only the shell's cells on the
+          // side of the block p is near. The margin covers the rounding of a
+          // point's cell.)
+          const double bound = nearest.size() >= want ? std::sqrt(static_cast<double>(guess2)) : kInfinity;
+          if (bound <= clearance(p, c, r + 1)) {
+            addShell(p, c, ++r, bound + 1e-3 * cell + 1e-6 * (1.0 + p.cwiseAbs().maxCoeff()));
+            guess2 = nearest.rank();
+            break;
+          }
+          addShell(p, c, ++r, kInfinity);
           continue;
         }
         nearest.start(guess2);

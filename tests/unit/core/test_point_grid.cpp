@@ -371,6 +371,24 @@ TEST(PointGrid, MeanNeighbourDistancesAreExactForDuplicatesTiesAndJumpsInDensity
   }
 }
 
+// A block too small for most queries (a distance hint below the real k-th
+// distance): the search widens it, looking only at the cells of the next
+// shell within the k-th distance found so far, and stays exact.
+TEST(PointGrid, MeanNeighbourDistancesStayExactWhereTheBlockWidens) {
+  constexpr int kK = 50;
+  const Cloud points = voxelDownsample(randomScene(12, 6, 1500, 0.05, 1500), 0.02);
+  std::vector<int> queries;
+  for (int i = 0; i < static_cast<int>(points.size()); i += 3) queries.push_back(i);
+  const std::vector<float> expected = bruteMeanNeighbourDistances(points, queries, kK);
+  for (double kth : {0.03, 0.05, 0.08}) {  // 0.08: about the real one, so some queries widen
+    const std::vector<float> ours = grid::meanNeighbourDistances(points, queries, kK, kth);
+    ASSERT_EQ(ours.size(), expected.size());
+    for (std::size_t q = 0; q < ours.size(); ++q) {
+      ASSERT_NEAR(ours[q], expected[q], 1e-6f * expected[q]) << "query " << q << ", kth " << kth;
+    }
+  }
+}
+
 // The grid looks cells up in a dense array over the occupied box when the
 // box is small for the number of points, else in its hash table. One point
 // a kilometre away makes the box huge: both layouts must give the same
