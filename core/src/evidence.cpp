@@ -108,25 +108,12 @@ void recordContradictions(EvidenceCloud& cloud, const Cloud& observation, double
                           const Detection& detection, const DepthView& depth, const EvidenceConfig& config) {
   if (cloud.contradictions.size() != cloud.points.size()) cloud.contradictions.assign(cloud.points.size(), 0);
   const double inv = 1.0 / leaf_m;
+  // The observation's voxels and their neighbours, for a bitmap lookup per
+  // point (27 hash probes for each point next to no observed voxel were
+  // most of this function's time).
   grid::CellTable observed(observation.size());
   for (const Eigen::Vector3f& p : observation) observed.findOrInsert(voxelOf(p, inv));
-  auto nearObserved = [&](const grid::Cell& c) {
-    if (observed.find(c) != grid::CellTable::kEmpty) return true;  // the usual case, first
-    for (std::int64_t dx = -1; dx <= 1; ++dx) {
-      for (std::int64_t dy = -1; dy <= 1; ++dy) {
-        for (std::int64_t dz = -1; dz <= 1; ++dz) {
-          if (dx == 0 && dy == 0 && dz == 0) continue;  // looked at first
-          const std::int64_t x = c.x + dx, y = c.y + dy, z = c.z + dz;  // beyond int32: no voxel there
-          if (x != static_cast<std::int32_t>(x) || y != static_cast<std::int32_t>(y) || z != static_cast<std::int32_t>(z)) continue;
-          if (observed.find({static_cast<std::int32_t>(x), static_cast<std::int32_t>(y), static_cast<std::int32_t>(z)}) !=
-              grid::CellTable::kEmpty) {
-            return true;
-          }
-        }
-      }
-    }
-    return false;
-  };
+  const grid::CellNeighbourhood near_observed(observed.cells());
   // The points inside the detection first, then their pixels' depths in a
   // loop of their own: the reads are scattered over the depth image, mostly
   // cache misses, and without the projection's branches in between they
@@ -149,7 +136,7 @@ void recordContradictions(EvidenceCloud& cloud, const Cloud& observation, double
   for (std::size_t k = 0; k < inside.size(); ++k) {
     if (measured[k] <= 0.0f || std::abs(measured[k] - inside[k].depth_m) > config.surface_tolerance_m) continue;
     const std::size_t i = inside[k].point;
-    if (!nearObserved(voxelOf(cloud.points[i], inv))) ++cloud.contradictions[i];
+    if (!near_observed.contains(voxelOf(cloud.points[i], inv))) ++cloud.contradictions[i];
   }
 }
 

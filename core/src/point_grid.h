@@ -206,6 +206,24 @@ class CellIndex {
   std::uint32_t extent_[3] = {0, 0, 0};
 };
 
+// Whether a cell is one of a set of cells or one of their 26 neighbours.
+// A bitmap over the set's box grown by one cell, dilated once, so that a
+// lookup is one load; a set whose box is too large for its cells keeps a
+// hash table and looks up the cell and its neighbours instead.
+class CellNeighbourhood {
+ public:
+  explicit CellNeighbourhood(const std::vector<Cell>& cells);
+  bool contains(const Cell& c) const;
+  // Whether the bitmap is used (else the hash table).
+  bool dense() const { return !near_.empty(); }
+
+ private:
+  CellTable table_;                 // the cells, when not dense
+  std::vector<std::uint8_t> near_;  // by offset in the grown box, x fastest
+  std::int64_t low_[3] = {0, 0, 0};
+  std::int64_t size_[3] = {0, 0, 0};
+};
+
 // One point per occupied voxel of edge `leaf_m`, the centroid of its points,
 // voxels in PCL VoxelGrid's order (z, y, x of the voxel coordinates): the
 // same voxels and (up to float rounding) the same centroids as

@@ -389,6 +389,50 @@ TEST(PointGrid, MeanNeighbourDistancesStayExactWhereTheBlockWidens) {
   }
 }
 
+// A cell is near a set when some cell of the set is within one step on
+// every axis: the same answer from the dilated bitmap (a compact set) and
+// from the hash table (a set spread wide, cells at the ends of int32).
+TEST(PointGrid, CellNeighbourhoodIsTheSetAndItsNeighbours) {
+  std::mt19937 rng(21);
+  std::uniform_int_distribution<int> near_box(-12, 12);
+  std::vector<grid::Cell> compact;
+  for (int i = 0; i < 300; ++i) compact.push_back({near_box(rng), near_box(rng) / 3, near_box(rng) + 1000});
+  std::sort(compact.begin(), compact.end(), grid::cellLess);
+  compact.erase(std::unique(compact.begin(), compact.end()), compact.end());
+  std::vector<grid::Cell> spread = compact;
+  spread.push_back({2000000, -5, 1000});
+  constexpr std::int32_t kMax = std::numeric_limits<std::int32_t>::max(), kMin = std::numeric_limits<std::int32_t>::min();
+  std::vector<grid::Cell> extreme = {{kMax, kMin, 0}, {kMin, kMax, kMax}, {0, 0, kMin}};
+  auto brute = [](const std::vector<grid::Cell>& set, const grid::Cell& c) {
+    return std::any_of(set.begin(), set.end(), [&](const grid::Cell& s) {
+      return std::abs(std::int64_t{s.x} - c.x) <= 1 && std::abs(std::int64_t{s.y} - c.y) <= 1 &&
+             std::abs(std::int64_t{s.z} - c.z) <= 1;
+    });
+  };
+  std::vector<grid::Cell> probes;
+  for (int i = 0; i < 20000; ++i) probes.push_back({near_box(rng) * 14 / 12, near_box(rng) / 2, near_box(rng) * 14 / 12 + 1000});
+  for (const grid::Cell& c : extreme) {
+    for (int d = -1; d <= 1; ++d) {
+      probes.push_back({static_cast<std::int32_t>(std::clamp<std::int64_t>(std::int64_t{c.x} + d, kMin, kMax)), c.y, c.z});
+    }
+  }
+  probes.push_back({2000001, -4, 1001});
+  const grid::CellNeighbourhood of_compact(compact), of_spread(spread), of_extreme(extreme), of_none({});
+  EXPECT_TRUE(of_compact.dense());
+  EXPECT_FALSE(of_spread.dense());
+  EXPECT_FALSE(of_extreme.dense());
+  std::size_t near_count = 0;
+  for (const grid::Cell& c : probes) {
+    ASSERT_EQ(of_compact.contains(c), brute(compact, c)) << c.x << " " << c.y << " " << c.z;
+    ASSERT_EQ(of_spread.contains(c), brute(spread, c)) << c.x << " " << c.y << " " << c.z;
+    ASSERT_EQ(of_extreme.contains(c), brute(extreme, c)) << c.x << " " << c.y << " " << c.z;
+    EXPECT_FALSE(of_none.contains(c));
+    near_count += brute(compact, c) ? 1 : 0;
+  }
+  EXPECT_GT(near_count, probes.size() / 5) << "probes both near and not";
+  EXPECT_LT(near_count, probes.size() * 4 / 5);
+}
+
 // The grid looks cells up in a dense array over the occupied box when the
 // box is small for the number of points, else in its hash table. One point
 // a kilometre away makes the box huge: both layouts must give the same
