@@ -191,7 +191,25 @@ async function clickablePointOf(page, id) {
   });
 }
 
+// Waits until the object's shape stops moving: the map refits whenever the
+// page's layout changes (Clear folds the result list away), and a point
+// computed while it moves can be on another shape by the time of the click
+// (once, on a loaded machine, the click selected the table under the cup).
+async function waitForSteadyShape(page, id) {
+  let last = null;
+  await waitFor(`object ${id} to stop moving on the map`, 10_000, async () => {
+    const box = await page.$eval(`.object-shape[data-id="${id}"]`, (shape) => {
+      const r = shape.getBoundingClientRect();
+      return [r.left, r.top, r.width, r.height];
+    });
+    const steady = last !== null && box.every((v, i) => Math.abs(v - last[i]) < 0.5);
+    last = box;
+    return { ok: steady, why: `its box still moves: ${JSON.stringify(box)}` };
+  });
+}
+
 async function checkDetailPanel(page, baseUrl, id) {
+  await waitForSteadyShape(page, id);
   const point = await clickablePointOf(page, id);
   check(point, `object ${id} is entirely covered by other shapes: nothing to click`);
   await page.mouse.click(point.x, point.y);
