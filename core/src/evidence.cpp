@@ -108,12 +108,6 @@ void recordContradictions(EvidenceCloud& cloud, const Cloud& observation, double
                           const Detection& detection, const DepthView& depth, const EvidenceConfig& config) {
   if (cloud.contradictions.size() != cloud.points.size()) cloud.contradictions.assign(cloud.points.size(), 0);
   const double inv = 1.0 / leaf_m;
-  // The observation's voxels and their neighbours, for a bitmap lookup per
-  // point (27 hash probes for each point next to no observed voxel were
-  // most of this function's time).
-  grid::CellTable observed(observation.size());
-  for (const Eigen::Vector3f& p : observation) observed.findOrInsert(voxelOf(p, inv));
-  const grid::CellNeighbourhood near_observed(observed.cells());
   // The points inside the detection first, then their pixels' depths in a
   // loop of their own: the reads are scattered over the depth image, mostly
   // cache misses, and without the projection's branches in between they
@@ -131,8 +125,15 @@ void recordContradictions(EvidenceCloud& cloud, const Cloud& observation, double
     if (!px || !detectionCovers(detection, px->u, px->v, frame.intrinsics)) continue;
     inside.push_back({i, static_cast<int>(std::lround(px->u)), static_cast<int>(std::lround(px->v)), px->depth_m});
   }
+  if (inside.empty()) return;
   std::vector<float> measured(inside.size());
   for (std::size_t k = 0; k < inside.size(); ++k) measured[k] = depth.depthAt(inside[k].u, inside[k].v);
+  // The observation's voxels and their neighbours, for a bitmap lookup per
+  // point (27 hash probes for each point next to no observed voxel were
+  // most of this function's time).
+  grid::CellTable observed(observation.size());
+  for (const Eigen::Vector3f& p : observation) observed.findOrInsert(voxelOf(p, inv));
+  const grid::CellNeighbourhood near_observed(observed.cells());
   for (std::size_t k = 0; k < inside.size(); ++k) {
     if (measured[k] <= 0.0f || std::abs(measured[k] - inside[k].depth_m) > config.surface_tolerance_m) continue;
     const std::size_t i = inside[k].point;

@@ -246,7 +246,7 @@ class VoxelAccumulator {
   Cloud centroids() const;
 
  private:
-  static constexpr std::size_t kBlockPoints = 1024;  // ~30 KiB of scratch below: stays in L1/L2
+  static constexpr std::size_t kBlockPoints = 1024;  // 36 KiB of scratch below: stays in L2
   void addBlock(const float* x, const float* y, const float* z, std::size_t n);
 
   float inverse_leaf_;
