@@ -304,25 +304,15 @@ CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const in
 
 CellNeighbourhood::CellNeighbourhood(const std::vector<Cell>& cells) : table_(1) {
   if (cells.empty()) return;
-  auto coordinate = [](const Cell& c, int axis) -> std::int64_t { return axis == 0 ? c.x : axis == 1 ? c.y : c.z; };
-  std::int64_t high[3];
-  for (int axis = 0; axis < 3; ++axis) low_[axis] = high[axis] = coordinate(cells.front(), axis);
-  for (const Cell& c : cells) {
-    for (int axis = 0; axis < 3; ++axis) {
-      low_[axis] = std::min(low_[axis], coordinate(c, axis));
-      high[axis] = std::max(high[axis], coordinate(c, axis));
-    }
-  }
   // The box grown by one cell on every side holds every neighbour. At most
   // 64 bytes per cell of the set (a compact object's box is a few times
   // its cells) or 64 KiB, else the hash table.
+  const auto [lo, hi] = cellBounds(cells);
+  low_[0] = std::int64_t{lo.x} - 1, low_[1] = std::int64_t{lo.y} - 1, low_[2] = std::int64_t{lo.z} - 1;
+  size_[0] = std::int64_t{hi.x} - lo.x + 3, size_[1] = std::int64_t{hi.y} - lo.y + 3, size_[2] = std::int64_t{hi.z} - lo.z + 3;
   std::int64_t box = 1;
   constexpr std::int64_t kHuge = std::int64_t{1} << 40;  // products stay below 2^63
-  for (int axis = 0; axis < 3; ++axis) {
-    low_[axis] -= 1;
-    size_[axis] = high[axis] - low_[axis] + 2;
-    box = size_[axis] > kHuge / box ? kHuge : box * size_[axis];
-  }
+  for (const std::int64_t side : size_) box = side > kHuge / box ? kHuge : box * side;
   constexpr std::int64_t kBytesPerCell = 64, kMinBytes = 1 << 16;
   if (box > std::max(kMinBytes, kBytesPerCell * static_cast<std::int64_t>(cells.size()))) {
     table_ = CellTable(cells.size());
@@ -336,37 +326,26 @@ CellNeighbourhood::CellNeighbourhood(const std::vector<Cell>& cells) : table_(1)
     marked[(static_cast<std::size_t>(c.z - low_[2]) * ny + static_cast<std::size_t>(c.y - low_[1])) * nx +
            static_cast<std::size_t>(c.x - low_[0])] = 1;
   }
-  // Dilation by a 3x3x3 block, one axis at a time (the box's faces hold no
-  // cell of the set, so no pass needs the cells beyond them): along x within
-  // each row, then each row with the rows beside it in y, then in z.
-  near_.assign(marked.size(), 0);
-  for (std::size_t row = 0; row < ny * nz; ++row) {
-    const std::uint8_t* in = marked.data() + row * nx;
-    std::uint8_t* out = near_.data() + row * nx;
-    for (std::size_t x = 0; x < nx; ++x) {
-      out[x] = in[x] | (x > 0 ? in[x - 1] : 0) | (x + 1 < nx ? in[x + 1] : 0);
-    }
-  }
-  auto dilateRows = [&](const std::vector<std::uint8_t>& in, std::vector<std::uint8_t>& out, std::size_t rows_per_step,
-                        std::size_t steps, std::size_t outer) {
-    // Rows `rows_per_step` apart are neighbours along the axis of `steps` rows.
-    for (std::size_t o = 0; o < outer; ++o) {
-      for (std::size_t k = 0; k < steps; ++k) {
-        for (std::size_t r = 0; r < rows_per_step; ++r) {
-          const std::size_t row = (o * steps + k) * rows_per_step + r;
-          std::uint8_t* to = out.data() + row * nx;
-          const std::uint8_t* at = in.data() + row * nx;
-          const std::uint8_t* before = k > 0 ? at - rows_per_step * nx : nullptr;
-          const std::uint8_t* after = k + 1 < steps ? at + rows_per_step * nx : nullptr;
-          for (std::size_t x = 0; x < nx; ++x) {
-            to[x] = at[x] | (before ? before[x] : 0) | (after ? after[x] : 0);
-          }
+  // Dilation by a 3x3x3 block, one axis at a time: along an axis of `count`
+  // cells whose neighbours are `stride` entries apart, every entry takes its
+  // own and its two neighbours' marks. (The box's faces hold no cell of the
+  // set, so no pass needs the cells beyond them.)
+  auto dilate = [](const std::vector<std::uint8_t>& in, std::vector<std::uint8_t>& out, std::size_t stride,
+                   std::size_t count) {
+    for (std::size_t block = 0; block < in.size(); block += stride * count) {
+      for (std::size_t k = 0; k < count; ++k) {
+        const std::uint8_t* at = in.data() + block + k * stride;
+        std::uint8_t* to = out.data() + block + k * stride;
+        for (std::size_t i = 0; i < stride; ++i) {
+          to[i] = at[i] | (k > 0 ? at[i - stride] : 0) | (k + 1 < count ? at[i + stride] : 0);
         }
       }
     }
   };
-  dilateRows(near_, marked, 1, ny, nz);   // y: rows one apart, ny of them per z
-  dilateRows(marked, near_, ny, nz, 1);   // z: rows ny apart
+  near_.assign(marked.size(), 0);
+  dilate(marked, near_, 1, nx);
+  dilate(near_, marked, nx, ny);
+  dilate(marked, near_, nx * ny, nz);
 }
 
 bool CellNeighbourhood::contains(const Cell& c) const {
