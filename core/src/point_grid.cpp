@@ -59,16 +59,20 @@ class NearestSelector {
     const float scale = static_cast<float>(kBuckets) / (2.0f * guess2);
     scale_ = std::isfinite(scale) ? scale : 0.0f;  // a guess of 0: one bucket, all ranked
     size_ = 0;
+    counted_ = 0;
     count_.fill(0);
   }
-  // Adds the squared distances from p to the n points (xs, ys, zs).
-  void addBlock(const Eigen::Vector3f& p, const float* xs, const float* ys, const float* zs, std::size_t n) {
+  // Adds the squared distances from p to the n points (xs, ys, zs), to be
+  // counted by count() before rank(): a query's candidates come a run of
+  // cells at a time, a few points each, and are counted all at once.
+  void append(const Eigen::Vector3f& p, const float* xs, const float* ys, const float* zs, std::size_t n) {
     const std::size_t first = size_;
     makeRoom(n);
     size_ += n;
-    // Raw pointers, so that the loop vectorizes. Summed in the order of
-    // Eigen's squaredNorm, so that the distances are the same floats as
-    // add((p - q).squaredNorm()) and the kd-tree's.
+    // Raw pointers, so that the loop vectorizes. Summed (x^2 + y^2) + z^2,
+    // as FLANN's L2 (the kd-tree's) sums them: the same floats. (Eigen's
+    // squaredNorm sums x^2 + (y^2 + z^2), which the widened blocks' shells
+    // used until they read the index's arrays too.)
     float* values = d2_.data() + first;
     std::uint32_t* buckets = bucket_of_.data() + first;
     const float scale = scale_;  // a local: the float stores could alias the member
@@ -78,30 +82,31 @@ class NearestSelector {
       values[i] = d;
       buckets[i] = bucketOf(d, scale);
     }
-    // Four histograms, so that increments of one bucket in a row do not
-    // wait for each other.
-    std::array<std::array<std::uint32_t, kBuckets + 1>, 4> partial{};
-    std::size_t i = 0;
-    for (; i + 4 <= n; i += 4) {
-      ++partial[0][buckets[i]];
-      ++partial[1][buckets[i + 1]];
-      ++partial[2][buckets[i + 2]];
-      ++partial[3][buckets[i + 3]];
-    }
-    for (; i < n; ++i) ++partial[0][buckets[i]];
-    for (std::size_t b = 0; b <= kBuckets; ++b) count_[b] += partial[0][b] + partial[1][b] + partial[2][b] + partial[3][b];
   }
-  void add(float d) {
-    makeRoom(1);
-    const std::uint32_t b = bucketOf(d, scale_);
-    d2_[size_] = d;
-    bucket_of_[size_++] = b;
-    ++count_[b];
+  // Counts the candidates appended since the last count() into the histogram.
+  void count() {
+    const std::uint32_t* buckets = bucket_of_.data();
+    // Four histograms, so that increments of one bucket in a row do not
+    // wait for each other; members, zeroed as they are merged (a local
+    // array's zeroing per call was a tenth of the search's time).
+    std::size_t i = counted_;
+    for (; i + 4 <= size_; i += 4) {
+      ++partial_[0][buckets[i]];
+      ++partial_[1][buckets[i + 1]];
+      ++partial_[2][buckets[i + 2]];
+      ++partial_[3][buckets[i + 3]];
+    }
+    for (; i < size_; ++i) ++partial_[0][buckets[i]];
+    for (std::size_t b = 0; b <= kBuckets; ++b) {
+      count_[b] += partial_[0][b] + partial_[1][b] + partial_[2][b] + partial_[3][b];
+      partial_[0][b] = partial_[1][b] = partial_[2][b] = partial_[3][b] = 0;
+    }
+    counted_ = size_;
   }
   std::size_t size() const { return size_; }
 
-  // The want-th smallest candidate (requires size() >= want); also keeps
-  // the want smallest for sumOfNearestDistances().
+  // The want-th smallest candidate (requires size() >= want, all counted);
+  // also keeps the want smallest for sumOfNearestDistances().
   float rank() {
     std::size_t below = 0;
     std::uint32_t nth = 0;
@@ -161,9 +166,11 @@ class NearestSelector {
   std::size_t want_;
   float scale_ = 0.0f;  // bucket = squared distance * scale_, at most kBuckets
   std::size_t size_ = 0;  // candidates of this query: the first size_ of d2_ and bucket_of_
+  std::size_t counted_ = 0;  // of which the histogram holds the first counted_
   std::vector<float> d2_;
   std::vector<std::uint32_t> bucket_of_;
   std::array<std::uint32_t, kBuckets + 1> count_{};
+  std::array<std::array<std::uint32_t, kBuckets + 1>, 4> partial_{};  // count()'s, zero between calls
   std::vector<float> ranked_;  // the want-th's bucket
   std::vector<float> nearest_;  // want + 1: room for a compaction's last write
   std::vector<double> roots_ = std::vector<double>(want_);
@@ -264,13 +271,18 @@ CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const in
   std::partial_sum(begin_.begin(), begin_.end(), begin_.begin());
   std::vector<std::uint32_t> fill(begin_.begin(), begin_.end() - 1);
   members_.resize(ids.size());
-  points_.resize(ids.size());
+  xs_.resize(ids.size());
+  ys_.resize(ids.size());
+  zs_.resize(ids.size());
   position_of_.resize(ids.size());
   for (std::size_t n = 0; n < ids.size(); ++n) {
     const std::uint32_t position = fill[slot_of[n]]++;
     position_of_[n] = position;
     members_[position] = ids[n];
-    points_[position] = points[static_cast<std::size_t>(ids[n])];
+    const Eigen::Vector3f& p = points[static_cast<std::size_t>(ids[n])];
+    xs_[position] = p.x();
+    ys_[position] = p.y();
+    zs_[position] = p.z();
   }
   if (!cells_.empty()) {
     std::tie(min_, max_) = cellBounds(cells_);
@@ -638,7 +650,7 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
     const double reach2 = reach * reach;
     auto addRow = [&](const Cell& first, int cells) {
       const auto [row_begin, row_end] = index.rowPositions(first, cells);
-      for (std::uint32_t b = row_begin; b < row_end; ++b) nearest.add((p - index.pointAt(b)).squaredNorm());
+      nearest.append(p, index.xs() + row_begin, index.ys() + row_begin, index.zs() + row_begin, row_end - row_begin);
     };
     for (int dz = -r; dz <= r; ++dz) {
       const double gap_z2 = gap2(p.z(), c.z + dz);
@@ -656,36 +668,36 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
         }
       }
     }
+    nearest.count();
   };
 
-  // The base block is shared by every query of a cell: gather its points
-  // once per cell, coordinates apart so that the distances vectorize.
-  // (Sized for the largest possible block, every point, so that the gather
-  // is plain stores.)
-  std::vector<float> block_x(index.memberCount()), block_y(index.memberCount()), block_z(index.memberCount());
+  // The base block is shared by every query of a cell: its rows' ranges of
+  // positions are found once per cell (at most (2 r + 1)^2 rows), and each
+  // query reads the rows' coordinates in place.
+  constexpr int kBaseRows = (2 * kBaseRadius + 1) * (2 * kBaseRadius + 1);
+  std::array<std::pair<std::uint32_t, std::uint32_t>, kBaseRows> rows;
   for (std::size_t s = 0; s < index.cellCount(); ++s) {
     bool has_query = false;
     for (std::uint32_t a = index.begin(s); a < index.end(s) && !has_query; ++a) has_query = query_of[index.idAt(a)] >= 0;
     if (!has_query) continue;
     const Cell& c = index.cell(s);
-    std::size_t block_size = 0;
+    std::size_t row_count = 0;
     for (int dz = -kBaseRadius; dz <= kBaseRadius; ++dz) {
       for (int dy = -kBaseRadius; dy <= kBaseRadius; ++dy) {
-        const auto [row_begin, row_end] = index.rowPositions(offset(c, -kBaseRadius, dy, dz), 2 * kBaseRadius + 1);
-        for (std::uint32_t b = row_begin; b < row_end; ++b, ++block_size) {
-          const Eigen::Vector3f& q = index.pointAt(b);
-          block_x[block_size] = q.x();
-          block_y[block_size] = q.y();
-          block_z[block_size] = q.z();
-        }
+        const auto row = index.rowPositions(offset(c, -kBaseRadius, dy, dz), 2 * kBaseRadius + 1);
+        if (row.first < row.second) rows[row_count++] = row;
       }
     }
     for (std::uint32_t a = index.begin(s); a < index.end(s); ++a) {
       const int q = query_of[index.idAt(a)];
       if (q < 0) continue;
-      const Eigen::Vector3f& p = index.pointAt(a);
+      const Eigen::Vector3f p = index.pointAt(a);
       nearest.start(guess2);
-      nearest.addBlock(p, block_x.data(), block_y.data(), block_z.data(), block_size);
+      for (std::size_t i = 0; i < row_count; ++i) {
+        const auto [row_begin, row_end] = rows[i];
+        nearest.append(p, index.xs() + row_begin, index.ys() + row_begin, index.zs() + row_begin, row_end - row_begin);
+      }
+      nearest.count();
       // Sometimes (sparse surroundings, a point near its block's side) the
       // block is too small: widen it shell by shell until the result is
       // exact. Far from everything (an outlier, a hint far too small), a
@@ -711,7 +723,8 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
           continue;
         }
         nearest.start(guess2);
-        for (std::uint32_t b = 0; b < index.memberCount(); ++b) nearest.add((p - index.pointAt(b)).squaredNorm());
+        nearest.append(p, index.xs(), index.ys(), index.zs(), index.memberCount());
+        nearest.count();
         r = std::max(r, span_cells) + 1;
       }
       out[static_cast<std::size_t>(q)] = static_cast<float>(nearest.sumOfNearestDistances() / k);

@@ -129,8 +129,13 @@ class CellIndex {
   int idAt(std::uint32_t position) const { return members_[position]; }
   // The position of ids[n].
   std::uint32_t positionOf(std::size_t n) const { return position_of_[n]; }
-  // The member's point, stored contiguously by position for cache locality.
-  const Eigen::Vector3f& pointAt(std::uint32_t position) const { return points_[position]; }
+  // The member's point. Stored by position, coordinates apart: the members
+  // of a run of cells are then three contiguous arrays, which the neighbour
+  // searches read in place (vectorized) instead of gathering them.
+  Eigen::Vector3f pointAt(std::uint32_t position) const { return {xs_[position], ys_[position], zs_[position]}; }
+  const float* xs() const { return xs_.data(); }
+  const float* ys() const { return ys_.data(); }
+  const float* zs() const { return zs_.data(); }
   std::size_t memberCount() const { return members_.size(); }
   // The slot of a cell, or CellTable::kEmpty.
   std::uint32_t slotOf(const Cell& c) const {
@@ -188,7 +193,7 @@ class CellIndex {
   std::vector<Cell> cells_;            // by slot
   std::vector<int> members_;           // ids grouped by slot
   std::vector<std::uint32_t> position_of_;  // by index into ids
-  Cloud points_;                       // points by position
+  std::vector<float> xs_, ys_, zs_;    // point coordinates by position
   std::vector<std::uint32_t> begin_;   // slot -> first member; size cells + 1
   Cell min_, max_;
   // Over the occupied box, rows along x with one extra entry at each row's
