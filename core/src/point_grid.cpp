@@ -178,11 +178,11 @@ class NearestSelector {
 
 }  // namespace
 
-// Slots 0..n-1 of `cells` (distinct) sorted by cellLess. Each cell's
-// offset in the cells' bounding box, x fastest, is a key in cellLess order;
-// when the box has at most 2^32 cells the keys are sorted by a radix sort
-// (a few linear passes instead of n log n comparisons), else the slots are
-// compared through their cells.
+// Slots 0..n-1 of `cells` sorted by cellLess, stably (equal cells keep
+// their order). Each cell's offset in the cells' bounding box, x fastest,
+// is a key in cellLess order; when the box has at most 2^32 cells the keys
+// are sorted by a radix sort (a few linear passes instead of n log n
+// comparisons), else the slots are compared through their cells.
 std::vector<std::uint32_t> slotsInCellOrder(const std::vector<Cell>& cells) {
   std::vector<std::uint32_t> order(cells.size());
   std::iota(order.begin(), order.end(), 0u);
@@ -195,7 +195,8 @@ std::vector<std::uint32_t> slotsInCellOrder(const std::vector<Cell>& cells) {
   // (coordinates clamped to int32), whose products overflow 64 bits.
   constexpr std::uint64_t kKeyCells = std::uint64_t{1} << 32;
   if (nx > kKeyCells || ny > kKeyCells / nx || nz > kKeyCells / (nx * ny)) {
-    std::sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return cellLess(cells[a], cells[b]); });
+    std::stable_sort(order.begin(), order.end(),
+                     [&](std::uint32_t a, std::uint32_t b) { return cellLess(cells[a], cells[b]); });
     return order;
   }
   std::vector<std::uint32_t> keys(cells.size());
@@ -243,40 +244,25 @@ void CellTable::grow() {
 }
 
 CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const int> ids, float cell_size_m)
-    : cell_size_(cell_size_m), inverse_size_(1.0f / cell_size_m), table_(ids.size() / 4 + 16) {
-  std::vector<std::uint32_t> slot_of(ids.size());
-  std::uint32_t last = CellTable::kEmpty;
-  Cell last_cell;
-  for (std::size_t n = 0; n < ids.size(); ++n) {
-    const Cell c = cellOf(points[static_cast<std::size_t>(ids[n])], inverse_size_);
-    // Neighbouring ids are often in the same cell (image rows, voxel order).
-    if (last == CellTable::kEmpty || !(c == last_cell)) {
-      last = table_.findOrInsert(c);
-      last_cell = c;
-    }
-    slot_of[n] = last;
-  }
-  // Slots in cell order (z, y, x): the occupied cells of a row of the grid
-  // are then consecutive slots, and their members consecutive positions.
-  const std::vector<std::uint32_t> order = slotsInCellOrder(table_.cells());
-  slot_of_entry_.resize(order.size());
-  cells_.resize(order.size());
-  for (std::uint32_t slot = 0; slot < order.size(); ++slot) {
-    slot_of_entry_[order[slot]] = slot;
-    cells_[slot] = table_.cells()[order[slot]];
-  }
-  for (std::uint32_t& slot : slot_of) slot = slot_of_entry_[slot];
-  begin_.assign(cells_.size() + 1, 0);
-  for (std::uint32_t s : slot_of) ++begin_[s + 1];
-  std::partial_sum(begin_.begin(), begin_.end(), begin_.begin());
-  std::vector<std::uint32_t> fill(begin_.begin(), begin_.end() - 1);
+    : cell_size_(cell_size_m), inverse_size_(1.0f / cell_size_m), table_(1) {
+  // The members sorted by cell (z, y, x), stably (ids keep their order
+  // inside a cell): the occupied cells of a row of the grid are then
+  // consecutive slots, and their members consecutive positions. A radix
+  // sort of the points' box offsets, cheaper than hashing every point.
+  std::vector<Cell> cell_of(ids.size());
+  for (std::size_t n = 0; n < ids.size(); ++n) cell_of[n] = cellOf(points[static_cast<std::size_t>(ids[n])], inverse_size_);
+  const std::vector<std::uint32_t> order = slotsInCellOrder(cell_of);
   members_.resize(ids.size());
   xs_.resize(ids.size());
   ys_.resize(ids.size());
   zs_.resize(ids.size());
   position_of_.resize(ids.size());
-  for (std::size_t n = 0; n < ids.size(); ++n) {
-    const std::uint32_t position = fill[slot_of[n]]++;
+  for (std::uint32_t position = 0; position < order.size(); ++position) {
+    const std::uint32_t n = order[position];
+    if (cells_.empty() || !(cell_of[n] == cells_.back())) {
+      cells_.push_back(cell_of[n]);
+      begin_.push_back(position);
+    }
     position_of_[n] = position;
     members_[position] = ids[n];
     const Eigen::Vector3f& p = points[static_cast<std::size_t>(ids[n])];
@@ -284,6 +270,7 @@ CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const in
     ys_[position] = p.y();
     zs_[position] = p.z();
   }
+  begin_.push_back(static_cast<std::uint32_t>(ids.size()));
   if (!cells_.empty()) {
     std::tie(min_, max_) = cellBounds(cells_);
     const std::int64_t nx = std::int64_t{max_.x} - min_.x + 1, ny = std::int64_t{max_.y} - min_.y + 1,
@@ -310,6 +297,9 @@ CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const in
         filled = at + 1;
       }
       std::fill(next_slot_.begin() + static_cast<std::ptrdiff_t>(filled), next_slot_.end(), static_cast<std::uint32_t>(cells_.size()));
+    } else {
+      table_ = CellTable(cells_.size());
+      for (const Cell& c : cells_) table_.findOrInsert(c);  // in slot order: each cell's entry is its slot
     }
   }
 }

@@ -48,7 +48,7 @@ inline Cell cellOf(const Eigen::Vector3f& p, float inverse_size) {
   return {floorToInt(p.x() * inverse_size), floorToInt(p.y() * inverse_size), floorToInt(p.z() * inverse_size)};
 }
 
-// Slots 0..n-1 of `cells` (distinct) sorted by cellLess.
+// Slots 0..n-1 of `cells` sorted by cellLess, equal cells in slot order.
 std::vector<std::uint32_t> slotsInCellOrder(const std::vector<Cell>& cells);
 
 // Open-addressing hash map Cell -> dense slot number (0, 1, 2 ... in order of
@@ -112,14 +112,15 @@ class CellTable {
 };
 
 // The points of a subset of a cloud bucketed by cell of a given size: each
-// occupied cell's points are contiguous (counting sort, O(n)).
+// occupied cell's points are contiguous (a radix sort by cell, O(n), for
+// a box of at most 2^32 cells).
 class CellIndex {
  public:
   // `ids` index into `points`; they are kept in their order inside a cell.
   CellIndex(std::span<const Eigen::Vector3f> points, std::span<const int> ids, float cell_size_m);
 
   float cellSize() const { return cell_size_; }
-  std::size_t cellCount() const { return table_.size(); }
+  std::size_t cellCount() const { return cells_.size(); }
   // Slots are numbered in cell order (cellLess).
   const Cell& cell(std::size_t slot) const { return cells_[slot]; }
   // Members are numbered by position 0..n-1, grouped by slot: slot s holds
@@ -140,8 +141,7 @@ class CellIndex {
   // The slot of a cell, or CellTable::kEmpty.
   std::uint32_t slotOf(const Cell& c) const {
     if (next_slot_.empty()) {
-      const std::uint32_t entry = table_.find(c);
-      return entry == CellTable::kEmpty ? entry : slot_of_entry_[entry];
+      return table_.find(c);
     }
     // In unsigned arithmetic (no overflow): a cell below the box wraps
     // around to a large offset, outside the extent.
@@ -188,8 +188,7 @@ class CellIndex {
 
  private:
   float cell_size_, inverse_size_;
-  CellTable table_;                    // cell -> entry, in order of first appearance
-  std::vector<std::uint32_t> slot_of_entry_;  // table entry -> slot
+  CellTable table_;                    // cell -> slot, when next_slot_ is empty
   std::vector<Cell> cells_;            // by slot
   std::vector<int> members_;           // ids grouped by slot
   std::vector<std::uint32_t> position_of_;  // by index into ids
