@@ -1,6 +1,8 @@
 #include "point_grid.h"
 
 #include <algorithm>
+#include <bit>
+#include <cstring>
 #include <array>
 #include <limits>
 #include <numeric>
@@ -379,6 +381,7 @@ VoxelAccumulator::VoxelAccumulator(double leaf_m, std::size_t expected_points)
       cell_y_(kBlockPoints),
       cell_z_(kBlockPoints),
       run_start_(kBlockPoints + 1),
+      starts_run_(kBlockPoints + 8),
       run_hash_(kBlockPoints) {
   sums_.reserve(expected_points / 8 + 16);
   counts_.reserve(expected_points / 8 + 16);
@@ -425,12 +428,32 @@ void VoxelAccumulator::addBlock(const float* x, const float* y, const float* z, 
     cy[i] = floorToInt(y[i] * scale);
     cz[i] = floorToInt(z[i] * scale);
   }
+  // Whether each point starts a run, as bytes (a loop that vectorizes),
+  // then read 8 at a time: a run is a few points long, so most words hold
+  // one start or none, and each start is one count-trailing-zeros (a
+  // compaction point by point waited on its own stores).
+  std::uint8_t* starts_run = starts_run_.data();
+  starts_run[0] = 1;
+  for (std::size_t i = 1; i < n; ++i) {
+    starts_run[i] = static_cast<std::uint8_t>((cx[i] != cx[i - 1]) | (cy[i] != cy[i - 1]) | (cz[i] != cz[i - 1]));
+  }
+  std::fill(starts_run + n, starts_run + ((n + 7) & ~std::size_t{7}), std::uint8_t{0});
   std::uint32_t* start = run_start_.data();
-  std::size_t runs = 1;
-  start[0] = 0;
-  for (std::size_t i = 1; i < n; ++i) {  // branch-free compaction
-    start[runs] = static_cast<std::uint32_t>(i);
-    runs += (cx[i] != cx[i - 1]) | (cy[i] != cy[i - 1]) | (cz[i] != cz[i - 1]);
+  std::size_t runs = 0;
+  for (std::size_t word_start = 0; word_start < n; word_start += 8) {
+    std::uint64_t word;
+    std::memcpy(&word, starts_run + word_start, sizeof word);
+    while (word != 0) {  // bytes are 0 or 1: each set bit is a start, in memory order
+      int bit;
+      if constexpr (std::endian::native == std::endian::little) {
+        bit = std::countr_zero(word);
+        start[runs++] = static_cast<std::uint32_t>(word_start + static_cast<std::size_t>(bit / 8));
+      } else {
+        bit = 63 - std::countl_zero(word);
+        start[runs++] = static_cast<std::uint32_t>(word_start + static_cast<std::size_t>(7 - bit / 8));
+      }
+      word &= ~(std::uint64_t{1} << bit);
+    }
   }
   start[runs] = static_cast<std::uint32_t>(n);
   std::uint64_t* hash = run_hash_.data();

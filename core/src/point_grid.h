@@ -258,10 +258,12 @@ class VoxelAccumulator {
   std::vector<Eigen::Vector3d> sums_;  // by table slot
   std::vector<std::uint32_t> counts_;
   std::size_t points_added_ = 0;
-  // Scratch of addBlock, by point: cell coordinates; by run: first point
-  // (one more at the end), cell hash; and add()'s coordinates.
+  // Scratch of addBlock, by point: cell coordinates, whether it starts a
+  // run; by run: first point (one more at the end), cell hash; and add()'s
+  // coordinates.
   std::vector<std::int32_t> cell_x_, cell_y_, cell_z_;
   std::vector<std::uint32_t> run_start_;
+  std::vector<std::uint8_t> starts_run_;  // by point, padded to whole 8-byte words
   std::vector<std::uint64_t> run_hash_;
   std::vector<float> x_, y_, z_;
 };
