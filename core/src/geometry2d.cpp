@@ -34,23 +34,22 @@ std::vector<Point2> hullCandidates(const std::vector<Point2>& points) {
   constexpr std::size_t kWorthFiltering = 32;
   if (points.size() < kWorthFiltering) return points;
   // Extremes in counter-clockwise order of their directions: +x, +x+y, +y,
-  // -x+y, -x, -x-y, -y, +x-y.
-  constexpr int kDirections[8][2] = {{1, 0}, {1, 1}, {0, 1}, {-1, 1}, {-1, 0}, {-1, -1}, {0, -1}, {1, -1}};
-  std::array<std::size_t, 8> extreme{};
-  std::array<double, 8> best;
-  best.fill(-std::numeric_limits<double>::infinity());
+  // -x+y, -x, -x-y, -y, +x-y, each the first point that attains it: the
+  // largest and smallest of x, x + y, y and y - x (exact: negating is).
+  std::array<double, 4> most, least;
+  std::array<std::size_t, 4> at_most{}, at_least{};
   double scale = 0.0;
   for (std::size_t i = 0; i < points.size(); ++i) {
     const Point2& p = points[i];
     scale = std::max({scale, std::abs(p.x), std::abs(p.y)});
-    for (int d = 0; d < 8; ++d) {
-      const double v = kDirections[d][0] * p.x + kDirections[d][1] * p.y;
-      if (v > best[d]) {
-        best[d] = v;
-        extreme[d] = i;
-      }
+    const std::array<double, 4> v = {p.x, p.x + p.y, p.y, p.y - p.x};
+    for (std::size_t d = 0; d < 4; ++d) {
+      if (i == 0 || v[d] > most[d]) most[d] = v[d], at_most[d] = i;
+      if (i == 0 || v[d] < least[d]) least[d] = v[d], at_least[d] = i;
     }
   }
+  const std::array<std::size_t, 8> extreme = {at_most[0],  at_most[1],  at_most[2],  at_most[3],
+                                              at_least[0], at_least[1], at_least[2], at_least[3]};
   std::vector<Point2> octagon;
   for (std::size_t e : extreme) {
     if (octagon.empty() || !(points[e] == octagon.back())) octagon.push_back(points[e]);
@@ -60,15 +59,21 @@ std::vector<Point2> hullCandidates(const std::vector<Point2>& points) {
   // Cross products of coordinates up to `scale` carry rounding errors of
   // about 1e-16 scale^2: far above that counts as inside.
   const double margin = 1e-9 * std::max(scale * scale, 1e-12);
+  // The octagon's edges as start and direction, repeated up to 8 (a
+  // repeated edge repeats a test): a fixed loop without branches.
+  constexpr std::size_t kEdges = 8;
+  std::array<double, kEdges> ax, ay, ex, ey;
+  for (std::size_t i = 0; i < kEdges; ++i) {
+    const std::size_t from = i % octagon.size();
+    const Point2& a = octagon[from];
+    const Point2& b = octagon[(from + 1) % octagon.size()];
+    ax[i] = a.x, ay[i] = a.y, ex[i] = b.x - a.x, ey[i] = b.y - a.y;
+  }
   std::vector<Point2> out;
   out.reserve(points.size() / 4 + octagon.size());
   for (const Point2& p : points) {
     bool inside = true;
-    for (std::size_t i = 0; i < octagon.size() && inside; ++i) {
-      const Point2& a = octagon[i];
-      const Point2& b = octagon[(i + 1) % octagon.size()];
-      inside = (b.x - a.x) * (p.y - a.y) - (b.y - a.y) * (p.x - a.x) > margin;
-    }
+    for (std::size_t i = 0; i < kEdges; ++i) inside &= ex[i] * (p.y - ay[i]) - ey[i] * (p.x - ax[i]) > margin;
     if (!inside) out.push_back(p);
   }
   return out;
