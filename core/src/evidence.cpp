@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <numeric>
 
 #include "point_grid.h"
 
@@ -70,36 +71,57 @@ EvidenceCloud singleObservation(Cloud voxel_points) {
 }
 
 EvidenceCloud fuseEvidence(const EvidenceCloud& a, const EvidenceCloud& b, double leaf_m) {
-  struct Accumulator {
+  // Each cloud's points in voxel order (stably: a voxel's points keep their
+  // order), then the two merged voxel by voxel, a's points before b's: the
+  // sums of a hash table filled with a, then b, without the table. A map
+  // object's cloud comes out of this function, so `a` is usually in order
+  // already and only the observation is sorted.
+  const double inv = 1.0 / leaf_m;
+  struct Sorted {
+    std::vector<grid::Cell> cells;
+    std::vector<std::uint32_t> order;
+  };
+  auto inVoxelOrder = [inv](const EvidenceCloud& c) {
+    Sorted s;
+    s.cells.reserve(c.points.size());
+    for (const Eigen::Vector3f& p : c.points) s.cells.push_back(xFirst(voxelOf(p, inv)));
+    if (std::is_sorted(s.cells.begin(), s.cells.end(), grid::cellLess)) {
+      s.order.resize(s.cells.size());
+      std::iota(s.order.begin(), s.order.end(), 0u);
+    } else {
+      s.order = grid::slotsInCellOrder(s.cells);
+    }
+    return s;
+  };
+  const Sorted sa = inVoxelOrder(a), sb = inVoxelOrder(b);
+  EvidenceCloud out;
+  const std::size_t most = a.points.size() + b.points.size();
+  out.points.reserve(most);
+  out.observations.reserve(most);
+  out.contradictions.reserve(most);
+  auto clamp32 = [](std::uint64_t v) { return static_cast<std::uint32_t>(std::min<std::uint64_t>(v, UINT32_MAX)); };
+  std::size_t ia = 0, ib = 0;
+  while (ia < sa.order.size() || ib < sb.order.size()) {
+    // The next voxel: the smaller of the two clouds' next cells.
+    const bool from_a = ib == sb.order.size() ||
+                        (ia < sa.order.size() && !grid::cellLess(sb.cells[sb.order[ib]], sa.cells[sa.order[ia]]));
+    const grid::Cell voxel = from_a ? sa.cells[sa.order[ia]] : sb.cells[sb.order[ib]];
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
     std::uint64_t observations = 0, contradictions = 0;
-  };
-  grid::CellTable voxels(a.points.size() + b.points.size());
-  std::vector<Accumulator> accumulators;
-  const double inv = 1.0 / leaf_m;
-  auto add = [&](const EvidenceCloud& c) {
-    for (std::size_t i = 0; i < c.points.size(); ++i) {
-      const std::uint32_t slot = voxels.findOrInsert(xFirst(voxelOf(c.points[i], inv)));
-      if (slot == accumulators.size()) accumulators.emplace_back();
-      Accumulator& acc = accumulators[slot];
-      const std::uint32_t n = std::max<std::uint32_t>(1, countAt(c.observations, i, 1));
-      acc.sum += c.points[i].cast<double>() * n;
-      acc.observations += n;
-      acc.contradictions += countAt(c.contradictions, i, 0);
-    }
-  };
-  add(a);
-  add(b);
-  EvidenceCloud out;
-  out.points.reserve(accumulators.size());
-  out.observations.reserve(accumulators.size());
-  out.contradictions.reserve(accumulators.size());
-  auto clamp32 = [](std::uint64_t v) { return static_cast<std::uint32_t>(std::min<std::uint64_t>(v, UINT32_MAX)); };
-  for (const std::uint32_t slot : grid::slotsInCellOrder(voxels.cells())) {
-    const Accumulator& acc = accumulators[slot];
-    out.points.push_back((acc.sum / static_cast<double>(acc.observations)).cast<float>());
-    out.observations.push_back(clamp32(acc.observations));
-    out.contradictions.push_back(clamp32(acc.contradictions));
+    auto take = [&](const EvidenceCloud& c, const Sorted& s, std::size_t& next) {
+      for (; next < s.order.size() && s.cells[s.order[next]] == voxel; ++next) {
+        const std::size_t i = s.order[next];
+        const std::uint32_t n = std::max<std::uint32_t>(1, countAt(c.observations, i, 1));
+        sum += c.points[i].cast<double>() * n;
+        observations += n;
+        contradictions += countAt(c.contradictions, i, 0);
+      }
+    };
+    take(a, sa, ia);
+    take(b, sb, ib);
+    out.points.push_back((sum / static_cast<double>(observations)).cast<float>());
+    out.observations.push_back(clamp32(observations));
+    out.contradictions.push_back(clamp32(contradictions));
   }
   return out;
 }

@@ -3,6 +3,10 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
+#include <cstdint>
+#include <map>
+#include <random>
+#include <tuple>
 
 #include "semmap/core/evidence.h"
 #include "semmap/core/refinement.h"
@@ -34,6 +38,55 @@ TEST(Evidence, FusingAddsCountsPerVoxelAndAveragesByObservations) {
   // Same input, same output order.
   const EvidenceCloud again = fuseEvidence(a, b, kLeaf);
   EXPECT_EQ(again.points, f.points);
+}
+
+// Fusing merges the two clouds voxel by voxel: each voxel's centroid is its
+// points' average weighted by observations, its counts their sums, the
+// voxels in key order (x, then y, then z), as one table filled with a and
+// then b gives them (the reference below), whether or not either cloud
+// comes in voxel order or holds several points of one voxel.
+TEST(Evidence, FusingSumsEachVoxelsPointsInOrderAFirst) {
+  std::mt19937 rng(21);
+  std::uniform_real_distribution<float> coordinate(-0.1f, 0.1f);
+  std::uniform_int_distribution<std::uint32_t> count(1, 5);
+  auto randomCloud = [&](std::size_t n) {
+    EvidenceCloud c;
+    for (std::size_t i = 0; i < n; ++i) {
+      c.points.emplace_back(coordinate(rng), coordinate(rng), coordinate(rng));
+      c.observations.push_back(count(rng));
+      c.contradictions.push_back(count(rng) - 1);
+    }
+    return c;
+  };
+  for (int trial = 0; trial < 20; ++trial) {
+    EvidenceCloud a = randomCloud(400), b = randomCloud(300);  // many voxels hold several points
+    if (trial % 2 == 1) a = fuseEvidence(a, EvidenceCloud{}, kLeaf);  // in voxel order, one point each
+    struct Sum {
+      Eigen::Vector3d sum = Eigen::Vector3d::Zero();
+      std::uint64_t observations = 0, contradictions = 0;
+    };
+    std::map<std::tuple<std::int64_t, std::int64_t, std::int64_t>, Sum> reference;  // x, then y, then z
+    for (const EvidenceCloud* c : {&a, &b}) {
+      for (std::size_t i = 0; i < c->points.size(); ++i) {
+        const Eigen::Vector3f& p = c->points[i];
+        auto voxel = [](float v) { return static_cast<std::int64_t>(std::floor(v * (1.0 / kLeaf))); };
+        Sum& s = reference[{voxel(p.x()), voxel(p.y()), voxel(p.z())}];
+        s.sum += p.cast<double>() * c->observations[i];
+        s.observations += c->observations[i];
+        s.contradictions += c->contradictions[i];
+      }
+    }
+    const EvidenceCloud fused = fuseEvidence(a, b, kLeaf);
+    ASSERT_EQ(fused.size(), reference.size()) << "trial " << trial;
+    std::size_t k = 0;
+    for (const auto& [voxel, s] : reference) {
+      EXPECT_EQ(fused.points[k], Eigen::Vector3f((s.sum / static_cast<double>(s.observations)).cast<float>()))
+          << "trial " << trial << " voxel " << k;
+      EXPECT_EQ(fused.observations[k], s.observations);
+      EXPECT_EQ(fused.contradictions[k], s.contradictions);
+      ++k;
+    }
+  }
 }
 
 // Fused voxels come out in the order of their keys, x first, then y, then
