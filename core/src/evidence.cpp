@@ -153,9 +153,10 @@ void recordContradictions(EvidenceCloud& cloud, const Cloud& observation, double
   // The observation's voxels and their neighbours, for a bitmap lookup per
   // point (27 hash probes for each point next to no observed voxel were
   // most of this function's time).
-  grid::CellTable observed(observation.size());
-  for (const Eigen::Vector3f& p : observation) observed.findOrInsert(voxelOf(p, inv));
-  const grid::CellNeighbourhood near_observed(observed.cells());
+  std::vector<grid::Cell> observed;  // a voxel twice (float rounding at a side) marks it twice: no matter
+  observed.reserve(observation.size());
+  for (const Eigen::Vector3f& p : observation) observed.push_back(voxelOf(p, inv));
+  const grid::CellNeighbourhood near_observed(observed);
   for (std::size_t k = 0; k < inside.size(); ++k) {
     if (measured[k] <= 0.0f || std::abs(measured[k] - inside[k].depth_m) > config.surface_tolerance_m) continue;
     const std::size_t i = inside[k].point;

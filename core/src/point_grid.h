@@ -216,6 +216,7 @@ class CellIndex {
 // hash table and looks up the cell and its neighbours instead.
 class CellNeighbourhood {
  public:
+  // `cells` may repeat a cell.
   explicit CellNeighbourhood(const std::vector<Cell>& cells);
   bool contains(const Cell& c) const;
   // Whether the bitmap is used (else the hash table).
