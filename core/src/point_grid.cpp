@@ -20,21 +20,14 @@ std::size_t powerOfTwoAtLeast(std::size_t n) {
 
 Cell offset(const Cell& c, int dx, int dy, int dz) { return {c.x + dx, c.y + dy, c.z + dz}; }
 
-// The 13 neighbour offsets that come after (0, 0, 0) in (z, y, x) order:
-// visiting only these from every cell visits every pair of adjacent cells once.
-constexpr std::array<std::array<int, 3>, 13> kForwardOffsets = {{{1, 0, 0},
-                                                                 {-1, 1, 0},
-                                                                 {0, 1, 0},
-                                                                 {1, 1, 0},
-                                                                 {-1, -1, 1},
-                                                                 {0, -1, 1},
-                                                                 {1, -1, 1},
-                                                                 {-1, 0, 1},
-                                                                 {0, 0, 1},
-                                                                 {1, 0, 1},
-                                                                 {-1, 1, 1},
-                                                                 {0, 1, 1},
-                                                                 {1, 1, 1}}};
+// The 13 neighbours that come after (0, 0, 0) in (z, y, x) order, as runs
+// along x {dx of the first, dy, dz, cells}: visiting only these from every
+// cell visits every pair of adjacent cells once. A run's occupied cells are
+// one range of slots (two lookups instead of one a cell).
+struct ForwardRun {
+  int dx, dy, dz, cells;
+};
+constexpr std::array<ForwardRun, 5> kForwardRuns = {{{1, 0, 0, 1}, {-1, 1, 0, 3}, {-1, -1, 1, 3}, {-1, 0, 1, 3}, {-1, 1, 1, 3}}};
 
 // The smallest and largest coordinates per axis of non-empty `cells`.
 std::pair<Cell, Cell> cellBounds(const std::vector<Cell>& cells) {
@@ -563,21 +556,22 @@ std::vector<std::vector<int>> euclideanClusters(std::span<const Eigen::Vector3f>
   for (std::size_t s = 0; s < index.cellCount(); ++s) {
     const std::uint32_t b0 = index.begin(s), e0 = index.end(s);
     const Cell& c = index.cell(s);
-    for (const auto& o : kForwardOffsets) {
-      const std::uint32_t t = index.slotOf(offset(c, o[0], o[1], o[2]));
-      if (t == CellTable::kEmpty) continue;
-      // Only links between different components change the result: a cell
-      // that is one component needs one link per component of the other.
-      const bool s_whole = isWhole(s), t_whole = isWhole(t);
-      if (s_whole && t_whole && root(b0) == root(index.begin(t))) continue;  // one component already
-      if (s_whole) {
-        linkToWhole(s, t);
-      } else if (t_whole) {
-        linkToWhole(t, s);
-      } else {
-        for (std::uint32_t a = b0; a < e0; ++a) {
-          for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) {
-            if (near(a, b)) join(a, b);
+    for (const ForwardRun& run : kForwardRuns) {
+      const auto [run_begin, run_end] = index.rowSlots(offset(c, run.dx, run.dy, run.dz), run.cells);
+      for (std::uint32_t t = run_begin; t < run_end; ++t) {
+        // Only links between different components change the result: a cell
+        // that is one component needs one link per component of the other.
+        const bool s_whole = isWhole(s), t_whole = isWhole(t);
+        if (s_whole && t_whole && root(b0) == root(index.begin(t))) continue;  // one component already
+        if (s_whole) {
+          linkToWhole(s, t);
+        } else if (t_whole) {
+          linkToWhole(t, s);
+        } else {
+          for (std::uint32_t a = b0; a < e0; ++a) {
+            for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) {
+              if (near(a, b)) join(a, b);
+            }
           }
         }
       }

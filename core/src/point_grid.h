@@ -152,10 +152,10 @@ class CellIndex {
     const std::uint32_t entry = next_slot_[rowStart(y, z) + x];
     return entry & kOccupied ? entry & ~kOccupied : CellTable::kEmpty;
   }
-  // The positions of the members of the cells `first` .. `first` + (cells
-  // - 1, 0, 0) along x: one range, as slots are in cell order (empty if
-  // those cells are).
-  std::pair<std::uint32_t, std::uint32_t> rowPositions(const Cell& first, int cells) const {
+  // The slots of the occupied cells among `first` .. `first` + (cells - 1,
+  // 0, 0) along x: one range, as slots are in cell order (empty if those
+  // cells are).
+  std::pair<std::uint32_t, std::uint32_t> rowSlots(const Cell& first, int cells) const {
     if (next_slot_.empty()) {
       std::uint32_t lowest = CellTable::kEmpty, highest = CellTable::kEmpty;
       for (int dx = 0; dx < cells; ++dx) {
@@ -165,7 +165,7 @@ class CellIndex {
         highest = slot;
       }
       if (lowest == CellTable::kEmpty) return {0, 0};
-      return {begin(lowest), end(highest)};
+      return {lowest, highest + 1};
     }
     // Two loads: the first occupied slot at or after each end of the range
     // (unsigned offsets: below the box wraps around to outside it).
@@ -176,8 +176,13 @@ class CellIndex {
     const std::int64_t from = std::clamp<std::int64_t>(x_first, 0, extent_[0]),
                        to = std::clamp<std::int64_t>(x_first + cells, 0, extent_[0]);
     const std::size_t row = rowStart(y, z);
-    return {begin_[next_slot_[row + static_cast<std::size_t>(from)] & ~kOccupied],
-            begin_[next_slot_[row + static_cast<std::size_t>(to)] & ~kOccupied]};
+    return {next_slot_[row + static_cast<std::size_t>(from)] & ~kOccupied,
+            next_slot_[row + static_cast<std::size_t>(to)] & ~kOccupied};
+  }
+  // The positions of the members of those cells: one range too.
+  std::pair<std::uint32_t, std::uint32_t> rowPositions(const Cell& first, int cells) const {
+    const auto [slot_begin, slot_end] = rowSlots(first, cells);
+    return {begin_[slot_begin], begin_[slot_end]};
   }
   Cell cellOfPoint(const Eigen::Vector3f& p) const { return cellOf(p, inverse_size_); }
   // Whether slotOf reads the dense array (else the hash table).
