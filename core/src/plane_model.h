@@ -56,6 +56,27 @@ class ContiguousPlaneModel final : public Base {
     }
   }
 
+  // PCL's sample check (the three points span a triangle: the norm of
+  // (p1 - p0) x (p2 - p0) at least float's dummy precision), without
+  // Eigen's stableNorm where the cross product's norm, taken in double, is
+  // clearly on one side of the limit: stableNorm differs from it by a few
+  // float roundings. RANSAC checks every hypothesis' sample: stableNorm,
+  // twice per hypothesis with the model's coefficients, was its largest
+  // step after the inlier count.
+  bool isSampleGood(const pcl::Indices& samples) const override {
+    if (samples.size() != 3) return false;  // as PCL's (which also prints an error)
+    const pcl::PointCloud<pcl::PointXYZ>& cloud = *this->input_;
+    const Eigen::Vector3f p0 = cloud[static_cast<std::size_t>(samples[0])].getVector3fMap();
+    const Eigen::Vector3f p1 = cloud[static_cast<std::size_t>(samples[1])].getVector3fMap();
+    const Eigen::Vector3f p2 = cloud[static_cast<std::size_t>(samples[2])].getVector3fMap();
+    const Eigen::Vector3f cross = (p1 - p0).cross(p2 - p0);
+    const float limit = Eigen::NumTraits<float>::dummy_precision();
+    const double norm = cross.cast<double>().norm();
+    if (norm > 1.001 * limit) return true;
+    if (norm < 0.999 * limit) return false;
+    return !(cross.stableNorm() < limit);  // PCL's test, near the limit
+  }
+
   std::size_t countWithinDistance(const Eigen::VectorXf& coefficients, double threshold) const override {
     if (this->indices_ != copied_) return Base::countWithinDistance(coefficients, threshold);  // set elsewhere
     if (!this->isModelValid(coefficients)) return 0;

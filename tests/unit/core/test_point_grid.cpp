@@ -556,6 +556,41 @@ TEST(PlaneModel, VerticalPlaneCountIsPcls) {
   expectPclCount<ContiguousParallelPlane, pcl::SampleConsensusModelParallelPlane<pcl::PointXYZ>>(10.0);
 }
 
+// The sample check skips Eigen's stableNorm away from its limit: RANSAC's
+// sample draws (each redrawn until the check passes) stay PCL's, also on a
+// cloud of nearly collinear points whose triangles straddle the limit.
+TEST(PlaneModel, SampleDrawsArePcls) {
+  Cloud points = planesScene();
+  std::mt19937 rng(31);
+  std::uniform_real_distribution<float> along(-1.0f, 1.0f), off(-4e-5f, 4e-5f);
+  for (int i = 0; i < 3000; ++i) {  // a line, 1e-5 m of noise: cross products near dummy_precision
+    const float t = along(rng);
+    points.emplace_back(0.3f + t, 0.2f + off(rng), 0.5f + off(rng));
+  }
+  const PclCloud::Ptr cloud = toPcl(points);
+  auto all = std::make_shared<pcl::Indices>(cloud->size());
+  std::iota(all->begin(), all->end(), 0);
+  auto line = std::make_shared<pcl::Indices>(all->end() - 3000, all->end());
+  for (const auto& indices : {all, line}) {
+    ContiguousPerpendicularPlane fast(cloud, indices);
+    pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ> stock(cloud, false);
+    stock.setIndices(indices);
+    int near_limit = 0;  // accepted samples whose triangle is within 10x of the limit
+    for (int draw = 0; draw < 5000; ++draw) {
+      pcl::Indices fast_sample, stock_sample;
+      int fast_iterations = draw, stock_iterations = draw;
+      fast.getSamples(fast_iterations, fast_sample);
+      stock.getSamples(stock_iterations, stock_sample);
+      ASSERT_EQ(fast_sample, stock_sample) << "draw " << draw;
+      if (fast_sample.size() == 3) {
+        const Eigen::Vector3f p0 = (*cloud)[fast_sample[0]].getVector3fMap(), p1 = (*cloud)[fast_sample[1]].getVector3fMap(),
+                              p2 = (*cloud)[fast_sample[2]].getVector3fMap();
+        if ((p1 - p0).cross(p2 - p0).norm() < 1e-4f) ++near_limit;
+      }
+    }
+    if (indices == line) EXPECT_GT(near_limit, 100) << "the line's samples come close to the limit";
+  }
+}
 
 TEST(PlaneModel, SampleIsOrderedDistinctAndUniform) {
   std::vector<int> values(1000);
