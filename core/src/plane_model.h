@@ -26,8 +26,9 @@ namespace semmap {
 // up to 1000 RANSAC hypotheses a plane, most of the plane stage's time. The
 // results are PCL's to the bit: the same validity test, the distance in the
 // order of Eigen's 4-vector dot product ((a x + c z) + (b y + d)) and the
-// same comparison with the double threshold. The random draws, sample
-// checks and least-squares refinement stay PCL's.
+// same comparison with the double threshold. The sample check decides as
+// PCL's does (see isSampleGood); the random draws, model coefficients and
+// least-squares refinement stay PCL's.
 template <typename Base>
 class ContiguousPlaneModel final : public Base {
  public:
