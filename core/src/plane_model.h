@@ -14,6 +14,7 @@
 #include <cstdint>
 #include <memory>
 #include <random>
+#include <type_traits>
 #include <utility>
 #include <vector>
 
@@ -76,6 +77,23 @@ class ContiguousPlaneModel final : public Base {
     if (norm > 1.001 * limit) return true;
     if (norm < 0.999 * limit) return false;
     return !(cross.stableNorm() < limit);  // PCL's test, near the limit
+  }
+
+  // PCL's validity test, which for a horizontal plane takes the acos of the
+  // normal's angle to the axis; most of RANSAC's hypotheses are tilted far
+  // beyond the tolerance, and those are refused from the angle's cosine
+  // (10^-6 off the limit: PCL's float normalization is off by ~10^-7).
+  // Only a no: PCL's other checks can only refuse too.
+  bool isModelValid(const Eigen::VectorXf& coefficients) const override {
+    if constexpr (std::is_same_v<Base, pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ>>) {
+      if (coefficients.size() == 4 && this->eps_angle_ > 0.0) {
+        const Eigen::Vector3d normal = coefficients.head<3>().template cast<double>();
+        const Eigen::Vector3d axis = this->axis_.template cast<double>();
+        const double cos_angle = std::abs(normal.dot(axis)) / (normal.norm() * axis.norm());  // NaN: not refused here
+        if (cos_angle < std::cos(this->eps_angle_) - 1e-6) return false;
+      }
+    }
+    return Base::isModelValid(coefficients);
   }
 
   std::size_t countWithinDistance(const Eigen::VectorXf& coefficients, double threshold) const override {

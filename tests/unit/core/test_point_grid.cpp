@@ -556,6 +556,35 @@ TEST(PlaneModel, VerticalPlaneCountIsPcls) {
   expectPclCount<ContiguousParallelPlane, pcl::SampleConsensusModelParallelPlane<pcl::PointXYZ>>(10.0);
 }
 
+// The horizontal model refuses planes tilted clearly beyond the tolerance
+// from the angle's cosine: across the limit (normals swept through it, up
+// and down) it accepts and refuses exactly the planes PCL's model does.
+TEST(PlaneModel, TiltLimitIsPcls) {
+  const PclCloud::Ptr cloud = toPcl(planesScene());
+  auto all = std::make_shared<pcl::Indices>(cloud->size());
+  std::iota(all->begin(), all->end(), 0);
+  ContiguousPerpendicularPlane fast(cloud, all);
+  pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ> stock(cloud, false);
+  stock.setIndices(all);
+  const double eps = 10.0 * M_PI / 180.0;
+  for (auto* model : {static_cast<pcl::SampleConsensusModelPerpendicularPlane<pcl::PointXYZ>*>(&fast), &stock}) {
+    model->setAxis(Eigen::Vector3f::UnitZ());
+    model->setEpsAngle(eps);
+  }
+  int accepted = 0, refused = 0;
+  for (int step = -2000; step <= 2000; ++step) {
+    for (const double centre : {eps, M_PI - eps}) {
+      const double tilt = centre + step * 5e-7;  // +-1 mrad around the limit
+      const Eigen::VectorXf plane = Eigen::Vector4f(std::sin(tilt) * 0.6, std::sin(tilt) * 0.8, std::cos(tilt), 0.1);
+      const std::size_t expected = stock.countWithinDistance(plane, 1e9);  // every point, or none if refused
+      ASSERT_EQ(fast.countWithinDistance(plane, 1e9), expected) << "tilt " << tilt;
+      (expected > 0 ? accepted : refused) += 1;
+    }
+  }
+  EXPECT_GT(accepted, 1000);
+  EXPECT_GT(refused, 1000);
+}
+
 // The sample check skips Eigen's stableNorm away from its limit: RANSAC's
 // sample draws (each redrawn until the check passes) stay PCL's, also on a
 // cloud of nearly collinear points whose triangles straddle the limit.
