@@ -123,21 +123,6 @@ CameraProjection::CameraProjection(const Frame& frame) : k_(frame.intrinsics) {
   t_camera_map_ = T_camera_map.topRightCorner<3, 1>().cast<float>();
 }
 
-std::optional<CameraProjection::Pixel> CameraProjection::project(const Eigen::Vector3f& p_map) const {
-  const Eigen::Vector3f p = R_camera_map_ * p_map + t_camera_map_;
-  if (p.z() <= 0.0f) return std::nullopt;
-  return Pixel{k_.fx * p.x() / p.z() + k_.cx, k_.fy * p.y() / p.z() + k_.cy, p.z()};
-}
-
-bool detectionCovers(const Detection& d, double u, double v, const PinholeIntrinsics& k) {
-  // A pixel centre at u covers [u - 0.5, u + 0.5).
-  if (u < d.box.u_min - 0.5 || u >= d.box.u_max + 0.5 || v < d.box.v_min - 0.5 || v >= d.box.v_max + 0.5) return false;
-  if (d.mask.empty()) return true;
-  const long iu = std::lround(u), iv = std::lround(v);
-  if (iu < 0 || iv < 0 || iu >= k.width || iv >= k.height) return false;
-  return d.mask[static_cast<std::size_t>(iv) * static_cast<std::size_t>(k.width) + static_cast<std::size_t>(iu)] != 0;
-}
-
 DepthView::DepthView(const Frame& frame) : width_(frame.intrinsics.width), height_(frame.intrinsics.height) {
   if (const auto* depth = std::get_if<DepthImage>(&frame.geometry)) {
     if (const auto* mm = std::get_if<std::vector<std::uint16_t>>(&depth->data)) {

@@ -98,8 +98,13 @@ class CameraProjection {
     double u = 0.0, v = 0.0;  // pixels, centres at integers
     float depth_m = 0.0f;     // along the optical axis
   };
-  // nullopt for points at or behind the camera plane.
-  std::optional<Pixel> project(const Eigen::Vector3f& p_map) const;
+  // nullopt for points at or behind the camera plane. Inline: the
+  // evidence and visibility steps project every point of an object.
+  std::optional<Pixel> project(const Eigen::Vector3f& p_map) const {
+    const Eigen::Vector3f p = R_camera_map_ * p_map + t_camera_map_;
+    if (p.z() <= 0.0f) return std::nullopt;
+    return Pixel{k_.fx * p.x() / p.z() + k_.cx, k_.fy * p.y() / p.z() + k_.cy, p.z()};
+  }
   const PinholeIntrinsics& intrinsics() const { return k_; }
 
  private:
@@ -111,7 +116,16 @@ class CameraProjection {
 // Whether image point (u, v) (pixels, centres at integers) lies inside the
 // detection: inside its box (inclusive bounds, half a pixel of slack) and,
 // when the detection has a mask, on a mask pixel.
-bool detectionCovers(const Detection& detection, double u, double v, const PinholeIntrinsics& intrinsics);
+inline bool detectionCovers(const Detection& detection, double u, double v, const PinholeIntrinsics& intrinsics) {
+  // A pixel centre at u covers [u - 0.5, u + 0.5).
+  const auto& box = detection.box;
+  if (u < box.u_min - 0.5 || u >= box.u_max + 0.5 || v < box.v_min - 0.5 || v >= box.v_max + 0.5) return false;
+  if (detection.mask.empty()) return true;
+  const long iu = std::lround(u), iv = std::lround(v);
+  if (iu < 0 || iv < 0 || iu >= intrinsics.width || iv >= intrinsics.height) return false;
+  return detection.mask[static_cast<std::size_t>(iv) * static_cast<std::size_t>(intrinsics.width) +
+                        static_cast<std::size_t>(iu)] != 0;
+}
 
 // Read-only per-pixel depth (metres along the optical axis) of a validated
 // frame, whatever its geometry variant. Returns 0 where there is no
