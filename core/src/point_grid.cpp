@@ -1,9 +1,9 @@
 #include "point_grid.h"
 
 #include <algorithm>
+#include <array>
 #include <bit>
 #include <cstring>
-#include <array>
 #include <limits>
 #include <numeric>
 #include <tuple>
