@@ -239,13 +239,14 @@ void CellTable::grow() {
 }
 
 CellIndex::CellIndex(std::span<const Eigen::Vector3f> points, std::span<const int> ids, float cell_size_m)
-    : cell_size_(cell_size_m), inverse_size_(1.0f / cell_size_m), table_(1) {
+    : cell_size_(cell_size_m), table_(1) {
   // The members sorted by cell (z, y, x), stably (ids keep their order
   // inside a cell): the occupied cells of a row of the grid are then
   // consecutive slots, and their members consecutive positions. A radix
   // sort of the points' box offsets, cheaper than hashing every point.
   std::vector<Cell> cell_of(ids.size());
-  for (std::size_t n = 0; n < ids.size(); ++n) cell_of[n] = cellOf(points[static_cast<std::size_t>(ids[n])], inverse_size_);
+  const float inverse_size = 1.0f / cell_size_m;
+  for (std::size_t n = 0; n < ids.size(); ++n) cell_of[n] = cellOf(points[static_cast<std::size_t>(ids[n])], inverse_size);
   const std::vector<std::uint32_t> order = slotsInCellOrder(cell_of);
   members_.resize(ids.size());
   xs_.resize(ids.size());

@@ -184,7 +184,6 @@ class CellIndex {
     const auto [slot_begin, slot_end] = rowSlots(first, cells);
     return {begin_[slot_begin], begin_[slot_end]};
   }
-  Cell cellOfPoint(const Eigen::Vector3f& p) const { return cellOf(p, inverse_size_); }
   // Whether slotOf reads the dense array (else the hash table).
   bool denseLookup() const { return !next_slot_.empty(); }
   // Bounding box of the occupied cells.
@@ -192,7 +191,7 @@ class CellIndex {
   const Cell& maxCell() const { return max_; }
 
  private:
-  float cell_size_, inverse_size_;
+  float cell_size_;
   CellTable table_;                    // cell -> slot, when next_slot_ is empty
   std::vector<Cell> cells_;            // by slot
   std::vector<int> members_;           // ids grouped by slot
@@ -256,7 +255,7 @@ class VoxelAccumulator {
   Cloud centroids() const;
 
  private:
-  static constexpr std::size_t kBlockPoints = 1024;  // 36 KiB of scratch below: stays in L2
+  static constexpr std::size_t kBlockPoints = 1024;  // 37 KiB of scratch below: stays in L2
   void addBlock(const float* x, const float* y, const float* z, std::size_t n);
 
   float inverse_leaf_;
