@@ -80,7 +80,10 @@ def check_query(bench):
         assert m["in_process_ms"][kind]["count"] > 0, f"query: no {kind} query ran"
     for kind in ("near", "nearest"):
         g = m["grpc"][kind]
-        require(g, {"qps", "errors", "latency_ms"}, f"query grpc.{kind}")
+        require(g, {"qps", "errors", "latency_ms", "server_cpu_us_per_call", "client_cpu_us_per_call"},
+                f"query grpc.{kind}")
+        assert g["server_cpu_us_per_call"] > 0 and g["client_cpu_us_per_call"] > 0, \
+            f"query: gRPC {kind} CPU time per call not measured: {g}"
         assert g["errors"] == 0, f"query: gRPC {kind} errors: {g.get('first_error')}"
         assert g["qps"] > 0, f"query: no gRPC {kind} query completed"
 

@@ -267,9 +267,14 @@ def main():
     both = None if qps_near is None or qps_nearest is None else min(qps_near, qps_nearest) >= GOAL_GRPC_QPS
     clients, in_flight = get(query, "clients"), get(query, "in_flight") or 1
     calls = f"{clients * in_flight} calls in flight" if clients else "clients unknown"
+    # What a call cost the server and the clients sharing its cores.
+    cpu = [get(query, "maps", GOAL_QUERY_OBJECTS, "grpc", kind, side)
+           for kind in ("near", "nearest") for side in ("server_cpu_us_per_call", "client_cpu_us_per_call")]
+    cpu_note = "" if any(c is None or c < 0 for c in cpu) else (
+        f" (CPU a call, semmapd / clients: near {cpu[0]:.0f} / {cpu[1]:.0f} us, nearest {cpu[2]:.0f} / {cpu[3]:.0f} us)")
     rows.append([f"queries/s over gRPC, {machine['cores']} cores ({calls}, "
                  f"{int(GOAL_QUERY_OBJECTS):,} objects)", f">= {GOAL_GRPC_QPS:,.0f}",
-                 f"near {f(qps_near, 0)} / nearest {f(qps_nearest, 0)}", status(both)])
+                 f"near {f(qps_near, 0)} / nearest {f(qps_nearest, 0)}{cpu_note}", status(both)])
     reload_s = get(reload_, "with_clouds", "reload_s")
     start_s = get(reload_, "with_clouds", "semmapd_start_s")
     clouds_s = get(reload_, "with_clouds", "semmapd_clouds_s")
@@ -426,7 +431,9 @@ def main():
               f"{query['clients']} client threads, each with its own connection and completion queue, keep "
               f"{query.get('in_flight', 1)} asynchronous calls in flight each (a reply starts the next call) "
               f"for {query['seconds']} s per kind; the clients run on the same {machine['cores']} cores as the "
-              "server.")
+              "server. *CPU us a call*: the CPU time (user + system) semmapd and the client threads used over the "
+              "calls' window, divided by the calls answered: their sum times the queries per second is the cores "
+              "kept busy, and how they split it is what each side costs.")
             w("")
             rows = []
             for n, m in sorted(query["maps"].items(), key=lambda kv: int(kv[0])):
@@ -435,12 +442,15 @@ def main():
                 row = [f"{int(n):,}"]
                 for kind in ("near", "nearest"):
                     g = m["grpc"][kind]
+                    server_us, client_us = g.get("server_cpu_us_per_call", -1), g.get("client_cpu_us_per_call", -1)
                     row += [f(g["qps"], 0), f"{g['latency_ms']['median']:.3f} / {g['latency_ms']['p99']:.3f}",
+                            "-" if server_us < 0 or client_us < 0 else f"{server_us:.0f} / {client_us:.0f}",
                             str(g["errors"])]
                 row.append(f(m.get("semmapd_start_s")))
                 rows.append(row)
-            w(table(["objects", "near qps", "near p50 / p99 ms", "errors", "nearest qps", "nearest p50 / p99 ms",
-                     "errors", "semmapd start s"], rows))
+            w(table(["objects", "near qps", "near p50 / p99 ms", "near CPU us a call, semmapd / clients", "errors",
+                     "nearest qps", "nearest p50 / p99 ms", "nearest CPU us a call, semmapd / clients", "errors",
+                     "semmapd start s"], rows))
             w("")
 
     # ---- reload ----

@@ -9,6 +9,10 @@
 #include <thread>
 
 #include <grpcpp/grpcpp.h>
+#include <sys/resource.h>
+#include <unistd.h>
+
+#include <fstream>
 
 #include "semmap/client/client.h"
 #include "semmap/core/queries.h"
@@ -96,11 +100,40 @@ nlohmann::json kindJson(const KindResult& k) {
   return j;
 }
 
+// CPU seconds (user + system) a process has used so far: this process from
+// getrusage, another from /proc/PID/stat (in clock ticks); -1 if unreadable.
+double cpuSecondsOfSelf() {
+  rusage usage{};
+  if (getrusage(RUSAGE_SELF, &usage) != 0) return -1.0;
+  auto seconds = [](const timeval& t) { return static_cast<double>(t.tv_sec) + static_cast<double>(t.tv_usec) * 1e-6; };
+  return seconds(usage.ru_utime) + seconds(usage.ru_stime);
+}
+
+double cpuSecondsOf(pid_t pid) {
+  std::ifstream stat("/proc/" + std::to_string(pid) + "/stat");
+  std::string line;
+  if (!std::getline(stat, line)) return -1.0;
+  // Fields after the command name (which may hold spaces, in parentheses):
+  // state is field 3, utime and stime fields 14 and 15.
+  const std::size_t after_name = line.rfind(')');
+  if (after_name == std::string::npos) return -1.0;
+  std::istringstream fields(line.substr(after_name + 1));
+  std::string skipped;
+  for (int field = 3; field < 14; ++field) fields >> skipped;
+  double utime = 0.0, stime = 0.0;
+  if (!(fields >> utime >> stime)) return -1.0;
+  return (utime + stime) / static_cast<double>(sysconf(_SC_CLK_TCK));
+}
+
 struct GrpcResult {
   double qps = 0.0;
   std::size_t errors = 0;
   std::string first_error;
   LatencySummary latency;
+  // CPU time per answered call, in microseconds, of the semmapd child and
+  // of this process's client threads (-1 when it could not be read): with
+  // both on the same cores, what each side costs of the throughput.
+  double server_cpu_us_per_call = -1.0, client_cpu_us_per_call = -1.0;
 };
 
 // `clients` threads, each with its own channel (its own connection) and
@@ -110,8 +143,9 @@ struct GrpcResult {
 // the server: on 2 cores that capped the server at a third of this.)
 // `start` begins one asynchronous call.
 template <typename Request, typename Response, typename Start>
-GrpcResult measureGrpc(const std::string& address, const std::vector<Request>& requests, std::size_t clients,
-                       std::size_t in_flight, double seconds, Start&& start) {
+GrpcResult measureGrpc(const test_support::ServerProcess& server, const std::vector<Request>& requests,
+                       std::size_t clients, std::size_t in_flight, double seconds, Start&& start) {
+  const std::string& address = server.address();
   struct Call {
     grpc::ClientContext context;
     Response response;
@@ -173,10 +207,21 @@ GrpcResult measureGrpc(const std::string& address, const std::vector<Request>& r
       if (first_error.empty()) first_error = my_first_error;
     });
   }
+  // CPU time over the calls' window (the connections were made before it).
+  std::this_thread::sleep_until(started);
+  const double server_cpu_before = cpuSecondsOf(server.pid()), client_cpu_before = cpuSecondsOfSelf();
   for (std::thread& t : threads) t.join();
+  const double server_cpu_after = cpuSecondsOf(server.pid()), client_cpu_after = cpuSecondsOfSelf();
   GrpcResult r;
   const double elapsed_s = msBetween(started, last_reply) / 1000.0;
-  r.qps = elapsed_s > 0.0 ? static_cast<double>(all_samples.size() - errors) / elapsed_s : 0.0;
+  const std::size_t answered = all_samples.size() - errors;
+  r.qps = elapsed_s > 0.0 ? static_cast<double>(answered) / elapsed_s : 0.0;
+  if (answered > 0 && server_cpu_before >= 0.0 && server_cpu_after >= 0.0) {
+    r.server_cpu_us_per_call = (server_cpu_after - server_cpu_before) * 1e6 / static_cast<double>(answered);
+  }
+  if (answered > 0 && client_cpu_before >= 0.0 && client_cpu_after >= 0.0) {
+    r.client_cpu_us_per_call = (client_cpu_after - client_cpu_before) * 1e6 / static_cast<double>(answered);
+  }
   r.errors = errors;
   r.first_error = first_error;
   r.latency = summarize(std::move(all_samples));
@@ -196,8 +241,9 @@ StatusOr<BenchReport> runQueryBench(const QueryBenchOptions& options) {
   j["seconds"] = options.seconds;
   TextTable local({"objects", "near p50 ms", "near p99 ms", "nearest p50 ms", "nearest p99 ms", "region p50 ms",
                    "region p99 ms", "label p50 ms", "label p99 ms"});
-  TextTable remote({"objects", "near qps", "near p50 ms", "near p99 ms", "nearest qps", "nearest p50 ms",
-                    "nearest p99 ms", "semmapd start s"});
+  TextTable remote({"objects", "near qps", "near p50 ms", "near p99 ms", "near CPU us/call server / client",
+                    "nearest qps", "nearest p50 ms", "nearest p99 ms", "nearest CPU us/call server / client",
+                    "semmapd start s"});
   std::ostringstream results_line;
 
   for (std::size_t n : options.objects) {
@@ -280,21 +326,26 @@ StatusOr<BenchReport> runQueryBench(const QueryBenchOptions& options) {
       if (g.errors == g.latency.count) {  // none answered (or none connected)
         return Status::Internal(std::string("no gRPC ") + kind + " query succeeded; the first error: " + g.first_error);
       }
-      m["grpc"][kind] = {{"qps", g.qps}, {"errors", g.errors}, {"latency_ms", toJson(g.latency)}};
+      m["grpc"][kind] = {{"qps", g.qps},
+                         {"errors", g.errors},
+                         {"latency_ms", toJson(g.latency)},
+                         {"server_cpu_us_per_call", g.server_cpu_us_per_call},
+                         {"client_cpu_us_per_call", g.client_cpu_us_per_call}};
       if (g.errors) m["grpc"][kind]["first_error"] = g.first_error;
       remote_row.push_back(fixed(g.qps, 0));
       remote_row.push_back(fixed(g.latency.median, 3));
       remote_row.push_back(fixed(g.latency.p99, 3));
+      remote_row.push_back(fixed(g.server_cpu_us_per_call, 1) + " / " + fixed(g.client_cpu_us_per_call, 1));
       return Status::Ok();
     };
     SEMMAP_RETURN_IF_ERROR(record(
         "near", measureGrpc<v1::NearRequest, v1::PairsResponse>(
-                    (*server)->address(), near_requests, options.clients, options.in_flight, options.seconds,
+                    **server, near_requests, options.clients, options.in_flight, options.seconds,
                     [](v1::QueryService::Stub& stub, grpc::ClientContext* c, const v1::NearRequest& r,
                        grpc::CompletionQueue* q) { return stub.AsyncNear(c, r, q); })));
     SEMMAP_RETURN_IF_ERROR(record(
         "nearest", measureGrpc<v1::NearestRequest, v1::NearestResponse>(
-                       (*server)->address(), nearest_requests, options.clients, options.in_flight, options.seconds,
+                       **server, nearest_requests, options.clients, options.in_flight, options.seconds,
                        [](v1::QueryService::Stub& stub, grpc::ClientContext* c, const v1::NearestRequest& r,
                           grpc::CompletionQueue* q) { return stub.AsyncNearest(c, r, q); })));
     remote_row.push_back(fixed(m["semmapd_start_s"].get<double>(), 2));
