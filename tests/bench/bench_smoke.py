@@ -78,7 +78,7 @@ def check_query(bench):
     for kind in ("near", "nearest", "region", "label"):
         require(m["in_process_ms"][kind], SUMMARY_KEYS | {"mean_results"}, f"query in_process_ms.{kind}")
         assert m["in_process_ms"][kind]["count"] > 0, f"query: no {kind} query ran"
-    for kind in ("near", "nearest"):
+    for kind in ("near", "nearest", "get_map"):
         g = m["grpc"][kind]
         require(g, {"qps", "errors", "latency_ms", "server_cpu_us_per_call", "client_cpu_us_per_call"},
                 f"query grpc.{kind}")

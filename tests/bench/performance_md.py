@@ -271,7 +271,15 @@ def main():
     cpu = [get(query, "maps", GOAL_QUERY_OBJECTS, "grpc", kind, side)
            for kind in ("near", "nearest") for side in ("server_cpu_us_per_call", "client_cpu_us_per_call")]
     cpu_note = "" if any(c is None or c < 0 for c in cpu) else (
-        f" (CPU a call, semmapd / clients: near {cpu[0]:.0f} / {cpu[1]:.0f} us, nearest {cpu[2]:.0f} / {cpu[3]:.0f} us)")
+        f" (CPU a call, semmapd / clients: near {cpu[0]:.0f} / {cpu[1]:.0f} us, nearest {cpu[2]:.0f} / {cpu[3]:.0f} us")
+    qps_floor = get(query, "maps", GOAL_QUERY_OBJECTS, "grpc", "get_map", "qps")
+    if cpu_note and qps_floor is not None:
+        floor_cpu = [get(query, "maps", GOAL_QUERY_OBJECTS, "grpc", "get_map", side)
+                     for side in ("server_cpu_us_per_call", "client_cpu_us_per_call")]
+        cpu_note += (f"; GetMap, a call that does almost nothing, {qps_floor:.0f} qps at "
+                     f"{floor_cpu[0]:.0f} / {floor_cpu[1]:.0f} us")
+    if cpu_note:
+        cpu_note += ")"
     rows.append([f"queries/s over gRPC, {machine['cores']} cores ({calls}, "
                  f"{int(GOAL_QUERY_OBJECTS):,} objects)", f">= {GOAL_GRPC_QPS:,.0f}",
                  f"near {f(qps_near, 0)} / nearest {f(qps_nearest, 0)}{cpu_note}", status(both)])
@@ -433,15 +441,20 @@ def main():
               f"for {query['seconds']} s per kind; the clients run on the same {machine['cores']} cores as the "
               "server. *CPU us a call*: the CPU time (user + system) semmapd and the client threads used over the "
               "calls' window, divided by the calls answered: their sum times the queries per second is the cores "
-              "kept busy, and how they split it is what each side costs.")
+              "kept busy, and how they split it is what each side costs. *GetMap* is the same load on a method "
+              "that does next to nothing (the map's counters): what gRPC, loopback TCP and the clients cost "
+              "without a query, the ceiling of this setup.")
             w("")
             rows = []
             for n, m in sorted(query["maps"].items(), key=lambda kv: int(kv[0])):
                 if "grpc" not in m:
                     continue
                 row = [f"{int(n):,}"]
-                for kind in ("near", "nearest"):
-                    g = m["grpc"][kind]
+                for kind in ("near", "nearest", "get_map"):
+                    g = m["grpc"].get(kind)
+                    if g is None:  # results of a bench without it
+                        row += ["-"] * 4
+                        continue
                     server_us, client_us = g.get("server_cpu_us_per_call", -1), g.get("client_cpu_us_per_call", -1)
                     row += [f(g["qps"], 0), f"{g['latency_ms']['median']:.3f} / {g['latency_ms']['p99']:.3f}",
                             "-" if server_us < 0 or client_us < 0 else f"{server_us:.0f} / {client_us:.0f}",
@@ -450,6 +463,7 @@ def main():
                 rows.append(row)
             w(table(["objects", "near qps", "near p50 / p99 ms", "near CPU us a call, semmapd / clients", "errors",
                      "nearest qps", "nearest p50 / p99 ms", "nearest CPU us a call, semmapd / clients", "errors",
+                     "GetMap qps", "GetMap p50 / p99 ms", "GetMap CPU us a call, semmapd / clients", "errors",
                      "semmapd start s"], rows))
             w("")
 

@@ -15,6 +15,8 @@
 #include <fstream>
 
 #include "semmap/client/client.h"
+#include "semmap/v1/maps.grpc.pb.h"
+#include "semmap/v1/query.grpc.pb.h"
 #include "semmap/core/queries.h"
 #include "server_process.h"
 #include "synthetic_map.h"
@@ -142,7 +144,7 @@ struct GrpcResult {
 // blocking call per thread measures the client's thread switches more than
 // the server: on 2 cores that capped the server at a third of this.)
 // `start` begins one asynchronous call.
-template <typename Request, typename Response, typename Start>
+template <typename Service, typename Request, typename Response, typename Start>
 GrpcResult measureGrpc(const test_support::ServerProcess& server, const std::vector<Request>& requests,
                        std::size_t clients, std::size_t in_flight, double seconds, Start&& start) {
   const std::string& address = server.address();
@@ -166,7 +168,7 @@ GrpcResult measureGrpc(const test_support::ServerProcess& server, const std::vec
       grpc::ChannelArguments args;
       args.SetInt(GRPC_ARG_USE_LOCAL_SUBCHANNEL_POOL, 1);  // a connection of its own
       const auto channel = grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args);
-      const auto stub = v1::QueryService::NewStub(channel);
+      const auto stub = Service::NewStub(channel);
       std::vector<double> samples;
       std::size_t my_errors = 0;
       std::string my_first_error;  // of a call, or the connection
@@ -243,6 +245,7 @@ StatusOr<BenchReport> runQueryBench(const QueryBenchOptions& options) {
                    "region p99 ms", "label p50 ms", "label p99 ms"});
   TextTable remote({"objects", "near qps", "near p50 ms", "near p99 ms", "near CPU us/call server / client",
                     "nearest qps", "nearest p50 ms", "nearest p99 ms", "nearest CPU us/call server / client",
+                    "GetMap qps", "GetMap p50 ms", "GetMap p99 ms", "GetMap CPU us/call server / client",
                     "semmapd start s"});
   std::ostringstream results_line;
 
@@ -339,15 +342,26 @@ StatusOr<BenchReport> runQueryBench(const QueryBenchOptions& options) {
       return Status::Ok();
     };
     SEMMAP_RETURN_IF_ERROR(record(
-        "near", measureGrpc<v1::NearRequest, v1::PairsResponse>(
+        "near", measureGrpc<v1::QueryService, v1::NearRequest, v1::PairsResponse>(
                     **server, near_requests, options.clients, options.in_flight, options.seconds,
                     [](v1::QueryService::Stub& stub, grpc::ClientContext* c, const v1::NearRequest& r,
                        grpc::CompletionQueue* q) { return stub.AsyncNear(c, r, q); })));
     SEMMAP_RETURN_IF_ERROR(record(
-        "nearest", measureGrpc<v1::NearestRequest, v1::NearestResponse>(
+        "nearest", measureGrpc<v1::QueryService, v1::NearestRequest, v1::NearestResponse>(
                        **server, nearest_requests, options.clients, options.in_flight, options.seconds,
                        [](v1::QueryService::Stub& stub, grpc::ClientContext* c, const v1::NearestRequest& r,
                           grpc::CompletionQueue* q) { return stub.AsyncNearest(c, r, q); })));
+    // The same calls to a method that does next to nothing (the map's
+    // counters): what gRPC, the kernel's loopback and the client cost
+    // without a query.
+    v1::GetMapRequest get_map;
+    get_map.set_name(kMapName);
+    SEMMAP_RETURN_IF_ERROR(record(
+        "get_map", measureGrpc<v1::MapService, v1::GetMapRequest, v1::MapInfo>(
+                       **server, std::vector<v1::GetMapRequest>{get_map}, options.clients, options.in_flight,
+                       options.seconds,
+                       [](v1::MapService::Stub& stub, grpc::ClientContext* c, const v1::GetMapRequest& r,
+                          grpc::CompletionQueue* q) { return stub.AsyncGetMap(c, r, q); })));
     remote_row.push_back(fixed(m["semmapd_start_s"].get<double>(), 2));
     remote.addRow(remote_row);
     (*server)->stop(SIGTERM);
