@@ -15,9 +15,9 @@
 #include <fstream>
 
 #include "semmap/client/client.h"
+#include "semmap/core/queries.h"
 #include "semmap/v1/maps.grpc.pb.h"
 #include "semmap/v1/query.grpc.pb.h"
-#include "semmap/core/queries.h"
 #include "server_process.h"
 #include "synthetic_map.h"
 

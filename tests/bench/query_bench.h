@@ -9,13 +9,17 @@
 //   Over gRPC: the map stored with MapStore (without clouds) and served by a
 //   semmapd child process; `clients` threads, each with its own connection,
 //   keep `in_flight` asynchronous Near / Nearest calls (same inputs as above)
-//   in flight for `seconds` each; queries per second over all threads.
+//   in flight for `seconds` each; queries per second over all threads, and
+//   the CPU time per answered call of semmapd and of the client threads
+//   (microseconds; -1 if unreadable). Then the same load on MapService.GetMap
+//   (next to no work: gRPC's, loopback's and the clients' own cost).
 //
 // JSON: {"benchmark": "query", "clients", "in_flight", "seconds",
 //        "maps": {"<objects>": {"build_s", "floor_side_m",
 //            "in_process_ms": {"near" | "nearest" | "region" | "label":
 //                              {"median", "p95", "p99", "mean", "max", "count", "mean_results"}},
-//            "grpc": {"near" | "nearest": {"qps", "errors", "latency_ms": {...}}},
+//            "grpc": {"near" | "nearest" | "get_map": {"qps", "errors", "latency_ms": {...},
+//                     "server_cpu_us_per_call", "client_cpu_us_per_call"}},
 //            "semmapd_start_s"}}}
 #pragma once
 
