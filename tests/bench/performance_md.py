@@ -273,10 +273,10 @@ def main():
     cpu_note = "" if any(c is None or c < 0 for c in cpu) else (
         f" (CPU a call, semmapd / clients: near {cpu[0]:.0f} / {cpu[1]:.0f} us, nearest {cpu[2]:.0f} / {cpu[3]:.0f} us")
     qps_floor = get(query, "maps", GOAL_QUERY_OBJECTS, "grpc", "get_map", "qps")
-    if cpu_note and qps_floor is not None:
-        floor_cpu = [get(query, "maps", GOAL_QUERY_OBJECTS, "grpc", "get_map", side)
-                     for side in ("server_cpu_us_per_call", "client_cpu_us_per_call")]
-        cpu_note += (f"; GetMap, a call that does almost nothing, {qps_floor:.0f} qps at "
+    floor_cpu = [get(query, "maps", GOAL_QUERY_OBJECTS, "grpc", "get_map", side)
+                 for side in ("server_cpu_us_per_call", "client_cpu_us_per_call")]
+    if cpu_note and qps_floor is not None and all(c is not None and c >= 0 for c in floor_cpu):
+        cpu_note += (f"; GetMap, a call that does next to nothing, {qps_floor:.0f} qps at "
                      f"{floor_cpu[0]:.0f} / {floor_cpu[1]:.0f} us")
     if cpu_note:
         cpu_note += ")"
