@@ -267,19 +267,22 @@ def main():
     both = None if qps_near is None or qps_nearest is None else min(qps_near, qps_nearest) >= GOAL_GRPC_QPS
     clients, in_flight = get(query, "clients"), get(query, "in_flight") or 1
     calls = f"{clients * in_flight} calls in flight" if clients else "clients unknown"
-    # What a call cost the server and the clients sharing its cores.
-    cpu = [get(query, "maps", GOAL_QUERY_OBJECTS, "grpc", kind, side)
-           for kind in ("near", "nearest") for side in ("server_cpu_us_per_call", "client_cpu_us_per_call")]
-    cpu_note = "" if any(c is None or c < 0 for c in cpu) else (
-        f" (CPU a call, semmapd / clients: near {cpu[0]:.0f} / {cpu[1]:.0f} us, nearest {cpu[2]:.0f} / {cpu[3]:.0f} us")
+    # What a call cost the server and the clients sharing its cores, and the
+    # setup's ceiling (GetMap), when the results have them.
+    def cpu_of(kind):
+        us = [get(query, "maps", GOAL_QUERY_OBJECTS, "grpc", kind, side)
+              for side in ("server_cpu_us_per_call", "client_cpu_us_per_call")]
+        return us if all(c is not None and c >= 0 for c in us) else None
+    near_cpu, nearest_cpu, floor_cpu = cpu_of("near"), cpu_of("nearest"), cpu_of("get_map")
     qps_floor = get(query, "maps", GOAL_QUERY_OBJECTS, "grpc", "get_map", "qps")
-    floor_cpu = [get(query, "maps", GOAL_QUERY_OBJECTS, "grpc", "get_map", side)
-                 for side in ("server_cpu_us_per_call", "client_cpu_us_per_call")]
-    if cpu_note and qps_floor is not None and all(c is not None and c >= 0 for c in floor_cpu):
-        cpu_note += (f"; GetMap, a call that does next to nothing, {qps_floor:.0f} qps at "
-                     f"{floor_cpu[0]:.0f} / {floor_cpu[1]:.0f} us")
-    if cpu_note:
-        cpu_note += ")"
+    cpu_note = ""
+    if near_cpu and nearest_cpu:
+        cpu_note = (f"CPU a call, semmapd / clients: near {near_cpu[0]:.0f} / {near_cpu[1]:.0f} us, "
+                    f"nearest {nearest_cpu[0]:.0f} / {nearest_cpu[1]:.0f} us")
+        if floor_cpu and qps_floor is not None:
+            cpu_note += (f"; GetMap, a call that does next to nothing, {qps_floor:.0f} qps at "
+                         f"{floor_cpu[0]:.0f} / {floor_cpu[1]:.0f} us")
+        cpu_note = f" ({cpu_note})"
     rows.append([f"queries/s over gRPC, {machine['cores']} cores ({calls}, "
                  f"{int(GOAL_QUERY_OBJECTS):,} objects)", f">= {GOAL_GRPC_QPS:,.0f}",
                  f"near {f(qps_near, 0)} / nearest {f(qps_nearest, 0)}{cpu_note}", status(both)])
