@@ -251,10 +251,16 @@ void visitLikelihood(Likelihood& l, const std::string& name_prefix, const std::s
   const auto param = [&](const char* key, auto& field, std::string_view description) {
     visit(ParamSite{name_prefix + key, table, key}, field, description);
   };
-  param("window_size", l.window_size, "observations in the sliding window of hits and misses (paper: 30)");
-  param("scale", l.scale, "factor a of the likelihood L = a * hits / (1 / n + n) (paper: 1)");
-  param("delete_below", l.delete_below, "an object whose likelihood falls below this is deleted, 0..1");
-  param("min_observations", l.min_observations, "observations an object needs before it can be deleted");
+  param("window_size", l.window_size, "observations in the reported likelihood's sliding window (paper: 30)");
+  param("scale", l.scale, "factor a of the reported likelihood L = a * hits / (1 / n + n) (paper: 1)");
+  param("detection_probability", l.detection_probability,
+        "existence filter: P(observed | exists) in a frame that should see the object; at most the detector's recall");
+  param("false_alarm_probability", l.false_alarm_probability,
+        "existence filter: P(observed | does not exist), a wrong box or stray cluster repeating at one place");
+  param("birth_probability", l.birth_probability, "existence prior of a new object before its first observation");
+  param("confirm_above", l.confirm_above, "an object whose existence reaches this is confirmed (shown by default)");
+  param("delete_below", l.delete_below, "an object whose existence falls below this is deleted, 0..1");
+  param("max_probability", l.max_probability, "existence is capped here, so that a gone object is dropped in time");
 }
 
 template <typename Config, typename Visit>  // Config: [const] ServerConfig
@@ -361,6 +367,8 @@ void visitParams(Config& c, Visit&& visit) {
 
   table = "mapper.association";
   param("merge_voxel_leaf_m", m.association.merge_voxel_leaf_m, "voxel leaf size of merged object clouds, m");
+  param("min_merge_cover", m.association.min_merge_cover,
+        "another overlapping object merges into the best match only when the observation covers this share of it");
 
   table = "mapper.evidence";
   param("min_observation_fraction", m.evidence.min_observation_fraction,

@@ -228,6 +228,7 @@ StatusOr<ObjectFilter> filterFromProto(const v1::ObjectFilter& f, const std::str
   out.min_likelihood = f.min_likelihood();
   out.limit = f.limit();
   out.seen_by = f.seen_by();
+  out.include_tentative = f.include_tentative();
   if (f.has_region()) {
     const v1::Region& r = f.region();
     switch (r.shape_case()) {
@@ -295,6 +296,8 @@ void objectToProto(const MapObject& o, const Representations& what, const Eviden
   out->set_first_seen_s(o.first_seen_s);
   out->set_last_seen_s(o.last_seen_s);
   out->set_merges_since_refinement(static_cast<std::uint32_t>(o.merges_since_refinement));
+  out->set_confirmed(o.belief.confirmed());
+  out->set_existence(o.belief.probability());
   for (const auto& [robot, sighting] : o.seen_by) {
     v1::RobotSighting* s = out->add_seen_by();
     s->set_robot_id(robot);

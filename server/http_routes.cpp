@@ -124,6 +124,15 @@ class Params {
     return out;
   }
 
+  // "true" / "1" or "false" / "0".
+  StatusOr<std::optional<bool>> boolean(const std::string& name) const {
+    SEMMAP_ASSIGN_OR_RETURN(const std::optional<std::string> text, single(name));
+    if (!text) return std::optional<bool>();
+    if (*text == "true" || *text == "1") return std::optional<bool>(true);
+    if (*text == "false" || *text == "0") return std::optional<bool>(false);
+    return Status::InvalidArgument(name + ": expected true or false, got '" + *text + "'");
+  }
+
   StatusOr<std::optional<double>> number(const std::string& name) const {
     SEMMAP_ASSIGN_OR_RETURN(const std::optional<std::string> text, single(name));
     if (!text) return std::optional<double>();
@@ -157,8 +166,8 @@ class Params {
   const std::set<std::string> allowed_;
 };
 
-const std::set<std::string> kFilterParams = {"label", "id", "min_likelihood", "seen_by", "limit",
-                                             "box",   "circle", "polygon"};
+const std::set<std::string> kFilterParams = {"label", "id",     "min_likelihood", "seen_by",          "limit",
+                                             "box",   "circle", "polygon",        "include_tentative"};
 
 std::set<std::string> withFilter(std::set<std::string> extra) {
   extra.insert(kFilterParams.begin(), kFilterParams.end());
@@ -175,6 +184,8 @@ Status fillFilter(const Params& p, v1::ObjectFilter* filter) {
   if (min_likelihood) filter->set_min_likelihood(*min_likelihood);
   SEMMAP_ASSIGN_OR_RETURN(const std::optional<std::string> seen_by, p.single("seen_by"));
   if (seen_by) filter->set_seen_by(*seen_by);
+  SEMMAP_ASSIGN_OR_RETURN(const std::optional<bool> tentative, p.boolean("include_tentative"));
+  if (tentative) filter->set_include_tentative(*tentative);
   SEMMAP_ASSIGN_OR_RETURN(const std::optional<std::uint64_t> limit, p.count("limit"));
   if (limit) {
     if (*limit > std::numeric_limits<std::uint32_t>::max()) return Status::InvalidArgument("limit: too large");
@@ -610,7 +621,10 @@ HttpResponse HttpRoutes::mapRoutes(const HttpRequest& request, const ParsedTarge
     request_export.set_name(map);
     v1::ExportMapResponse response;
     HttpResponse r = call("ExportMap", [&]() -> Status {
-        SEMMAP_RETURN_IF_ERROR(no_params());
+        const Params p(target, {"include_tentative"});
+        SEMMAP_RETURN_IF_ERROR(p.checkNames());
+        SEMMAP_ASSIGN_OR_RETURN(const std::optional<bool> tentative, p.boolean("include_tentative"));
+        request_export.set_include_tentative(tentative.value_or(false));
         return api_.exportMap(request_export, &response);
       }, response);
     if (r.status != 200) return r;

@@ -98,7 +98,7 @@ Status MapApi::on(const v1::OnRequest& request, v1::PairsResponse* response) con
 
 Status MapApi::listChanges(const v1::ListChangesRequest& request, v1::ListChangesResponse* response) const {
   SEMMAP_ASSIGN_OR_RETURN(const View v, view(request.map(), {}));
-  SEMMAP_ASSIGN_OR_RETURN(const ObjectFilter filter, filterFromProto(request.filter(), "filter", config_.query_limits));
+  SEMMAP_ASSIGN_OR_RETURN(const ObjectFilter filter, changeFilter(request.filter()));
   const std::uint64_t version = v.map->events().lastVersion();
   std::vector<ChangeEvent> events;
   switch (request.since_case()) {
@@ -125,9 +125,18 @@ Status MapApi::listChanges(const v1::ListChangesRequest& request, v1::ListChange
   return Status::Ok();
 }
 
+// Change streams report tentative objects too (each event's object says
+// whether it is confirmed): a stream that left them out would show an object
+// first as an update, and never the removal of a ghost it did not show.
+StatusOr<ObjectFilter> MapApi::changeFilter(const v1::ObjectFilter& proto) const {
+  SEMMAP_ASSIGN_OR_RETURN(ObjectFilter filter, filterFromProto(proto, "filter", config_.query_limits));
+  filter.include_tentative = true;
+  return filter;
+}
+
 StatusOr<WatchStart> MapApi::watch(const v1::WatchRequest& request) const {
   SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, existingMap(request.map()));
-  SEMMAP_ASSIGN_OR_RETURN(ObjectFilter filter, filterFromProto(request.filter(), "filter", config_.query_limits));
+  SEMMAP_ASSIGN_OR_RETURN(ObjectFilter filter, changeFilter(request.filter()));
   // The start version is fixed here, before the caller subscribes: nothing
   // appended later can be missed.
   const std::uint64_t after =
@@ -167,7 +176,7 @@ Status MapApi::deleteMap(const v1::DeleteMapRequest& request) const {
 Status MapApi::exportMap(const v1::ExportMapRequest& request, v1::ExportMapResponse* response) const {
   SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, existingMap(request.name()));
   const std::shared_ptr<const MapSnapshot> snapshot = map->snapshot();
-  response->set_geojson(storage::mapToGeoJson(snapshot->objects).dump(1));
+  response->set_geojson(storage::mapToGeoJson(snapshot->objects, request.include_tentative()).dump(1));
   response->set_map_version(snapshot->map_version);
   return Status::Ok();
 }

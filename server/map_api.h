@@ -43,6 +43,8 @@ class MapApi {
   Status exportMap(const v1::ExportMapRequest& request, v1::ExportMapResponse* response) const;
 
  private:
+  // A Watch / ListChanges filter: every object's events, tentative too.
+  StatusOr<ObjectFilter> changeFilter(const v1::ObjectFilter& proto) const;
   // What one query reads: the map, its current snapshot, and how objects
   // are encoded.
   struct View {

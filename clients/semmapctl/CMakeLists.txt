@@ -15,4 +15,4 @@ target_link_libraries(semmap_tools
   PRIVATE semmap_warnings)
 
 add_executable(semmapctl main.cpp)
-target_link_libraries(semmapctl PRIVATE semmap_tools semmap_warnings)
+target_link_libraries(semmapctl PRIVATE semmap_tools semmap_server_config semmap_warnings)

@@ -49,8 +49,44 @@ StatusOr<std::vector<GroundTruthObject>> readGroundTruth(const std::string& path
   return out;
 }
 
-EvalResult evaluate(const std::vector<GroundTruthObject>& gt, const std::vector<storage::MapFeature>& map,
-                    const LabelPolicy& labels, const EvalConfig& config) {
+namespace {
+
+struct ShapeSamples {
+  std::vector<double> piou, phd, pcom, oiou, ohd, ocom;
+  void add(const EvalMatch& e) {
+    piou.push_back(e.polygon_iou);
+    phd.push_back(e.polygon_hausdorff_m);
+    pcom.push_back(e.polygon_com_m);
+    oiou.push_back(e.obb_iou);
+    ohd.push_back(e.obb_hausdorff_m);
+    ocom.push_back(e.obb_com_m);
+  }
+  ShapeScores polygon() const { return {meanStd(piou), meanStd(phd), meanStd(pcom)}; }
+  ShapeScores obb() const { return {meanStd(oiou), meanStd(ohd), meanStd(ocom)}; }
+};
+
+EvalMatch scorePair(const GroundTruthObject& gt, const storage::MapFeature& m, double match_iou) {
+  EvalMatch e;
+  e.gt_id = gt.id;
+  e.map_id = m.id;
+  e.label = m.label;
+  e.polygon_iou = intersectionOverUnion(gt.footprint, m.footprint);
+  e.tp = e.polygon_iou > match_iou;
+  e.polygon_hausdorff_m = hausdorffDistance(gt.footprint, m.footprint);
+  e.polygon_com_m = centreDistance(polygonCentroid(gt.footprint), polygonCentroid(m.footprint));
+  const OrientedBox2 gt_obb = minAreaRectangle(convexHull(gt.footprint));
+  e.obb_iou = intersectionOverUnion(gt_obb.polygon(), m.obb.polygon());
+  e.obb_hausdorff_m = hausdorffDistance(gt_obb.polygon(), m.obb.polygon());
+  e.obb_com_m = centreDistance(gt_obb.center, m.obb.center);
+  return e;
+}
+
+// Greedy one-to-one matching by decreasing IoU over the same-label pairs
+// with IoU > pair_iou: the map object matched to each ground-truth object,
+// or -1. Pairs above match_iou come first, so the true positives are the
+// same as a matching over those pairs alone.
+std::vector<int> matchGreedily(const std::vector<GroundTruthObject>& gt, const std::vector<storage::MapFeature>& map,
+                               const LabelPolicy& labels, double pair_iou) {
   struct Candidate {
     double iou;
     std::size_t g, m;
@@ -60,7 +96,7 @@ EvalResult evaluate(const std::vector<GroundTruthObject>& gt, const std::vector<
     for (std::size_t m = 0; m < map.size(); ++m) {
       if (!labels.canAssociate(gt[g].label, map[m].label)) continue;
       const double iou = intersectionOverUnion(gt[g].footprint, map[m].footprint);
-      if (iou > config.match_iou) candidates.push_back({iou, g, m});
+      if (iou > pair_iou) candidates.push_back({iou, g, m});
     }
   }
   std::sort(candidates.begin(), candidates.end(), [](const Candidate& a, const Candidate& b) {
@@ -74,39 +110,34 @@ EvalResult evaluate(const std::vector<GroundTruthObject>& gt, const std::vector<
     match_of_gt[c.g] = static_cast<int>(c.m);
     map_used[c.m] = true;
   }
+  return match_of_gt;
+}
 
+}  // namespace
+
+EvalResult evaluate(const std::vector<GroundTruthObject>& gt, const std::vector<storage::MapFeature>& map,
+                    const LabelPolicy& labels, const EvalConfig& config) {
+  const std::vector<int> match_of_gt = matchGreedily(gt, map, labels, config.pair_iou);
   EvalResult r;
   r.gt = static_cast<int>(gt.size());
-  std::vector<double> piou, phd, pcom, oiou, ohd, ocom;
+  ShapeSamples all, tp;
   for (std::size_t g = 0; g < gt.size(); ++g) {
-    if (match_of_gt[g] < 0) {
+    if (match_of_gt[g] >= 0) {
+      EvalMatch e = scorePair(gt[g], map[static_cast<std::size_t>(match_of_gt[g])], config.match_iou);
+      all.add(e);
+      if (e.tp) tp.add(e);
+      r.tp += e.tp ? 1 : 0;
+      if (!e.tp) r.missed_gt.push_back(gt[g].id);
+      r.matches.push_back(std::move(e));
+    } else {
       r.missed_gt.push_back(gt[g].id);
-      continue;
     }
-    const storage::MapFeature& m = map[static_cast<std::size_t>(match_of_gt[g])];
-    EvalMatch e;
-    e.gt_id = gt[g].id;
-    e.map_id = m.id;
-    e.label = m.label;
-    e.polygon_iou = intersectionOverUnion(gt[g].footprint, m.footprint);
-    e.polygon_hausdorff_m = hausdorffDistance(gt[g].footprint, m.footprint);
-    e.polygon_com_m = centreDistance(polygonCentroid(gt[g].footprint), polygonCentroid(m.footprint));
-    const OrientedBox2 gt_obb = minAreaRectangle(convexHull(gt[g].footprint));
-    e.obb_iou = intersectionOverUnion(gt_obb.polygon(), m.obb.polygon());
-    e.obb_hausdorff_m = hausdorffDistance(gt_obb.polygon(), m.obb.polygon());
-    e.obb_com_m = centreDistance(gt_obb.center, m.obb.center);
-    piou.push_back(e.polygon_iou);
-    phd.push_back(e.polygon_hausdorff_m);
-    pcom.push_back(e.polygon_com_m);
-    oiou.push_back(e.obb_iou);
-    ohd.push_back(e.obb_hausdorff_m);
-    ocom.push_back(e.obb_com_m);
-    r.matches.push_back(std::move(e));
   }
-  r.tp = static_cast<int>(r.matches.size());
   r.fp = static_cast<int>(map.size()) - r.tp;
-  r.polygon = {meanStd(piou), meanStd(phd), meanStd(pcom)};
-  r.obb = {meanStd(oiou), meanStd(ohd), meanStd(ocom)};
+  r.polygon = all.polygon();
+  r.obb = all.obb();
+  r.polygon_tp = tp.polygon();
+  r.obb_tp = tp.obb();
   return r;
 }
 
@@ -117,14 +148,18 @@ nlohmann::json evalToJson(const EvalResult& r) {
         {{"gt", m.gt_id},
          {"map", m.map_id},
          {"label", m.label},
+         {"tp", m.tp},
          {"polygon", {{"iou", m.polygon_iou}, {"hausdorff_m", m.polygon_hausdorff_m}, {"com_m", m.polygon_com_m}}},
          {"obb", {{"iou", m.obb_iou}, {"hausdorff_m", m.obb_hausdorff_m}, {"com_m", m.obb_com_m}}}});
   }
   return {{"gt", r.gt},
           {"tp", r.tp},
           {"fp", r.fp},
+          {"pairs", r.matches.size()},
           {"polygon", scoresJson(r.polygon)},
           {"obb", scoresJson(r.obb)},
+          {"polygon_tp", scoresJson(r.polygon_tp)},
+          {"obb_tp", scoresJson(r.obb_tp)},
           {"matches", matches},
           {"missed", r.missed_gt}};
 }
@@ -132,24 +167,33 @@ nlohmann::json evalToJson(const EvalResult& r) {
 std::string evalToTable(const EvalResult& r) {
   std::ostringstream out;
   char line[160];
-  std::snprintf(line, sizeof line, "TP %d / %d ground-truth objects, FP %d\n\n", r.tp, r.gt, r.fp);
+  std::snprintf(line, sizeof line, "TP %d / %d ground-truth objects, FP %d; %zu matched same-label pairs\n\n", r.tp,
+                r.gt, r.fp, r.matches.size());
   out << line;
-  out << "shape    | IoU mean +- std | Hausdorff m mean +- std | CoM m mean +- std\n";
-  out << "---------|-----------------|-------------------------|------------------\n";
+  out << "over        | IoU mean +- std | Hausdorff m mean +- std | CoM m mean +- std\n";
+  out << "------------|-----------------|-------------------------|------------------\n";
   auto row = [&](const char* name, const ShapeScores& s) {
-    std::snprintf(line, sizeof line, "%-8s | %.3f +- %.3f   | %.3f +- %.3f           | %.3f +- %.3f\n", name,
+    std::snprintf(line, sizeof line, "%-11s | %.3f +- %.3f   | %.3f +- %.3f           | %.3f +- %.3f\n", name,
                   s.iou.mean, s.iou.std, s.hausdorff_m.mean, s.hausdorff_m.std, s.com_m.mean, s.com_m.std);
     out << line;
   };
   row("polygon", r.polygon);
   row("obb", r.obb);
+  row("polygon TP", r.polygon_tp);
+  row("obb TP", r.obb_tp);
+  out << "\n(polygon, obb: all matched pairs, the headline; TP: true positives only)\n";
   out << "\nper object (polygon IoU / Hausdorff m / CoM m):\n";
   for (const EvalMatch& m : r.matches) {
-    std::snprintf(line, sizeof line, "  %-12s -> map %-6s %-18s %.3f / %.3f / %.3f\n", m.gt_id.c_str(),
-                  m.map_id.c_str(), m.label.c_str(), m.polygon_iou, m.polygon_hausdorff_m, m.polygon_com_m);
+    std::snprintf(line, sizeof line, "  %-12s -> map %-6s %-18s %.3f / %.3f / %.3f%s\n", m.gt_id.c_str(),
+                  m.map_id.c_str(), m.label.c_str(), m.polygon_iou, m.polygon_hausdorff_m, m.polygon_com_m,
+                  m.tp ? "" : "  (not a TP)");
     out << line;
   }
-  for (const std::string& id : r.missed_gt) out << "  " << id << " -> no match\n";
+  for (const std::string& id : r.missed_gt) {
+    const bool paired =
+        std::any_of(r.matches.begin(), r.matches.end(), [&](const EvalMatch& m) { return m.gt_id == id; });
+    if (!paired) out << "  " << id << " -> no match\n";
+  }
   return out.str();
 }
 

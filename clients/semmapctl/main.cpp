@@ -1,5 +1,5 @@
 // semmapctl: command-line tool for semmap.
-//   semmapctl replay DIR --offline --save MAP.geojson [--detections FILE] [--timings] [--max-frames N]
+//   semmapctl replay DIR --offline --save MAP.geojson [--detections FILE] [--timings] [--config F] [--mapper.X=V]
 //   semmapctl eval --gt GROUND_TRUTH.json --map MAP.geojson [--json] [--min-likelihood L]
 //   semmapctl noise --in DETECTIONS.jsonl --out NOISY.jsonl [noise options]
 #include <algorithm>
@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "cli_args.h"
+#include "config.h"
 #include "eval.h"
 #include "semmap/storage/geojson.h"
 #include "noise.h"
@@ -26,21 +27,57 @@ using tools::parseNumber;
 
 constexpr const char* kUsage = R"(usage (offline: no server needed):
   semmapctl replay DIR --offline --save MAP.geojson [--detections FILE] [--timings] [--max-frames N] [--quiet]
+                   [--include-tentative] [--config SEMMAPD.toml] [--mapper.NAME=VALUE]...
       Runs the mapping engine in-process over a dataset folder (layout of
-      shared/data/redkitchen) and saves the final map as GeoJSON.
+      shared/data/redkitchen) and saves the final map's confirmed objects
+      (all with --include-tentative) as GeoJSON. The engine takes semmapd's
+      config file and --mapper.* flags (semmapd --help lists them).
   semmapctl eval --gt GROUND_TRUTH.json --map MAP.geojson [--json] [--min-likelihood L]
       Scores a map against ground-truth footprints (TP/FP, IoU, Hausdorff, CoM).
       --min-likelihood scores only objects with likelihood >= L (default 0: all).
-  semmapctl noise --in DETECTIONS.jsonl --out NOISY.jsonl [--drop P] [--jitter PX]
-                  [--confuse P] [--hallucinate RATE] [--seed N] [--width W] [--height H]
-      Writes a noisy detector's boxes made from clean ones (defaults: drop 0.2,
-      jitter 8 px, confuse 0.1, 0.1 hallucinations per frame, seed 1, 640x480),
-      for `replay --detections NOISY.jsonl`.
+  semmapctl noise --in DETECTIONS.jsonl --out NOISY.jsonl [--profile default|heavy] [--drop P]
+                  [--jitter PX] [--confuse P] [--hallucinate RATE] [--burst P] [--seed N]
+                  [--width W] [--height H]
+      Writes a noisy detector's boxes made from clean ones, for
+      `replay --detections NOISY.jsonl`. Profile "default": drop 0.2, jitter
+      8 px, confuse 0.1 (similar-looking classes), 0.1 hallucinations per
+      frame. "heavy": drop 0.4, jitter 15 px, confuse 0.1 (Mug/Coffee cup,
+      Table/Desk, Chair/Stool, Television/Computer monitor), 1 hallucination
+      per frame (log-uniform 24-320 px, scored like true boxes), each object
+      missed for 20 frames in a row from a start probability (--burst) of
+      1/150 a frame. The options override the profile's values; seed 1, 640x480.
 )";
 
-int runReplay(int argc, char** argv) {
-  auto args =
-      parseArgs(argc, argv, 2, {"--save", "--detections", "--max-frames"}, {"--offline", "--timings", "--quiet"});
+// The engine's parameters from semmapd's --config FILE and --mapper.NAME
+// flags among `argv` (taken out of it), parsed as semmapd parses them, so
+// that an offline replay maps exactly as a server with that file would.
+StatusOr<MapperConfig> takeEngineConfig(std::vector<char*>& argv) {
+  std::vector<const char*> engine = {"semmapctl replay"};
+  std::vector<char*> rest;
+  for (std::size_t i = 0; i < argv.size(); ++i) {
+    const std::string arg = argv[i];
+    const bool engine_flag = arg == "--config" || arg.starts_with("--config=") || arg.starts_with("--mapper.");
+    if (i < 2 || !engine_flag) {
+      rest.push_back(argv[i]);
+      continue;
+    }
+    engine.push_back(argv[i]);
+    if (arg.find('=') == std::string::npos && i + 1 < argv.size()) engine.push_back(argv[++i]);
+  }
+  argv = std::move(rest);
+  auto parsed = server::parseCommandLine(static_cast<int>(engine.size()), engine.data());
+  if (!parsed.ok()) return parsed.status();
+  return parsed->config.mapper;
+}
+
+int runReplay(int raw_argc, char** raw_argv) {
+  std::vector<char*> remaining(raw_argv, raw_argv + raw_argc);
+  auto engine = takeEngineConfig(remaining);
+  if (!engine.ok()) return fail(engine.status());
+  const int argc = static_cast<int>(remaining.size());
+  char** argv = remaining.data();
+  auto args = parseArgs(argc, argv, 2, {"--save", "--detections", "--max-frames"},
+                        {"--offline", "--timings", "--quiet", "--include-tentative"});
   if (!args.ok()) return fail(args.status());
   if (args->positional.size() != 1) return fail(Status::InvalidArgument("replay needs exactly one dataset folder"));
   if (!args->options.count("--save")) return fail(Status::InvalidArgument("replay --offline needs --save MAP.geojson"));
@@ -54,7 +91,7 @@ int runReplay(int argc, char** argv) {
   }
   auto dataset = tools::loadDataset(args->positional[0], args->options["--detections"]);
   if (!dataset.ok()) return fail(dataset.status());
-  auto mapper = Mapper::create(MapperConfig{});
+  auto mapper = Mapper::create(*engine);
   if (!mapper.ok()) return fail(mapper.status());
 
   const bool quiet = args->flags.count("--quiet") > 0;
@@ -72,9 +109,12 @@ int runReplay(int argc, char** argv) {
   if (summary->rejected) {
     std::fprintf(stderr, "replay: %zu frames rejected, first: %s\n", summary->rejected, summary->first_error.c_str());
   }
-  Status saved = storage::writeJsonFile(args->options["--save"], storage::mapToGeoJson(mapper->objects()));
+  const bool tentative = args->flags.count("--include-tentative") > 0;
+  const nlohmann::json geojson = storage::mapToGeoJson(mapper->objects(), tentative);
+  Status saved = storage::writeJsonFile(args->options["--save"], geojson);
   if (!saved.ok()) return fail(saved);
-  std::printf("saved %zu objects to %s\n", mapper->objects().size(), args->options["--save"].c_str());
+  std::printf("saved %zu %sobjects to %s (%zu in the map)\n", geojson["features"].size(),
+              tentative ? "" : "confirmed ", args->options["--save"].c_str(), mapper->objects().size());
   if (args->flags.count("--timings")) std::printf("\n%s", tools::timingTable(*summary).c_str());
   return summary->rejected == summary->frames && summary->frames > 0 ? 1 : 0;
 }
@@ -107,19 +147,24 @@ int runEval(int argc, char** argv) {
 int runNoise(int argc, char** argv) {
   auto args = parseArgs(
       argc, argv, 2,
-      {"--in", "--out", "--drop", "--jitter", "--confuse", "--hallucinate", "--seed", "--width", "--height"}, {});
+      {"--in", "--out", "--profile", "--drop", "--jitter", "--confuse", "--hallucinate", "--burst", "--seed", "--width",
+       "--height"},
+      {});
   if (!args.ok()) return fail(args.status());
   if (!args->options.count("--in") || !args->options.count("--out")) {
     return fail(Status::InvalidArgument("noise needs --in DETECTIONS.jsonl and --out NOISY.jsonl"));
   }
-  tools::DetectorNoise noise;
+  auto profile = tools::DetectorNoise::profile(args->get("--profile", "default"));
+  if (!profile.ok()) return fail(profile.status());
+  tools::DetectorNoise noise = *profile;
   PinholeIntrinsics image;
   image.width = 640;
   image.height = 480;
   const std::pair<const char*, double*> numbers[] = {{"--drop", &noise.drop_probability},
                                                      {"--jitter", &noise.jitter_px},
                                                      {"--confuse", &noise.confuse_probability},
-                                                     {"--hallucinate", &noise.hallucinations_per_frame}};
+                                                     {"--hallucinate", &noise.hallucinations_per_frame},
+                                                     {"--burst", &noise.burst_start_probability}};
   for (const auto& [name, field] : numbers) {
     if (!args->options.count(name)) continue;
     auto v = parseNumber(args->options[name], name);

@@ -17,6 +17,9 @@ Status AssociationConfig::validate() const {
   if (!(merge_voxel_leaf_m >= kMinCellSizeM)) {
     return Status::InvalidArgument("association: merge_voxel_leaf_m must be >= 0.001 m");
   }
+  if (!(min_merge_cover > 0.0 && min_merge_cover <= 1.0)) {
+    return Status::InvalidArgument("association: min_merge_cover must be in (0, 1]");
+  }
   return Status::Ok();
 }
 
@@ -157,26 +160,30 @@ Box2 reachOf(const Frame& frame, double range_m, const Box2& points_box) {
 // created, touched or removed, and which were observed (hit).
 class Mapper::FrameUpdate {
  public:
-  FrameUpdate(ObjectMap& map, const MapperConfig& config, const Frame& frame)
-      : map_(map), config_(config), frame_(frame), depth_(frame), time_s_(frame.timestamp_s) {}
+  FrameUpdate(ObjectMap& map, const MapperConfig& config, const Frame& frame,
+              const std::vector<Observation>& observations)
+      : map_(map), config_(config), frame_(frame), depth_(frame), time_s_(frame.timestamp_s) {
+    std::vector<bool> observed(frame.detections.size(), false);
+    for (const Observation& obs : observations) observed[obs.detection_index] = true;
+    for (std::size_t i = 0; i < observed.size(); ++i) {
+      if (!observed[i]) pointless_detections_.push_back(i);
+    }
+  }
 
   void associate(const Observation& obs) {
     ObjectShapes shapes = computeShapes(obs.points);
-    if (shapes.footprint.size() < 3) return;  // a line or a point has no footprint to associate
-    std::vector<ObjectId> matches;
-    const geo::Box env = geo::envelope(shapes.footprint);
-    for (ObjectId id : map_.envelopeIntersects({env.min_corner(), env.max_corner()})) {
-      const MapObject& o = *map_.find(id);
-      if (config_.labels.canAssociate(obs.label, o.label) && polygonsIntersect(shapes.footprint, o.shapes.footprint)) {
-        matches.push_back(id);
-      }
+    if (shapes.footprint.size() < 3) {  // a line or a point has no footprint to associate
+      pointless_detections_.push_back(obs.detection_index);
+      return;
     }
+    const std::vector<ObjectId> matches = matchesOf(obs.label, shapes.footprint);
     if (matches.empty()) {
       MapObject o;
       o.label = obs.label;
       o.label_scores[obs.label] = obs.score;
       o.cloud = singleObservation(voxelDownsample(obs.points, config_.association.merge_voxel_leaf_m));
       o.shapes = std::move(shapes);
+      o.belief = ExistenceBelief::born(config_.existence.forLabel(obs.label));
       o.version = 1;
       o.first_seen_s = o.last_seen_s = time_s_;
       const ObjectId id = map_.insert(std::move(o));
@@ -184,8 +191,7 @@ class Mapper::FrameUpdate {
       hit_.insert(id);
       return;
     }
-    // All overlapping objects merge into the oldest (smallest id) together
-    // with the observation.
+    // The best match takes the observation; the pieces it covers merge in.
     const double leaf = config_.association.merge_voxel_leaf_m;
     const Cloud observed = voxelDownsample(obs.points, leaf);
     const Detection& detection = frame_.detections[obs.detection_index];
@@ -201,6 +207,7 @@ class Mapper::FrameUpdate {
       const MapObject& other = *map_.find(matches[i]);
       cloud = fuseEvidence(cloud, evidenceOf(other.cloud), leaf);
       for (const auto& [label, score] : other.label_scores) merged.label_scores[label] += score;
+      merged.belief.mergeWith(other.belief);
       merged.total_observations += other.total_observations;
       merged.first_seen_s = std::min(merged.first_seen_s, other.first_seen_s);
       merged.last_seen_s = std::max(merged.last_seen_s, other.last_seen_s);
@@ -226,7 +233,7 @@ class Mapper::FrameUpdate {
   }
 
   // Hits for observed objects; misses for unobserved objects that the frame
-  // should have seen; deletion of objects whose likelihood fell too low.
+  // should have seen; deletion of objects whose existence fell too low.
   void updateLikelihoods() {
     const Frame& frame = frame_;
     const CameraProjection camera(frame);
@@ -238,14 +245,16 @@ class Mapper::FrameUpdate {
       const MapObject* current = map_.find(id);
       if (!current) continue;
       const bool hit = hit_.count(id) > 0;
-      if (!hit && visibleFraction(current->cloud.points, camera, depth_, sensor, config_.visibility) <
-                      config_.visibility.min_visible_fraction) {
-        continue;  // not expected in view: the likelihood stays as it is
+      if (!hit && (visibleFraction(current->cloud.points, camera, depth_, sensor, config_.visibility) <
+                       config_.visibility.min_visible_fraction ||
+                   coveredByPointlessDetection(*current, camera))) {
+        continue;  // not expected to be observed: the likelihood stays as it is
       }
       MapObject o = *current;
       const LikelihoodConfig& lc = config_.existence.forLabel(o.label);
       o.existence.record(hit, lc.window_size);
       o.likelihood = o.existence.likelihood(lc.scale);
+      o.belief.update(hit, lc);
       if (hit) {
         o.total_observations += 1;
         auto sighting = o.seen_by.try_emplace(frame.robot_id, Sighting{time_s_, time_s_, 0}).first;
@@ -253,7 +262,7 @@ class Mapper::FrameUpdate {
         sighting->second.last_seen_s = std::max(sighting->second.last_seen_s, time_s_);
         sighting->second.observations += 1;
       }
-      if (o.existence.shouldDelete(lc)) {
+      if (o.belief.shouldDelete(lc)) {
         erase(id);
       } else {
         replace(std::move(o));
@@ -288,6 +297,10 @@ class Mapper::FrameUpdate {
         std::uint64_t robots_observations = 0;
         for (const auto& [robot, sighting] : split.seen_by) robots_observations += sighting.observations;
         split.total_observations = robots_observations > 0 ? robots_observations : part_observations;
+        // A part was one object's until now: a new hypothesis, observed once.
+        const LikelihoodConfig& lc = config_.existence.forLabel(split.label);
+        split.belief = ExistenceBelief::born(lc);
+        split.belief.update(true, lc);
         split.version = 1;
         const ObjectId new_id = map_.insert(std::move(split));
         created_.insert(new_id);
@@ -309,6 +322,52 @@ class Mapper::FrameUpdate {
  private:
   ObjectShapes shapesOf(const EvidenceCloud& cloud) const {
     return computeShapes(shapePoints(cloud, config_.evidence));
+  }
+
+  // The objects an observation updates: first the same-class object not yet
+  // updated in this frame that its footprint overlaps most (ties: the
+  // oldest), then the others it covers at least min_merge_cover of.
+  std::vector<ObjectId> matchesOf(const std::string& label, const Polygon2& footprint) const {
+    struct Candidate {
+      ObjectId id;
+      double overlap_m2 = 0.0, cover = 0.0;
+    };
+    std::vector<Candidate> candidates;
+    const geo::Box env = geo::envelope(footprint);
+    for (ObjectId id : map_.envelopeIntersects({env.min_corner(), env.max_corner()})) {
+      const MapObject& o = *map_.find(id);
+      if (hit_.count(id) || !config_.labels.canAssociate(label, o.label)) continue;
+      if (!polygonsIntersect(footprint, o.shapes.footprint)) continue;
+      const double overlap = intersectionArea(footprint, o.shapes.footprint);
+      const double area = polygonArea(o.shapes.footprint);
+      candidates.push_back({id, overlap, area > 0.0 ? overlap / area : 1.0});
+    }
+    if (candidates.empty()) return {};
+    const auto best = std::max_element(candidates.begin(), candidates.end(), [](const auto& a, const auto& b) {
+      return a.overlap_m2 != b.overlap_m2 ? a.overlap_m2 < b.overlap_m2 : b.id < a.id;
+    });
+    std::vector<ObjectId> out = {best->id};
+    for (const Candidate& c : candidates) {
+      if (c.id != best->id && c.cover >= config_.association.min_merge_cover) out.push_back(c.id);
+    }
+    return out;
+  }
+
+  // Whether a detection that the object's class may take covers the
+  // object's centre but yielded no points: the detector saw the object and
+  // the depth did not (too close, too dark, too flat), which is no miss.
+  bool coveredByPointlessDetection(const MapObject& o, const CameraProjection& camera) const {
+    if (pointless_detections_.empty()) return false;
+    const auto centre = camera.project(o.shapes.centroid_3d.cast<float>());
+    if (!centre) return false;
+    for (std::size_t i : pointless_detections_) {
+      const Detection& d = frame_.detections[i];
+      if (config_.labels.canAssociate(d.label, o.label) &&
+          detectionCovers(d, centre->u, centre->v, camera.intrinsics())) {
+        return true;
+      }
+    }
+    return false;
   }
 
   static std::string bestLabel(const std::map<std::string, double>& scores) {
@@ -347,6 +406,7 @@ class Mapper::FrameUpdate {
   double time_s_;
   std::set<ObjectId> created_, updated_, hit_;
   std::map<ObjectId, std::uint64_t> removed_;
+  std::vector<std::size_t> pointless_detections_;  // indices of detections without an observation
 };
 
 StatusOr<FrameResult> Mapper::apply(const Frame& frame) {
@@ -394,7 +454,7 @@ StatusOr<FrameResult> Mapper::apply(const Frame& frame, PreparedFrame prepared) 
   if (!awaiting_cloud_.empty()) {
     SEMMAP_RETURN_IF_ERROR(readAwaitedClouds(reachOf(frame, config_.preprocess.max_range_m, prepared.points_box)));
   }
-  FrameUpdate update(map_, config_, frame);
+  FrameUpdate update(map_, config_, frame, prepared.observations);
   for (const Observation& obs : prepared.observations) update.associate(obs);
   result.timings.association_ms = watch.lapMs();
   update.updateLikelihoods();

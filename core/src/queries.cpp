@@ -69,6 +69,7 @@ class Matcher {
   }
 
   bool matches(const MapObject& o) const {
+    if (!filter_.include_tentative && !o.belief.confirmed()) return false;
     if (o.likelihood < filter_.min_likelihood) return false;
     if (!ids_.empty() && !std::binary_search(ids_.begin(), ids_.end(), o.id)) return false;
     if (!filter_.seen_by.empty() && !o.seen_by.count(filter_.seen_by)) return false;

@@ -10,9 +10,10 @@ nlohmann::json point(const Point2& p) { return {p.x, p.y}; }
 
 }  // namespace
 
-nlohmann::json mapToGeoJson(const ObjectMap& map) {
+nlohmann::json mapToGeoJson(const ObjectMap& map, bool include_tentative) {
   nlohmann::json features = nlohmann::json::array();
   for (const auto& [id, o] : map.objects()) {
+    if (!include_tentative && !o.belief.confirmed()) continue;
     nlohmann::json ring = nlohmann::json::array();
     for (const Point2& p : o.shapes.footprint) ring.push_back(point(p));
     if (!o.shapes.footprint.empty()) ring.push_back(point(o.shapes.footprint.front()));  // GeoJSON rings are closed
@@ -26,6 +27,8 @@ nlohmann::json mapToGeoJson(const ObjectMap& map) {
           {"likelihood", o.likelihood},
           {"hits", o.existence.hits()},
           {"misses", o.existence.misses()},
+          {"existence", o.belief.probability()},
+          {"confirmed", o.belief.confirmed()},
           {"obb",
            {{"center", point(s.obb.center)},
             {"length_m", s.obb.length_m},
@@ -68,6 +71,7 @@ StatusOr<std::vector<MapFeature>> readMapGeoJson(const std::string& path) {
       m.id = props.at("id").dump();
       m.label = props.at("label").get<std::string>();
       m.likelihood = props.value("likelihood", 0.0);
+      m.confirmed = props.value("confirmed", true);
       const auto& ring = f.at("geometry").at("coordinates").at(0);
       for (const auto& p : ring) m.footprint.push_back({p.at(0).get<double>(), p.at(1).get<double>()});
       if (m.footprint.size() > 1 && m.footprint.front() == m.footprint.back()) m.footprint.pop_back();

@@ -91,6 +91,12 @@ CREATE TABLE object_clouds (
 INSERT INTO object_clouds (map, id, cloud) SELECT map, id, cloud FROM objects;
 ALTER TABLE objects DROP COLUMN cloud;
 )sql",
+    // The existence filter's state; NULL for objects stored before it
+    // (readObject derives it from their likelihood).
+    R"sql(
+ALTER TABLE objects ADD COLUMN existence_log_odds REAL;
+ALTER TABLE objects ADD COLUMN confirmed INTEGER;
+)sql",
 };
 constexpr int kMigrationCount = static_cast<int>(std::size(kMigrations));
 static_assert(kMigrationCount == kSchemaVersion);
@@ -101,6 +107,8 @@ constexpr const char* kObjectColumnsButCloud =
     "first_seen_s, last_seen_s, seen_by, footprint, obb_center_x, obb_center_y, obb_length_m, obb_width_m, "
     "obb_yaw_rad, centroid_2d_x, centroid_2d_y, centroid_3d_x, centroid_3d_y, centroid_3d_z, z_min_m, z_max_m, "
     "point_count";
+
+constexpr const char* kBeliefColumns = ", existence_log_odds, confirmed";  // schema 4 and later
 
 std::int64_t asInt(std::uint64_t v) { return static_cast<std::int64_t>(v); }
 
@@ -116,6 +124,7 @@ struct MapStore::State {
   // Schema 3 and later: clouds in their own table (upsert_cloud,
   // delete_cloud); before, the objects table's last column.
   std::optional<Statement> upsert_cloud, delete_cloud;
+  bool has_belief = false;  // schema 4 and later: the objects' existence filter state
   const char* cloud_table() const { return upsert_cloud ? "object_clouds" : "objects"; }
   std::map<std::string, int> commits_since_trim;  // per map
 };
@@ -181,12 +190,14 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
   auto state = std::make_unique<State>(std::move(db), options);
   Database& d = state->db;
   const bool clouds_apart = schema >= 3;
+  state->has_belief = schema >= 4;
   SEMMAP_ASSIGN_OR_RETURN(
       state->upsert_object,
       d.prepare(std::string("INSERT OR REPLACE INTO objects (map, ") + kObjectColumnsButCloud +
-                (clouds_apart ? "" : ", cloud") +
+                (clouds_apart ? "" : ", cloud") + (state->has_belief ? kBeliefColumns : "") +
                 ") VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, "
-                "?20, ?21, ?22, ?23, ?24, ?25, ?26" + (clouds_apart ? ")" : ", ?27)")));
+                "?20, ?21, ?22, ?23, ?24, ?25, ?26" + (clouds_apart ? "" : ", ?27") +
+                (state->has_belief ? ", ?27, ?28)" : ")")));
   SEMMAP_ASSIGN_OR_RETURN(state->delete_object, d.prepare("DELETE FROM objects WHERE map = ?1 AND id = ?2"));
   if (clouds_apart) {
     SEMMAP_ASSIGN_OR_RETURN(state->upsert_cloud,
@@ -219,8 +230,10 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
 
 namespace {
 
-// Binds ?1 to ?26: the map and the object but its cloud.
-void bindObject(Statement& s, const std::string& map, const MapObject& o) {
+// Binds ?1 to ?26 (and ?27, ?28 with_belief): the map and the object but
+// its cloud.
+void bindObject(Statement& s, const std::string& map, const MapObject& o, bool with_belief) {
+  if (with_belief) s.bind(27, o.belief.logOdds()).bind(28, std::int64_t{o.belief.confirmed() ? 1 : 0});
   const ObjectShapes& sh = o.shapes;
   s.bind(1, map)
       .bind(2, asInt(o.id.value))
@@ -250,8 +263,8 @@ void bindObject(Statement& s, const std::string& map, const MapObject& o) {
       .bind(26, asInt(sh.point_count));
 }
 
-// Columns kObjectColumnsButCloud.
-StatusOr<MapObject> readObject(const Statement& s) {
+// Columns kObjectColumnsButCloud (and kBeliefColumns with_belief).
+StatusOr<MapObject> readObject(const Statement& s, bool with_belief) {
   MapObject o;
   o.id = ObjectId{static_cast<std::uint64_t>(s.columnInt(0))};
   o.label = s.columnText(1);
@@ -275,6 +288,9 @@ StatusOr<MapObject> readObject(const Statement& s) {
   sh.z_min_m = s.columnDouble(22);
   sh.z_max_m = s.columnDouble(23);
   sh.point_count = static_cast<std::size_t>(s.columnInt(24));
+  o.belief = with_belief && !s.columnIsNull(25)
+                 ? ExistenceBelief(s.columnDouble(25), s.columnInt(26) != 0)
+                 : codec::beliefBeforeTheFilter(o.likelihood);
   return o;
 }
 
@@ -350,14 +366,15 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
     return Status::DataLoss("map '" + name + "' in " + path() + " has an invalid next object id");
   }
 
-  SEMMAP_ASSIGN_OR_RETURN(Statement read_objects, db.prepare(std::string("SELECT ") + kObjectColumnsButCloud +
-                                                              " FROM objects WHERE map = ?1 ORDER BY id"));
+  SEMMAP_ASSIGN_OR_RETURN(Statement read_objects,
+                          db.prepare(std::string("SELECT ") + kObjectColumnsButCloud +
+                                     (state_->has_belief ? kBeliefColumns : "") + " FROM objects WHERE map = ?1 ORDER BY id"));
   read_objects.bind(1, name);
   std::vector<std::shared_ptr<MapObject>> objects_read;
   for (;;) {
     SEMMAP_ASSIGN_OR_RETURN(const bool row, read_objects.step());
     if (!row) break;
-    StatusOr<MapObject> o = readObject(read_objects);
+    StatusOr<MapObject> o = readObject(read_objects, state_->has_belief);
     if (!o.ok()) return o.status().withContext("map '" + name + "' in " + path());
     if (o->id.value == 0 || o->id.value >= c.next_object_id) {
       return Status::DataLoss("map '" + name + "' in " + path() + ": object " + std::to_string(o->id.value) +
@@ -560,7 +577,7 @@ Status MapStore::commit(const std::string& map, const MapCommit& commit) {
   for (const MapObject* o : commit.upserts) {
     Statement& upsert = *st.upsert_object;
     upsert.reset();
-    bindObject(upsert, map, *o);
+    bindObject(upsert, map, *o, st.has_belief);
     if (st.upsert_cloud) {
       SEMMAP_RETURN_IF_ERROR(upsert.run());
       st.upsert_cloud->reset();

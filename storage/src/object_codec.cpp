@@ -1,6 +1,8 @@
 #include "object_codec.h"
 
+#include <algorithm>
 #include <bit>
+#include <cmath>
 #include <cstring>
 #include <type_traits>
 
@@ -73,6 +75,7 @@ class Reader {
     offset_ += n;
     return true;
   }
+  bool atEnd() const { return failed_ || offset_ == bytes_.size(); }
   Status finish() const {
     if (failed_) return Status::DataLoss(std::string("damaged ") + what_ + " blob (truncated or wrong length)");
     if (offset_ != bytes_.size()) return Status::DataLoss(std::string("damaged ") + what_ + " blob (trailing bytes)");
@@ -270,7 +273,15 @@ Bytes encodeObjectWithoutCloud(const MapObject& o) {
   w.put(o.first_seen_s);
   w.put(o.last_seen_s);
   w.putBytes(encodeSightings(o.seen_by));
+  w.put(o.belief.logOdds());
+  w.put<std::uint8_t>(o.belief.confirmed() ? 1 : 0);
   return w.take();
+}
+
+ExistenceBelief beliefBeforeTheFilter(double likelihood) {
+  constexpr double kMin = 0.05, kMax = 0.95;  // a stored ratio of 0 or 1 is no certainty
+  const double p = std::clamp(likelihood, kMin, kMax);
+  return ExistenceBelief(std::log(p / (1.0 - p)), true);
 }
 
 StatusOr<MapObject> decodeObjectWithoutCloud(std::span<const std::uint8_t> bytes) {
@@ -281,6 +292,12 @@ StatusOr<MapObject> decodeObjectWithoutCloud(std::span<const std::uint8_t> bytes
   (void)(r.get(o.id.value) && r.getString(o.label) && r.getBytes(scores) && getShapes(r, o.shapes) && r.getBytes(window) &&
       r.get(o.likelihood) && r.get(merges) && r.get(o.version) && r.get(o.total_observations) &&
       r.get(o.first_seen_s) && r.get(o.last_seen_s) && r.getBytes(sightings));
+  o.belief = beliefBeforeTheFilter(o.likelihood);
+  if (!r.atEnd()) {  // written with the existence filter's state (schema 4 and later)
+    double log_odds = 0.0;
+    std::uint8_t confirmed = 0;
+    if (r.get(log_odds) && r.get(confirmed)) o.belief = ExistenceBelief(log_odds, confirmed != 0);
+  }
   SEMMAP_RETURN_IF_ERROR(r.finish());
   o.merges_since_refinement = merges;
   SEMMAP_ASSIGN_OR_RETURN(o.label_scores, decodeLabelScores(scores));

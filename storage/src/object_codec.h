@@ -31,7 +31,13 @@ Bytes encodeSightings(const std::map<std::string, Sighting>& seen_by);  // n, th
 StatusOr<std::map<std::string, Sighting>> decodeSightings(std::span<const std::uint8_t> bytes);
 
 // The whole object but its cloud (change-log entries).
+// The existence filter's state ends the blob; a blob written before it has
+// none and gets beliefBeforeTheFilter().
 Bytes encodeObjectWithoutCloud(const MapObject& object);
 StatusOr<MapObject> decodeObjectWithoutCloud(std::span<const std::uint8_t> bytes);
+
+// For an object stored before the existence filter: it was served, so it is
+// confirmed, with the paper's likelihood (clamped) as its probability.
+ExistenceBelief beliefBeforeTheFilter(double likelihood);
 
 }  // namespace semmap::storage::codec

@@ -88,7 +88,7 @@ def common_shapes(ev):
     """Shape means over the ground-truth objects both this map and the
     baseline match: (objects, {metric: (this map, baseline)}), or None when
     the eval has no per-object scores."""
-    matches = {m["gt"]: m["polygon"] for m in ev.get("matches") or []}
+    matches = {m["gt"]: m["polygon"] for m in ev.get("matches") or [] if m.get("tp", True)}
     common = sorted(set(matches) & set(BASELINE_MAP["matches"]))
     if not matches or not common:
         return None
@@ -168,7 +168,7 @@ def eval_cells(ev):
         return ["-"] * 5
     p = ev["polygon"]
     counts = [f"{ev['tp']}/{ev['gt']}", str(ev["fp"])]
-    if ev["tp"] == 0:  # shape scores are over the matches: none
+    if not ev.get("pairs", ev["tp"]):  # shape scores are over the matched pairs: none
         return counts + ["-"] * 3
     return counts + [f"{p['iou']['mean']:.3f} +- {p['iou']['std']:.3f}", f"{p['hausdorff_m']['mean']:.3f}",
                      f"{p['com_m']['mean']:.3f}"]

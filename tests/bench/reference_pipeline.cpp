@@ -202,9 +202,12 @@ LikelihoodConfig likelihoodConfig() {
   LikelihoodConfig c;
   c.window_size = C::kLikelihoodWindow;
   c.scale = C::kLikelihoodScale;
-  c.delete_below = C::kDeleteBelow;
-  c.min_observations = C::kDeleteMinObservations;
   return c;
+}
+
+// The paper's deletion rule: L below the threshold after enough observations.
+bool paperDeletes(const ExistenceHistory& h, double scale) {
+  return h.observations() >= C::kDeleteMinObservations && h.likelihood(scale) < C::kDeleteBelow;
 }
 
 }  // namespace
@@ -347,7 +350,7 @@ void ReferencePipeline::State::updateLikelihoods(const Polygon2& visible_area, c
     RefMapObject& o = it->second;
     o.existence.record(hit.count(id) > 0, likelihood.window_size);
     o.likelihood = o.existence.likelihood(likelihood.scale);
-    if (o.existence.shouldDelete(likelihood)) {
+    if (paperDeletes(o.existence, likelihood.scale)) {
       indexRemove(id, o);
       objects.erase(it);
     }

@@ -145,7 +145,9 @@ TEST(Durability, ARestartServesTheSameMapByteForByteAndContinuesIt) {
     ASSERT_TRUE(frame.ok());
     ASSERT_TRUE(mapper->apply(*frame).ok());
   }
-  auto listed = c.listObjects();
+  v1::ObjectFilter everything;
+  everything.set_include_tentative(true);
+  auto listed = c.listObjects(everything);
   ASSERT_TRUE(listed.ok());
   ASSERT_EQ(static_cast<std::size_t>(listed->objects_size()), mapper->objects().size());
   auto expected = mapper->objects().objects().begin();

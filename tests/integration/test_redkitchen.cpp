@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <optional>
 
 #include "dataset.h"
@@ -27,10 +28,10 @@ struct RunResult {
   ObjectMap map;
 };
 
-// The map object matched to a ground-truth id, if any.
+// The map object matched to a ground-truth id as a true positive, if any.
 std::optional<ObjectId> matchOf(const tools::EvalResult& eval, const std::string& gt_id) {
   for (const auto& m : eval.matches) {
-    if (m.gt_id == gt_id) return ObjectId{std::stoull(m.map_id)};
+    if (m.gt_id == gt_id && m.tp) return ObjectId{std::stoull(m.map_id)};
   }
   return std::nullopt;
 }
@@ -68,9 +69,7 @@ TEST(RedkitchenSample, ReplayBuildsAScoredMap) {
   // A sparse sample (every 8th frame) still finds most well-observed objects
   // (8 of 16 when this floor was set), the table among them.
   EXPECT_GE(r.eval.tp, 6) << tools::evalToTable(r.eval);
-  bool table_matched = false;
-  for (const auto& m : r.eval.matches) table_matched |= m.gt_id == "table_1";
-  EXPECT_TRUE(table_matched) << tools::evalToTable(r.eval);
+  EXPECT_TRUE(matchOf(r.eval, "table_1").has_value()) << tools::evalToTable(r.eval);
 }
 
 // Queries a task planner asks, on the map replayed from real frames (called from
@@ -108,6 +107,17 @@ void expectKitchenQueries(const RunResult& r) {
   EXPECT_EQ(nearest->front().id, *chair);
 }
 
+// The two wall-mounted screens touch; each must be its own object (merging
+// every overlapping object made one object of 3x tv_1's area).
+void expectTheTwoScreensApart(const tools::EvalResult& eval) {
+  std::map<std::string, const tools::EvalMatch*> tv;
+  for (const auto& m : eval.matches) tv[m.gt_id] = &m;
+  ASSERT_TRUE(tv.count("tv_1") && tv.count("tv_2")) << tools::evalToTable(eval);
+  EXPECT_NE(tv["tv_1"]->map_id, tv["tv_2"]->map_id);
+  EXPECT_GE(tv["tv_1"]->polygon_iou, 0.35) << tools::evalToTable(eval);
+  EXPECT_GE(tv["tv_2"]->polygon_iou, 0.35) << tools::evalToTable(eval);
+}
+
 TEST(RedkitchenFull, ReplayEvalAndQueries) {
   const std::string dir = SEMMAP_SHARED_DATA_DIR "/redkitchen";
   ASSERT_TRUE(std::filesystem::exists(dir + "/detections.jsonl"))
@@ -115,13 +125,17 @@ TEST(RedkitchenFull, ReplayEvalAndQueries) {
   const RunResult r = replayAndScore(dir);
   EXPECT_EQ(r.summary.frames, 500u);
   EXPECT_EQ(r.summary.rejected, 0u) << r.summary.first_error;
-  // Regression floor, below the figures the README reports for this run;
-  // the issue's goals (TP >= 14, IoU >= 0.65, ...) are tracked there.
+  // Regression floor, below the figures the README reports for this run
+  // (headline: over all matched pairs; beside it over the TPs only); the
+  // issue's goals (TP >= 14, IoU >= 0.65, ...) are tracked there.
   EXPECT_GE(r.eval.tp, SEMMAP_REDKITCHEN_MIN_TP) << tools::evalToTable(r.eval);
-  EXPECT_GE(r.eval.polygon.iou.mean, 0.6);
-  EXPECT_LE(r.eval.polygon.hausdorff_m.mean, 0.15);
-  EXPECT_LE(r.eval.polygon.com_m.mean, 0.05);
+  EXPECT_LE(r.eval.fp, 12) << tools::evalToTable(r.eval);
+  EXPECT_GE(r.eval.polygon.iou.mean, 0.57);
+  EXPECT_LE(r.eval.polygon.hausdorff_m.mean, 0.16);
+  EXPECT_LE(r.eval.polygon.com_m.mean, 0.075);
+  EXPECT_GE(r.eval.polygon_tp.iou.mean, 0.65);
   expectKitchenQueries(r);
+  expectTheTwoScreensApart(r.eval);
 }
 
 TEST(RedkitchenFull, NoisyDetectorStillGivesAUsableMap) {
@@ -135,6 +149,24 @@ TEST(RedkitchenFull, NoisyDetectorStillGivesAUsableMap) {
   EXPECT_EQ(r.summary.rejected, 0u) << r.summary.first_error;
   EXPECT_GE(r.eval.tp, SEMMAP_REDKITCHEN_NOISY_MIN_TP) << tools::evalToTable(r.eval);
   EXPECT_GE(r.eval.polygon.iou.mean, 0.55);
+}
+
+TEST(RedkitchenFull, HeavyNoiseServesFewGhosts) {
+  // Issue 26's heavy detector: 40 % of boxes dropped, 15 px jitter, label
+  // swaps, one hallucinated box a frame scored like true ones, miss bursts.
+  // Ghosts seen once are pruned before they are confirmed (the paper's rule
+  // kept 44 of them for this seed, waiting for 10 observations each).
+  const std::string dir = SEMMAP_SHARED_DATA_DIR "/redkitchen";
+  ASSERT_TRUE(std::filesystem::exists(dir + "/detections.jsonl")) << "the full redkitchen set is expected at " << dir;
+  auto noise = tools::DetectorNoise::profile("heavy");
+  ASSERT_TRUE(noise.ok()) << noise.status();
+  const RunResult r = replayAndScore(dir, &*noise);
+  EXPECT_EQ(r.summary.rejected, 0u) << r.summary.first_error;
+  EXPECT_LE(r.eval.fp, 15) << tools::evalToTable(r.eval);
+  EXPECT_GE(r.eval.tp, 4) << tools::evalToTable(r.eval);
+  std::size_t tentative = 0;
+  for (const auto& [id, o] : r.map.objects()) tentative += o.belief.confirmed() ? 0 : 1;
+  EXPECT_EQ(r.objects - tentative, static_cast<std::size_t>(r.eval.tp + r.eval.fp)) << "eval scores confirmed objects";
 }
 
 }  // namespace

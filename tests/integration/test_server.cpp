@@ -111,7 +111,9 @@ TEST_F(Server, ReplayingTheSampleGivesTheOfflineMapExactly) {
   EXPECT_EQ(summary->rejected, 0u);
   EXPECT_EQ(summary->map_version, mapper->mapVersion());
 
-  auto listed = client_->listObjects();
+  v1::ObjectFilter everything;
+  everything.set_include_tentative(true);
+  auto listed = client_->listObjects(everything);
   ASSERT_TRUE(listed.ok()) << listed.status();
   const ObjectMap& offline = mapper->objects();
   ASSERT_EQ(static_cast<std::size_t>(listed->objects_size()), offline.size());
@@ -766,7 +768,9 @@ ops = { token = "operator-0123456789a", roles = ["admin"] }
     EXPECT_EQ(answered, 2);
   }
   EXPECT_EQ(robot.listObjects().status().code(), StatusCode::kPermissionDenied);
-  auto objects = dashboard.listObjects();
+  v1::ObjectFilter tentative_too;  // two frames: not yet confirmed
+  tentative_too.set_include_tentative(true);
+  auto objects = dashboard.listObjects(tentative_too);
   ASSERT_TRUE(objects.ok()) << objects.status();
   EXPECT_EQ(objects->objects_size(), 5);
   const Status denied = dashboard.deleteMap("default");

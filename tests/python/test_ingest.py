@@ -60,8 +60,10 @@ def test_the_bundled_sample_streamed_from_python_builds_the_map(server, sample, 
     created = {c.id for r in results for c in r.changes.created}
     removed = {c.id for r in results for c in r.changes.removed}
     with semmap.Client(server.address, map=sample_map.map) as client:
-        objects = client.objects()
+        objects = client.objects(include_tentative=True)
         assert {o.id for o in objects} == created - removed
+        confirmed = client.objects()
+        assert {o.id for o in confirmed} == {o.id for o in objects if o.confirmed}
         assert objects.map_version == versions[-1]
         labels = {o.label for o in objects}
         assert {"Table", "Chair", "Mug", "Box"} <= labels

@@ -23,9 +23,12 @@ def test_objects_by_label_likelihood_and_limit(sample_client):
     several = sample_client.objects(label=["cup", "chair"])
     assert {o.id for o in several} == {o.id for o in everything if o.label in CUP_LABELS | {"Chair"}}
 
-    likely = sample_client.objects(min_likelihood=0.5)
-    assert [o.id for o in likely] == [o.id for o in everything if o.likelihood.value >= 0.5]
-    assert 0 < len(likely) < len(everything)  # the sample has objects seen too few times
+    with_tentative = sample_client.objects(include_tentative=True)
+    assert [o.id for o in everything] == [o.id for o in with_tentative if o.confirmed]
+    assert len(everything) < len(with_tentative)  # the sample has objects seen too few times
+    likely = sample_client.objects(min_likelihood=0.5, include_tentative=True)
+    assert [o.id for o in likely] == [o.id for o in with_tentative if o.likelihood.value >= 0.5]
+    assert 0 < len(likely) < len(with_tentative)
 
     first = sample_client.objects(limit=3)
     assert [o.id for o in first] == [o.id for o in everything[:3]]

@@ -112,6 +112,7 @@ def filter_to_proto(f: Filter) -> types_pb2.ObjectFilter:
         raise InvalidArgument(f"filter ids must be non-negative integers, got {ids!r}")
     out.ids.extend(ids)
     out.min_likelihood = float(f.min_likelihood)
+    out.include_tentative = bool(f.include_tentative)
     if f.region is not None:
         region_to_proto(f.region, out.region)
     if not isinstance(f.limit, int) or f.limit < 0:
@@ -185,6 +186,8 @@ def object_from_proto(o: types_pb2.Object) -> Object:
         first_seen_s=o.first_seen_s,
         last_seen_s=o.last_seen_s,
         merges_since_refinement=o.merges_since_refinement,
+        confirmed=o.confirmed,
+        existence=o.existence,
         seen_by=tuple(
             RobotSighting(s.robot_id, s.first_seen_s, s.last_seen_s, s.observations) for s in o.seen_by
         ),

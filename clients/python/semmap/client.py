@@ -206,6 +206,7 @@ class Client:
         limit: int = 0,
         seen_by: Optional[str] = None,
         representations: Representations = None,
+        include_tentative: bool = False,
         map: Optional[str] = None,  # noqa: A002
     ) -> Results[Object]:
         """Objects passing every given criterion, ascending by id.
@@ -214,7 +215,8 @@ class Client:
         ``region``: a :class:`Box`, :class:`Circle` or :class:`Polygon` that
         the footprint centroid must lie in; ``seen_by``: a robot id;
         ``limit`` 0 = all. ``representations`` picks the object parts sent
-        (default: all but the point cloud).
+        (default: all but the point cloud). ``include_tentative``: also
+        objects not yet confirmed (default: confirmed only).
         """
         f = Filter(
             labels=_labels(label),
@@ -223,6 +225,7 @@ class Client:
             region=region,
             limit=limit,
             seen_by=seen_by,
+            include_tentative=include_tentative,
         )
         request = query_pb2.ListObjectsRequest(
             map=self._map(map),

@@ -167,6 +167,9 @@ class Filter:
     region: Optional[Region] = None
     limit: int = 0
     seen_by: Optional[str] = None
+    # Also objects the existence filter has not confirmed yet (mostly ghosts
+    # of a wrong box); off: confirmed objects only.
+    include_tentative: bool = False
 
 
 Selector = Union[None, str, int, "Object", Sequence[str], Sequence[int], Filter]
@@ -270,6 +273,8 @@ class Object:
     last_seen_s: float
     merges_since_refinement: int
     seen_by: Tuple[RobotSighting, ...]  # ascending robot id
+    confirmed: bool = True  # by the existence filter; tentative objects are listed only when asked for
+    existence: float = 0.0  # the existence filter's probability (``likelihood`` is the paper's)
     footprint: Optional[Polygon] = None
     obb: Optional[OrientedBox] = None
     centroid_2d: Optional[Point2] = None

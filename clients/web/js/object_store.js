@@ -1,5 +1,5 @@
-// The dashboard's copy of one map's objects: loaded whole, then kept current by change
-// events. Views subscribe to its events instead of talking to the server themselves.
+// The dashboard's copy of one map's confirmed objects: loaded whole, then kept current
+// by change events. Views subscribe to its events instead of talking to the server themselves.
 //
 // Events dispatched:
 //   'reset'   every object replaced (a new map, or a reload after a lost event history)
@@ -65,14 +65,21 @@ export class ObjectStore extends EventTarget {
       return false;
     }
     const id = String(changeEvent.object_id);
-    if (changeEvent.kind === 'REMOVED') {
+    // The page shows confirmed objects, as ListObjects does; change events
+    // also carry tentative ones (mostly ghosts of a wrong box).
+    const tentative = changeEvent.kind !== 'REMOVED' && !(changeEvent.object && changeEvent.object.confirmed);
+    if (tentative && !this.#objectsById.has(id)) {
+      return true;
+    }
+    const kind = tentative ? 'REMOVED' : changeEvent.kind;
+    if (kind === 'REMOVED') {
       this.#objectsById.delete(id);
       this.#removedIds.add(id);
     } else {
       this.#objectsById.set(id, changeEvent.object);
     }
     this.dispatchEvent(new CustomEvent('change', {
-      detail: { kind: changeEvent.kind, id, object: changeEvent.object },
+      detail: { kind, id, object: changeEvent.object },
     }));
     return true;
   }

@@ -42,21 +42,47 @@ TEST(Eval, LabelsMustAgreeAfterTheAssociationGroups) {
   EXPECT_EQ(evaluate(gt, {feature("1", "Coffee cup", square(0, 0, 0.1))}, LabelPolicy::defaults()).tp, 1);
 }
 
-TEST(Eval, MatchingIsOneToOneAndNeedsIouAboveHalf) {
+TEST(Eval, MatchingIsOneToOneAndATruePositiveNeedsIouAboveHalf) {
   const std::vector<GroundTruthObject> gt = {{"a", "Chair", square(0, 0, 1), false},
                                              {"b", "Chair", square(5, 0, 1), false}};
   // Two map chairs on top of "a" (only one can match), one far from both,
-  // and one on "b" with IoU exactly 1/3 (not a match).
+  // and one on "b" with IoU exactly 1/3 (a matched pair, not a TP).
   const std::vector<storage::MapFeature> map = {
       feature("1", "Chair", square(0, 0, 1)), feature("2", "Chair", square(0.05, 0, 1)),
       feature("3", "Chair", square(9, 9, 1)), feature("4", "Chair", square(5.5, 0, 1))};
   const EvalResult r = evaluate(gt, map, LabelPolicy::defaults());
   EXPECT_EQ(r.tp, 1);
   EXPECT_EQ(r.fp, 3);
-  ASSERT_EQ(r.matches.size(), 1u);
+  ASSERT_EQ(r.matches.size(), 2u);
   EXPECT_EQ(r.matches[0].map_id, "1");  // the better of the two candidates
+  EXPECT_TRUE(r.matches[0].tp);
+  EXPECT_EQ(r.matches[1].map_id, "4");
+  EXPECT_FALSE(r.matches[1].tp);
   ASSERT_EQ(r.missed_gt.size(), 1u);
   EXPECT_EQ(r.missed_gt[0], "b");
+}
+
+TEST(Eval, HeadlineAveragesAllMatchedPairsAndTpOnlyIsBeside) {
+  // As the paper's code scored: a poor same-label match (IoU 1/3) pulls the
+  // headline down; the TP-only average ignores it.
+  const std::vector<GroundTruthObject> gt = {{"a", "Chair", square(0, 0, 1), false},
+                                             {"b", "Chair", square(5, 0, 1), false},
+                                             {"c", "Mug", square(9, 0, 1), false}};
+  const std::vector<storage::MapFeature> map = {feature("1", "Chair", square(0, 0, 1)),
+                                                feature("2", "Chair", square(5.5, 0, 1)),
+                                                feature("3", "Book", square(9, 0, 1))};
+  const EvalResult r = evaluate(gt, map, LabelPolicy::defaults());
+  EXPECT_EQ(r.matches.size(), 2u);  // the book is no pair for the mug
+  EXPECT_NEAR(r.polygon.iou.mean, (1.0 + 1.0 / 3.0) / 2.0, 1e-9);
+  EXPECT_NEAR(r.polygon_tp.iou.mean, 1.0, 1e-9);
+  EXPECT_NEAR(r.polygon.com_m.mean, 0.25, 1e-9);
+  EXPECT_NEAR(r.polygon_tp.com_m.mean, 0.0, 1e-9);
+  const auto j = evalToJson(r);
+  EXPECT_NEAR(j["polygon"]["iou"]["mean"].get<double>(), (1.0 + 1.0 / 3.0) / 2.0, 1e-9);
+  EXPECT_NEAR(j["polygon_tp"]["iou"]["mean"].get<double>(), 1.0, 1e-9);
+  EXPECT_EQ(j["pairs"], 2);
+  EXPECT_EQ(j["tp"], 1);
+  EXPECT_EQ(j["fp"], 2);
 }
 
 TEST(Eval, JsonHasThePaperMetrics) {

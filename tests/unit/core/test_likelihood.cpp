@@ -1,5 +1,6 @@
 // Existence likelihood (paper, Sec. III-E): L = a * h / (1 / (h + m) + h + m)
-// over a sliding window; deletion needs enough observations and a low L.
+// over a sliding window, reported; and the existence filter that confirms
+// and deletes objects.
 #include <gtest/gtest.h>
 
 #include "semmap/core/likelihood.h"
@@ -72,31 +73,71 @@ TEST(ExistenceHistory, RebuiltFromAStoredWindowRecountsHits) {
   EXPECT_EQ(h.misses(), 1);
 }
 
-TEST(ExistenceHistory, NoDeletionBeforeTenObservations) {
-  const LikelihoodConfig config;
-  ASSERT_EQ(config.min_observations, 10);
-  ASSERT_DOUBLE_EQ(config.delete_below, 0.25);
-  EXPECT_FALSE(historyOf(0, 9).shouldDelete(config)) << "L = 0 but only 9 observations";
-  EXPECT_TRUE(historyOf(0, 10).shouldDelete(config));
+ExistenceBelief beliefOf(const std::vector<bool>& observations, const LikelihoodConfig& config = {}) {
+  ExistenceBelief b = ExistenceBelief::born(config);
+  for (bool hit : observations) b.update(hit, config);
+  return b;
 }
 
-TEST(ExistenceHistory, DeletionNeedsLikelihoodBelowAQuarter) {
+TEST(ExistenceBelief, ANewObjectIsTentativeAndThreeObservationsConfirmIt) {
   const LikelihoodConfig config;
-  // 3 hits of 10: 3 / 10.1 = 0.297 keeps it; of 11: 3 / 11.09 = 0.271 keeps it;
-  // of 12: 3 / 12.083 = 0.248 deletes it.
-  EXPECT_FALSE(historyOf(3, 7).shouldDelete(config));
-  EXPECT_FALSE(historyOf(3, 8).shouldDelete(config));
-  EXPECT_TRUE(historyOf(3, 9).shouldDelete(config));
-  // 2 hits of 10: 2 / 10.1 = 0.198.
-  EXPECT_TRUE(historyOf(2, 8).shouldDelete(config));
-  EXPECT_FALSE(historyOf(30, 0).shouldDelete(config));
+  EXPECT_FALSE(ExistenceBelief::born(config).confirmed());
+  EXPECT_NEAR(ExistenceBelief::born(config).probability(), 0.2, 1e-12);
+  // log-odds: -1.386 + 1.609 per hit: 0.556, 0.862, 0.969.
+  EXPECT_NEAR(beliefOf({true}).probability(), 0.5 / (0.5 + 0.4), 1e-9);  // 0.2 * 5 / (0.2 * 5 + 0.8)
+  EXPECT_FALSE(beliefOf({true, true}).confirmed());
+  EXPECT_TRUE(beliefOf({true, true, true}).confirmed());
+}
+
+TEST(ExistenceBelief, AGhostSeenOnceIsDroppedAfterFiveMisses) {
+  const LikelihoodConfig config;
+  EXPECT_FALSE(beliefOf({true, false, false, false, false}).shouldDelete(config));
+  const ExistenceBelief ghost = beliefOf({true, false, false, false, false, false});
+  EXPECT_TRUE(ghost.shouldDelete(config)) << ghost.probability();
+  EXPECT_FALSE(ghost.confirmed()) << "a ghost from one hallucinated box never becomes confirmed";
+}
+
+TEST(ExistenceBelief, ConfirmationStaysAndAGoneObjectIsDroppedInBoundedTime) {
+  const LikelihoodConfig config;
+  ExistenceBelief b = beliefOf(std::vector<bool>(100, true));
+  EXPECT_NEAR(b.probability(), config.max_probability, 1e-9) << "capped";
+  int misses = 0;
+  while (!b.shouldDelete(config)) {
+    b.update(false, config);
+    ++misses;
+    EXPECT_TRUE(b.confirmed());
+  }
+  // (logit(0.999) - logit(0.1)) / -log(0.5 / 0.9) = 15.5
+  EXPECT_EQ(misses, 16);
+}
+
+TEST(ExistenceBelief, SurvivesWhileObservedInMoreThanAQuarterOfTheFrames) {
+  const LikelihoodConfig config;
+  // Break-even recall: -log(0.5 / 0.9) / (log(5) - log(0.5 / 0.9)) = 0.268.
+  std::vector<bool> third, fifth;
+  for (int i = 0; i < 300; ++i) third.push_back(i % 3 == 0), fifth.push_back(i % 5 == 0);
+  EXPECT_FALSE(beliefOf(third).shouldDelete(config));
+  ExistenceBelief b = ExistenceBelief::born(config);
+  bool deleted = false;
+  for (bool hit : fifth) {
+    b.update(hit, config);
+    deleted |= b.shouldDelete(config);
+  }
+  EXPECT_TRUE(deleted);
+}
+
+TEST(ExistenceBelief, MergeKeepsTheStrongerAndConfirmation) {
+  ExistenceBelief weak = beliefOf({true});
+  const ExistenceBelief strong = beliefOf({true, true, true, true});
+  weak.mergeWith(strong);
+  EXPECT_TRUE(weak.confirmed());
+  EXPECT_DOUBLE_EQ(weak.logOdds(), strong.logOdds());
 }
 
 TEST(ExistenceConfig, PerClassOverrideIsCaseInsensitive) {
   ExistenceConfig config;
   LikelihoodConfig mug;
   mug.window_size = 10;
-  mug.min_observations = 5;
   config.per_class["Mug"] = mug;
   EXPECT_EQ(config.forLabel("Mug").window_size, 10);
   EXPECT_EQ(config.forLabel("mug").window_size, 10);
@@ -108,11 +149,11 @@ TEST(ExistenceConfig, PerClassOverrideIsCaseInsensitive) {
 TEST(ExistenceConfig, OverrideChangesWhenAnObjectIsDeleted) {
   ExistenceConfig config;
   LikelihoodConfig quick;
-  quick.min_observations = 3;
+  quick.delete_below = 0.15;
   config.per_class["cup"] = quick;
-  const ExistenceHistory three_misses = historyOf(0, 3);
-  EXPECT_TRUE(three_misses.shouldDelete(config.forLabel("Cup")));
-  EXPECT_FALSE(three_misses.shouldDelete(config.forLabel("Chair")));
+  const ExistenceBelief four_misses = beliefOf({true, false, false, false, false});  // p = 0.106
+  EXPECT_TRUE(four_misses.shouldDelete(config.forLabel("Cup")));
+  EXPECT_FALSE(four_misses.shouldDelete(config.forLabel("Chair")));
 }
 
 TEST(LikelihoodConfig, ValidateRejectsBadValues) {
@@ -127,7 +168,13 @@ TEST(LikelihoodConfig, ValidateRejectsBadValues) {
   c.delete_below = 1.5;
   EXPECT_EQ(c.validate().code(), StatusCode::kInvalidArgument);
   c = {};
-  c.min_observations = 31;  // more than the window can hold
+  c.detection_probability = 0.05;  // below the false-alarm rate: a hit would be evidence against
+  EXPECT_EQ(c.validate().code(), StatusCode::kInvalidArgument);
+  c = {};
+  c.confirm_above = 0.1;  // below the birth prior
+  EXPECT_EQ(c.validate().code(), StatusCode::kInvalidArgument);
+  c = {};
+  c.max_probability = 1.0;  // certainty would never be undone
   EXPECT_EQ(c.validate().code(), StatusCode::kInvalidArgument);
 
   ExistenceConfig e;

@@ -264,10 +264,11 @@ TEST(Mapper, ObjectThatDisappearedIsDeletedAfterEnoughInViewMisses) {
   const ObjectId id = mapObject(mapper, scene, chair, "Chair", kHits);
 
   // The chair is gone: the camera sees the floor and wall where it stood.
-  // With 3 hits, L = 3 / (1/n + n) first drops below 0.25 at n = 12 (0.248;
-  // n = 11 gives 0.271), i.e. on the 9th miss.
+  // With 3 hits the existence log-odds are logit(0.2) + 3 log(0.5 / 0.1) =
+  // 3.44; each miss adds log(0.5 / 0.9) = -0.588, so they fall below
+  // logit(0.1) = -2.197 on the 10th miss (-2.44; the 9th leaves -1.85).
   const ts::SyntheticScene empty = room();
-  constexpr int kMissesToDelete = 9;
+  constexpr int kMissesToDelete = 10;
   for (int miss = 1; miss <= kMissesToDelete; ++miss) {
     const MapObject* current = mapper.objects().find(id);
     ASSERT_NE(current, nullptr) << "deleted too early, before miss " << miss;
@@ -283,7 +284,7 @@ TEST(Mapper, ObjectThatDisappearedIsDeletedAfterEnoughInViewMisses) {
       EXPECT_EQ(idsOf(r.changes.updated), std::vector<ObjectId>{id});
       EXPECT_TRUE(r.changes.removed.empty());
     } else {
-      EXPECT_EQ(mapper.objects().find(id), nullptr) << "L = 0.248 < 0.25 with 12 observations";
+      EXPECT_EQ(mapper.objects().find(id), nullptr) << "existence 0.08 < 0.1 after 10 misses";
       ASSERT_EQ(r.changes.removed.size(), 1u);
       EXPECT_EQ(r.changes.removed[0].id, id);
       EXPECT_EQ(r.changes.removed[0].version, version_before) << "the last version the object had";

@@ -147,7 +147,9 @@ TEST(ConfigDefaults, EqualTheNamedConstants) {
   EXPECT_EQ(m.existence.defaults.window_size, LikelihoodConfig::kDefaultWindowSize);
   EXPECT_EQ(m.existence.defaults.scale, LikelihoodConfig::kDefaultScale);
   EXPECT_EQ(m.existence.defaults.delete_below, LikelihoodConfig::kDefaultDeleteBelow);
-  EXPECT_EQ(m.existence.defaults.min_observations, LikelihoodConfig::kDefaultMinObservations);
+  EXPECT_EQ(m.existence.defaults.detection_probability, LikelihoodConfig::kDefaultDetectionProbability);
+  EXPECT_EQ(m.existence.defaults.confirm_above, LikelihoodConfig::kDefaultConfirmAbove);
+  EXPECT_EQ(m.association.min_merge_cover, AssociationConfig::kDefaultMinMergeCover);
   EXPECT_TRUE(m.existence.per_class.empty());
   EXPECT_EQ(m.visibility.occlusion_margin_m, VisibilityConfig::kDefaultOcclusionMarginM);
   EXPECT_EQ(m.visibility.min_visible_fraction, VisibilityConfig::kDefaultMinVisibleFraction);
@@ -189,10 +191,10 @@ TEST(ConfigTable, NamesAreUniqueAndCoverEveryComponent) {
   }
   // Every field of the engine structs MapperConfig holds, counted from the
   // headers: limits 5, preprocess 3 + planes 14 + outliers 4, clustering 3,
-  // assignment 3, association 1, evidence 3, refinement 2 + clustering 3,
-  // existence 4, visibility 3; plus server 20, query limits 4, auth 1, tls 3
+  // assignment 3, association 2, evidence 3, refinement 2 + clustering 3,
+  // existence 8, visibility 3; plus server 20, query limits 4, auth 1, tls 3
   // and on 2.
-  EXPECT_EQ(params.size(), 5u + 21u + 3u + 3u + 1u + 3u + 5u + 4u + 3u + 20u + 4u + 1u + 3u + 2u);
+  EXPECT_EQ(params.size(), 5u + 21u + 3u + 3u + 2u + 3u + 5u + 8u + 3u + 20u + 4u + 1u + 3u + 2u);
 }
 
 // Setting each parameter through the file changes exactly its own value: no
@@ -456,8 +458,8 @@ TEST(ConfigValidate, BadValuesAreRejectedWithTheFieldNamed) {
   EXPECT_THAT(parseError({"--mapper.refinement.clustering.tolerance_m=0"}),
               HasSubstr("mapper.refinement: clustering: tolerance_m must be >= 0.001 m"));
   EXPECT_THAT(parseError({"--mapper.limits.max_detections=0"}), HasSubstr("mapper.limits: "));
-  EXPECT_THAT(parseError({"--mapper.existence.min_observations=40"}),
-              HasSubstr("mapper.existence: likelihood: min_observations must be in [1, window_size]"));
+  EXPECT_THAT(parseError({"--mapper.existence.detection_probability=1"}),
+              HasSubstr("mapper.existence: likelihood: detection_probability must be in (0, 1)"));
   EXPECT_THAT(parseError({"--on.min_footprint_inside=1.5"}), HasSubstr("on: min_footprint_inside must be in (0, 1]"));
   EXPECT_THAT(parseError({"--mapper.visibility.max_samples=0"}), HasSubstr("mapper.visibility: max_samples"));
 
@@ -475,20 +477,20 @@ TEST(ConfigPerClass, OverridesApplyToTheirClassOnly) {
 window_size = 20
 
 [mapper.existence.per_class.Chair]
-delete_below = 0.4
-min_observations = 5
+delete_below = 0.15
+detection_probability = 0.4
 
 [mapper.existence.per_class."Coffee cup"]
 window_size = 8
-min_observations = 4
+confirm_above = 0.9
 )",
                              "semmapd.toml", config);
   ASSERT_TRUE(s.ok()) << s;
   const ExistenceConfig& e = config.mapper.existence;
   ASSERT_EQ(e.per_class.size(), 2u);
   const LikelihoodConfig& chair = e.forLabel("chair");
-  EXPECT_EQ(chair.delete_below, 0.4);
-  EXPECT_EQ(chair.min_observations, 5);
+  EXPECT_EQ(chair.delete_below, 0.15);
+  EXPECT_EQ(chair.detection_probability, 0.4);
   EXPECT_EQ(chair.window_size, 20) << "keys a class leaves out come from [mapper.existence]";
   EXPECT_EQ(chair.scale, LikelihoodConfig::kDefaultScale);
   EXPECT_EQ(e.forLabel("Coffee cup").window_size, 8);
@@ -498,14 +500,14 @@ min_observations = 4
 }
 
 TEST(ConfigPerClass, FlagsOverrideOrAddAClass) {
-  const TempFile file("[mapper.existence.per_class.Chair]\ndelete_below = 0.4\nwindow_size = 12\n");
+  const TempFile file("[mapper.existence.per_class.Chair]\ndelete_below = 0.15\nwindow_size = 12\n");
   const auto r = parse({"--config", file.path(), "--mapper.existence.per_class.chair.window_size=15",
                         "--mapper.existence.per_class.Table.scale", "0.9", "--mapper.existence.window_size=25"});
   ASSERT_TRUE(r.ok()) << r.status();
   const ExistenceConfig& e = r->config.mapper.existence;
   ASSERT_EQ(e.per_class.size(), 2u) << "'chair' is the file's 'Chair'";
   EXPECT_EQ(e.forLabel("Chair").window_size, 15);
-  EXPECT_EQ(e.forLabel("Chair").delete_below, 0.4);
+  EXPECT_EQ(e.forLabel("Chair").delete_below, 0.15);
   EXPECT_EQ(e.forLabel("Table").scale, 0.9);
   EXPECT_EQ(e.forLabel("Table").window_size, 25)
       << "a new class starts from the defaults the flags set, wherever they stand";
@@ -582,10 +584,10 @@ TEST(ConfigToml, RoundTripGivesBackEveryValue) {
   ASSERT_TRUE(applyToml(changes, "changes", original).ok());
   ASSERT_TRUE(applyToml(R"(
 [mapper.existence.per_class.Chair]
-delete_below = 0.35
+delete_below = 0.15
 [mapper.existence.per_class."Coffee cup"]
 window_size = 7
-min_observations = 3
+confirm_above = 0.9
 scale = 0.1
 [labels]
 association_groups = [["Couch", "Chair"], ["Mug", "Coffee \"cup\""]]
@@ -605,7 +607,7 @@ support_classes = ["Table", "Desk"]
   EXPECT_EQ(back.mapper.preprocess.voxel_leaf_m, 0.1 + 0.2);
   EXPECT_EQ(back.default_map, original.default_map);
   ASSERT_EQ(back.mapper.existence.per_class.size(), 2u);
-  EXPECT_EQ(back.mapper.existence.forLabel("Chair").delete_below, 0.35);
+  EXPECT_EQ(back.mapper.existence.forLabel("Chair").delete_below, 0.15);
   EXPECT_EQ(back.mapper.existence.forLabel("Chair").window_size, 12345);
   EXPECT_EQ(back.mapper.existence.forLabel("Coffee cup").scale, 0.1);
   EXPECT_EQ(back.label_table, original.label_table);

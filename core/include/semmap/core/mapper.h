@@ -29,9 +29,16 @@
 
 namespace semmap {
 
+// An observation updates the same-class object its footprint overlaps most
+// (one not yet updated in this frame: two boxes in one frame are two
+// objects). Another overlapping object merges in only when the observation
+// covers most of it, i.e. it is a piece of what the box sees: the paper
+// merges every overlapping object, so two touching screens became one.
 struct AssociationConfig {
   static constexpr double kDefaultMergeVoxelLeafM = 0.02;  // paper: merged clouds are voxel-filtered (as the input)
+  static constexpr double kDefaultMinMergeCover = 0.5;     // "most of it": over half its footprint area
   double merge_voxel_leaf_m = kDefaultMergeVoxelLeafM;
+  double min_merge_cover = kDefaultMinMergeCover;
   Status validate() const;
 };
 

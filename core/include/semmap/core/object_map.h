@@ -48,7 +48,8 @@ struct MapObject {
   EvidenceCloud cloud;
   ObjectShapes shapes;
   ExistenceHistory existence;
-  double likelihood = 0.0;               // of `existence`, with the class's scale
+  double likelihood = 0.0;               // the paper's, of `existence`, with the class's scale
+  ExistenceBelief belief;                // decides confirmation and deletion
   int merges_since_refinement = 0;       // refinement re-clusters after K merges
   std::uint64_t version = 0;             // bumped on every change
   std::uint64_t total_observations = 0;  // hits over the object's life

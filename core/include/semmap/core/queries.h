@@ -28,6 +28,9 @@ struct ObjectFilter {
   std::vector<ObjectId> ids;        // empty = any id
   std::string seen_by;              // a robot id: only objects it observed; empty = any
   double min_likelihood = 0.0;
+  // Tentative objects (not yet confirmed by the existence filter, most of
+  // them ghosts of a wrong box) are left out unless asked for.
+  bool include_tentative = false;
   std::optional<Region> region;
   std::size_t limit = 0;  // 0 = no limit
 

@@ -1,7 +1,9 @@
 // The map as a GeoJSON FeatureCollection (map frame, metres): one Feature per
-// object, geometry = footprint Polygon, properties = id, label, likelihood,
-// hits, misses, obb {center, length_m, width_m, yaw_rad}, centroid_2d,
-// centroid_3d, z_min_m, z_max_m, point_count. Also the reader used by eval.
+// object, geometry = footprint Polygon, properties = id, label, likelihood
+// (the paper's), hits, misses, existence (probability), confirmed, obb
+// {center, length_m, width_m, yaw_rad}, centroid_2d, centroid_3d, z_min_m,
+// z_max_m, point_count. Confirmed objects only, unless include_tentative.
+// Also the reader used by eval.
 #pragma once
 
 #include <nlohmann/json.hpp>
@@ -14,7 +16,7 @@
 
 namespace semmap::storage {
 
-nlohmann::json mapToGeoJson(const ObjectMap& map);
+nlohmann::json mapToGeoJson(const ObjectMap& map, bool include_tentative = false);
 Status writeJsonFile(const std::string& path, const nlohmann::json& json);
 
 // What eval needs from a map file.
@@ -24,6 +26,7 @@ struct MapFeature {
   Polygon2 footprint;
   OrientedBox2 obb;
   double likelihood = 0.0;
+  bool confirmed = true;  // files without the property: every object was served
 };
 
 StatusOr<std::vector<MapFeature>> readMapGeoJson(const std::string& path);

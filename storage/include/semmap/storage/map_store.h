@@ -24,8 +24,8 @@
 namespace semmap::storage {
 
 // 1: maps, objects, change log. 2: per-robot counters. 3: clouds in their
-// own table.
-inline constexpr int kSchemaVersion = 3;
+// own table. 4: the objects' existence filter state.
+inline constexpr int kSchemaVersion = 4;
 
 struct StoreOptions {
   static constexpr std::size_t kDefaultChangeLogRetention = 100'000;  // events kept per map
