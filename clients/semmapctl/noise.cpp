@@ -120,7 +120,10 @@ class BurstTracker {
     for (std::size_t t = 0; t < tracks_.size(); ++t) {
       if (claimed[t] || tracks_[t].label != d.label || ordinal - tracks_[t].last_frame > kMaxGapFrames) continue;
       const double iou = boxIou(tracks_[t].box, d.box);
-      if (iou > best_iou) best_iou = iou, best = t;
+      if (iou > best_iou) {
+        best_iou = iou;
+        best = t;
+      }
     }
     if (best == tracks_.size()) {
       tracks_.push_back({d.label, d.box, ordinal, 0});

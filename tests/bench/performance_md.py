@@ -343,6 +343,8 @@ def main():
         w(table(["reference component", "median ms", "p95 ms", "ours median ms", "ours p95 ms",
                  "reference / ours (median)"], rows))
         w("")
+        w("Map quality as issue 26 scores it (all matched pairs, clean and heavy-noise detectors, with the "
+          "commands): [MAP_QUALITY.md](MAP_QUALITY.md).\n")
         w("The maps both pipelines built in this run, scored like `semmapctl eval` (all objects, no likelihood "
           "threshold); then ours again (untimed) with other seeds of the random subset its plane fit scores "
           "hypotheses on (`mapper.preprocess.planes.random_seed`, default 12345): how far the metrics move with "
