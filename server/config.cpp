@@ -370,6 +370,12 @@ void visitParams(Config& c, Visit&& visit) {
   param("min_merge_cover", m.association.min_merge_cover,
         "another overlapping object merges into the best match only when the observation covers this share of it");
 
+  table = "mapper.flat_objects";
+  param("enabled", m.flat_objects.enabled,
+        "a detection without points of its own gets its box's rays on a mapped table top (books, magazines)");
+  param("min_plane_fraction", m.flat_objects.min_plane_fraction,
+        "share of those plane samples whose depth must agree with the plane (nothing stands in the box), 0..1");
+
   table = "mapper.evidence";
   param("min_observation_fraction", m.evidence.min_observation_fraction,
         "observations a voxel needs, as a share of those of the object's best-observed voxel, 0..1");
@@ -927,6 +933,7 @@ Status ServerConfig::validate() const {
   SEMMAP_RETURN_IF_ERROR(atKey(m.clustering.validate(), "mapper.clustering"));
   SEMMAP_RETURN_IF_ERROR(atKey(m.assignment.validate(), "mapper.assignment"));
   SEMMAP_RETURN_IF_ERROR(atKey(m.association.validate(), "mapper.association"));
+  SEMMAP_RETURN_IF_ERROR(atKey(m.flat_objects.validate(), "mapper.flat_objects"));
   SEMMAP_RETURN_IF_ERROR(atKey(m.evidence.validate(), "mapper.evidence"));
   SEMMAP_RETURN_IF_ERROR(atKey(m.refinement.validate(), "mapper.refinement"));
   SEMMAP_RETURN_IF_ERROR(atKey(m.existence.defaults.validate(), "mapper.existence"));

@@ -62,7 +62,7 @@ std::string LabelPolicy::normalize(const std::string& label) {
 LabelPolicy LabelPolicy::defaults() {
   LabelPolicy p;
   // Classes a detector confuses with each other for the same physical object.
-  p.addAssociationGroup({"Chair", "Couch", "Sofa"});
+  p.addAssociationGroup({"Chair", "Couch", "Sofa", "Stool"});
   p.addAssociationGroup({"Mug", "Coffee cup", "Cup"});
   p.addAssociationGroup({"Table", "Desk", "Dining table", "Coffee table"});
   p.addAssociationGroup({"Television", "TV", "Monitor", "Computer monitor"});

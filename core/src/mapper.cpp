@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <set>
 
 #include "geometry_adapters.h"
@@ -23,12 +24,20 @@ Status AssociationConfig::validate() const {
   return Status::Ok();
 }
 
+Status FlatObjectConfig::validate() const {
+  if (!(min_plane_fraction > 0.0 && min_plane_fraction <= 1.0)) {
+    return Status::InvalidArgument("flat_objects: min_plane_fraction must be in (0, 1]");
+  }
+  return Status::Ok();
+}
+
 Status MapperConfig::validate() const {
   SEMMAP_RETURN_IF_ERROR(limits.validate());
   SEMMAP_RETURN_IF_ERROR(preprocess.validate());
   SEMMAP_RETURN_IF_ERROR(clustering.validate());
   SEMMAP_RETURN_IF_ERROR(assignment.validate());
   SEMMAP_RETURN_IF_ERROR(association.validate());
+  SEMMAP_RETURN_IF_ERROR(flat_objects.validate());
   SEMMAP_RETURN_IF_ERROR(evidence.validate());
   SEMMAP_RETURN_IF_ERROR(refinement.validate());
   SEMMAP_RETURN_IF_ERROR(existence.validate());
@@ -127,19 +136,24 @@ Box2 cameraRangeBox(const Frame& frame, double range_m) {
   return {{eye.x - range_m, eye.y - range_m}, {eye.x + range_m, eye.y + range_m}};
 }
 
-// The xy box of the frame's object and support points (inverted if none).
-Box2 pointsBox(const PreprocessedFrame& pre) {
+// The xy box of `points` (inverted if none).
+Box2 xyBox(const Cloud& points) {
   constexpr double kInf = std::numeric_limits<double>::infinity();
   Box2 box{{kInf, kInf}, {-kInf, -kInf}};
-  for (const Cloud* cloud : {&pre.object_points, &pre.support_points}) {
-    for (const Eigen::Vector3f& p : *cloud) {
-      box.min.x = std::min(box.min.x, static_cast<double>(p.x()));
-      box.min.y = std::min(box.min.y, static_cast<double>(p.y()));
-      box.max.x = std::max(box.max.x, static_cast<double>(p.x()));
-      box.max.y = std::max(box.max.y, static_cast<double>(p.y()));
-    }
+  for (const Eigen::Vector3f& p : points) {
+    box.min.x = std::min(box.min.x, static_cast<double>(p.x()));
+    box.min.y = std::min(box.min.y, static_cast<double>(p.y()));
+    box.max.x = std::max(box.max.x, static_cast<double>(p.x()));
+    box.max.y = std::max(box.max.y, static_cast<double>(p.y()));
   }
   return box;
+}
+
+// The xy box of the frame's object and support points (inverted if none).
+Box2 pointsBox(const PreprocessedFrame& pre) {
+  const Box2 a = xyBox(pre.object_points), b = xyBox(pre.support_points);
+  return {{std::min(a.min.x, b.min.x), std::min(a.min.y, b.min.y)},
+          {std::max(a.max.x, b.max.x), std::max(a.max.y, b.max.y)}};
 }
 
 // What a frame can change: the objects in its camera's range (hits, misses)
@@ -170,13 +184,19 @@ class Mapper::FrameUpdate {
     }
   }
 
-  void associate(const Observation& obs) {
+  void associate(const Observation& given) {
+    const std::optional<Observation> trimmed = withoutRememberedSupports(given);
+    const Observation& obs = trimmed ? *trimmed : given;
+    if (obs.points.size() < static_cast<std::size_t>(config_.assignment.min_observation_points)) {
+      pointless_detections_.push_back(obs.detection_index);
+      return;
+    }
     ObjectShapes shapes = computeShapes(obs.points);
     if (shapes.footprint.size() < 3) {  // a line or a point has no footprint to associate
       pointless_detections_.push_back(obs.detection_index);
       return;
     }
-    const std::vector<ObjectId> matches = matchesOf(obs.label, shapes.footprint);
+    const std::vector<ObjectId> matches = matchesOf(obs, shapes.footprint);
     if (matches.empty()) {
       MapObject o;
       o.label = obs.label;
@@ -197,6 +217,7 @@ class Mapper::FrameUpdate {
     const Detection& detection = frame_.detections[obs.detection_index];
     auto evidenceOf = [&](EvidenceCloud c) {
       recordContradictions(c, observed, leaf, frame_, detection, depth_, config_.evidence);
+      if (obs.on_support_plane) recordOutsideDetection(c, frame_, detection, depth_, config_.evidence);
       return c;
     };
     MapObject merged = *map_.find(matches.front());
@@ -230,6 +251,22 @@ class Mapper::FrameUpdate {
     merged.last_seen_s = std::max(merged.last_seen_s, time_s_);
     replace(std::move(merged));
     hit_.insert(matches.front());
+  }
+
+  // Detections that yielded no points get an observation from their box's
+  // rays on a mapped table top, where that explains them (FlatObjectConfig).
+  void associateFlatObjects() {
+    if (!config_.flat_objects.enabled) return;
+    const std::vector<std::size_t> pointless = std::move(pointless_detections_);
+    pointless_detections_.clear();
+    for (std::size_t i : pointless) {
+      const std::optional<Observation> flat = flatObservation(i);
+      if (flat) {
+        associate(*flat);
+      } else {
+        pointless_detections_.push_back(i);
+      }
+    }
   }
 
   // Hits for observed objects; misses for unobserved objects that the frame
@@ -324,10 +361,113 @@ class Mapper::FrameUpdate {
     return computeShapes(shapePoints(cloud, config_.evidence));
   }
 
+  // The observation of a flat object under detection `index`: the plane
+  // samples inside its box's quadrilateral on the table top that explains
+  // the box best; nullopt if none does.
+  std::optional<Observation> flatObservation(std::size_t index) const {
+    const Detection& d = frame_.detections[index];
+    if (config_.labels.isSupportClass(d.label)) return std::nullopt;
+    std::optional<Observation> best;
+    for (ObjectId id : map_.envelopeIntersects(cameraRangeBox(frame_, config_.preprocess.max_range_m))) {
+      const MapObject& s = *map_.find(id);
+      if (!s.belief.confirmed() || !config_.labels.isSupportClass(s.label)) continue;
+      Cloud samples = planeSamples(d, s);
+      if (samples.size() < static_cast<std::size_t>(config_.assignment.min_observation_points)) continue;
+      if (best && best->points.size() >= samples.size()) continue;
+      best = Observation{index, d.label, d.score, std::move(samples), true};
+    }
+    return best;
+  }
+
+  // The box's corner rays on the support's top, sampled at the merge voxel
+  // size inside the support's footprint; empty unless the depth agrees with
+  // the plane at min_plane_fraction of the samples (those are kept).
+  Cloud planeSamples(const Detection& d, const MapObject& support) const {
+    const Eigen::Matrix3d R = frame_.T_map_camera.topLeftCorner<3, 3>();
+    const Eigen::Vector3d eye = frame_.T_map_camera.topRightCorner<3, 1>();
+    const PinholeIntrinsics& k = frame_.intrinsics;
+    const double top = support.shapes.centroid_3d.z(), max_range = config_.preprocess.max_range_m;
+    std::vector<Point2> corners;
+    for (const auto& [u, v] : {std::pair{d.box.u_min, d.box.v_min}, std::pair{d.box.u_max, d.box.v_min},
+                               std::pair{d.box.u_max, d.box.v_max}, std::pair{d.box.u_min, d.box.v_max}}) {
+      const Eigen::Vector3d ray = R * Eigen::Vector3d((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
+      if (!(ray.z() < 0.0) || !(eye.z() > top)) return {};  // the corner's ray never meets the top
+      const Eigen::Vector3d p = eye + ray * ((top - eye.z()) / ray.z());
+      if ((p - eye).norm() > max_range) return {};
+      corners.push_back({p.x(), p.y()});
+    }
+    const Polygon2 quad = convexHull(corners);
+    const double step = config_.association.merge_voxel_leaf_m;
+    Box2 box{corners.front(), corners.front()};
+    for (const Point2& c : corners) {
+      box.min = {std::min(box.min.x, c.x), std::min(box.min.y, c.y)};
+      box.max = {std::max(box.max.x, c.x), std::max(box.max.y, c.y)};
+    }
+    const CameraProjection camera(frame_);
+    Cloud kept;
+    std::size_t tested = 0;
+    for (double x = box.min.x + step / 2; x < box.max.x; x += step) {
+      for (double y = box.min.y + step / 2; y < box.max.y; y += step) {
+        if (!polygonContains(quad, {x, y}) || !polygonContains(support.shapes.footprint, {x, y})) continue;
+        ++tested;
+        const Eigen::Vector3f p(static_cast<float>(x), static_cast<float>(y), static_cast<float>(top));
+        if (seesSurface(camera, p)) kept.push_back(p);
+      }
+    }
+    if (static_cast<double>(kept.size()) < config_.flat_objects.min_plane_fraction * static_cast<double>(tested)) {
+      return {};
+    }
+    return kept;
+  }
+
+  // Whether the frame's depth at p's pixel agrees with p's depth.
+  bool seesSurface(const CameraProjection& camera, const Eigen::Vector3f& p) const {
+    const auto px = camera.project(p);
+    if (!px) return false;
+    const int u = static_cast<int>(std::lround(px->u)), v = static_cast<int>(std::lround(px->v));
+    const PinholeIntrinsics& k = frame_.intrinsics;
+    if (u < 0 || v < 0 || u >= k.width || v >= k.height) return false;
+    const float measured = depth_.depthAt(u, v);
+    return measured > 0.0f && std::abs(measured - px->depth_m) <= config_.evidence.surface_tolerance_m;
+  }
+
+  // Structure memory for support surfaces: the mapped, confirmed support
+  // objects (tables) are the surfaces earlier frames found, so the band of
+  // a table's top is removed from other observations inside its footprint
+  // also in frames whose RANSAC missed the plane (table points leaked into
+  // mugs and books there). It follows the map: a table that moves or goes
+  // takes its band along. nullopt when nothing is removed.
+  std::optional<Observation> withoutRememberedSupports(const Observation& obs) const {
+    if (obs.on_support_plane || config_.labels.isSupportClass(obs.label) || obs.points.empty()) {
+      return std::nullopt;
+    }
+    const Box2 box = xyBox(obs.points);
+    std::vector<const MapObject*> supports;
+    for (ObjectId id : map_.envelopeIntersects(box)) {
+      const MapObject& o = *map_.find(id);
+      if (o.belief.confirmed() && config_.labels.isSupportClass(o.label)) supports.push_back(&o);
+    }
+    if (supports.empty()) return std::nullopt;
+    const double band = config_.preprocess.planes.distance_threshold_m;
+    auto onASupport = [&](const Eigen::Vector3f& p) {
+      return std::any_of(supports.begin(), supports.end(), [&](const MapObject* o) {
+        return std::abs(p.z() - o->shapes.centroid_3d.z()) <= band &&
+               polygonContains(o->shapes.footprint, {p.x(), p.y()});
+      });
+    };
+    Observation out = obs;
+    out.points.clear();
+    for (const Eigen::Vector3f& p : obs.points) {
+      if (!onASupport(p)) out.points.push_back(p);
+    }
+    if (out.points.size() == obs.points.size()) return std::nullopt;
+    return out;
+  }
+
   // The objects an observation updates: first the same-class object not yet
   // updated in this frame that its footprint overlaps most (ties: the
   // oldest), then the others it covers at least min_merge_cover of.
-  std::vector<ObjectId> matchesOf(const std::string& label, const Polygon2& footprint) const {
+  std::vector<ObjectId> matchesOf(const Observation& obs, const Polygon2& footprint) const {
     struct Candidate {
       ObjectId id;
       double overlap_m2 = 0.0, cover = 0.0;
@@ -336,7 +476,7 @@ class Mapper::FrameUpdate {
     const geo::Box env = geo::envelope(footprint);
     for (ObjectId id : map_.envelopeIntersects({env.min_corner(), env.max_corner()})) {
       const MapObject& o = *map_.find(id);
-      if (hit_.count(id) || !config_.labels.canAssociate(label, o.label)) continue;
+      if (hit_.count(id) || !config_.labels.canAssociate(obs.label, o.label)) continue;
       if (!polygonsIntersect(footprint, o.shapes.footprint)) continue;
       const double overlap = intersectionArea(footprint, o.shapes.footprint);
       const double area = polygonArea(o.shapes.footprint);
@@ -456,6 +596,7 @@ StatusOr<FrameResult> Mapper::apply(const Frame& frame, PreparedFrame prepared) 
   }
   FrameUpdate update(map_, config_, frame, prepared.observations);
   for (const Observation& obs : prepared.observations) update.associate(obs);
+  update.associateFlatObjects();
   result.timings.association_ms = watch.lapMs();
   update.updateLikelihoods();
   result.timings.likelihood_ms = watch.lapMs();

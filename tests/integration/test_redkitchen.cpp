@@ -136,6 +136,11 @@ TEST(RedkitchenFull, ReplayEvalAndQueries) {
   EXPECT_GE(r.eval.polygon_tp.iou.mean, 0.65);
   expectKitchenQueries(r);
   expectTheTwoScreensApart(r.eval);
+  // mug_1 took table points in frames whose RANSAC missed the table (the
+  // mapped table's band removes them now); book_2 lies 1 cm above the table
+  // and its footprint comes from its boxes on the table's plane.
+  EXPECT_TRUE(matchOf(r.eval, "mug_1").has_value()) << tools::evalToTable(r.eval);
+  EXPECT_TRUE(matchOf(r.eval, "book_2").has_value()) << tools::evalToTable(r.eval);
 }
 
 TEST(RedkitchenFull, NoisyDetectorStillGivesAUsableMap) {

@@ -107,8 +107,9 @@ TEST(ExistenceBelief, ConfirmationStaysAndAGoneObjectIsDroppedInBoundedTime) {
     ++misses;
     EXPECT_TRUE(b.confirmed());
   }
-  // (logit(0.999) - logit(0.1)) / -log(0.5 / 0.9) = 15.5
-  EXPECT_EQ(misses, 16);
+  // (logit(0.99999) - logit(0.1)) / -log(0.5 / 0.9) = 23.3; the paper's
+  // window of 30 hits falls below 0.25 on the 23rd miss.
+  EXPECT_EQ(misses, 24);
 }
 
 TEST(ExistenceBelief, SurvivesWhileObservedInMoreThanAQuarterOfTheFrames) {

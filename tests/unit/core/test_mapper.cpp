@@ -599,3 +599,93 @@ TEST(Mapper, AFrameWhoseCloudsCannotBeReadIsRefusedAndChangesNothing) {
 
 }  // namespace
 }  // namespace semmap
+
+namespace semmap {
+namespace {
+
+// A table with a magazine lying on it (1 cm thick: inside the table plane's
+// band, so its points go with the plane) and a box standing on it.
+struct TableScene {
+  static constexpr double kTopZ = 0.75;
+  ts::SceneTable table = ts::tableAt(1.9, 0.0, 1.2, 0.8, kTopZ);
+  ts::SceneBox table_bounds{{1.9, 0.0, 0.5 * kTopZ}, {1.2, 0.8, kTopZ}, 0.0};
+  ts::SceneBox magazine{{1.8, -0.1, kTopZ + 0.005}, {0.3, 0.22, 0.01}, 0.0};
+  PinholeIntrinsics k = ts::defaultIntrinsics();
+
+  ts::SyntheticScene scene(bool with_table) const {
+    ts::SyntheticScene s;
+    s.setFloor({-4, -4}, {6, 4});
+    if (with_table) s.addTable(table).addBox(magazine);
+    return s;
+  }
+  Eigen::Matrix4d view(int i) const { return ts::lookAt({0.2, -0.4 + 0.1 * (i % 9), 1.6}, {1.9, 0.0, kTopZ}); }
+  Frame frame(int i, bool with_table, std::uint64_t sequence) const {
+    const Eigen::Matrix4d T = view(i);
+    std::vector<Detection> d;
+    if (with_table) d = {ts::detectionOf("Table", k, T, table_bounds), ts::detectionOf("Book", k, T, magazine)};
+    return ts::makeFrame(scene(with_table), T, std::move(d), sequence);
+  }
+};
+
+const MapObject* onlyObjectLabelled(const Mapper& mapper, const std::string& label) {
+  const MapObject* found = nullptr;
+  for (const auto& [id, o] : mapper.objects().objects()) {
+    if (o.label != label) continue;
+    EXPECT_EQ(found, nullptr) << "two objects labelled " << label;
+    found = &o;
+  }
+  return found;
+}
+
+Polygon2 footprintOf(const ts::SceneBox& b) {
+  const Eigen::Vector3d c = b.center, h = b.size / 2;
+  return {{c.x() - h.x(), c.y() - h.y()}, {c.x() + h.x(), c.y() - h.y()}, {c.x() + h.x(), c.y() + h.y()},
+          {c.x() - h.x(), c.y() + h.y()}};
+}
+
+TEST(Mapper, AFlatObjectOnAMappedTableTakesItsFootprintFromItsBoxOnThePlane) {
+  const TableScene s;
+  Mapper mapper = makeMapper();
+  for (int i = 0; i < 10; ++i) applyOk(mapper, s.frame(i, true, mapper.framesApplied() + 1));
+  const MapObject* table = onlyObjectLabelled(mapper, "Table");
+  ASSERT_NE(table, nullptr);
+  EXPECT_TRUE(table->belief.confirmed());
+  const MapObject* magazine = onlyObjectLabelled(mapper, "Book");
+  ASSERT_NE(magazine, nullptr) << "its points are the table's: only its box on the plane shows it";
+  EXPECT_TRUE(magazine->belief.confirmed());
+  EXPECT_NEAR(magazine->shapes.centroid_3d.z(), TableScene::kTopZ, 0.03);
+  // The box on the plane circumscribes the magazine, and views from one side
+  // of the table vote away little of the excess: about twice its area (0.51
+  // IoU when this was written), but where it lies, not a table patch.
+  const double area = polygonArea(magazine->shapes.footprint);
+  EXPECT_GE(intersectionOverUnion(magazine->shapes.footprint, footprintOf(s.magazine)), 0.45) << "area " << area;
+  EXPECT_LT(area, 2.5 * polygonArea(footprintOf(s.magazine)));
+  EXPECT_TRUE(polygonContains(magazine->shapes.footprint, {s.magazine.center.x(), s.magazine.center.y()}));
+}
+
+TEST(Mapper, ATableThatGoesTakesItsRememberedPlaneAlong) {
+  const TableScene s;
+  Mapper mapper = makeMapper();
+  for (int i = 0; i < 10; ++i) applyOk(mapper, s.frame(i, true, mapper.framesApplied() + 1));
+  ASSERT_NE(onlyObjectLabelled(mapper, "Table"), nullptr);
+  // The table is carried away: the camera sees the floor where it stood.
+  for (int i = 0; i < 40 && onlyObjectLabelled(mapper, "Table"); ++i) {
+    applyOk(mapper, s.frame(i, false, mapper.framesApplied() + 1));
+  }
+  EXPECT_EQ(onlyObjectLabelled(mapper, "Table"), nullptr) << "in view and missed for 40 frames";
+  // A box whose top is at the old table's height, where the table stood:
+  // no remembered plane cuts its top off.
+  const ts::SceneBox box = ts::boxOnFloor(1.9, 0.0, {0.3, 0.3, TableScene::kTopZ});
+  ts::SyntheticScene scene = s.scene(false);
+  scene.addBox(box);
+  for (int i = 0; i < 3; ++i) {
+    const Eigen::Matrix4d T = s.view(i);
+    applyOk(mapper, ts::makeFrame(scene, T, {ts::detectionOf("Box", s.k, T, box)}, mapper.framesApplied() + 1));
+  }
+  const MapObject* found = onlyObjectLabelled(mapper, "Box");
+  ASSERT_NE(found, nullptr);
+  EXPECT_GT(found->shapes.z_max_m, TableScene::kTopZ - 0.02);
+}
+
+}  // namespace
+}  // namespace semmap

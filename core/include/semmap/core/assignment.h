@@ -48,6 +48,9 @@ struct Observation {
   std::string label;
   float score = 0.0f;
   Cloud points;  // map frame
+  // The points are the box's rays on a support plane (a flat object whose
+  // depth cannot be told from the table's), not measured surface points.
+  bool on_support_plane = false;
 };
 
 // Candidate points and their clusters, as produced by stages 2 and 3.

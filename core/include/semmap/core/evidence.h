@@ -67,6 +67,14 @@ EvidenceCloud fuseEvidence(const EvidenceCloud& a, const EvidenceCloud& b, doubl
 void recordContradictions(EvidenceCloud& cloud, const Cloud& observation, double leaf_m, const Frame& frame,
                           const Detection& detection, const DepthView& depth, const EvidenceConfig& config);
 
+// For an observation of a flat object, whose points come from the box's
+// rays on its support plane: adds a contradiction to every voxel of `cloud`
+// that the frame sees (depth agrees) outside the detection. A box bounds all
+// of its object that is in view, so such a voxel is table, not object: the
+// votes of the views keep the part of the plane inside all of their boxes.
+void recordOutsideDetection(EvidenceCloud& cloud, const Frame& frame, const Detection& detection,
+                            const DepthView& depth, const EvidenceConfig& config);
+
 // The points that shape the object: enough observations relative to its
 // best-observed voxel and (min_support_ratio) more often confirmed than
 // contradicted. Falls back to all points when fewer than three pass.

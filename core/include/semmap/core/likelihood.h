@@ -40,7 +40,10 @@ struct LikelihoodConfig {
   static constexpr double kDefaultBirthProbability = 0.2;
   static constexpr double kDefaultConfirmAbove = 0.95;     // three observations in a row confirm
   static constexpr double kDefaultDeleteBelow = 0.1;       // five misses in a row drop an object seen once
-  static constexpr double kDefaultMaxProbability = 0.999;  // so that a gone object is dropped in ~16 misses
+  // Existence is capped here so that a gone object is dropped in bounded
+  // time: an object observed in every frame is deleted after 24 misses in a
+  // row, as the paper's window deletes one after 23 (30 hits, then misses).
+  static constexpr double kDefaultMaxProbability = 0.99999;
 
   int window_size = kDefaultWindowSize;
   double scale = kDefaultScale;

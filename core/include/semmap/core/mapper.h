@@ -42,12 +42,29 @@ struct AssociationConfig {
   Status validate() const;
 };
 
+// Flat objects on a support (books, magazines): their depth lies inside the
+// table's plane band, so they yield no points of their own. When a
+// detection yields none, its box's corner rays are intersected with a mapped
+// table's top; where the box sees that plane almost everywhere (nothing
+// stands in it), the plane inside the quadrilateral, clipped to the table,
+// is the observation. Views vote: a voxel seen outside a later box of the
+// object is contradicted (recordOutsideDetection).
+struct FlatObjectConfig {
+  // Share of the quadrilateral's samples whose depth agrees with the plane;
+  // an upright object leaves holes (its own surface, or no depth at all).
+  static constexpr double kDefaultMinPlaneFraction = 0.8;
+  bool enabled = true;
+  double min_plane_fraction = kDefaultMinPlaneFraction;
+  Status validate() const;
+};
+
 struct MapperConfig {
   FrameLimits limits;
   PreprocessConfig preprocess;
   ClusterConfig clustering;
   AssignmentConfig assignment;
   AssociationConfig association;
+  FlatObjectConfig flat_objects;
   EvidenceConfig evidence;
   RefinementConfig refinement;
   ExistenceConfig existence;
