@@ -364,6 +364,10 @@ void visitParams(Config& c, Visit&& visit) {
   param("min_observation_points", m.assignment.min_observation_points, "in-box points an observation needs");
   param("piece_depth_margin_m", m.assignment.piece_depth_margin_m,
         "depth gap within which a further cluster joins an observation, m");
+  param("min_front_coverage", m.assignment.min_front_coverage,
+        "a cluster spanning this share of the box makes those far behind it background, 0..1");
+  param("background_gap_m", m.assignment.background_gap_m,
+        "clusters this far behind a front cluster that spans the box are background, m");
 
   table = "mapper.association";
   param("merge_voxel_leaf_m", m.association.merge_voxel_leaf_m, "voxel leaf size of merged object clouds, m");

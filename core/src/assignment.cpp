@@ -37,6 +37,10 @@ Status AssignmentConfig::validate() const {
   }
   if (min_observation_points < 1) return Status::InvalidArgument("assignment: min_observation_points must be >= 1");
   if (!(piece_depth_margin_m >= 0.0)) return Status::InvalidArgument("assignment: piece_depth_margin_m must be >= 0");
+  if (!(min_front_coverage > 0.0 && min_front_coverage <= 1.0)) {
+    return Status::InvalidArgument("assignment: min_front_coverage must be in (0, 1]");
+  }
+  if (!(background_gap_m > 0.0)) return Status::InvalidArgument("assignment: background_gap_m must be > 0");
   return Status::Ok();
 }
 
@@ -92,6 +96,21 @@ void assignPool(const Frame& frame, const std::vector<std::size_t>& detections, 
     if (a.count != b.count) return a.count > b.count;
     return a.d != b.d ? a.d < b.d : a.c < b.c;
   });
+  // Front-most: a cluster that spans at least min_front_coverage of the
+  // box makes every cluster more than background_gap_m behind it background
+  // (a cabinet seen around a chair), left out of the one-to-one pass.
+  std::map<std::size_t, float> front_of;
+  for (const Pair& p : pairs) {
+    if (!p.mostly_inside || p.coverage < config.min_front_coverage) continue;
+    auto [it, added] = front_of.emplace(p.d, p.depth_min);
+    if (!added) it->second = std::min(it->second, p.depth_min);
+  }
+  for (Pair& p : pairs) {
+    const auto front = front_of.find(p.d);
+    if (front != front_of.end() && p.depth_min > front->second + static_cast<float>(config.background_gap_m)) {
+      p.mostly_inside = false;
+    }
+  }
   std::vector<bool> taken(clusters.size(), false);
   std::map<std::size_t, const Pair*> primary;
   // Pass 1 prefers the cluster that spans the box: the detector drew the

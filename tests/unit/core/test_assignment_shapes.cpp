@@ -139,6 +139,52 @@ TEST(AssignDetections, DetectionOverEmptyFloorGivesNoObservation) {
   EXPECT_EQ(obs[0].detection_index, 1u) << "the first detection found no cluster";
 }
 
+// A thin frame in front (a chair's back seen edge-on: little but the
+// outline) and a dense patch 1.3 m behind it, seen through it and filling
+// most of the box: by count times coverage the patch would win.
+TEST(AssignDetections, TheBoxTakesTheFrontObjectNotBackgroundAMetreBehind) {
+  Frame frame;
+  frame.intrinsics = ts::defaultIntrinsics();  // camera = map frame: z forward
+  Detection d;
+  d.label = "Chair";
+  d.score = 0.9f;
+  d.box = {100, 60, 220, 180};
+  frame.detections = {d};
+  const PinholeIntrinsics& k = frame.intrinsics;
+  auto at = [&](double u, double v, double z) {
+    return Eigen::Vector3f(static_cast<float>((u - k.cx) * z / k.fx), static_cast<float>((v - k.cy) * z / k.fy),
+                           static_cast<float>(z));
+  };
+  Cloud points;
+  Clusters clusters(2);
+  for (int i = 0; i <= 20; ++i) {  // the frame's outline at 1.5 m
+    const double t = 100 + 6.0 * i;
+    for (const Eigen::Vector3f& p : {at(t, 60, 1.5), at(t, 180, 1.5), at(100, 60 + 6.0 * i, 1.5), at(220, 60 + 6.0 * i, 1.5)}) {
+      clusters[0].push_back(static_cast<int>(points.size()));
+      points.push_back(p);
+    }
+  }
+  for (int i = 0; i < 30; ++i) {  // the patch at 2.8 m
+    for (int j = 0; j < 30; ++j) {
+      clusters[1].push_back(static_cast<int>(points.size()));
+      points.push_back(at(110 + 100.0 * i / 29, 70 + 100.0 * j / 29, 2.8));
+    }
+  }
+  const Cloud no_support;
+  const Clusters no_support_clusters;
+  const std::vector<Observation> obs = assignDetections(frame, {&points, &clusters}, {&no_support, &no_support_clusters},
+                                                        LabelPolicy::defaults(), AssignmentConfig{});
+  ASSERT_EQ(obs.size(), 1u);
+  ASSERT_FALSE(obs[0].points.empty());
+  for (const Eigen::Vector3f& p : obs[0].points) EXPECT_NEAR(p.z(), 1.5, 1e-3) << "background in the observation";
+  AssignmentConfig without;
+  without.background_gap_m = 10.0;  // the rule out of reach: the patch wins, as before it
+  const std::vector<Observation> old = assignDetections(frame, {&points, &clusters}, {&no_support, &no_support_clusters},
+                                                        LabelPolicy::defaults(), without);
+  ASSERT_EQ(old.size(), 1u);
+  EXPECT_NEAR(old[0].points.front().z(), 2.8, 1e-3);
+}
+
 TEST(ComputeShapes, OfARotatedBoxsSurfacePoints) {
   const ts::SceneBox box{{1.0, 2.0, 0.25}, {0.8, 0.3, 0.5}, 30.0 * kPi / 180.0};
   const Cloud points = ts::sampleBoxSurface(box, 0.01);

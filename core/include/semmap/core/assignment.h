@@ -36,7 +36,14 @@ struct AssignmentConfig {
   // seen through the box lies farther back).
   static constexpr double kDefaultPieceDepthMarginM = 0.25;
 
+  // A cluster that spans this share of the box and lies in front makes the
+  // clusters more than background_gap_m behind it background.
+  static constexpr double kDefaultMinFrontCoverage = 0.5;
+  static constexpr double kDefaultBackgroundGapM = 1.0;  // issue 26: "background one metre behind"
+
   double min_inside_fraction = kDefaultMinInsideFraction;
+  double min_front_coverage = kDefaultMinFrontCoverage;
+  double background_gap_m = kDefaultBackgroundGapM;
   int min_observation_points = kDefaultMinObservationPoints;
   double piece_depth_margin_m = kDefaultPieceDepthMarginM;
 
