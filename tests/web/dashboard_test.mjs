@@ -9,7 +9,8 @@
 //   2. `semmapctl replay` streams the sample while the page is open: objects appear live
 //      (no reload), and in the end the map shows exactly the API's objects, and the robot;
 //   3. a query typed into the query bar highlights exactly the API's answer;
-//   4. clicking an object opens its details (id, label, likelihood window, point cloud).
+//   4. clicking an object opens its details (id, label, likelihood window, point cloud);
+//   5. "Tentative" adds the objects not yet confirmed, faded, and takes them away again.
 // Screenshots: OUT/dashboard.png, OUT/query.png, OUT/detail.png.
 
 import { spawn } from 'node:child_process';
@@ -237,6 +238,29 @@ async function checkDetailPanel(page, baseUrl, id) {
   log(`clicked object ${id}: the panel shows ${object.label} ${id}, ${strip} window cells, ${seenBy} robot(s), ${object.cloud.point_count} cloud points`);
 }
 
+// "Tentative" adds the objects the existence filter has not confirmed, faded;
+// unticked, the map is the confirmed objects again.
+async function checkTentativeToggle(page, baseUrl) {
+  const api = await apiGet(baseUrl, 'v1/maps/default/objects', { include_tentative: 'true' });
+  const tentative = api.objects.filter((o) => !o.confirmed).map((o) => String(o.id));
+  check(tentative.length > 0, 'the sample should leave some objects tentative');
+  await page.check('#show-tentative');
+  await waitFor('the map to add the tentative objects, faded', SETTLE_MS, async () => {
+    const drawn = await shapeIds(page);
+    const faded = await page.$$eval('.object-shape.tentative', (shapes) => shapes.map((s) => s.dataset.id));
+    return {
+      ok: sameIds(drawn, api.objects.map((o) => String(o.id))) && sameIds(faded, tentative),
+      why: `the page draws ${idList(drawn)} (faded ${idList(faded)}); tentative: ${idList(tentative)}`,
+    };
+  });
+  await page.uncheck('#show-tentative');
+  await waitFor('the map to drop them again', SETTLE_MS, async () => {
+    const faded = await page.$$eval('.object-shape.tentative', (shapes) => shapes.length);
+    return { ok: faded === 0, why: `${faded} faded shapes left` };
+  });
+  log(`"Tentative" shows the ${tentative.length} tentative objects faded, and hides them again`);
+}
+
 async function main() {
   const options = parseOptions();
   mkdirSync(options.out, { recursive: true });
@@ -267,6 +291,7 @@ async function main() {
 
     await checkDetailPanel(page, options.url, nearSubjects[0]);
     await screenshot(page, 'detail.png');
+    await checkTentativeToggle(page, options.url);
 
     check(pageErrors.length === 0, `the page threw: ${pageErrors.join(' | ')}`);
   } finally {

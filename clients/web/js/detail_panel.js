@@ -143,7 +143,10 @@ export class DetailPanel {
             title: `observation ${i + 1} of ${window.length}: ${hit ? 'hit' : 'miss'}`,
           })))
         : el('p', { class: 'muted' }, 'No hit/miss history yet.'),
-      window.length ? el('div', { class: 'strip-axis muted' }, el('span', {}, 'oldest'), el('span', {}, 'newest')) : null);
+      window.length ? el('div', { class: 'strip-axis muted' }, el('span', {}, 'oldest'), el('span', {}, 'newest')) : null,
+      el('p', { class: 'existence', title: 'The existence filter that confirms and deletes objects' },
+        `${object.confirmed ? 'Confirmed' : 'Tentative (not yet confirmed)'} · ` +
+        `existence ${percent(object.existence ?? 0)}`));
   }
 
   #sizeSection(object) {

@@ -62,7 +62,7 @@ export class LiveEvents {
     this.#source = null;
     this.#onState(StreamState.LOADING, 'loading objects');
     try {
-      const answer = await listObjects(this.#map);
+      const answer = await listObjects(this.#map, this.#store.includeTentative ? { include_tentative: 'true' } : {});
       if (this.#stopped) return;
       this.#store.reset(answer.objects, answer.map_version);
       this.#connect(answer.map_version);

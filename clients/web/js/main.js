@@ -226,6 +226,10 @@ class Dashboard {
       radio.addEventListener('change', () => this.#mapView.setShapeMode(radio.value));
     }
     byId('show-labels').addEventListener('change', (event) => this.#mapView.setLabelsVisible(event.target.checked));
+    byId('show-tentative').addEventListener('change', (event) => {
+      this.#store.includeTentative = event.target.checked;
+      if (this.#mapName) this.#openMap(this.#mapName);  // reload with or without them
+    });
     byId('zoom-in').addEventListener('click', () => this.#mapView.zoomIn());
     byId('zoom-out').addEventListener('click', () => this.#mapView.zoomOut());
     byId('zoom-fit').addEventListener('click', () => this.#mapView.fit());

@@ -248,6 +248,7 @@ export class MapView {
     drawn.shape.setAttribute('stroke-opacity', (STROKE_OPACITY.min + STROKE_OPACITY.span * likelihood).toFixed(3));
     drawn.shape.dataset.label = object.label;
     drawn.shape.classList.toggle('no-geometry', outline.length === 0);
+    drawn.shape.classList.toggle('tentative', !object.confirmed);
     drawn.shape.firstChild.textContent =
       `${objectName(object)} · likelihood ${percent(likelihood)} · click for details`;
     drawn.label.textContent = objectName(object);

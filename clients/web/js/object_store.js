@@ -1,5 +1,5 @@
-// The dashboard's copy of one map's confirmed objects: loaded whole, then kept current
-// by change events. Views subscribe to its events instead of talking to the server themselves.
+// The dashboard's copy of one map's confirmed objects (and tentative ones when
+// includeTentative): loaded whole, then kept current by change events. Views subscribe to its events instead of talking to the server themselves.
 //
 // Events dispatched:
 //   'reset'   every object replaced (a new map, or a reload after a lost event history)
@@ -11,6 +11,8 @@ export function parseVersion(text) {
 }
 
 export class ObjectStore extends EventTarget {
+  /** Whether tentative objects are kept (shown faded) or left out, as ListObjects does by default. */
+  includeTentative = false;
   #objectsById = new Map();
   #completeVersion = 0n;
   #removedIds = new Set();
@@ -67,7 +69,8 @@ export class ObjectStore extends EventTarget {
     const id = String(changeEvent.object_id);
     // The page shows confirmed objects, as ListObjects does; change events
     // also carry tentative ones (mostly ghosts of a wrong box).
-    const tentative = changeEvent.kind !== 'REMOVED' && !(changeEvent.object && changeEvent.object.confirmed);
+    const tentative = !this.includeTentative && changeEvent.kind !== 'REMOVED' &&
+      !(changeEvent.object && changeEvent.object.confirmed);
     if (tentative && !this.#objectsById.has(id)) {
       return true;
     }
