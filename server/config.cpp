@@ -663,6 +663,35 @@ StatusOr<std::vector<AuthToken>> parseTokens(const std::string& source, const to
   return tokens;
 }
 
+// size_limits = { Mug = [0.3, 0.4] }: label = [max_extent_m, max_height_m].
+StatusOr<std::map<std::string, SizeLimit>> parseSizeLimits(const std::string& source, const std::string& key,
+                                                           const toml::node& node) {
+  const toml::table* table = node.as_table();
+  if (table == nullptr) {
+    return Status::InvalidArgument(source + ": " + key + ": expected a table of label = [max_extent_m, max_height_m], got " +
+                                   describeNode(node) + parenthetical(lineOf(node)));
+  }
+  std::map<std::string, SizeLimit> out;
+  for (const auto& [label, limit] : *table) {
+    const std::string label_key = key + "." + tomlKey(label.str());
+    const toml::array* pair = limit.as_array();
+    const auto number = [&](std::size_t i) -> std::optional<double> {
+      if (pair == nullptr || pair->size() != 2) return std::nullopt;
+      const std::optional<double> v = pair->get(i)->value<double>();
+      if (!v || !(*v > 0.0) || !std::isfinite(*v)) return std::nullopt;
+      return v;
+    };
+    const std::optional<double> extent = number(0), height = number(1);
+    if (!extent || !height) {
+      return Status::InvalidArgument(source + ": " + label_key +
+                                     ": expected [max_extent_m, max_height_m], two numbers > 0, got " +
+                                     describeNode(limit) + parenthetical(lineOf(limit)));
+    }
+    out[std::string(label.str())] = SizeLimit{*extent, *height};
+  }
+  return out;
+}
+
 StatusOr<LabelTable> parseLabels(const std::string& source, const toml::node& node) {
   const toml::table* table = node.as_table();
   if (table == nullptr) {
@@ -703,6 +732,10 @@ StatusOr<LabelTable> parseLabels(const std::string& source, const toml::node& no
       auto labels = parseLabelList(source, key, value);
       if (!labels.ok()) return labels.status();
       out.support_classes = std::move(labels).value();
+    } else if (k == "size_limits") {
+      auto limits = parseSizeLimits(source, key, value);
+      if (!limits.ok()) return limits.status();
+      out.size_limits = std::move(limits).value();
     } else {
       return unknownKey(source, Leaf{key, &value});
     }
@@ -895,6 +928,7 @@ LabelPolicy LabelTable::toPolicy() const {
   for (const auto& group : association_groups) policy.addAssociationGroup(group);
   for (const auto& [term, labels] : synonyms) policy.addSynonyms(term, labels);
   for (const auto& label : support_classes) policy.setSupportClass(label, true);
+  for (const auto& [label, limit] : size_limits) policy.setSizeLimit(label, limit);
   return policy;
 }
 
@@ -1111,7 +1145,9 @@ std::string helpText() {
   appendSection(out, "[labels]  (file only)",
                 {{"association_groups = [[\"Couch\", \"Chair\"], ...]", "", "labels that may merge into one object"},
                  {"synonyms = { cup = [\"Mug\", \"Coffee cup\"] }", "", "a query term and the labels it finds"},
-                 {"support_classes = [\"Table\"]", "", "classes whose points come from horizontal planes"}},
+                 {"support_classes = [\"Table\"]", "", "classes whose points come from horizontal planes"},
+                 {"size_limits = { Mug = [0.3, 0.4] }", "",
+                  "how large an object of a class can be: longest footprint side, height, m"}},
                 "  A [labels] table replaces the built-in label policy as a whole: keys it leaves out are empty.\n");
   appendSection(out, "[auth.tokens]  (file only)",
                 {{"NAME = { token = \"SECRET\", roles = [\"read\"] }", "", "a bearer token and what it may do"}},
@@ -1160,7 +1196,7 @@ std::string toToml(const ServerConfig& config) {
   };
   if (!config.label_table) {
     out << "# [labels]: the built-in label policy; a [labels] table (association_groups, synonyms,\n"
-           "# support_classes; see semmapd --help) replaces it.\n";
+           "# support_classes, size_limits; see semmapd --help) replaces it.\n";
     return out.str();
   }
   const LabelTable& labels = *config.label_table;
@@ -1177,6 +1213,13 @@ std::string toToml(const ServerConfig& config) {
   if (!labels.synonyms.empty()) {
     out << "\n[labels.synonyms]\n# a query term = the labels it finds\n";
     for (const auto& [term, found] : labels.synonyms) out << tomlKey(term) << " = " << list(found) << "\n";
+  }
+  if (!labels.size_limits.empty()) {
+    out << "\n[labels.size_limits]\n# a label = [longest footprint side, height], m\n";
+    for (const auto& [label, limit] : labels.size_limits) {
+      out << tomlKey(label) << " = [" << formatValue(limit.max_extent_m) << ", " << formatValue(limit.max_height_m)
+          << "]\n";
+    }
   }
   return out.str();
 }

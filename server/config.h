@@ -33,6 +33,7 @@ struct LabelTable {
   std::vector<std::vector<std::string>> association_groups;  // labels that may merge into one object
   std::map<std::string, std::vector<std::string>> synonyms;  // query term -> labels it finds
   std::vector<std::string> support_classes;                  // classes whose points come from horizontal planes
+  std::map<std::string, SizeLimit> size_limits;              // label -> how large its objects can be
 
   LabelPolicy toPolicy() const;
   bool operator==(const LabelTable&) const = default;

@@ -71,6 +71,16 @@ LabelPolicy LabelPolicy::defaults() {
   p.setSupportClass("Desk", true);
   p.setSupportClass("Dining table", true);
   p.setSupportClass("Coffee table", true);
+  // Generous bounds (about twice a large one of the class), world knowledge
+  // rather than fitted to a data set; classes not listed may be any size.
+  for (const char* cup : {"Mug", "Coffee cup", "Cup"}) p.setSizeLimit(cup, {0.3, 0.4});
+  p.setSizeLimit("Remote control", {0.4, 0.3});
+  p.setSizeLimit("Computer keyboard", {0.8, 0.3});
+  p.setSizeLimit("Computer mouse", {0.25, 0.2});
+  p.setSizeLimit("Book", {0.7, 0.5});
+  p.setSizeLimit("Magazine", {0.7, 0.5});
+  for (const char* tv : {"Television", "TV", "Monitor", "Computer monitor"}) p.setSizeLimit(tv, {2.5, 1.6});
+  for (const char* seat : {"Chair", "Stool"}) p.setSizeLimit(seat, {1.4, 1.6});
   p.addSynonyms("cup", {"Mug", "Coffee cup", "Cup"});
   p.addSynonyms("mug", {"Mug", "Coffee cup"});
   p.addSynonyms("table", {"Table", "Desk", "Dining table", "Coffee table"});
@@ -132,6 +142,15 @@ LabelQuery LabelPolicy::resolveQuery(const std::string& query) const {
     }
   }
   return q;
+}
+
+void LabelPolicy::setSizeLimit(const std::string& label, const SizeLimit& limit) {
+  size_limits_[normalize(label)] = limit;
+}
+
+const SizeLimit* LabelPolicy::sizeLimit(const std::string& label) const {
+  const auto it = size_limits_.find(normalize(label));
+  return it == size_limits_.end() ? nullptr : &it->second;
 }
 
 bool LabelPolicy::isSupportClass(const std::string& label) const {

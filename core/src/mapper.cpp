@@ -192,7 +192,9 @@ class Mapper::FrameUpdate {
       return;
     }
     ObjectShapes shapes = computeShapes(obs.points);
-    if (shapes.footprint.size() < 3) {  // a line or a point has no footprint to associate
+    if (shapes.footprint.size() < 3 || tooLargeFor(obs.label, shapes)) {
+      // A line or a point has no footprint to associate; an object larger
+      // than its class can be is another's points under this label.
       pointless_detections_.push_back(obs.detection_index);
       return;
     }
@@ -462,6 +464,13 @@ class Mapper::FrameUpdate {
     }
     if (out.points.size() == obs.points.size()) return std::nullopt;
     return out;
+  }
+
+  bool tooLargeFor(const std::string& label, const ObjectShapes& shapes) const {
+    const SizeLimit* limit = config_.labels.sizeLimit(label);
+    if (!limit) return false;
+    return std::max(shapes.obb.length_m, shapes.obb.width_m) > limit->max_extent_m ||
+           shapes.z_max_m - shapes.z_min_m > limit->max_height_m;
   }
 
   // The objects an observation updates: first the same-class object not yet

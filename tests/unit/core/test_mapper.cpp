@@ -689,3 +689,26 @@ TEST(Mapper, ATableThatGoesTakesItsRememberedPlaneAlong) {
 
 }  // namespace
 }  // namespace semmap
+
+namespace semmap {
+namespace {
+
+TEST(Mapper, AnObservationLargerThanItsClassCanBeMakesNoObject) {
+  // A 1 m cabinet under a "Mug" box (a hallucination, or a wrong label) is
+  // not a mug; the same box labelled Box makes an object (Box has no limit).
+  const ts::SceneBox cabinet = ts::boxOnFloor(2.0, 0.0, {1.0, 0.6, 0.5});
+  ts::SyntheticScene scene = room();
+  scene.addBox(cabinet);
+  const PinholeIntrinsics k = ts::defaultIntrinsics();
+  for (const char* label : {"Mug", "Box"}) {
+    Mapper mapper = makeMapper();
+    for (int i = 0; i < 3; ++i) {
+      const Eigen::Matrix4d T = viewFrom(i);
+      applyOk(mapper, ts::makeFrame(scene, T, {ts::detectionOf(label, k, T, cabinet)}, mapper.framesApplied() + 1));
+    }
+    EXPECT_EQ(mapper.objects().size(), std::string(label) == "Mug" ? 0u : 1u) << label;
+  }
+}
+
+}  // namespace
+}  // namespace semmap

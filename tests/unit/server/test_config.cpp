@@ -473,6 +473,17 @@ TEST(ConfigValidate, BadValuesAreRejectedWithTheFieldNamed) {
 // ---------------------------------------------------------------------------
 // Per-class existence overrides
 
+TEST(ConfigLabels, SizeLimitsNeedTwoPositiveNumbers) {
+  ServerConfig config;
+  const Status bad = applyToml("[labels]\nsize_limits = { Mug = [0.3] }\n", "semmapd.toml", config);
+  EXPECT_THAT(std::string(bad.message()), HasSubstr("labels.size_limits.Mug: expected [max_extent_m, max_height_m]"));
+  const Status negative = applyToml("[labels]\nsize_limits = { Mug = [0.3, -1] }\n", "semmapd.toml", config);
+  EXPECT_EQ(negative.code(), StatusCode::kInvalidArgument);
+  ASSERT_TRUE(applyToml("[labels]\nsize_limits = { Mug = [0.3, 1] }\n", "semmapd.toml", config).ok());
+  ASSERT_NE(config.mapper.labels.sizeLimit("mug"), nullptr);
+  EXPECT_EQ(config.mapper.labels.sizeLimit("mug")->max_height_m, 1.0);
+}
+
 TEST(ConfigPerClass, OverridesApplyToTheirClassOnly) {
   ServerConfig config;
   const Status s = applyToml(R"(
@@ -596,6 +607,7 @@ scale = 0.1
 association_groups = [["Couch", "Chair"], ["Mug", "Coffee \"cup\""]]
 synonyms = { cup = ["Mug", "Coffee cup"], "coffee machine" = ["Coffeemaker"] }
 support_classes = ["Table", "Desk"]
+size_limits = { Mug = [0.3, 0.4], "Remote control" = [0.45, 0.25] }
 )",
                         "more", original)
                   .ok());
@@ -616,6 +628,9 @@ support_classes = ["Table", "Desk"]
   EXPECT_EQ(back.label_table, original.label_table);
   EXPECT_TRUE(back.mapper.labels.canAssociate("couch", "chair"));
   EXPECT_TRUE(back.mapper.labels.matchesQuery("coffee machine", "Coffeemaker"));
+  ASSERT_NE(back.mapper.labels.sizeLimit("remote control"), nullptr);
+  EXPECT_EQ(*back.mapper.labels.sizeLimit("remote control"), (SizeLimit{0.45, 0.25}));
+  EXPECT_EQ(back.mapper.labels.sizeLimit("Chair"), nullptr) << "a [labels] table replaces the built-in limits";
   EXPECT_EQ(toToml(back), text);
 }
 

@@ -1,8 +1,9 @@
 // The one table of class-dependent behaviour: which labels may associate
 // (merge) with each other, which query terms find which labels (synonyms and
 // hierarchy, "cup" -> Mug, Coffee cup), and which classes are support
-// surfaces whose points come from horizontal planes (Table). Nothing else in
-// the engine compares label strings. Labels compare case-insensitively.
+// surfaces whose points come from horizontal planes (Table), and how large an
+// object of a class can be. Nothing else in the engine compares label
+// strings. Labels compare case-insensitively.
 //
 // Immutable after construction in practice; const methods are thread-safe.
 #pragma once
@@ -41,6 +42,16 @@ class LabelQuery {
   std::vector<std::uint32_t> fingerprints_;  // of labels_
 };
 
+// How large an object of a class can physically be: an observation larger
+// than this is another object's points under a wrong label or box (a
+// hallucinated "remote control" box over a television and the cabinet below
+// it), not this class.
+struct SizeLimit {
+  double max_extent_m = 0.0;  // longest side of the footprint's oriented box
+  double max_height_m = 0.0;  // z range of the points
+  friend bool operator==(const SizeLimit&, const SizeLimit&) = default;
+};
+
 class LabelPolicy {
  public:
   // The defaults documented in the README: Couch~Chair, Mug~Coffee cup,
@@ -53,12 +64,15 @@ class LabelPolicy {
   // A query for `term` finds every label in `labels` (and `term` itself).
   void addSynonyms(const std::string& term, const std::vector<std::string>& labels);
   void setSupportClass(const std::string& label, bool is_support);
+  void setSizeLimit(const std::string& label, const SizeLimit& limit);
 
   bool canAssociate(const std::string& a, const std::string& b) const;
   bool matchesQuery(const std::string& query, const std::string& label) const;
   // The same answers as matchesQuery(query, label) for every label.
   LabelQuery resolveQuery(const std::string& query) const;
   bool isSupportClass(const std::string& label) const;
+  // The class's limit; nullptr when it has none (any size).
+  const SizeLimit* sizeLimit(const std::string& label) const;
 
   // Trimmed and lower-cased form (ASCII letters and white space; other
   // bytes, UTF-8 included, compare as they are) that every comparison uses.
@@ -72,6 +86,7 @@ class LabelPolicy {
   std::map<std::string, std::string> group_of_;            // normalized label -> group representative
   std::map<std::string, std::set<std::string>> synonyms_;  // normalized term -> normalized labels
   std::set<std::string> support_classes_;                  // normalized
+  std::map<std::string, SizeLimit> size_limits_;           // normalized label -> limit
 };
 
 }  // namespace semmap
