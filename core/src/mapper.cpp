@@ -211,6 +211,7 @@ class Mapper::FrameUpdate {
       const ObjectId id = map_.insert(std::move(o));
       created_.insert(id);
       hit_.insert(id);
+      observed_by_.emplace(id, obs.detection_index);
       return;
     }
     // The best match takes the observation; the pieces it covers merge in.
@@ -229,18 +230,7 @@ class Mapper::FrameUpdate {
     for (std::size_t i = 1; i < matches.size(); ++i) {
       const MapObject& other = *map_.find(matches[i]);
       cloud = fuseEvidence(cloud, evidenceOf(other.cloud), leaf);
-      for (const auto& [label, score] : other.label_scores) merged.label_scores[label] += score;
-      merged.belief.mergeWith(other.belief);
-      merged.total_observations += other.total_observations;
-      merged.first_seen_s = std::min(merged.first_seen_s, other.first_seen_s);
-      merged.last_seen_s = std::max(merged.last_seen_s, other.last_seen_s);
-      for (const auto& [robot, sighting] : other.seen_by) {
-        auto [it, added] = merged.seen_by.emplace(robot, sighting);
-        if (added) continue;
-        it->second.first_seen_s = std::min(it->second.first_seen_s, sighting.first_seen_s);
-        it->second.last_seen_s = std::max(it->second.last_seen_s, sighting.last_seen_s);
-        it->second.observations += sighting.observations;
-      }
+      absorbRecords(merged, other);
       erase(matches[i]);
     }
     merged.cloud = std::move(cloud);
@@ -253,6 +243,141 @@ class Mapper::FrameUpdate {
     merged.last_seen_s = std::max(merged.last_seen_s, time_s_);
     replace(std::move(merged));
     hit_.insert(matches.front());
+    observed_by_.emplace(matches.front(), obs.detection_index);
+  }
+
+  // Everything but the cloud and shapes of `other` merging into `merged`.
+  static void absorbRecords(MapObject& merged, const MapObject& other) {
+    for (const auto& [label, score] : other.label_scores) merged.label_scores[label] += score;
+    merged.belief.mergeWith(other.belief);
+    merged.total_observations += other.total_observations;
+    merged.first_seen_s = std::min(merged.first_seen_s, other.first_seen_s);
+    merged.last_seen_s = std::max(merged.last_seen_s, other.last_seen_s);
+    for (const auto& [robot, sighting] : other.seen_by) {
+      auto [it, added] = merged.seen_by.emplace(robot, sighting);
+      if (added) continue;
+      it->second.first_seen_s = std::min(it->second.first_seen_s, sighting.first_seen_s);
+      it->second.last_seen_s = std::max(it->second.last_seen_s, sighting.last_seen_s);
+      it->second.observations += sighting.observations;
+    }
+    std::vector<ObjectId> apart;
+    std::set_union(merged.seen_apart.begin(), merged.seen_apart.end(), other.seen_apart.begin(),
+                   other.seen_apart.end(), std::back_inserter(apart));
+    std::erase(apart, merged.id);
+    merged.seen_apart = std::move(apart);
+  }
+
+  // Parts of one object seen in different frames (a chair's seat, the top
+  // of its backrest) never overlap, so association never joins them. A box
+  // does, in a frame that sees both: after the frame's observations, an
+  // object a box observed takes the same-class objects that no box observed
+  // in this frame, that are mostly inside its box where the frame sees them,
+  // that no frame ever showed apart from it (two boxes in one frame), and
+  // whose union with it still fits the class's size limit (classes without
+  // one are never joined this way).
+  void joinPieces() {
+    recordSeenApart();
+    const std::map<ObjectId, std::size_t> observed = observed_by_;  // join() changes observed_by_
+    for (const auto& [id, detection_index] : observed) {
+      const MapObject* whole = map_.find(id);
+      const SizeLimit* limit = whole ? config_.labels.sizeLimit(whole->label) : nullptr;
+      if (!limit) continue;
+      ObjectId survivor = id;
+      for (ObjectId piece : piecesOf(*whole, frame_.detections[detection_index], *limit)) {
+        survivor = join(survivor, piece);
+      }
+    }
+  }
+
+  // The two objects as one, under the older id (planners hold ids); the
+  // result counts as observed in this frame. Returns the surviving id.
+  ObjectId join(ObjectId a, ObjectId b) {
+    const ObjectId keep = std::min(a, b), gone = std::max(a, b);
+    MapObject joined = *map_.find(keep);
+    const MapObject& other = *map_.find(gone);
+    joined.cloud = fuseEvidence(joined.cloud, other.cloud, config_.association.merge_voxel_leaf_m);
+    absorbRecords(joined, other);
+    joined.shapes = shapesOf(joined.cloud);
+    joined.label = bestLabel(joined.label_scores);
+    const auto observer = observed_by_.find(a);
+    const std::size_t detection_index = observer->second;
+    erase(gone);
+    replace(std::move(joined));
+    hit_.insert(keep);
+    observed_by_[keep] = detection_index;
+    return keep;
+  }
+
+  // Objects observed by two boxes of this frame are two: each remembers
+  // the other (associable ones within the class's size of each other).
+  void recordSeenApart() {
+    std::vector<ObjectId> seen;
+    for (const auto& [id, detection_index] : observed_by_) seen.push_back(id);
+    for (std::size_t i = 0; i < seen.size(); ++i) {
+      for (std::size_t j = i + 1; j < seen.size(); ++j) {
+        const MapObject* a = map_.find(seen[i]);
+        const MapObject* b = map_.find(seen[j]);
+        if (!a || !b || !config_.labels.canAssociate(a->label, b->label)) continue;
+        const SizeLimit* limit = config_.labels.sizeLimit(a->label);
+        if (!limit || polygonDistance(a->shapes.footprint, b->shapes.footprint) > limit->max_extent_m) continue;
+        markApart(*a, b->id);
+        markApart(*map_.find(seen[j]), seen[i]);
+      }
+    }
+  }
+
+  void markApart(const MapObject& current, ObjectId other) {
+    const auto at = std::lower_bound(current.seen_apart.begin(), current.seen_apart.end(), other);
+    if (at != current.seen_apart.end() && *at == other) return;
+    MapObject o = current;
+    o.seen_apart.insert(o.seen_apart.begin() + (at - current.seen_apart.begin()), other);
+    replace(std::move(o));
+  }
+
+  static bool apart(const MapObject& a, const MapObject& b) {
+    return std::binary_search(a.seen_apart.begin(), a.seen_apart.end(), b.id) ||
+           std::binary_search(b.seen_apart.begin(), b.seen_apart.end(), a.id);
+  }
+
+  std::vector<ObjectId> piecesOf(const MapObject& whole, const Detection& d, const SizeLimit& limit) const {
+    const geo::Box env = geo::envelope(whole.shapes.footprint);
+    const double r = limit.max_extent_m;
+    const CameraProjection camera(frame_);
+    std::vector<ObjectId> out;
+    for (ObjectId id : map_.envelopeIntersects({{env.min_corner().x - r, env.min_corner().y - r},
+                                                {env.max_corner().x + r, env.max_corner().y + r}})) {
+      if (id == whole.id || hit_.count(id)) continue;
+      const MapObject& o = *map_.find(id);
+      if (!config_.labels.canAssociate(whole.label, o.label) || apart(whole, o)) continue;
+      if (!fitsTogether(whole, o, limit) || !boxHolds(d, o, camera)) continue;
+      out.push_back(id);
+    }
+    return out;
+  }
+
+  static bool fitsTogether(const MapObject& a, const MapObject& b, const SizeLimit& limit) {
+    std::vector<Point2> corners = a.shapes.footprint;
+    corners.insert(corners.end(), b.shapes.footprint.begin(), b.shapes.footprint.end());
+    const OrientedBox2 box = minAreaRectangle(convexHull(corners));
+    const double z_min = std::min(a.shapes.z_min_m, b.shapes.z_min_m);
+    const double z_max = std::max(a.shapes.z_max_m, b.shapes.z_max_m);
+    return std::max(box.length_m, box.width_m) <= limit.max_extent_m && z_max - z_min <= limit.max_height_m;
+  }
+
+  // Whether most of what the frame sees of `o` lies inside the detection
+  // (at least the points an observation needs must be seen).
+  bool boxHolds(const Detection& d, const MapObject& o, const CameraProjection& camera) const {
+    const std::size_t n = o.cloud.points.size();
+    const std::size_t stride = std::max<std::size_t>(1, n / static_cast<std::size_t>(config_.visibility.max_samples));
+    std::size_t seen = 0, held = 0;
+    for (std::size_t i = 0; i < n; i += stride) {
+      const auto px = camera.project(o.cloud.points[i]);
+      if (!px || !seesSurface(camera, o.cloud.points[i])) continue;
+      ++seen;
+      held += detectionCovers(d, px->u, px->v, frame_.intrinsics) ? 1 : 0;
+    }
+    return seen >= static_cast<std::size_t>(config_.assignment.min_observation_points) &&
+           static_cast<double>(held) >= config_.association.min_merge_cover * static_cast<double>(seen);
   }
 
   // Detections that yielded no points get an observation from their box's
@@ -545,6 +670,7 @@ class Mapper::FrameUpdate {
       removed_[id] = o->version;
     }
     hit_.erase(id);
+    observed_by_.erase(id);
     map_.erase(id);
   }
 
@@ -556,6 +682,7 @@ class Mapper::FrameUpdate {
   std::set<ObjectId> created_, updated_, hit_;
   std::map<ObjectId, std::uint64_t> removed_;
   std::vector<std::size_t> pointless_detections_;  // indices of detections without an observation
+  std::map<ObjectId, std::size_t> observed_by_;     // object -> the detection that observed it in this frame
 };
 
 StatusOr<FrameResult> Mapper::apply(const Frame& frame) {
@@ -606,6 +733,7 @@ StatusOr<FrameResult> Mapper::apply(const Frame& frame, PreparedFrame prepared) 
   FrameUpdate update(map_, config_, frame, prepared.observations);
   for (const Observation& obs : prepared.observations) update.associate(obs);
   update.associateFlatObjects();
+  update.joinPieces();
   result.timings.association_ms = watch.lapMs();
   update.updateLikelihoods();
   result.timings.likelihood_ms = watch.lapMs();

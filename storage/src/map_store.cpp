@@ -91,11 +91,13 @@ CREATE TABLE object_clouds (
 INSERT INTO object_clouds (map, id, cloud) SELECT map, id, cloud FROM objects;
 ALTER TABLE objects DROP COLUMN cloud;
 )sql",
-    // The existence filter's state; NULL for objects stored before it
-    // (readObject derives it from their likelihood).
+    // The existence filter's state and the objects seen apart from each
+    // object; NULL for objects stored before them (readObject derives the
+    // state from their likelihood; none were seen apart).
     R"sql(
 ALTER TABLE objects ADD COLUMN existence_log_odds REAL;
 ALTER TABLE objects ADD COLUMN confirmed INTEGER;
+ALTER TABLE objects ADD COLUMN seen_apart BLOB;
 )sql",
 };
 constexpr int kMigrationCount = static_cast<int>(std::size(kMigrations));
@@ -108,7 +110,7 @@ constexpr const char* kObjectColumnsButCloud =
     "obb_yaw_rad, centroid_2d_x, centroid_2d_y, centroid_3d_x, centroid_3d_y, centroid_3d_z, z_min_m, z_max_m, "
     "point_count";
 
-constexpr const char* kBeliefColumns = ", existence_log_odds, confirmed";  // schema 4 and later
+constexpr const char* kBeliefColumns = ", existence_log_odds, confirmed, seen_apart";  // schema 4 and later
 
 std::int64_t asInt(std::uint64_t v) { return static_cast<std::int64_t>(v); }
 
@@ -124,7 +126,7 @@ struct MapStore::State {
   // Schema 3 and later: clouds in their own table (upsert_cloud,
   // delete_cloud); before, the objects table's last column.
   std::optional<Statement> upsert_cloud, delete_cloud;
-  bool has_belief = false;  // schema 4 and later: the objects' existence filter state
+  bool has_belief = false;  // schema 4 and later: the objects' existence filter state and seen_apart
   const char* cloud_table() const { return upsert_cloud ? "object_clouds" : "objects"; }
   std::map<std::string, int> commits_since_trim;  // per map
 };
@@ -197,7 +199,7 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
                 (clouds_apart ? "" : ", cloud") + (state->has_belief ? kBeliefColumns : "") +
                 ") VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, "
                 "?20, ?21, ?22, ?23, ?24, ?25, ?26" + (clouds_apart ? "" : ", ?27") +
-                (state->has_belief ? ", ?27, ?28)" : ")")));
+                (state->has_belief ? ", ?27, ?28, ?29)" : ")")));
   SEMMAP_ASSIGN_OR_RETURN(state->delete_object, d.prepare("DELETE FROM objects WHERE map = ?1 AND id = ?2"));
   if (clouds_apart) {
     SEMMAP_ASSIGN_OR_RETURN(state->upsert_cloud,
@@ -230,10 +232,14 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
 
 namespace {
 
-// Binds ?1 to ?26 (and ?27, ?28 with_belief): the map and the object but
+// Binds ?1 to ?26 (and ?27 to ?29 with_belief): the map and the object but
 // its cloud.
 void bindObject(Statement& s, const std::string& map, const MapObject& o, bool with_belief) {
-  if (with_belief) s.bind(27, o.belief.logOdds()).bind(28, std::int64_t{o.belief.confirmed() ? 1 : 0});
+  if (with_belief) {
+    s.bind(27, o.belief.logOdds())
+        .bind(28, std::int64_t{o.belief.confirmed() ? 1 : 0})
+        .bindBlob(29, codec::encodeIds(o.seen_apart));
+  }
   const ObjectShapes& sh = o.shapes;
   s.bind(1, map)
       .bind(2, asInt(o.id.value))
@@ -291,6 +297,9 @@ StatusOr<MapObject> readObject(const Statement& s, bool with_belief) {
   o.belief = with_belief && !s.columnIsNull(25)
                  ? ExistenceBelief(s.columnDouble(25), s.columnInt(26) != 0)
                  : codec::beliefBeforeTheFilter(o.likelihood);
+  if (with_belief && !s.columnIsNull(27)) {
+    SEMMAP_ASSIGN_OR_RETURN(o.seen_apart, codec::decodeIds(s.columnBlob(27)));
+  }
   return o;
 }
 

@@ -275,7 +275,30 @@ Bytes encodeObjectWithoutCloud(const MapObject& o) {
   w.putBytes(encodeSightings(o.seen_by));
   w.put(o.belief.logOdds());
   w.put<std::uint8_t>(o.belief.confirmed() ? 1 : 0);
+  w.putBytes(encodeIds(o.seen_apart));
   return w.take();
+}
+
+Bytes encodeIds(const std::vector<ObjectId>& ids) {
+  Writer w;
+  w.put<std::uint32_t>(static_cast<std::uint32_t>(ids.size()));
+  for (ObjectId id : ids) w.put(id.value);
+  return w.take();
+}
+
+StatusOr<std::vector<ObjectId>> decodeIds(std::span<const std::uint8_t> bytes) {
+  Reader r(bytes, "object ids");
+  std::vector<ObjectId> ids;
+  std::uint32_t n = 0;
+  if (r.getCount(n, sizeof(std::uint64_t))) {
+    ids.resize(n);
+    for (ObjectId& id : ids) r.get(id.value);
+  }
+  SEMMAP_RETURN_IF_ERROR(r.finish());
+  if (!std::is_sorted(ids.begin(), ids.end()) || std::adjacent_find(ids.begin(), ids.end()) != ids.end()) {
+    return Status::DataLoss("damaged object ids blob (not ascending)");
+  }
+  return ids;
 }
 
 ExistenceBelief beliefBeforeTheFilter(double likelihood) {
@@ -293,12 +316,16 @@ StatusOr<MapObject> decodeObjectWithoutCloud(std::span<const std::uint8_t> bytes
       r.get(o.likelihood) && r.get(merges) && r.get(o.version) && r.get(o.total_observations) &&
       r.get(o.first_seen_s) && r.get(o.last_seen_s) && r.getBytes(sightings));
   o.belief = beliefBeforeTheFilter(o.likelihood);
+  std::span<const std::uint8_t> apart;
   if (!r.atEnd()) {  // written with the existence filter's state (schema 4 and later)
     double log_odds = 0.0;
     std::uint8_t confirmed = 0;
-    if (r.get(log_odds) && r.get(confirmed)) o.belief = ExistenceBelief(log_odds, confirmed != 0);
+    if (r.get(log_odds) && r.get(confirmed) && r.getBytes(apart)) o.belief = ExistenceBelief(log_odds, confirmed != 0);
   }
   SEMMAP_RETURN_IF_ERROR(r.finish());
+  if (!apart.empty()) {
+    SEMMAP_ASSIGN_OR_RETURN(o.seen_apart, decodeIds(apart));
+  }
   o.merges_since_refinement = merges;
   SEMMAP_ASSIGN_OR_RETURN(o.label_scores, decodeLabelScores(scores));
   SEMMAP_ASSIGN_OR_RETURN(o.existence, decodeWindow(window));

@@ -36,6 +36,10 @@ StatusOr<std::map<std::string, Sighting>> decodeSightings(std::span<const std::u
 Bytes encodeObjectWithoutCloud(const MapObject& object);
 StatusOr<MapObject> decodeObjectWithoutCloud(std::span<const std::uint8_t> bytes);
 
+// Ascending object ids (MapObject::seen_apart).
+Bytes encodeIds(const std::vector<ObjectId>& ids);
+StatusOr<std::vector<ObjectId>> decodeIds(std::span<const std::uint8_t> bytes);
+
 // For an object stored before the existence filter: it was served, so it is
 // confirmed, with the paper's likelihood (clamped) as its probability.
 ExistenceBelief beliefBeforeTheFilter(double likelihood);

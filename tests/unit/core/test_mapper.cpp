@@ -712,3 +712,30 @@ TEST(Mapper, AnObservationLargerThanItsClassCanBeMakesNoObject) {
 
 }  // namespace
 }  // namespace semmap
+
+namespace semmap {
+namespace {
+
+TEST(Mapper, ObjectsSeenInTwoBoxesOfOneFrameRememberThatTheyAreTwo) {
+  // Two chairs 10 cm apart, each in its own box: never to be joined as
+  // pieces of one chair later (joinPieces), though together they would
+  // still fit a chair's size limit.
+  const ts::SceneBox left = ts::boxOnFloor(2.0, -0.25, kChairSize), right = ts::boxOnFloor(2.0, 0.25, kChairSize);
+  ts::SyntheticScene scene = room();
+  scene.addBox(left).addBox(right);
+  const PinholeIntrinsics k = ts::defaultIntrinsics();
+  Mapper mapper = makeMapper();
+  for (int i = 0; i < 4; ++i) {
+    const Eigen::Matrix4d T = viewFrom(i);
+    applyOk(mapper, ts::makeFrame(scene, T, {ts::detectionOf("Chair", k, T, left), ts::detectionOf("Chair", k, T, right)},
+                                  mapper.framesApplied() + 1));
+  }
+  ASSERT_EQ(mapper.objects().size(), 2u);
+  const ObjectId a = mapper.objects().objects().begin()->first;
+  const ObjectId b = std::next(mapper.objects().objects().begin())->first;
+  EXPECT_EQ(mapper.objects().find(a)->seen_apart, std::vector<ObjectId>{b});
+  EXPECT_EQ(mapper.objects().find(b)->seen_apart, std::vector<ObjectId>{a});
+}
+
+}  // namespace
+}  // namespace semmap

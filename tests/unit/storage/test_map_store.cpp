@@ -48,6 +48,8 @@ MapObject sampleObject(std::uint64_t id, const std::string& label) {
   o.first_seen_s = 1.5;
   o.last_seen_s = 9.25;
   o.seen_by = {{"robot-a", {1.5, 9.25, 2}}, {"robot-b", {4.0, 4.0, 1}}};
+  o.belief = ExistenceBelief(1.25, false);
+  o.seen_apart = {ObjectId{2}, ObjectId{9}};
   return o;
 }
 
@@ -77,6 +79,8 @@ void expectSameObject(const MapObject& a, const MapObject& b, bool with_cloud = 
   EXPECT_EQ(a.first_seen_s, b.first_seen_s);
   EXPECT_EQ(a.last_seen_s, b.last_seen_s);
   EXPECT_EQ(a.seen_by, b.seen_by);
+  EXPECT_EQ(a.belief, b.belief);
+  EXPECT_EQ(a.seen_apart, b.seen_apart);
 }
 
 StoredChange change(StoredChange::Kind kind, std::uint64_t version, const MapObject& o) {
@@ -201,7 +205,15 @@ TEST(MapStore, AnOlderSchemaIsMigratedWithItsDataIntact) {
   EXPECT_EQ(m->parameters, "# parameters");
   EXPECT_EQ(m->counters.frames_applied, 2u);
   ASSERT_EQ(m->objects.size(), 1u);
-  expectSameObject(*m->objects.find(ObjectId{3}), chair);
+  // Schema 1 kept neither the existence filter's state nor seen_apart: the
+  // object was served, so it comes back confirmed at its likelihood.
+  const MapObject& migrated = *m->objects.find(ObjectId{3});
+  EXPECT_NEAR(migrated.belief.probability(), 0.6, 1e-12);
+  EXPECT_TRUE(migrated.belief.confirmed());
+  MapObject before_the_filter = chair;
+  before_the_filter.belief = migrated.belief;
+  before_the_filter.seen_apart.clear();
+  expectSameObject(migrated, before_the_filter);
   ASSERT_EQ(m->changes.size(), 1u);
   EXPECT_TRUE(m->robots.empty());
   MapCommit next;

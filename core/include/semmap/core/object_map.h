@@ -50,6 +50,9 @@ struct MapObject {
   ExistenceHistory existence;
   double likelihood = 0.0;               // the paper's, of `existence`, with the class's scale
   ExistenceBelief belief;                // decides confirmation and deletion
+  // Associable objects that another box observed in the same frame as this
+  // one: two objects for sure, never joined as pieces of one. Ascending.
+  std::vector<ObjectId> seen_apart;
   int merges_since_refinement = 0;       // refinement re-clusters after K merges
   std::uint64_t version = 0;             // bumped on every change
   std::uint64_t total_observations = 0;  // hits over the object's life
