@@ -16,6 +16,7 @@ add_library(semmap_core
   src/cloud_filters.cpp
   src/point_grid.cpp
   src/evidence.cpp
+  src/support_planes.cpp
   src/mapper.cpp
   src/queries.cpp
 )

@@ -1,4 +1,5 @@
 #include "semmap/core/evidence.h"
+#include "semmap/core/visibility.h"
 
 #include <algorithm>
 #include <cmath>
@@ -168,14 +169,10 @@ void recordOutsideDetection(EvidenceCloud& cloud, const Frame& frame, const Dete
                             const DepthView& depth, const EvidenceConfig& config) {
   if (cloud.contradictions.size() != cloud.points.size()) cloud.contradictions.assign(cloud.points.size(), 0);
   const CameraProjection camera(frame);
-  const PinholeIntrinsics& k = frame.intrinsics;
   for (std::size_t i = 0; i < cloud.points.size(); ++i) {
     const auto px = camera.project(cloud.points[i]);
-    if (!px || detectionCovers(detection, px->u, px->v, k)) continue;
-    const int u = static_cast<int>(std::lround(px->u)), v = static_cast<int>(std::lround(px->v));
-    if (u < 0 || v < 0 || u >= k.width || v >= k.height) continue;
-    const float measured = depth.depthAt(u, v);
-    if (measured > 0.0f && std::abs(measured - px->depth_m) <= config.surface_tolerance_m) ++cloud.contradictions[i];
+    if (!px || detectionCovers(detection, px->u, px->v, frame.intrinsics)) continue;
+    if (seesSurface(camera, depth, cloud.points[i], config.surface_tolerance_m)) ++cloud.contradictions[i];
   }
 }
 

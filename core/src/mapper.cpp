@@ -11,6 +11,7 @@
 #include "semmap/core/evidence.h"
 #include "semmap/core/shapes.h"
 #include "stopwatch.h"
+#include "support_planes.h"
 
 namespace semmap {
 
@@ -510,52 +511,19 @@ class Mapper::FrameUpdate {
   // size inside the support's footprint; empty unless the depth agrees with
   // the plane at min_plane_fraction of the samples (those are kept).
   Cloud planeSamples(const Detection& d, const MapObject& support) const {
-    const Eigen::Matrix3d R = frame_.T_map_camera.topLeftCorner<3, 3>();
-    const Eigen::Vector3d eye = frame_.T_map_camera.topRightCorner<3, 1>();
-    const PinholeIntrinsics& k = frame_.intrinsics;
-    const double top = support.shapes.centroid_3d.z(), max_range = config_.preprocess.max_range_m;
-    std::vector<Point2> corners;
-    for (const auto& [u, v] : {std::pair{d.box.u_min, d.box.v_min}, std::pair{d.box.u_max, d.box.v_min},
-                               std::pair{d.box.u_max, d.box.v_max}, std::pair{d.box.u_min, d.box.v_max}}) {
-      const Eigen::Vector3d ray = R * Eigen::Vector3d((u - k.cx) / k.fx, (v - k.cy) / k.fy, 1.0);
-      if (!(ray.z() < 0.0) || !(eye.z() > top)) return {};  // the corner's ray never meets the top
-      const Eigen::Vector3d p = eye + ray * ((top - eye.z()) / ray.z());
-      if ((p - eye).norm() > max_range) return {};
-      corners.push_back({p.x(), p.y()});
-    }
-    const Polygon2 quad = convexHull(corners);
-    const double step = config_.association.merge_voxel_leaf_m;
-    Box2 box{corners.front(), corners.front()};
-    for (const Point2& c : corners) {
-      box.min = {std::min(box.min.x, c.x), std::min(box.min.y, c.y)};
-      box.max = {std::max(box.max.x, c.x), std::max(box.max.y, c.y)};
-    }
+    const double top = support.shapes.centroid_3d.z();
+    const std::optional<Polygon2> quad = support::boxOnPlane(frame_, d.box, top, config_.preprocess.max_range_m);
+    if (!quad) return {};
     const CameraProjection camera(frame_);
-    Cloud kept;
-    std::size_t tested = 0;
-    for (double x = box.min.x + step / 2; x < box.max.x; x += step) {
-      for (double y = box.min.y + step / 2; y < box.max.y; y += step) {
-        if (!polygonContains(quad, {x, y}) || !polygonContains(support.shapes.footprint, {x, y})) continue;
-        ++tested;
-        const Eigen::Vector3f p(static_cast<float>(x), static_cast<float>(y), static_cast<float>(top));
-        if (seesSurface(camera, p)) kept.push_back(p);
-      }
-    }
-    if (static_cast<double>(kept.size()) < config_.flat_objects.min_plane_fraction * static_cast<double>(tested)) {
-      return {};
-    }
-    return kept;
+    support::PlaneSamples samples =
+        support::samplePlane(*quad, support.shapes.footprint, top, config_.association.merge_voxel_leaf_m,
+                             [&](const Eigen::Vector3f& p) { return seesSurface(camera, p); });
+    const double needed = config_.flat_objects.min_plane_fraction * static_cast<double>(samples.tested);
+    return static_cast<double>(samples.accepted.size()) < needed ? Cloud{} : std::move(samples.accepted);
   }
 
-  // Whether the frame's depth at p's pixel agrees with p's depth.
   bool seesSurface(const CameraProjection& camera, const Eigen::Vector3f& p) const {
-    const auto px = camera.project(p);
-    if (!px) return false;
-    const int u = static_cast<int>(std::lround(px->u)), v = static_cast<int>(std::lround(px->v));
-    const PinholeIntrinsics& k = frame_.intrinsics;
-    if (u < 0 || v < 0 || u >= k.width || v >= k.height) return false;
-    const float measured = depth_.depthAt(u, v);
-    return measured > 0.0f && std::abs(measured - px->depth_m) <= config_.evidence.surface_tolerance_m;
+    return semmap::seesSurface(camera, depth_, p, config_.evidence.surface_tolerance_m);
   }
 
   // Structure memory for support surfaces: the mapped, confirmed support

@@ -6,6 +6,8 @@
 // so they count as not visible. Pure; thread-safe.
 #pragma once
 
+#include <cmath>
+
 #include "semmap/core/frame.h"
 #include "semmap/core/status.h"
 #include "semmap/core/types.h"
@@ -30,6 +32,20 @@ struct SensorRange {
   double min_m = 0.0;
   double max_m = 0.0;
 };
+
+// Whether the frame's measured depth at p's pixel agrees with p's depth
+// within tolerance_m: the frame sees the surface at p (not hidden, not
+// missing, not empty space). Inline: evidence votes ask it per voxel.
+inline bool seesSurface(const CameraProjection& camera, const DepthView& depth, const Eigen::Vector3f& p_map,
+                        double tolerance_m) {
+  const auto px = camera.project(p_map);
+  if (!px) return false;
+  const int u = static_cast<int>(std::lround(px->u)), v = static_cast<int>(std::lround(px->v));
+  const PinholeIntrinsics& k = camera.intrinsics();
+  if (u < 0 || v < 0 || u >= k.width || v >= k.height) return false;
+  const float measured = depth.depthAt(u, v);
+  return measured > 0.0f && std::abs(measured - px->depth_m) <= tolerance_m;
+}
 
 // Fraction in [0, 1] of the (deterministically subsampled) points that the
 // frame (its camera and depth) sees.
