@@ -199,7 +199,9 @@ class Mapper::FrameUpdate {
       pointless_detections_.push_back(obs.detection_index);
       return;
     }
-    const std::vector<ObjectId> matches = matchesOf(obs, shapes.footprint);
+    std::vector<ObjectId> matches = matchesOf(obs, shapes.footprint);
+    // The merged object keeps the oldest id (planners hold ids).
+    std::sort(matches.begin(), matches.end());
     if (matches.empty()) {
       MapObject o;
       o.label = obs.label;
@@ -215,7 +217,7 @@ class Mapper::FrameUpdate {
       observed_by_.emplace(id, obs.detection_index);
       return;
     }
-    // The best match takes the observation; the pieces it covers merge in.
+    // The best match and the pieces the observation covers become one.
     const double leaf = config_.association.merge_voxel_leaf_m;
     const Cloud observed = voxelDownsample(obs.points, leaf);
     const Detection& detection = frame_.detections[obs.detection_index];
