@@ -32,9 +32,11 @@ constexpr const char* kUsage = R"(usage (offline: no server needed):
       shared/data/redkitchen) and saves the final map's confirmed objects
       (all with --include-tentative) as GeoJSON. The engine takes semmapd's
       config file and --mapper.* flags (semmapd --help lists them).
-  semmapctl eval --gt GROUND_TRUTH.json --map MAP.geojson [--json] [--min-likelihood L]
-      Scores a map against ground-truth footprints (TP/FP, IoU, Hausdorff, CoM).
-      --min-likelihood scores only objects with likelihood >= L (default 0: all).
+  semmapctl eval --gt GROUND_TRUTH.json --map MAP.geojson [--json] [--min-likelihood L] [--include-tentative]
+      Scores a map's confirmed objects against ground-truth footprints (TP/FP,
+      IoU, Hausdorff, CoM; means over all matched same-label pairs, and over
+      the TPs). --min-likelihood scores only objects with likelihood >= L
+      (default 0: all); --include-tentative scores tentative objects too.
   semmapctl noise --in DETECTIONS.jsonl --out NOISY.jsonl [--profile default|heavy] [--drop P]
                   [--jitter PX] [--confuse P] [--hallucinate RATE] [--burst P] [--seed N]
                   [--width W] [--height H]
@@ -120,7 +122,7 @@ int runReplay(int raw_argc, char** raw_argv) {
 }
 
 int runEval(int argc, char** argv) {
-  auto args = parseArgs(argc, argv, 2, {"--gt", "--map", "--min-likelihood"}, {"--json"});
+  auto args = parseArgs(argc, argv, 2, {"--gt", "--map", "--min-likelihood"}, {"--json", "--include-tentative"});
   if (!args.ok()) return fail(args.status());
   if (!args->positional.empty()) return fail(Status::InvalidArgument("unexpected argument " + args->positional[0]));
   if (!args->options.count("--gt") || !args->options.count("--map")) {
@@ -134,6 +136,9 @@ int runEval(int argc, char** argv) {
     auto min = parseNumber(args->options["--min-likelihood"], "--min-likelihood");
     if (!min.ok()) return fail(min.status());
     std::erase_if(*map, [&](const storage::MapFeature& f) { return f.likelihood < *min; });
+  }
+  if (!args->flags.count("--include-tentative")) {  // what a server serves: confirmed objects
+    std::erase_if(*map, [](const storage::MapFeature& f) { return !f.confirmed; });
   }
   const tools::EvalResult result = tools::evaluate(*gt, *map, LabelPolicy::defaults());
   if (args->flags.count("--json")) {

@@ -195,8 +195,10 @@ class Mapper::FrameUpdate {
     ObjectShapes shapes = computeShapes(obs.points);
     if (shapes.footprint.size() < 3 || tooLargeFor(obs.label, shapes)) {
       // A line or a point has no footprint to associate; an object larger
-      // than its class can be is another's points under this label.
+      // than its class can be is another's points under this label. Neither
+      // is a miss, nor a flat object's box.
       pointless_detections_.push_back(obs.detection_index);
+      refused_detections_.insert(obs.detection_index);
       return;
     }
     std::vector<ObjectId> matches = matchesOf(obs, shapes.footprint);
@@ -267,6 +269,7 @@ class Mapper::FrameUpdate {
     std::set_union(merged.seen_apart.begin(), merged.seen_apart.end(), other.seen_apart.begin(),
                    other.seen_apart.end(), std::back_inserter(apart));
     std::erase(apart, merged.id);
+    std::erase(apart, other.id);
     merged.seen_apart = std::move(apart);
   }
 
@@ -287,6 +290,10 @@ class Mapper::FrameUpdate {
       if (!limit) continue;
       ObjectId survivor = id;
       for (ObjectId piece : piecesOf(*whole, frame_.detections[detection_index], *limit)) {
+        // What it has become so far must still fit with the next piece.
+        const MapObject& current = *map_.find(survivor);
+        const MapObject& next = *map_.find(piece);
+        if (apart(current, next) || !fitsTogether(current, next, *limit)) continue;
         survivor = join(survivor, piece);
       }
     }
@@ -321,8 +328,11 @@ class Mapper::FrameUpdate {
         const MapObject* a = map_.find(seen[i]);
         const MapObject* b = map_.find(seen[j]);
         if (!a || !b || !config_.labels.canAssociate(a->label, b->label)) continue;
-        const SizeLimit* limit = config_.labels.sizeLimit(a->label);
-        if (!limit || polygonDistance(a->shapes.footprint, b->shapes.footprint) > limit->max_extent_m) continue;
+        const SizeLimit* la = config_.labels.sizeLimit(a->label);
+        const SizeLimit* lb = config_.labels.sizeLimit(b->label);
+        if (!la && !lb) continue;
+        const double reach = std::max(la ? la->max_extent_m : 0.0, lb ? lb->max_extent_m : 0.0);
+        if (polygonDistance(a->shapes.footprint, b->shapes.footprint) > reach) continue;
         markApart(*a, b->id);
         markApart(*map_.find(seen[j]), seen[i]);
       }
@@ -390,7 +400,8 @@ class Mapper::FrameUpdate {
     const std::vector<std::size_t> pointless = std::move(pointless_detections_);
     pointless_detections_.clear();
     for (std::size_t i : pointless) {
-      const std::optional<Observation> flat = flatObservation(i);
+      const std::optional<Observation> flat =
+          refused_detections_.count(i) ? std::nullopt : flatObservation(i);
       if (flat) {
         associate(*flat);
       } else {
@@ -653,6 +664,7 @@ class Mapper::FrameUpdate {
   std::map<ObjectId, std::uint64_t> removed_;
   std::vector<std::size_t> pointless_detections_;  // indices of detections without an observation
   std::map<ObjectId, std::size_t> observed_by_;     // object -> the detection that observed it in this frame
+  std::set<std::size_t> refused_detections_;        // their points were no object of their class
 };
 
 StatusOr<FrameResult> Mapper::apply(const Frame& frame) {

@@ -1,6 +1,7 @@
 #include "support_planes.h"
 
 #include <algorithm>
+#include <cmath>
 
 namespace semmap::support {
 
@@ -24,14 +25,25 @@ std::optional<Polygon2> boxOnPlane(const Frame& frame, const PixelBox& box, doub
 PlaneSamples samplePlane(const Polygon2& quad, const Polygon2& footprint, double top_z, double step_m,
                          const std::function<bool(const Eigen::Vector3f&)>& accept) {
   PlaneSamples out;
-  if (quad.empty()) return out;
-  Point2 lo = quad.front(), hi = quad.front();
-  for (const Point2& c : quad) {
-    lo = {std::min(lo.x, c.x), std::min(lo.y, c.y)};
-    hi = {std::max(hi.x, c.x), std::max(hi.y, c.y)};
-  }
-  for (double x = lo.x + step_m / 2; x < hi.x; x += step_m) {
-    for (double y = lo.y + step_m / 2; y < hi.y; y += step_m) {
+  if (quad.empty() || footprint.empty()) return out;
+  // The grid spans where both polygons' bounds meet (a box near the horizon
+  // meets the plane over metres; the table is smaller).
+  auto bounds = [](const Polygon2& p) {
+    std::pair<Point2, Point2> b{p.front(), p.front()};
+    for (const Point2& c : p) {
+      b.first = {std::min(b.first.x, c.x), std::min(b.first.y, c.y)};
+      b.second = {std::max(b.second.x, c.x), std::max(b.second.y, c.y)};
+    }
+    return b;
+  };
+  const auto [qlo, qhi] = bounds(quad);
+  const auto [flo, fhi] = bounds(footprint);
+  // On the grid anchored at the quadrilateral's corner, from the first
+  // line inside the footprint's bounds.
+  auto first = [&](double q, double f) { return q + step_m / 2 + std::max(0.0, std::ceil((f - q) / step_m)) * step_m; };
+  const double hi_x = std::min(qhi.x, fhi.x), hi_y = std::min(qhi.y, fhi.y);
+  for (double x = first(qlo.x, flo.x); x < hi_x; x += step_m) {
+    for (double y = first(qlo.y, flo.y); y < hi_y; y += step_m) {
       if (!polygonContains(quad, {x, y}) || !polygonContains(footprint, {x, y})) continue;
       ++out.tested;
       const Eigen::Vector3f p(static_cast<float>(x), static_cast<float>(y), static_cast<float>(top_z));

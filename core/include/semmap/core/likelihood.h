@@ -98,7 +98,7 @@ class ExistenceHistory {
 // until it is deleted.
 class ExistenceBelief {
  public:
-  ExistenceBelief() = default;  // confirmed, probability 0.5: what older stores hold
+  ExistenceBelief() = default;  // confirmed, probability 0.5
   ExistenceBelief(double log_odds, bool confirmed) : log_odds_(log_odds), confirmed_(confirmed) {}
   // A new object before its first observation: tentative, birth_probability.
   static ExistenceBelief born(const LikelihoodConfig& config);

@@ -51,7 +51,9 @@ struct MapObject {
   double likelihood = 0.0;               // the paper's, of `existence`, with the class's scale
   ExistenceBelief belief;                // decides confirmation and deletion
   // Associable objects that another box observed in the same frame as this
-  // one: two objects for sure, never joined as pieces of one. Ascending.
+  // one: two objects for sure, never joined as pieces of one (an observation
+  // that covers both still merges them: association decides by overlap).
+  // Ascending; ids of objects deleted since may remain.
   std::vector<ObjectId> seen_apart;
   int merges_since_refinement = 0;       // refinement re-clusters after K merges
   std::uint64_t version = 0;             // bumped on every change
