@@ -567,9 +567,20 @@ void collectLeaves(const toml::table& table, const std::string& prefix, std::vec
   }
 }
 
+// Keys earlier releases had, with what replaced them.
+std::optional<std::string> removedKeyHint(const std::string& name) {
+  const std::string_view key = std::string_view(name).substr(name.rfind('.') + 1);
+  if (name.starts_with("mapper.existence.") && key == "min_observations") {
+    return "removed: the existence filter decides deletion now (mapper.existence.delete_below is an existence "
+           "probability, default 0.1; see detection_probability and semmapd --help)";
+  }
+  return std::nullopt;
+}
+
 Status unknownKey(const std::string& source, const Leaf& leaf) {
   const auto meant = closestName(leaf.name);
-  const std::string hint = meant ? "did you mean '" + *meant + "'? " + kSeeHelp : kSeeHelp;
+  const auto removed = removedKeyHint(leaf.name);
+  const std::string hint = removed ? *removed : meant ? "did you mean '" + *meant + "'? " + kSeeHelp : kSeeHelp;
   return Status::InvalidArgument(source + ": unknown key '" + leaf.name + "'" +
                                  parenthetical(lineOf(*leaf.node), hint));
 }
@@ -1056,6 +1067,7 @@ StatusOr<CommandLine> parseCommandLine(int argc, const char* const* argv) {
     }
     const std::optional<std::string> target = shortFlagTarget(name);
     if (name != "config" && !target && !isParamName(name)) {
+      if (const auto removed = removedKeyHint(name)) return Status::InvalidArgument(flag + ": " + *removed);
       const auto meant = closestName(name);
       return Status::InvalidArgument(flag + ": unknown flag (" + (meant ? "did you mean --" + *meant + "? " : "") +
                                      kSeeHelp + ")");

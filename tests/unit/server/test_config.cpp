@@ -473,6 +473,16 @@ TEST(ConfigValidate, BadValuesAreRejectedWithTheFieldNamed) {
 // ---------------------------------------------------------------------------
 // Per-class existence overrides
 
+TEST(ConfigErrors, AKeyOfAnEarlierReleaseSaysWhatReplacedIt) {
+  ServerConfig config;
+  const Status s = applyToml("[mapper.existence]\nmin_observations = 10\n", "old.toml", config);
+  EXPECT_EQ(s.code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(s.message()), HasSubstr("unknown key 'mapper.existence.min_observations'"));
+  EXPECT_THAT(std::string(s.message()), HasSubstr("removed: the existence filter decides deletion now"));
+  EXPECT_THAT(parseError({"--mapper.existence.per_class.Chair.min_observations=5"}),
+              HasSubstr("--mapper.existence.per_class.Chair.min_observations: removed: the existence filter"));
+}
+
 TEST(ConfigLabels, SizeLimitsNeedTwoPositiveNumbers) {
   ServerConfig config;
   const Status bad = applyToml("[labels]\nsize_limits = { Mug = [0.3] }\n", "semmapd.toml", config);
