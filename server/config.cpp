@@ -1171,6 +1171,49 @@ std::string helpText() {
   return out.str();
 }
 
+namespace {
+
+// The [labels] part of toToml(): the table as a file would give it, or a
+// comment when the built-in policy is in use.
+std::string labelsToml(const std::optional<LabelTable>& table) {
+  std::ostringstream out;
+  const auto list = [](const std::vector<std::string>& labels) {
+    std::string s = "[";
+    for (const std::string& l : labels) s += (s.size() > 1 ? ", " : "") + tomlString(l);
+    return s + "]";
+  };
+  if (!table) {
+    out << "# [labels]: the built-in label policy; a [labels] table (association_groups, synonyms,\n"
+           "# support_classes, size_limits; see semmapd --help) replaces it.\n";
+    return out.str();
+  }
+  const LabelTable& labels = *table;
+  std::string groups = "[";
+  for (const auto& group : labels.association_groups) groups += (groups.size() > 1 ? ", " : "") + list(group);
+  out << "\n[labels]\n"
+         "# labels that may merge into one object\n"
+         "association_groups = "
+      << groups
+      << "]\n"
+         "# classes whose points come from horizontal planes\n"
+         "support_classes = "
+      << list(labels.support_classes) << "\n";
+  if (!labels.synonyms.empty()) {
+    out << "\n[labels.synonyms]\n# a query term = the labels it finds\n";
+    for (const auto& [term, found] : labels.synonyms) out << tomlKey(term) << " = " << list(found) << "\n";
+  }
+  if (!labels.size_limits.empty()) {
+    out << "\n[labels.size_limits]\n# a label = [longest footprint side, height], m\n";
+    for (const auto& [label, limit] : labels.size_limits) {
+      out << tomlKey(label) << " = [" << formatValue(limit.max_extent_m) << ", " << formatValue(limit.max_height_m)
+          << "]\n";
+    }
+  }
+  return out.str();
+}
+
+}  // namespace
+
 std::string toToml(const ServerConfig& config) {
   std::ostringstream out;
   out << "# semmapd configuration: every parameter with its value (semmapd --print-config).\n"
@@ -1201,38 +1244,7 @@ std::string toToml(const ServerConfig& config) {
            "[mapper.existence].\n";
   }
 
-  const auto list = [](const std::vector<std::string>& labels) {
-    std::string s = "[";
-    for (const std::string& l : labels) s += (s.size() > 1 ? ", " : "") + tomlString(l);
-    return s + "]";
-  };
-  if (!config.label_table) {
-    out << "# [labels]: the built-in label policy; a [labels] table (association_groups, synonyms,\n"
-           "# support_classes, size_limits; see semmapd --help) replaces it.\n";
-    return out.str();
-  }
-  const LabelTable& labels = *config.label_table;
-  std::string groups = "[";
-  for (const auto& group : labels.association_groups) groups += (groups.size() > 1 ? ", " : "") + list(group);
-  out << "\n[labels]\n"
-         "# labels that may merge into one object\n"
-         "association_groups = "
-      << groups
-      << "]\n"
-         "# classes whose points come from horizontal planes\n"
-         "support_classes = "
-      << list(labels.support_classes) << "\n";
-  if (!labels.synonyms.empty()) {
-    out << "\n[labels.synonyms]\n# a query term = the labels it finds\n";
-    for (const auto& [term, found] : labels.synonyms) out << tomlKey(term) << " = " << list(found) << "\n";
-  }
-  if (!labels.size_limits.empty()) {
-    out << "\n[labels.size_limits]\n# a label = [longest footprint side, height], m\n";
-    for (const auto& [label, limit] : labels.size_limits) {
-      out << tomlKey(label) << " = [" << formatValue(limit.max_extent_m) << ", " << formatValue(limit.max_height_m)
-          << "]\n";
-    }
-  }
+  out << labelsToml(config.label_table);
   return out.str();
 }
 

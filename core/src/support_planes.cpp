@@ -3,6 +3,8 @@
 #include <algorithm>
 #include <cmath>
 
+#include "geometry_adapters.h"
+
 namespace semmap::support {
 
 std::optional<Polygon2> boxOnPlane(const Frame& frame, const PixelBox& box, double top_z, double max_range_m) {
@@ -28,19 +30,13 @@ PlaneSamples samplePlane(const Polygon2& quad, const Polygon2& footprint, double
   if (quad.empty() || footprint.empty()) return out;
   // The grid spans where both polygons' bounds meet (a box near the horizon
   // meets the plane over metres; the table is smaller).
-  auto bounds = [](const Polygon2& p) {
-    std::pair<Point2, Point2> b{p.front(), p.front()};
-    for (const Point2& c : p) {
-      b.first = {std::min(b.first.x, c.x), std::min(b.first.y, c.y)};
-      b.second = {std::max(b.second.x, c.x), std::max(b.second.y, c.y)};
-    }
-    return b;
-  };
-  const auto [qlo, qhi] = bounds(quad);
-  const auto [flo, fhi] = bounds(footprint);
+  const geo::Box qb = geo::envelope(quad), fb = geo::envelope(footprint);
+  const Point2 qlo = qb.min_corner(), qhi = qb.max_corner(), flo = fb.min_corner(), fhi = fb.max_corner();
   // On the grid anchored at the quadrilateral's corner, from the first
   // line inside the footprint's bounds.
-  auto first = [&](double q, double f) { return q + step_m / 2 + std::max(0.0, std::ceil((f - q) / step_m)) * step_m; };
+  auto first = [&](double start, double from) {
+    return start + step_m / 2 + std::max(0.0, std::ceil((from - start) / step_m)) * step_m;
+  };
   const double hi_x = std::min(qhi.x, fhi.x), hi_y = std::min(qhi.y, fhi.y);
   for (double x = first(qlo.x, flo.x); x < hi_x; x += step_m) {
     for (double y = first(qlo.y, flo.y); y < hi_y; y += step_m) {
