@@ -250,6 +250,7 @@ StatusOr<BenchReport> runFrameBench(const FrameBenchOptions& options) {
       std::cerr << "semmap-bench frame: plane-sample seed " << seed << "/" << options.seeds << " mapped\n";
     }
     MapperConfig exact = defaults;
+    exact.preprocess.outliers.enabled = true;  // the paper's stage, with PCL's exact rule
     exact.preprocess.outliers.statistic_cell_m = 0.0;
     StatusOr<std::vector<MapRun>> runs = mapAlternating({defaults, exact}, *dataset, total);
     if (!runs.ok()) return runs.status().withContext("exact outlier statistic");
@@ -265,7 +266,7 @@ StatusOr<BenchReport> runFrameBench(const FrameBenchOptions& options) {
                                         {"outlier_removal_ms", toJson(outliers_ms)},
                                         {"default_frame_ms", toJson(default_frame_ms)},
                                         {"default_outlier_removal_ms", toJson(default_outliers_ms)}};
-    extra_maps += "                   ours, exact outlier statistic: " + score.summary + "; frame median " +
+    extra_maps += "                   ours with outlier removal (exact statistic): " + score.summary + "; frame median " +
                   fixed(frame_ms.median, 2) + " ms, outlier removal " + fixed(outliers_ms.median, 2) +
                   " ms (the default, taking the frames in turn with it: " + fixed(default_frame_ms.median, 2) +
                   " ms, " + fixed(default_outliers_ms.median, 2) + " ms)\n";

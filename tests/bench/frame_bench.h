@@ -41,11 +41,12 @@ struct FrameBenchOptions {
   // seeds instead of the default (PlaneRemovalConfig::random_seed): how far
   // the mapping metrics move with the random subset alone, i.e. what a
   // change of one or two in TP or FP means. Only with ground truth. Then,
-  // at the default seed, ours with every point's own outlier statistic
-  // (OutlierRemovalConfig::statistic_cell_m 0, PCL's rule), taking every
-  // frame in turn with the default configuration: the map and frame time
-  // the default's 4 cm statistic cell trades against, both timed alike
-  // (in the timed run, each of ours' frames follows a reference frame).
+  // at the default seed, ours with the paper's statistical outlier removal
+  // on, every point its own statistic (OutlierRemovalConfig: enabled,
+  // statistic_cell_m 0, PCL's rule), taking every frame in turn with the
+  // default configuration: the map and frame time of the stage the
+  // default leaves out, both timed alike (in the timed run, each of ours'
+  // frames follows a reference frame).
   static constexpr std::size_t kDefaultSeeds = 4;
   std::size_t seeds = kDefaultSeeds;
 };

@@ -49,7 +49,7 @@ std::string usage() {
        "                     was started (semmapd sets GLIBC_TUNABLES of its own)\n"
        "  --seeds N          then map again (untimed) with plane-sample seeds 1..N, for the\n"
        "                     mapping metrics' spread (default 4; 0 = none), and with every\n"
-       "                     point's own outlier statistic (statistic_cell_m 0; N > 0 only)\n"
+       "                     outlier removal on, every point its own statistic (N > 0 only)\n"
        "\n"
        "ingest [--data DIR] [--frames N] [--streams LIST] [--window N] [--shared-map] [--semmapd PATH]\n"
        "  --frames N         frames per stream (default 50)\n"

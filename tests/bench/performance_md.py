@@ -358,13 +358,14 @@ def main():
             rows.append([f"ours, plane-sample seed {s['seed']}", s["objects"]] + eval_cells(s["eval"]))
         exact = get(frame, "maps", "ours_exact_outliers")
         if exact and exact.get("eval"):
-            rows.append(["ours, exact outlier statistic (`statistic_cell_m = 0`)", exact["objects"]] +
+            rows.append(["ours with outlier removal on, exact statistic (`outliers.enabled = true`, `statistic_cell_m = 0`)", exact["objects"]] +
                         eval_cells(exact["eval"]))
         w(table(["map", "objects", "TP", "FP", "polygon IoU", "Hausdorff m", "CoM m"], rows))
         w("")
         if exact:
-            w("The last row is ours at the default seed with every point's own outlier statistic (PCL's rule; "
-              "`mapper.preprocess.outliers.statistic_cell_m = 0`) instead of the default's one per 4 cm cell, mapped "
+            w("The last row is ours at the default seed with the paper's statistical outlier removal on, every "
+              "point its own statistic (PCL's rule; `mapper.preprocess.outliers.enabled = true`, `statistic_cell_m = 0`; "
+              "the default leaves the stage out, docs/MAP_QUALITY.md says why), mapped "
               "after the timed run with a default mapper taking every frame in turn (the order swapped every other "
               f"frame): frame median {f(exact['frame_ms']['median'])} ms against the default's "
               f"{f(get(exact, 'default_frame_ms', 'median'))} ms, outlier removal "

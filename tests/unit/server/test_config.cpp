@@ -128,7 +128,7 @@ TEST(ConfigDefaults, EqualTheNamedConstants) {
   EXPECT_EQ(planes.min_piece_points, PlaneRemovalConfig::kDefaultMinPiecePoints);
   EXPECT_EQ(planes.min_piece_width_m, PlaneRemovalConfig::kDefaultMinPieceWidthM);
   EXPECT_EQ(planes.min_piece_fill, PlaneRemovalConfig::kDefaultMinPieceFill);
-  EXPECT_TRUE(m.preprocess.outliers.enabled);
+  EXPECT_EQ(m.preprocess.outliers.enabled, OutlierRemovalConfig::kDefaultEnabled);
   EXPECT_EQ(m.preprocess.outliers.mean_k, OutlierRemovalConfig::kDefaultMeanK);
   EXPECT_EQ(m.preprocess.outliers.stddev_mul, OutlierRemovalConfig::kDefaultStddevMul);
   EXPECT_EQ(m.clustering.tolerance_m, ClusterConfig::kDefaultToleranceM);
@@ -170,7 +170,7 @@ TEST(ConfigTable, ListsTheDefaultsAsTheHelpShowsThem) {
   EXPECT_EQ(valueOf(defaults, "server.grpc_address"), "\"127.0.0.1:50051\"");
   EXPECT_EQ(valueOf(defaults, "server.max_message_bytes"), std::to_string(ServerConfig::kDefaultMaxMessageBytes));
   EXPECT_EQ(valueOf(defaults, "mapper.existence.window_size"), "30");
-  EXPECT_EQ(valueOf(defaults, "mapper.preprocess.outliers.enabled"), "true");
+  EXPECT_EQ(valueOf(defaults, "mapper.preprocess.outliers.enabled"), "false");
   EXPECT_EQ(valueOf(defaults, "mapper.limits.rigid_tolerance"), "0.001");
   EXPECT_EQ(valueOf(defaults, "server.keepalive_time_s"), "30.0") << "a NUM always reads back as a float";
 }
@@ -235,7 +235,7 @@ voxel_leaf_m = 1          # an integer is a fine number
 planes.max_planes = 3
 
 [mapper.preprocess.outliers]
-enabled = false
+enabled = true
 )",
                              "semmapd.toml", config);
   ASSERT_TRUE(s.ok()) << s;
@@ -243,7 +243,7 @@ enabled = false
   EXPECT_EQ(config.queue_capacity, 4u);
   EXPECT_EQ(config.mapper.preprocess.voxel_leaf_m, 1.0);
   EXPECT_EQ(config.mapper.preprocess.planes.max_planes, 3);
-  EXPECT_FALSE(config.mapper.preprocess.outliers.enabled);
+  EXPECT_TRUE(config.mapper.preprocess.outliers.enabled);
   EXPECT_EQ(config.mapper.clustering.min_points, 40);
   EXPECT_EQ(config.on.max_gap_m, 0.2);
   EXPECT_EQ(config.log_level, ServerConfig::kDefaultLogLevel) << "keys the file leaves out keep their value";

@@ -66,23 +66,20 @@ struct PlaneRemovalConfig {
 };
 
 struct OutlierRemovalConfig {
-  // PCL StatisticalOutlierRemoval tutorial values. With statistic_cell_m 0
-  // the filter decides what PCL's does (exact mean k-NN distance of every
-  // point, on a hash grid).
+  // Off by default: at 2 cm voxels the k-NN rule (PCL's tutorial values,
+  // 50 / 1 sigma) removes surface edges, whose voxels have fewer close
+  // neighbours, and every footprint shrinks by up to a voxel. Strays are
+  // dropped anyway by the clusters' minimum size and, in a map, by the
+  // voxels' multi-view evidence. Measurements: docs/MAP_QUALITY.md.
+  static constexpr bool kDefaultEnabled = false;
   static constexpr int kDefaultMeanK = 50;
   static constexpr double kDefaultStddevMul = 1.0;
   // The points of one cell of this edge (on a grid from the map origin)
-  // share the mean k-NN distance of the first of them: a point's statistic
-  // is taken at 4 cm (two voxel leaves), where a surface's hardly changes,
-  // and a stray point, usually alone in its cell, keeps its own. Issue 7: the
-  // exact statistic was the largest stage of a frame. Measured on
-  // redkitchen (500 frames, plane-sample seeds 12345 and 1-4, semmapctl
-  // eval): 0.04 m gives TP 8-9, FP 12-15, polygon IoU 0.698-0.717,
-  // Hausdorff 0.085-0.096 m, CoM 0.028-0.033 m, outlier removal 3.2-3.3 ms
-  // a frame; 0 (exact) TP 8-9, FP 12-15, IoU 0.676-0.730, Hausdorff
-  // 0.083-0.103 m, CoM 0.026-0.034 m, 6.3-7.3 ms (alternating runs).
+  // share the mean k-NN distance of the first of them: a surface's statistic
+  // hardly changes within 4 cm (two voxel leaves), and a stray point, usually
+  // alone in its cell, keeps its own. Speed vs. exact: docs/PERFORMANCE.md.
   static constexpr double kDefaultStatisticCellM = 0.04;
-  bool enabled = true;
+  bool enabled = kDefaultEnabled;
   int mean_k = kDefaultMeanK;
   double stddev_mul = kDefaultStddevMul;
   double statistic_cell_m = kDefaultStatisticCellM;  // 0: every point its own statistic (exact, as PCL)
