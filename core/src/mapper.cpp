@@ -192,7 +192,7 @@ class Mapper::FrameUpdate {
       pointless_detections_.push_back(obs.detection_index);
       return;
     }
-    ObjectShapes shapes = computeShapes(obs.points);
+    ObjectShapes shapes = computeShapes(obs.points, kVoxelHullInsetPerLeaf * config_.preprocess.voxel_leaf_m);
     if (shapes.footprint.size() < 3 || tooLargeFor(obs.label, shapes)) {
       // A line or a point has no footprint to associate; an object larger
       // than its class can be is another's points under this label. Neither
@@ -499,7 +499,8 @@ class Mapper::FrameUpdate {
 
  private:
   ObjectShapes shapesOf(const EvidenceCloud& cloud) const {
-    return computeShapes(shapePoints(cloud, config_.evidence));
+    return computeShapes(shapePoints(cloud, config_.evidence),
+                         kVoxelHullInsetPerLeaf * config_.association.merge_voxel_leaf_m);
   }
 
   // The observation of a flat object under detection `index`: the plane

@@ -6,9 +6,9 @@ set(SEMMAP_SHARED_DATA_DIR "${PROJECT_SOURCE_DIR}/../shared/data" CACHE PATH "Fo
 set(integration_defs
   SEMMAP_SHARED_DATA_DIR="${SEMMAP_SHARED_DATA_DIR}"
   SEMMAP_SAMPLE_DIR="${PROJECT_SOURCE_DIR}/tests/data/redkitchen-sample"
-  SEMMAP_REDKITCHEN_MIN_TP=8
-  SEMMAP_REDKITCHEN_NOISY_MIN_TP=7
-  SEMMAP_MOSD_MIN_MEAN_IOU=0.58)
+  SEMMAP_REDKITCHEN_MIN_TP=11
+  SEMMAP_REDKITCHEN_NOISY_MIN_TP=11
+  SEMMAP_MOSD_MIN_MEAN_IOU=0.80)
 
 add_executable(semmap_test_redkitchen test_redkitchen.cpp)
 target_link_libraries(semmap_test_redkitchen PRIVATE semmap::tools GTest::gtest_main semmap_warnings)

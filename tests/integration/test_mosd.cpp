@@ -73,7 +73,8 @@ SceneScore scoreScene(const std::string& name) {
     for (const auto& p : gt["objects"][obs.detection_index]["footprint"]) {
       truth.push_back({p[0].get<double>(), p[1].get<double>()});
     }
-    score.iou[obs.detection_index] = intersectionOverUnion(computeShapes(obs.points).footprint, truth);
+    const ObjectShapes shapes = computeShapes(obs.points, kVoxelHullInsetPerLeaf * config.preprocess.voxel_leaf_m);
+    score.iou[obs.detection_index] = intersectionOverUnion(shapes.footprint, truth);
   }
   return score;
 }
@@ -103,7 +104,7 @@ TEST(Mosd, FootprintsMatchGroundTruth) {
   // Regression floors, below the figures in the README: partly hidden and
   // very flat objects (a 2 cm voxel is a third of their height) score low.
   EXPECT_GE(mean, SEMMAP_MOSD_MIN_MEAN_IOU);
-  EXPECT_GE(good, 22);
+  EXPECT_GE(good, 28);
   EXPECT_LE(missed, 1);
 }
 

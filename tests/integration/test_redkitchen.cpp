@@ -67,8 +67,8 @@ TEST(RedkitchenSample, ReplayBuildsAScoredMap) {
   EXPECT_EQ(r.summary.rejected, 0u) << r.summary.first_error;
   EXPECT_GT(r.objects, 5u);
   // A sparse sample (every 8th frame) still finds most well-observed objects
-  // (8 of 16 when this floor was set), the table among them.
-  EXPECT_GE(r.eval.tp, 6) << tools::evalToTable(r.eval);
+  // (13 of 16 when this floor was set), the table among them.
+  EXPECT_GE(r.eval.tp, 11) << tools::evalToTable(r.eval);
   EXPECT_TRUE(matchOf(r.eval, "table_1").has_value()) << tools::evalToTable(r.eval);
 }
 
@@ -129,11 +129,11 @@ TEST(RedkitchenFull, ReplayEvalAndQueries) {
   // (headline: over all matched pairs; beside it over the TPs only); the
   // issue's goals (TP >= 14, IoU >= 0.65, ...) are tracked there.
   EXPECT_GE(r.eval.tp, SEMMAP_REDKITCHEN_MIN_TP) << tools::evalToTable(r.eval);
-  EXPECT_LE(r.eval.fp, 12) << tools::evalToTable(r.eval);
-  EXPECT_GE(r.eval.polygon.iou.mean, 0.57);
-  EXPECT_LE(r.eval.polygon.hausdorff_m.mean, 0.16);
-  EXPECT_LE(r.eval.polygon.com_m.mean, 0.075);
-  EXPECT_GE(r.eval.polygon_tp.iou.mean, 0.65);
+  EXPECT_LE(r.eval.fp, 6) << tools::evalToTable(r.eval);
+  EXPECT_GE(r.eval.polygon.iou.mean, 0.62);
+  EXPECT_LE(r.eval.polygon.hausdorff_m.mean, 0.13);
+  EXPECT_LE(r.eval.polygon.com_m.mean, 0.06);
+  EXPECT_GE(r.eval.polygon_tp.iou.mean, 0.68);
   expectKitchenQueries(r);
   expectTheTwoScreensApart(r.eval);
   // mug_1 took table points in frames whose RANSAC missed the table (the
@@ -153,7 +153,7 @@ TEST(RedkitchenFull, NoisyDetectorStillGivesAUsableMap) {
   const RunResult r = replayAndScore(dir, &noise);
   EXPECT_EQ(r.summary.rejected, 0u) << r.summary.first_error;
   EXPECT_GE(r.eval.tp, SEMMAP_REDKITCHEN_NOISY_MIN_TP) << tools::evalToTable(r.eval);
-  EXPECT_GE(r.eval.polygon.iou.mean, 0.55);
+  EXPECT_GE(r.eval.polygon.iou.mean, 0.60);
 }
 
 TEST(RedkitchenFull, HeavyNoiseServesFewGhosts) {
@@ -167,8 +167,8 @@ TEST(RedkitchenFull, HeavyNoiseServesFewGhosts) {
   ASSERT_TRUE(noise.ok()) << noise.status();
   const RunResult r = replayAndScore(dir, &*noise);
   EXPECT_EQ(r.summary.rejected, 0u) << r.summary.first_error;
-  EXPECT_LE(r.eval.fp, 15) << tools::evalToTable(r.eval);
-  EXPECT_GE(r.eval.tp, 4) << tools::evalToTable(r.eval);
+  EXPECT_LE(r.eval.fp, 6) << tools::evalToTable(r.eval);
+  EXPECT_GE(r.eval.tp, 11) << tools::evalToTable(r.eval);
   std::size_t tentative = 0;
   for (const auto& [id, o] : r.map.objects()) tentative += o.belief.confirmed() ? 0 : 1;
   EXPECT_EQ(r.objects - tentative, static_cast<std::size_t>(r.eval.tp + r.eval.fp)) << "eval scores confirmed objects";

@@ -4,9 +4,13 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <Eigen/Geometry>
 #include <cmath>
+#include <random>
 
 #include "semmap/core/assignment.h"
+#include "semmap/core/cloud_filters.h"
+#include "semmap/core/geometry2d.h"
 #include "semmap/core/preprocess.h"
 #include "semmap/core/segmentation.h"
 #include "semmap/core/shapes.h"
@@ -203,6 +207,52 @@ TEST(ComputeShapes, OfARotatedBoxsSurfacePoints) {
   EXPECT_NEAR(s.centroid_3d.z(), 0.25, 1e-4);
   EXPECT_NEAR(s.z_min_m, 0.0, 1e-6);
   EXPECT_NEAR(s.z_max_m, 0.5, 1e-6);
+}
+
+// Where kVoxelHullInsetPerLeaf comes from: dense uniform samples (one per
+// 2 mm square) of flat rectangles and discs of 5-40 cm at random angles and
+// grid offsets, voxelized at 2 cm. The hull of the voxel centroids misses
+// 0.11 leaf of outline all round on the rectangles, 0.21 on the discs; grown
+// by their mean it has the surfaces' area to 1 % on average, and each family's is
+// closer to it than the plain hull.
+TEST(ComputeShapes, GrownHullOfVoxelCentroidsHasTheSurfacesArea) {
+  constexpr double kLeafM = 0.02, kSpacingM = 0.002;
+  std::mt19937 random(7);
+  auto uniform = [&](double lo, double hi) { return std::uniform_real_distribution<double>(lo, hi)(random); };
+  double plain_error[2] = {0.0, 0.0}, grown_error[2] = {0.0, 0.0};  // rectangles, discs
+  constexpr int kShapes = 100;
+  for (int n = 0; n < kShapes; ++n) {
+    const bool disc = n % 2 == 1;
+    const double a = uniform(0.05, 0.4), b = disc ? a : uniform(0.05, 0.4), yaw = uniform(0.0, kPi);
+    const double area = disc ? kPi * a * a / 4 : a * b;
+    const Eigen::Vector2d origin(uniform(0.0, 1.0), uniform(0.0, 1.0));
+    Cloud dense;
+    while (dense.size() < static_cast<std::size_t>(area / (kSpacingM * kSpacingM))) {
+      const double u = uniform(-a / 2, a / 2), v = uniform(-b / 2, b / 2);
+      if (disc && u * u + v * v > a * a / 4) continue;
+      const Eigen::Vector2d p = origin + Eigen::Rotation2Dd(yaw) * Eigen::Vector2d(u, v);
+      dense.emplace_back(static_cast<float>(p.x()), static_cast<float>(p.y()), 0.0f);
+    }
+    const Cloud voxels = voxelDownsample(dense, kLeafM);
+    plain_error[disc] += (polygonArea(computeShapes(voxels).footprint) / area - 1.0) / (kShapes / 2);
+    grown_error[disc] +=
+        (polygonArea(computeShapes(voxels, kVoxelHullInsetPerLeaf * kLeafM).footprint) / area - 1.0) / (kShapes / 2);
+  }
+  for (int disc : {0, 1}) {
+    EXPECT_LT(plain_error[disc], -0.03) << (disc ? "discs" : "rectangles") << ": the plain hull is too small";
+    EXPECT_LT(std::abs(grown_error[disc]), std::abs(plain_error[disc])) << (disc ? "discs" : "rectangles");
+  }
+  EXPECT_NEAR((grown_error[0] + grown_error[1]) / 2, 0.0, 0.01) << grown_error[0] << " " << grown_error[1];
+}
+
+TEST(ComputeShapes, GrowingMovesEveryEdgeOutByTheMargin) {
+  const Cloud square = {{0.0f, 0.0f, 0.0f}, {1.0f, 0.0f, 0.0f}, {1.0f, 1.0f, 0.0f}, {0.0f, 1.0f, 0.0f}};
+  const ObjectShapes s = computeShapes(square, 0.1);
+  EXPECT_NEAR(s.obb.length_m, 1.2, 1e-9);
+  EXPECT_NEAR(s.obb.width_m, 1.2, 1e-9);
+  EXPECT_NEAR(polygonArea(s.footprint), 1.0 + 4 * 0.1 + kPi * 0.01, 0.001) << "rounded corners";
+  EXPECT_NEAR(s.centroid_2d.x, 0.5, 1e-9);
+  EXPECT_EQ(computeShapes(square, 0.0).footprint.size(), 4u);
 }
 
 TEST(ComputeShapes, EmptyCloudGivesEmptyShapes) {

@@ -21,7 +21,17 @@ struct ObjectShapes {
   std::size_t point_count = 0;
 };
 
-// All representations of `points` (map frame). Empty input gives empty shapes.
-ObjectShapes computeShapes(const Cloud& points);
+// Voxel centroids lie inside the surface they sample, so the convex hull of
+// a voxelized cloud is too small all round: by 0.11 leaf for dense samples
+// of rectangles of 5-40 cm at any angle and grid offset, 0.21 for discs;
+// this is their mean (ComputeShapes.GrownHullOfVoxelCentroidsHasTheSurfacesArea).
+// A geometric property of voxelization, not a value tuned on a data set.
+inline constexpr double kVoxelHullInsetPerLeaf = 0.16;
+
+// All representations of `points` (map frame). The footprint is their convex
+// hull grown by footprint_margin_m (Minkowski sum with a disc; for voxel
+// centroids of leaf v, kVoxelHullInsetPerLeaf * v); the OBB and centroid are
+// the grown footprint's. Empty input gives empty shapes.
+ObjectShapes computeShapes(const Cloud& points, double footprint_margin_m = 0.0);
 
 }  // namespace semmap
