@@ -1,5 +1,9 @@
 #include "config.h"
 
+#include <arpa/inet.h>
+#include <netdb.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
 #include <toml++/toml.h>
 
 #include <algorithm>
@@ -808,12 +812,30 @@ Status checkNonZero(std::size_t value, const char* key) {
   return Status::InvalidArgument(std::string(key) + " must be > 0");
 }
 
+bool isLoopbackAddress(const sockaddr* address) {
+  if (address->sa_family == AF_INET) {
+    return (ntohl(reinterpret_cast<const sockaddr_in*>(address)->sin_addr.s_addr) >> 24) == 127;
+  }
+  if (address->sa_family != AF_INET6) return false;
+  const in6_addr& a = reinterpret_cast<const sockaddr_in6*>(address)->sin6_addr;
+  return IN6_IS_ADDR_LOOPBACK(&a) || (IN6_IS_ADDR_V4MAPPED(&a) && a.s6_addr[12] == 127);
+}
+
 // The host part of a checked HOST:PORT: loopback means only this machine
-// can connect.
+// can connect, i.e. every address the host resolves to is a loopback one
+// (a name such as "127.example.org" is not, whatever its text says).
 bool isLoopback(const std::string& address) {
   std::string host = address.substr(0, address.rfind(':'));
   if (host.size() >= 2 && host.front() == '[') host = host.substr(1, host.size() - 2);
-  return host == "localhost" || host == "::1" || host.starts_with("127.");
+  addrinfo hints{};
+  hints.ai_family = AF_UNSPEC;
+  hints.ai_socktype = SOCK_STREAM;
+  addrinfo* found = nullptr;
+  if (host.empty() || getaddrinfo(host.c_str(), nullptr, &hints, &found) != 0) return false;
+  bool loopback = found != nullptr;
+  for (const addrinfo* a = found; a != nullptr; a = a->ai_next) loopback = loopback && isLoopbackAddress(a->ai_addr);
+  freeaddrinfo(found);
+  return loopback;
 }
 
 Status checkTls(const TlsConfig& tls) {

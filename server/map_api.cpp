@@ -169,8 +169,13 @@ Status MapApi::getMap(const v1::GetMapRequest& request, v1::MapInfo* response) c
 }
 
 Status MapApi::deleteMap(const v1::DeleteMapRequest& request) const {
-  SEMMAP_ASSIGN_OR_RETURN(const std::string name, mapNameFromProto(request.name(), config_.default_map));
-  return maps_.remove(name);
+  // Elsewhere an empty name means the default map; deleting it takes a name.
+  if (request.name().empty()) {
+    return Status::InvalidArgument("DeleteMap needs the map's name (to delete the default map, name it: '" +
+                                   config_.default_map + "')");
+  }
+  SEMMAP_RETURN_IF_ERROR(validateMapName(request.name()));
+  return maps_.remove(request.name());
 }
 
 Status MapApi::exportMap(const v1::ExportMapRequest& request, v1::ExportMapResponse* response) const {

@@ -11,6 +11,9 @@ Status validateMapName(const std::string& name) {
     return Status::InvalidArgument("map name must have 1 to " + std::to_string(kMaxMapNameLength) +
                                    " characters (got " + std::to_string(name.size()) + ")");
   }
+  if (name == "." || name == "..") {
+    return Status::InvalidArgument("map names '.' and '..' cannot be reached in HTTP paths; choose another name");
+  }
   for (char c : name) {
     const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' ||
                     c == '-' || c == '.';

@@ -14,7 +14,8 @@ namespace semmap::server {
 
 inline constexpr std::size_t kMaxMapNameLength = 64;
 
-// 1-64 characters of [A-Za-z0-9_.-]: names appear in URLs, logs and files.
+// 1-64 characters of [A-Za-z0-9_.-], not "." or "..": names appear in URLs,
+// logs and files.
 Status validateMapName(const std::string& name);
 
 struct MapRegistryLimits {

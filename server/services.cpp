@@ -105,9 +105,12 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
     StatusOr<std::string> map_name = mapNameFromProto(wire.map(), context_.config.default_map);
     if (!map_name.ok()) return answerAndReadNext(std::move(reply), map_name.status());
     reply.set_map(*map_name);
-    StatusOr<std::shared_ptr<LiveMap>> map = context_.maps.getOrCreateForIngest(*map_name);
-    if (!map.ok()) return answerAndReadNext(std::move(reply), map.status());
-    StatusOr<Frame> frame = frameFromProto(wire, (*map)->config().limits);
+    // Decoded first: a refused frame must not create its map (every map has
+    // the server's engine configuration).
+    StatusOr<Frame> frame = frameFromProto(wire, context_.config.mapper.limits);
+    StatusOr<std::shared_ptr<LiveMap>> map =
+        frame.ok() ? context_.maps.getOrCreateForIngest(*map_name) : context_.maps.get(*map_name);
+    if (!map.ok()) return answerAndReadNext(std::move(reply), frame.ok() ? map.status() : frame.status());
     FrameJob job;
     if (frame.ok()) {
       job.frame = std::move(*frame);

@@ -32,6 +32,8 @@ Status validateFrame(const Frame& frame, const FrameLimits& limits) {
     return Status::InvalidArgument(at + ": robot_id is longer than " + std::to_string(limits.max_label_length) +
                                    " bytes (mapper.limits.max_label_length)");
   }
+  // Objects store when they were first and last seen: a time must be one.
+  if (!finite(frame.timestamp_s)) return Status::InvalidArgument(at + ": timestamp_s must be finite seconds");
   const PinholeIntrinsics& k = frame.intrinsics;
   if (k.width <= 0 || k.height <= 0 || k.width > limits.max_image_side || k.height > limits.max_image_side) {
     return Status::InvalidArgument(at + ": intrinsics size " + std::to_string(k.width) + "x" +

@@ -274,6 +274,15 @@ TEST_F(Server, ErrorsCarryTheRightCodeAndAMessageThatNamesTheProblem) {
   EXPECT_EQ(bad_name.status().code(), StatusCode::kInvalidArgument);
   EXPECT_THAT(bad_name.status().message(), HasSubstr("letters, digits"));
   EXPECT_EQ(client_->deleteMap("never-created").code(), StatusCode::kNotFound);
+  const Status unnamed = client_->deleteMap("");
+  EXPECT_EQ(unnamed.code(), StatusCode::kInvalidArgument) << "an empty name must not delete the default map";
+  EXPECT_THAT(unnamed.message(), HasSubstr("name"));
+  EXPECT_TRUE(client_->getMap("default").ok());
+  for (const char* unreachable : {".", ".."}) {
+    const auto dots = client_->createMap(unreachable);
+    EXPECT_EQ(dots.status().code(), StatusCode::kInvalidArgument) << unreachable;
+    EXPECT_THAT(dots.status().message(), HasSubstr("'.' and '..'")) << unreachable;
+  }
 
   v1::WatchRequest future;
   future.set_after_map_version(99);
@@ -337,6 +346,31 @@ TEST_F(Server, UnknownMapsAndTooManyMapsAreRefusedWhenConfigured) {
   EXPECT_EQ(maps->maps_size(), 2);
 }
 
+// A refused frame for a map that does not exist yet creates nothing: no
+// map, none in the database, none counted against server.max_maps.
+TEST_F(Server, ARefusedFrameCreatesNoMap) {
+  startServer({"--server.max_maps=2"});
+  const KitchenScene k;
+  std::vector<v1::Frame> frames = k.frames(3, "", "robot-a", 1);
+  frames[0].set_map("attic");
+  frames[0].set_t_map_camera(0, std::nan(""));
+  frames[1].set_map("cellar");
+  frames[1].set_timestamp_s(std::nan(""));
+  frames[2].set_map("garage");
+  const auto replies = ingest(frames);
+  ASSERT_EQ(replies.size(), 3u);
+  EXPECT_EQ(replies.at(1).status().code(), v1::FrameStatus::INVALID_ARGUMENT);
+  EXPECT_THAT(replies.at(1).status().message(), HasSubstr("T_map_camera contains NaN"));
+  EXPECT_EQ(replies.at(2).status().code(), v1::FrameStatus::INVALID_ARGUMENT);
+  EXPECT_THAT(replies.at(2).status().message(), HasSubstr("timestamp_s"));
+  EXPECT_EQ(replies.at(3).status().code(), v1::FrameStatus::OK) << "the refused frames took no place of max_maps";
+  auto maps = client_->listMaps();
+  ASSERT_TRUE(maps.ok());
+  std::vector<std::string> names;
+  for (const v1::MapInfo& m : maps->maps()) names.push_back(m.name());
+  EXPECT_THAT(names, ::testing::ElementsAre("default", "garage"));
+}
+
 // Every kind of bad frame is refused with INVALID_ARGUMENT naming the field,
 // a stream cut off halfway does no harm, and afterwards the map is exactly
 // what the good frames made it.
@@ -361,6 +395,9 @@ TEST_F(Server, BadInputOfEveryKindIsRefusedAndTheMapStaysAsItWas) {
   variant("T_map_camera contains NaN or inf",
           [](v1::Frame& f) { f.set_t_map_camera(3, std::numeric_limits<double>::infinity()); });
   variant("rotation is not rigid", [](v1::Frame& f) { f.set_t_map_camera(0, 2.0); });
+  variant("timestamp_s must be finite", [](v1::Frame& f) { f.set_timestamp_s(std::nan("")); });
+  variant("timestamp_s must be finite",
+          [](v1::Frame& f) { f.set_timestamp_s(-std::numeric_limits<double>::infinity()); });
   variant("last row must be [0 0 0 1]", [](v1::Frame& f) { f.set_t_map_camera(12, 1.0); });
   variant("t_map_camera", [](v1::Frame& f) { f.mutable_t_map_camera()->RemoveLast(); });
   variant("fx, fy must be finite and > 0", [](v1::Frame& f) { f.mutable_intrinsics()->set_fx(std::nan("")); });

@@ -80,6 +80,18 @@ TEST(ValidateFrame, RejectsNaNPose) {
   expectRejected(f, "T_map_camera contains NaN");
 }
 
+TEST(ValidateFrame, RejectsATimestampThatIsNoTime) {
+  for (const double t : {std::numeric_limits<double>::quiet_NaN(), std::numeric_limits<double>::infinity(),
+                         -std::numeric_limits<double>::infinity()}) {
+    Frame f = goodFrame();
+    f.timestamp_s = t;
+    expectRejected(f, "timestamp_s must be finite");
+  }
+  Frame zero = goodFrame();
+  zero.timestamp_s = 0.0;  // replays of data sets start at 0
+  EXPECT_TRUE(validateFrame(zero).ok());
+}
+
 TEST(ValidateFrame, RejectsNonRigidRotation) {
   Frame f = goodFrame();
   f.T_map_camera(0, 0) = 2.0;  // a scale, not a rotation

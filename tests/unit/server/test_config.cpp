@@ -766,6 +766,9 @@ TEST(ConfigAuth, WithoutTokensOnlyLoopbackIsServedUnlessAllowed) {
   EXPECT_THAT(parseError({"--grpc", "0.0.0.0:50051"}),
               HasSubstr("server.grpc_address: 0.0.0.0:50051 is reachable from other machines, and no [auth.tokens]"));
   EXPECT_THAT(parseError({"--http", "[::]:8080"}), HasSubstr("server.http_address: [::]:8080"));
+  // Loopback is what the host resolves to, not how its text starts.
+  EXPECT_THAT(parseError({"--grpc", "127.attacker.invalid:50051"}),
+              HasSubstr("127.attacker.invalid:50051 is reachable from other machines"));
   EXPECT_FALSE(parse({"--grpc", "0.0.0.0:50051", "--http", "off"}).ok());
   EXPECT_TRUE(parse({"--grpc", "127.0.0.1:50051", "--http", "off"}).ok());
   EXPECT_TRUE(parse({"--grpc", "0.0.0.0:50051", "--http", "0.0.0.0:8080", "--auth.allow_insecure_remote=true"}).ok());
