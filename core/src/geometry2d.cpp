@@ -177,6 +177,13 @@ double polygonArea(const Polygon2& polygon) {
   return std::abs(bg::area(toBg(polygon)));
 }
 
+bool polygonIsSimple(const Polygon2& polygon) {
+  if (polygon.size() < 3) return false;
+  // is_valid, not is_simple: Boost's is_simple does not test areal
+  // geometries for crossing edges.
+  return bg::is_valid(toBg(polygon));
+}
+
 Point2 polygonCentroid(const Polygon2& polygon) {
   if (polygon.empty()) return {};
   if (polygonArea(polygon) > 1e-12) {

@@ -152,6 +152,10 @@ Status ObjectFilter::validate() const {
         if (!finitePoint(p)) return Status::InvalidArgument("filter: region polygon has a NaN or inf vertex");
       }
       if (polygonArea(*polygon) <= 0.0) return Status::InvalidArgument("filter: region polygon has no area");
+      if (!polygonIsSimple(*polygon)) {
+        return Status::InvalidArgument(
+            "filter: region polygon is not simple (its edges cross or touch); give its outline once, in order");
+      }
     } else {
       const auto& c = std::get<CircleRegion>(*region);
       if (!finitePoint(c.center) || !std::isfinite(c.radius_m) || c.radius_m < 0.0) {

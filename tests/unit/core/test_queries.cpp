@@ -231,7 +231,7 @@ TEST(OnPairs, AnObjectMostlyOverTheEdgeIsNotOn) {
 
 TEST_F(KitchenMap, InvalidFiltersReturnInvalidArgument) {
   const double nan = std::numeric_limits<double>::quiet_NaN();
-  std::vector<ObjectFilter> bad(8);
+  std::vector<ObjectFilter> bad(10);
   bad[0].labels = {""};
   bad[1].labels = {"Mug", "   "};
   bad[2].min_likelihood = 1.5;
@@ -240,6 +240,11 @@ TEST_F(KitchenMap, InvalidFiltersReturnInvalidArgument) {
   bad[5].region = Polygon2{{0, 0}, {1, 1}};
   bad[6].region = Polygon2{{0, 0}, {1, 1}, {2, 2}};  // no area
   bad[7].region = CircleRegion{{0, 0}, -1.0};
+  // A pentagram, and a bow tie: their edges cross (the proto asks for a simple polygon).
+  Polygon2 pentagram;
+  for (int k = 0; k < 5; ++k) pentagram.push_back({std::cos(k * 4 * M_PI / 5), std::sin(k * 4 * M_PI / 5)});
+  bad[8].region = pentagram;
+  bad[9].region = Polygon2{{0, 0}, {2, 2}, {2, 0}, {0, 2}};
   for (std::size_t i = 0; i < bad.size(); ++i) {
     const StatusOr<std::vector<ObjectId>> r = findObjects(map_, labels_, bad[i]);
     ASSERT_FALSE(r.ok()) << "filter " << i;
@@ -249,6 +254,17 @@ TEST_F(KitchenMap, InvalidFiltersReturnInvalidArgument) {
     EXPECT_FALSE(nearPairs(map_, labels_, {}, bad[i], 1.0).ok()) << "filter " << i;
     EXPECT_FALSE(onPairs(map_, labels_, bad[i], {}).ok()) << "filter " << i;
   }
+}
+
+TEST_F(KitchenMap, SimplePolygonsOfEitherOrientationAreRegions) {
+  ObjectFilter ccw, cw;
+  ccw.region = Polygon2{{-10, -10}, {10, -10}, {10, 10}, {0, 12}, {-10, 10}};
+  cw.region = Polygon2{{-10, 10}, {0, 12}, {10, 10}, {10, -10}, {-10, -10}};
+  const StatusOr<std::vector<ObjectId>> a = findObjects(map_, labels_, ccw), b = findObjects(map_, labels_, cw);
+  ASSERT_TRUE(a.ok()) << a.status();
+  ASSERT_TRUE(b.ok()) << b.status();
+  EXPECT_EQ(*a, *b);
+  EXPECT_FALSE(a->empty());
 }
 
 TEST_F(KitchenMap, InvalidQueryArgumentsReturnInvalidArgument) {

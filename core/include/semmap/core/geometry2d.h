@@ -33,6 +33,9 @@ Polygon2 convexHull(const std::vector<Point2>& points);
 OrientedBox2 minAreaRectangle(const Polygon2& convex_hull);
 
 double polygonArea(const Polygon2& polygon);
+// No two edges cross or touch but at their shared vertex (a pentagram and a
+// bow tie are not simple). Either orientation.
+bool polygonIsSimple(const Polygon2& polygon);
 // Area centroid; the vertex mean for degenerate polygons.
 Point2 polygonCentroid(const Polygon2& polygon);
 double intersectionArea(const Polygon2& a, const Polygon2& b);
