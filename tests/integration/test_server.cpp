@@ -970,5 +970,39 @@ TEST_F(Server, SigtermFinishesTheFramesInFlightAndEndsStreamsWithUnavailable) {
   EXPECT_THAT(ended.message(), HasSubstr("shutting down"));
 }
 
+// Clients retry on UNAVAILABLE (the Python client's docs say so): a Watch
+// that is opened while semmapd shuts down must end with it, whichever moment
+// of the shutdown it meets. semmapd refuses new calls with UNAVAILABLE from
+// the start of its shutdown; one that reaches gRPC after its Shutdown() has
+// begun is cancelled by gRPC itself (about one in 2000 here), which the
+// clients report as UNAVAILABLE.
+TEST_F(Server, WatchesOpenedDuringShutdownEndWithUnavailable) {
+  const KitchenScene k;
+  std::unique_ptr<client::IngestStream> stream = client_->ingest();
+  for (const v1::Frame& f : k.frames(30, "", "robot-a", 1)) ASSERT_TRUE(stream->send(f));
+  ASSERT_TRUE(stream->receive().has_value());
+  std::atomic<bool> stopped{false};
+  std::thread stopper([&] {
+    server_->stop(SIGTERM);
+    stopped = true;
+  });
+  int unavailable = 0;
+  std::vector<std::string> others;
+  while (!stopped) {
+    const Status ended = client_->watch({}, [](const v1::ChangeEvent&) { return true; });
+    if (ended.code() == StatusCode::kUnavailable) {
+      ++unavailable;
+    } else {
+      others.push_back(ended.toString());
+    }
+  }
+  stopper.join();
+  while (stream->receive()) {
+  }
+  (void)stream->finish();
+  EXPECT_GT(unavailable, 0);
+  EXPECT_THAT(others, ::testing::IsEmpty()) << unavailable << " ended with UNAVAILABLE";
+}
+
 }  // namespace
 }  // namespace semmap

@@ -107,6 +107,24 @@ def test_error_for_picks_the_class_of_the_code():
     assert type(unknown) is semmap.SemmapError and unknown.code == grpc.StatusCode.DATA_LOSS
 
 
+class _Failed(grpc.RpcError):
+    def __init__(self, code: grpc.StatusCode, details: str) -> None:
+        self._code, self._details = code, details
+
+    def code(self) -> grpc.StatusCode:
+        return self._code
+
+    def details(self) -> str:
+        return self._details
+
+
+def test_a_call_the_server_cancels_is_unavailable_so_that_retry_loops_retry():
+    # gRPC cancels calls that reach a server while it shuts down.
+    error = semmap.errors.from_grpc(_Failed(grpc.StatusCode.CANCELLED, "CANCELLED"), "127.0.0.1:50051")
+    assert isinstance(error, semmap.Unavailable)
+    assert "127.0.0.1:50051" in str(error) and "shutting down" in str(error)
+
+
 def test_tokens_are_sent_and_refusals_raise_with_the_servers_message(semmapd_binary, tmp_path) -> None:
     (tmp_path / "semmapd.toml").write_text(
         '[auth.tokens]\nreader = { token = "read-only-0123456789", roles = ["read"] }\n')

@@ -26,8 +26,10 @@ def test_objects_by_label_likelihood_and_limit(sample_client):
     with_tentative = sample_client.objects(include_tentative=True)
     assert [o.id for o in everything] == [o.id for o in with_tentative if o.confirmed]
     assert len(everything) < len(with_tentative)  # the sample has objects seen too few times
-    likely = sample_client.objects(min_likelihood=0.5, include_tentative=True)
-    assert [o.id for o in likely] == [o.id for o in with_tentative if o.likelihood.value >= 0.5]
+    values = sorted(o.likelihood.value for o in with_tentative)
+    threshold = (values[0] + values[-1]) / 2  # between the least and the most likely: some, not all
+    likely = sample_client.objects(min_likelihood=threshold, include_tentative=True)
+    assert [o.id for o in likely] == [o.id for o in with_tentative if o.likelihood.value >= threshold]
     assert 0 < len(likely) < len(with_tentative)
 
     first = sample_client.objects(limit=3)

@@ -59,6 +59,11 @@ Status fromGrpc(const grpc::Status& s, const std::string& server) {
       return Status::Unavailable("semmapd at " + server + ": " + s.error_message());
     case grpc::StatusCode::DEADLINE_EXCEEDED:
       return Status::Unavailable("semmapd at " + server + " did not answer in time: " + s.error_message());
+    case grpc::StatusCode::CANCELLED:
+      // gRPC cancels calls that reach a server while it shuts down: retry
+      // as for UNAVAILABLE (or the caller's own context was cancelled).
+      return Status::Unavailable("semmapd at " + server + " cancelled the call (it is shutting down; retry): " +
+                                 s.error_message());
     default:
       return Status::Internal(s.error_message().empty() ? "gRPC status " + std::to_string(s.error_code())
                                                         : s.error_message());

@@ -97,7 +97,10 @@ class DeadlineExceeded(SemmapError, TimeoutError):
 
 
 class Cancelled(SemmapError):
-    """The call was cancelled (by the server, or by another thread of this client)."""
+    """The call was cancelled by this client (another of its threads closed it).
+
+    A call the server cancels is :class:`Unavailable`: gRPC cancels calls
+    that reach a server while it shuts down, and a retry loop should retry."""
 
     default_code = grpc.StatusCode.CANCELLED
 
@@ -155,7 +158,9 @@ def from_grpc(error: grpc.RpcError, server: str) -> SemmapError:
     """Converts a failed gRPC call into a :class:`SemmapError`.
 
     UNAVAILABLE and DEADLINE_EXCEEDED messages name ``server``, the address
-    the client was connecting to, since they are about reaching it.
+    the client was connecting to, since they are about reaching it. A
+    CANCELLED call is the server's doing (this client raises its own
+    cancels itself), so it is :class:`Unavailable` too.
     """
     code = error.code() if hasattr(error, "code") else grpc.StatusCode.UNKNOWN
     details = (error.details() if hasattr(error, "details") else None) or ""
@@ -163,6 +168,10 @@ def from_grpc(error: grpc.RpcError, server: str) -> SemmapError:
         message = f"semmapd at {server}: {details}" if details else f"cannot reach semmapd at {server}"
     elif code == grpc.StatusCode.DEADLINE_EXCEEDED:
         message = f"semmapd at {server} did not answer in time: {details}"
+    elif code == grpc.StatusCode.CANCELLED:
+        # This client's own cancels are raised where it makes them; one that
+        # reaches here is the server's (it was shutting down).
+        return Unavailable(f"semmapd at {server} cancelled the call (it is shutting down; retry): {details}")
     else:
         message = details or f"gRPC status {code.name}"
     return error_for(code, message)

@@ -102,7 +102,9 @@ class Client {
 
   // Calls `on_event` for each change event until it returns false, the
   // server ends the stream or `cancel` (if given) is cancelled. Returns the
-  // stream's final status (OK when on_event stopped it).
+  // stream's final status: OK when on_event stopped it, UNAVAILABLE when the
+  // server ended it at shutdown (also when gRPC cancelled it then) or
+  // `cancel` was cancelled.
   Status watch(const v1::WatchRequest& request, const std::function<bool(const v1::ChangeEvent&)>& on_event,
                grpc::ClientContext* cancel = nullptr) const;
 
