@@ -43,14 +43,22 @@ std::string credentialsOf(const grpc::CallbackServerContext* call) {
 
 // One Ingest stream. Reads one frame at a time: decodes it, submits it to its
 // map and reads the next once the map has queued it (a full queue pauses the
-// stream). Replies are written in completion order, one write at a time. The
-// stream finishes when the client half-closes (or shutdown stops reading)
-// and every submitted frame has been answered.
+// stream). Replies are written in completion order, one write at a time; a
+// client that does not read them (or grants no flow-control window) pauses
+// the stream too, once kMaxUnsentReplies frames are unanswered. The stream
+// finishes when the client half-closes (or shutdown stops reading) and every
+// submitted frame has been answered.
 //
 // Locking: mutex_ guards the state below it; gRPC's Start* calls are made
 // after unlocking, since their reactions may run on any thread.
 class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestReply> {
  public:
+  // Frames read but not yet answered on the wire (in their map, or replies
+  // waiting to be written): what one stream holds in memory, a few hundred
+  // bytes a reply, so that the frame queue's backpressure reaches a client
+  // that reads no replies.
+  static constexpr std::size_t kMaxUnsentReplies = 256;
+
   IngestReactor(ServiceContext context, grpc::CallbackServerContext* call) : context_(context), call_(call) {
     stopper_ = std::make_shared<Waker>([this] { stop(); });
     context_.streams.add(stopper_);
@@ -83,11 +91,20 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
   }
 
   void OnWriteDone(bool ok) override {
-    std::unique_lock lock(mutex_);
-    replies_.pop_front();
-    writing_ = false;
-    if (!ok) broken_ = true;  // the client is gone: answers are dropped
-    writeNext(lock);
+    bool resume = false;
+    {
+      std::unique_lock lock(mutex_);
+      replies_.pop_front();
+      writing_ = false;
+      if (!ok) broken_ = true;  // the client is gone: answers are dropped
+      // A broken stream reads on too: the read fails and ends the stream.
+      if (read_paused_ && (broken_ || unansweredLocked() < kMaxUnsentReplies)) {
+        read_paused_ = false;
+        resume = true;
+      }
+      writeNext(lock);
+    }
+    if (resume) readNext();
   }
 
   void OnDone() override {
@@ -179,9 +196,15 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
     {
       std::lock_guard lock(mutex_);
       if (reading_done_) return;
+      if (unansweredLocked() >= kMaxUnsentReplies) {  // OnWriteDone reads on
+        read_paused_ = true;
+        return;
+      }
     }
     StartRead(&request_);
   }
+
+  std::size_t unansweredLocked() const { return static_cast<std::size_t>(in_flight_) + replies_.size(); }
 
   // The parked frame `token` is in its map's queue (or was refused): the
   // stream may read again.
@@ -250,6 +273,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
   std::mutex mutex_;
   std::deque<v1::IngestReply> replies_;
   bool writing_ = false;
+  bool read_paused_ = false;  // too many replies unsent: no read is outstanding
   bool reading_done_ = false;
   bool stopped_ = false;
   bool broken_ = false;

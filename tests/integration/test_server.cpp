@@ -346,6 +346,59 @@ TEST_F(Server, UnknownMapsAndTooManyMapsAreRefusedWhenConfigured) {
   EXPECT_EQ(maps->maps_size(), 2);
 }
 
+// A client that sends frames and never reads the replies (nor grants HTTP/2
+// window for them) must not make semmapd queue replies without bound: the
+// stream stops being read once a bounded number are unsent, and frames stop
+// being applied until the client reads again.
+TEST_F(Server, AClientThatReadsNoRepliesIsNoLongerRead) {
+  v1::Frame tiny;  // 8x8 pixels without depth: applied in microseconds
+  tiny.set_robot_id("robot-mute");
+  tiny.mutable_intrinsics()->set_width(8);
+  tiny.mutable_intrinsics()->set_height(8);
+  tiny.mutable_intrinsics()->set_fx(8.0);
+  tiny.mutable_intrinsics()->set_fy(8.0);
+  tiny.mutable_intrinsics()->set_cx(4.0);
+  tiny.mutable_intrinsics()->set_cy(4.0);
+  for (int i = 0; i < 16; ++i) tiny.add_t_map_camera(i % 5 == 0 ? 1.0 : 0.0);
+  tiny.mutable_depth()->set_uint16_mm(std::string(8 * 8 * 2, '\0'));
+  // The client announces a small window and no bandwidth probing, so that
+  // its transport holds few replies it has not read.
+  grpc::ChannelArguments args;
+  args.SetInt(GRPC_ARG_HTTP2_BDP_PROBE, 0);
+  args.SetInt(GRPC_ARG_HTTP2_STREAM_LOOKAHEAD_BYTES, 16 * 1024);
+  auto stub = v1::IngestService::NewStub(
+      grpc::CreateCustomChannel(server_->address(), grpc::InsecureChannelCredentials(), args));
+  grpc::ClientContext context;
+  auto stream = stub->Ingest(&context);
+  constexpr std::uint64_t kFrames = 20000;
+  std::atomic<std::uint64_t> written{0};
+  std::thread writer([&] {
+    v1::IngestRequest request;
+    *request.mutable_frame() = tiny;
+    for (std::uint64_t n = 1; n <= kFrames; ++n) {
+      request.mutable_frame()->set_sequence(n);
+      if (!stream->Write(request)) return;
+      written = n;
+    }
+  });
+  // Until the applied count stands still for a second (or all are applied).
+  std::uint64_t applied = 0;
+  for (int still = 0, rounds = 0; still < 5 && applied < kFrames && rounds < 600; ++rounds) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    auto info = client_->getMap("");
+    ASSERT_TRUE(info.ok()) << info.status();
+    still = info->frames_applied() == applied ? still + 1 : 0;
+    applied = info->frames_applied();
+  }
+  std::printf("%llu frames applied, %llu written, no reply read\n", static_cast<unsigned long long>(applied),
+              static_cast<unsigned long long>(written.load()));
+  EXPECT_LT(applied, kFrames / 4) << written << " frames written without a reply read";
+  EXPECT_GT(applied, 0u);
+  context.TryCancel();
+  writer.join();
+  EXPECT_TRUE(client_->getMap("").ok()) << "semmapd goes on";
+}
+
 // A refused frame for a map that does not exist yet creates nothing: no
 // map, none in the database, none counted against server.max_maps.
 TEST_F(Server, ARefusedFrameCreatesNoMap) {
