@@ -467,8 +467,23 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
                                       committed.message() + ") and could not be read back (" +
                                       rolled_back.message() + "); restart semmapd");
         spdlog::critical("{}", broken_.message());
+      } else if (batch.size() > 1) {
+        // What failed may be one frame's (or a passing fault): it must not
+        // refuse the others, so each is applied and committed again alone.
+        spdlog::warn("map={}: committing the {} frames one at a time", name_, batch.size());
+        for (Queued& q : batch) {
+          std::vector<Queued> one;
+          one.push_back(std::move(q));
+          applyBatch(one);
+        }
+        return;
       }
       const Status refused(committed.code(), "frame not applied: the map could not be stored: " + committed.message());
+      frames_rejected_ += batch.size();  // stored with the next commit that succeeds
+      {
+        std::lock_guard lock(stats_mutex_);
+        stats_.frames_rejected = frames_rejected_;
+      }
       for (std::size_t i = 0; i < batch.size(); ++i) {
         const Status& own = outcomes[i].status;
         batch[i].job.done(FrameOutcome{own.ok() ? refused : own, {}, outcomes[i].queue_ms, commit_ms, false});

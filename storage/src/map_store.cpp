@@ -151,7 +151,7 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
   if (std::filesystem::is_directory(p, ec)) {
     return Status::FailedPrecondition("cannot open the database " + path + ": it is a directory");
   }
-  SEMMAP_ASSIGN_OR_RETURN(Database db, Database::open(path));
+  SEMMAP_ASSIGN_OR_RETURN(Database db, Database::open(path, Database::Mode::kReadWriteCreate, options.vfs));
   // Any read fails here on a file that is not a database.
   SEMMAP_RETURN_IF_ERROR(db.exec("PRAGMA foreign_keys = ON"));
   {

@@ -141,11 +141,11 @@ bool Statement::columnIsNull(int column) const { return sqlite3_column_type(stat
 
 // --- Database ---
 
-StatusOr<Database> Database::open(const std::string& path, Mode mode) {
+StatusOr<Database> Database::open(const std::string& path, Mode mode, const std::string& vfs) {
   sqlite3* db = nullptr;
   const int flags = (mode == Mode::kReadOnly ? SQLITE_OPEN_READONLY : SQLITE_OPEN_READWRITE | SQLITE_OPEN_CREATE) |
                     SQLITE_OPEN_NOMUTEX;
-  const int rc = sqlite3_open_v2(path.c_str(), &db, flags, nullptr);
+  const int rc = sqlite3_open_v2(path.c_str(), &db, flags, vfs.empty() ? nullptr : vfs.c_str());
   if (rc != SQLITE_OK) {
     Status s = statusFor(rc, db, path, "cannot open the database");
     sqlite3_close(db);

@@ -10,9 +10,13 @@
 #include <map>
 #include <mutex>
 #include <thread>
+#include <tuple>
+
+#include <sqlite3.h>
 
 #include "live_map.h"
 #include "map_registry.h"
+#include "semmap/storage/fault_vfs.h"
 #include "semmap/storage/sqlite.h"
 #include "synthetic_scene.h"
 
@@ -391,6 +395,104 @@ TEST(LiveMap, WhenItsDatabaseFailsTheFrameIsRefusedAndTheMapStaysAsStored) {
   EXPECT_EQ(outcomes.done[2].second.status.code(), StatusCode::kUnavailable);
   EXPECT_THAT(outcomes.done[2].second.status.message(), HasSubstr("restart semmapd"));
   EXPECT_EQ((*map)->snapshot()->map_version, 1u) << "queries keep the last stored state";
+}
+
+std::shared_ptr<storage::MapStore> openFaultyStore(const std::string& path) {
+  storage::StoreOptions options;
+  options.vfs = storage::registerFaultVfs();
+  auto store = storage::MapStore::open(path, options);
+  EXPECT_TRUE(store.ok()) << store.status();
+  return store.ok() ? std::shared_ptr<storage::MapStore>(std::move(store).value()) : nullptr;
+}
+
+// Storage faults as a failing disk gives them, at every write and every
+// sync of a commit in turn (SQLite's fault-injection tests walk them the
+// same way): the frame is refused naming the database, counted, queries
+// keep the stored state, ingest resumes by itself once the disk heals, and
+// the file holds exactly the frames acknowledged durable.
+TEST(LiveMap, EveryFailedWriteOrSyncOfACommitRefusesItsFrameAndIngestResumesAfterwards) {
+  const std::string path = tempDb("faults.db");
+  std::shared_ptr<storage::MapStore> store = openFaultyStore(path);
+  ASSERT_TRUE(store);
+  auto map = LiveMap::create("m", MapperConfig{}, LiveMapOptions{8, 1000, 1, ""}, store);
+  ASSERT_TRUE(map.ok());
+  Outcomes outcomes;
+  std::uint64_t sequence = 0;
+  auto apply = [&] {
+    EXPECT_TRUE((*map)->submit(outcomes.job(chairFrame(++sequence)), nullptr).ok());
+    outcomes.waitFor(sequence);
+    return outcomes.done.back().second;
+  };
+  ASSERT_TRUE(apply().durable);
+  const long writes_before = storage::faultVfsOperations(storage::FaultOp::kWrite);
+  const long syncs_before = storage::faultVfsOperations(storage::FaultOp::kSync);
+  ASSERT_TRUE(apply().durable);
+  const long writes = storage::faultVfsOperations(storage::FaultOp::kWrite) - writes_before;
+  const long syncs = storage::faultVfsOperations(storage::FaultOp::kSync) - syncs_before;
+  ASSERT_GT(writes, 0);
+  ASSERT_GT(syncs, 0);
+  std::uint64_t durable = 2, refused = 0;
+  for (const auto& [op, count, error] : {std::tuple{storage::FaultOp::kWrite, writes, SQLITE_FULL},
+                                         std::tuple{storage::FaultOp::kSync, syncs, SQLITE_IOERR_FSYNC}}) {
+    for (long k = 0; k < count; ++k) {
+      storage::injectFault(op, k, error);  // the disk fails from the k-th operation of the commit on
+      const FrameOutcome failed = apply();
+      storage::clearFaults();
+      SCOPED_TRACE(std::string(op == storage::FaultOp::kWrite ? "write " : "sync ") + std::to_string(k));
+      if (failed.status.ok()) {  // the fault came after the commit's last write of this kind
+        EXPECT_TRUE(failed.durable);
+        ++durable;
+      } else {
+        EXPECT_EQ(failed.status.code(), StatusCode::kResourceExhausted) << failed.status;
+        EXPECT_THAT(failed.status.message(), HasSubstr(path));
+        EXPECT_FALSE(failed.durable);
+        ++refused;
+      }
+      EXPECT_EQ((*map)->snapshot()->map_version, durable) << "queries answer the stored state";
+      const FrameOutcome healed = apply();
+      EXPECT_TRUE(healed.status.ok() && healed.durable) << "ingest resumes by itself: " << healed.status;
+      ++durable;
+    }
+  }
+  std::printf("a commit: %ld writes, %ld syncs; a fault at %llu of them refused the frame\n", writes, syncs,
+              static_cast<unsigned long long>(refused));
+  EXPECT_GT(refused, 0u);
+  EXPECT_EQ((*map)->stats().frames_rejected, refused) << "refused frames are counted";
+  (*map)->close(Status::Unavailable("test"), true);
+  map->reset();
+  store.reset();
+
+  auto reopened = storage::MapStore::open(path);
+  ASSERT_TRUE(reopened.ok()) << reopened.status();
+  auto stored = (*reopened)->loadMap("m", 0);
+  ASSERT_TRUE(stored.ok()) << stored.status();
+  EXPECT_EQ(stored->counters.frames_applied, durable) << "exactly the frames acknowledged durable";
+  EXPECT_EQ(stored->counters.map_version, durable);
+}
+
+// A commit of several frames that fails (here a write that fails once) is
+// retried a frame at a time: no frame is refused for another's trouble.
+TEST(LiveMap, AFailedCommitOfABatchRefusesNoFrameThatCommitsAlone) {
+  const std::string path = tempDb("batch-fault.db");
+  std::shared_ptr<storage::MapStore> store = openFaultyStore(path);
+  ASSERT_TRUE(store);
+  auto map = LiveMap::create("m", MapperConfig{}, LiveMapOptions{16, 1000, 8, ""}, store);
+  ASSERT_TRUE(map.ok());
+  WriterGate gate;
+  Outcomes outcomes;
+  ASSERT_TRUE((*map)->submit(gate.job(chairFrame(1)), nullptr).ok());
+  gate.entered.get_future().wait();  // the writer holds frame 1: frames 2 to 5 queue up as one batch
+  for (std::uint64_t i = 2; i <= 5; ++i) ASSERT_TRUE((*map)->submit(outcomes.job(chairFrame(i)), nullptr).ok());
+  // Frame 1 is committed (its answer holds the writer): the batch's first write fails, once.
+  storage::injectFault(storage::FaultOp::kWrite, 0, SQLITE_IOERR_WRITE, /*count=*/1);
+  gate.release.set_value();
+  outcomes.waitFor(4);
+  storage::clearFaults();
+  for (const auto& [seq, o] : outcomes.done) {
+    EXPECT_TRUE(o.status.ok() && o.durable) << "frame " << seq << ": " << o.status;
+  }
+  EXPECT_EQ((*map)->stats().frames_applied, 5u);
+  EXPECT_EQ((*map)->stats().frames_rejected, 0u);
 }
 
 // A map of one chair seen in `frames` frames, stored in `store`; returns

@@ -32,6 +32,9 @@ struct StoreOptions {
   std::size_t change_log_retention = kDefaultChangeLogRetention;
   // Migrate a new or older file only this far: for tests of the upgrade path.
   int migrate_to = kSchemaVersion;
+  // The SQLite VFS to open the file with; empty = the default. Tests give
+  // kFaultVfsName (fault_vfs.h) to fail chosen writes and syncs.
+  std::string vfs;
 };
 
 // One entry of a map's change log.

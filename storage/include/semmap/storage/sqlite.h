@@ -61,7 +61,9 @@ class Statement {
 class Database {
  public:
   enum class Mode { kReadWriteCreate, kReadOnly };
-  static StatusOr<Database> open(const std::string& path, Mode mode = Mode::kReadWriteCreate);
+  // `vfs` empty: SQLite's default VFS.
+  static StatusOr<Database> open(const std::string& path, Mode mode = Mode::kReadWriteCreate,
+                                 const std::string& vfs = "");
   Database(Database&&) noexcept;
   Database& operator=(Database&&) noexcept;
   ~Database();

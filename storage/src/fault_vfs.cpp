@@ -1,0 +1,162 @@
+#include "semmap/storage/fault_vfs.h"
+
+#include <sqlite3.h>
+
+#include <array>
+#include <atomic>
+#include <limits>
+#include <mutex>
+
+namespace semmap::storage {
+namespace {
+
+struct Plan {
+  long first = 0;  // the operation number (1-based count) that fails first
+  long last = 0;   // the last that fails; < first: none armed
+  int error = SQLITE_OK;
+};
+
+std::mutex plan_mutex;
+std::array<Plan, 2> plans;
+std::array<std::atomic<long>, 2> operations{};
+
+// The result the next operation of `op` gets from the plan.
+int nextOutcome(FaultOp op) {
+  const auto k = static_cast<std::size_t>(op);
+  const long n = ++operations[k];
+  std::lock_guard lock(plan_mutex);
+  const Plan& p = plans[k];
+  return n >= p.first && n <= p.last ? p.error : SQLITE_OK;
+}
+
+sqlite3_vfs* base() { return sqlite3_vfs_find(nullptr); }  // the default VFS at registration
+
+// A file of the fault VFS: our methods, then the default VFS's file.
+struct FaultFile {
+  sqlite3_file file;
+  sqlite3_file* real() { return reinterpret_cast<sqlite3_file*>(this + 1); }
+};
+
+FaultFile* of(sqlite3_file* f) { return reinterpret_cast<FaultFile*>(f); }
+const sqlite3_io_methods* realMethods(sqlite3_file* f) { return of(f)->real()->pMethods; }
+
+int faultClose(sqlite3_file* f) { return realMethods(f)->xClose(of(f)->real()); }
+int faultRead(sqlite3_file* f, void* data, int n, sqlite3_int64 offset) {
+  return realMethods(f)->xRead(of(f)->real(), data, n, offset);
+}
+int faultWrite(sqlite3_file* f, const void* data, int n, sqlite3_int64 offset) {
+  if (const int injected = nextOutcome(FaultOp::kWrite); injected != SQLITE_OK) return injected;
+  return realMethods(f)->xWrite(of(f)->real(), data, n, offset);
+}
+int faultTruncate(sqlite3_file* f, sqlite3_int64 size) { return realMethods(f)->xTruncate(of(f)->real(), size); }
+int faultSync(sqlite3_file* f, int flags) {
+  if (const int injected = nextOutcome(FaultOp::kSync); injected != SQLITE_OK) return injected;
+  return realMethods(f)->xSync(of(f)->real(), flags);
+}
+int faultFileSize(sqlite3_file* f, sqlite3_int64* size) { return realMethods(f)->xFileSize(of(f)->real(), size); }
+int faultLock(sqlite3_file* f, int lock) { return realMethods(f)->xLock(of(f)->real(), lock); }
+int faultUnlock(sqlite3_file* f, int lock) { return realMethods(f)->xUnlock(of(f)->real(), lock); }
+int faultCheckReservedLock(sqlite3_file* f, int* out) {
+  return realMethods(f)->xCheckReservedLock(of(f)->real(), out);
+}
+int faultFileControl(sqlite3_file* f, int op, void* arg) {
+  return realMethods(f)->xFileControl(of(f)->real(), op, arg);
+}
+int faultSectorSize(sqlite3_file* f) { return realMethods(f)->xSectorSize(of(f)->real()); }
+int faultDeviceCharacteristics(sqlite3_file* f) { return realMethods(f)->xDeviceCharacteristics(of(f)->real()); }
+// WAL's shared memory (io methods version 2) and memory mapping (3).
+int faultShmMap(sqlite3_file* f, int page, int size, int extend, void volatile** out) {
+  return realMethods(f)->xShmMap(of(f)->real(), page, size, extend, out);
+}
+int faultShmLock(sqlite3_file* f, int offset, int n, int flags) {
+  return realMethods(f)->xShmLock(of(f)->real(), offset, n, flags);
+}
+void faultShmBarrier(sqlite3_file* f) { realMethods(f)->xShmBarrier(of(f)->real()); }
+int faultShmUnmap(sqlite3_file* f, int delete_flag) { return realMethods(f)->xShmUnmap(of(f)->real(), delete_flag); }
+int faultFetch(sqlite3_file* f, sqlite3_int64 offset, int n, void** out) {
+  return realMethods(f)->xFetch(of(f)->real(), offset, n, out);
+}
+int faultUnfetch(sqlite3_file* f, sqlite3_int64 offset, void* p) {
+  return realMethods(f)->xUnfetch(of(f)->real(), offset, p);
+}
+
+const sqlite3_io_methods kMethods = {
+    3,           faultClose,      faultRead,       faultWrite,      faultTruncate,     faultSync,
+    faultFileSize, faultLock,     faultUnlock,     faultCheckReservedLock, faultFileControl, faultSectorSize,
+    faultDeviceCharacteristics, faultShmMap, faultShmLock, faultShmBarrier, faultShmUnmap, faultFetch,
+    faultUnfetch};
+
+int faultOpen(sqlite3_vfs*, sqlite3_filename name, sqlite3_file* f, int flags, int* out_flags) {
+  FaultFile* file = of(f);
+  file->file.pMethods = nullptr;
+  const int rc = base()->xOpen(base(), name, file->real(), flags, out_flags);
+  // Ours are version 3 as the unix VFS's of every file (WAL needs 2).
+  if (file->real()->pMethods != nullptr) file->file.pMethods = &kMethods;
+  return rc;
+}
+int faultDelete(sqlite3_vfs*, const char* name, int sync_dir) { return base()->xDelete(base(), name, sync_dir); }
+int faultAccess(sqlite3_vfs*, const char* name, int flags, int* out) {
+  return base()->xAccess(base(), name, flags, out);
+}
+int faultFullPathname(sqlite3_vfs*, const char* name, int n, char* out) {
+  return base()->xFullPathname(base(), name, n, out);
+}
+void* faultDlOpen(sqlite3_vfs*, const char* name) { return base()->xDlOpen(base(), name); }
+void faultDlError(sqlite3_vfs*, int n, char* out) { base()->xDlError(base(), n, out); }
+void (*faultDlSym(sqlite3_vfs*, void* handle, const char* symbol))(void) {
+  return base()->xDlSym(base(), handle, symbol);
+}
+void faultDlClose(sqlite3_vfs*, void* handle) { base()->xDlClose(base(), handle); }
+int faultRandomness(sqlite3_vfs*, int n, char* out) { return base()->xRandomness(base(), n, out); }
+int faultSleep(sqlite3_vfs*, int us) { return base()->xSleep(base(), us); }
+int faultCurrentTime(sqlite3_vfs*, double* out) { return base()->xCurrentTime(base(), out); }
+int faultGetLastError(sqlite3_vfs*, int n, char* out) { return base()->xGetLastError(base(), n, out); }
+int faultCurrentTimeInt64(sqlite3_vfs*, sqlite3_int64* out) { return base()->xCurrentTimeInt64(base(), out); }
+
+}  // namespace
+
+const char* registerFaultVfs() {
+  static std::once_flag once;
+  static sqlite3_vfs vfs{};
+  std::call_once(once, [] {
+    sqlite3_initialize();
+    const sqlite3_vfs* real = base();
+    vfs.iVersion = 2;
+    vfs.szOsFile = static_cast<int>(sizeof(FaultFile)) + real->szOsFile;
+    vfs.mxPathname = real->mxPathname;
+    vfs.zName = kFaultVfsName;
+    vfs.xOpen = faultOpen;
+    vfs.xDelete = faultDelete;
+    vfs.xAccess = faultAccess;
+    vfs.xFullPathname = faultFullPathname;
+    vfs.xDlOpen = faultDlOpen;
+    vfs.xDlError = faultDlError;
+    vfs.xDlSym = faultDlSym;
+    vfs.xDlClose = faultDlClose;
+    vfs.xRandomness = faultRandomness;
+    vfs.xSleep = faultSleep;
+    vfs.xCurrentTime = faultCurrentTime;
+    vfs.xGetLastError = faultGetLastError;
+    vfs.xCurrentTimeInt64 = faultCurrentTimeInt64;
+    sqlite3_vfs_register(&vfs, /*makeDflt=*/0);
+  });
+  return kFaultVfsName;
+}
+
+void injectFault(FaultOp op, long skip, int sqlite_error, long count) {
+  const auto k = static_cast<std::size_t>(op);
+  std::lock_guard lock(plan_mutex);
+  Plan& p = plans[k];
+  p.first = operations[k].load() + 1 + skip;
+  p.last = count < 0 ? std::numeric_limits<long>::max() : p.first + count - 1;
+  p.error = sqlite_error;
+}
+
+void clearFaults() {
+  std::lock_guard lock(plan_mutex);
+  plans = {};
+}
+
+long faultVfsOperations(FaultOp op) { return operations[static_cast<std::size_t>(op)].load(); }
+
+}  // namespace semmap::storage
