@@ -51,7 +51,7 @@ std::string credentialsOf(const grpc::CallbackServerContext* call) {
 //
 // Locking: mutex_ guards the state below it; gRPC's Start* calls are made
 // after unlocking, since their reactions may run on any thread.
-class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestReply> {
+class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
  public:
   // Frames read but not yet answered on the wire (in their map, or replies
   // waiting to be written): what one stream holds in memory, a few hundred
@@ -73,7 +73,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       finishIfDone(lock);
       return;
     }
-    StartRead(&request_);
+    StartRead(&message_);
   }
 
   void OnReadDone(bool ok) override {
@@ -82,6 +82,16 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
       reading_done_ = true;
       finishIfDone(lock);
       return;
+    }
+    ++messages_read_;
+    if (!grpc::SerializationTraits<v1::IngestRequest>::Deserialize(&message_, &request_).ok()) {
+      // The framing is intact (gRPC delimits messages): answer, read on.
+      v1::IngestReply reply;
+      return answerAndReadNext(
+          std::move(reply),
+          Status::InvalidArgument("message " + std::to_string(messages_read_) +
+                                  " of this stream is not an IngestRequest: truncated or garbled bytes, or a string "
+                                  "(map, robot_id, a label) that is not UTF-8; it was skipped"));
     }
     {
       std::lock_guard lock(mutex_);
@@ -201,7 +211,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
         return;
       }
     }
-    StartRead(&request_);
+    StartRead(&message_);
   }
 
   std::size_t unansweredLocked() const { return static_cast<std::size_t>(in_flight_) + replies_.size(); }
@@ -238,9 +248,14 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
     while (broken_ && !replies_.empty()) replies_.pop_front();
     if (replies_.empty()) return finishIfDone(lock);
     writing_ = true;
-    const v1::IngestReply* next = &replies_.front();  // deque: stable while others are added
+    bool own_buffer = false;
+    reply_bytes_.Clear();  // the last write is done with it
+    // Serialized under the lock: the front reply is popped by OnWriteDone only.
+    if (!grpc::SerializationTraits<v1::IngestReply>::Serialize(replies_.front(), &reply_bytes_, &own_buffer).ok()) {
+      spdlog::error("an IngestReply could not be serialized");
+    }
     lock.unlock();
-    StartWrite(next);
+    StartWrite(&reply_bytes_);
   }
 
   void finishIfDone(std::unique_lock<std::mutex>& lock) {
@@ -267,7 +282,10 @@ class IngestReactor final : public grpc::ServerBidiReactor<v1::IngestRequest, v1
   ServiceContext context_;
   grpc::CallbackServerContext* call_;
   std::shared_ptr<Waker> stopper_;
-  v1::IngestRequest request_;  // touched between StartRead and its OnReadDone only
+  grpc::ByteBuffer message_;     // touched between StartRead and its OnReadDone only
+  v1::IngestRequest request_;    // message_ parsed, the same
+  std::uint64_t messages_read_ = 0;
+  grpc::ByteBuffer reply_bytes_;  // the reply being written
   std::optional<grpc::Status> refusal_;  // the stream was not allowed
 
   std::mutex mutex_;
@@ -453,7 +471,7 @@ void OpenStreams::stopAll() {
   for (const auto& s : streams) s->wake();
 }
 
-grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestReply>* IngestServiceImpl::Ingest(
+grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* IngestServiceImpl::Ingest(
     grpc::CallbackServerContext* call) {
   return new IngestReactor(context_, call);
 }

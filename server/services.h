@@ -51,10 +51,13 @@ struct ServiceContext {
   const Authorizer& auth;
 };
 
-class IngestServiceImpl final : public v1::IngestService::CallbackService {
+// Ingest reads its messages as bytes and parses them itself: gRPC drops a
+// message it cannot parse and ends the stream as if the client had closed
+// it, so the client would never learn what happened to its frames.
+class IngestServiceImpl final : public v1::IngestService::WithRawCallbackMethod_Ingest<v1::IngestService::Service> {
  public:
   explicit IngestServiceImpl(ServiceContext context) : context_(context) {}
-  grpc::ServerBidiReactor<v1::IngestRequest, v1::IngestReply>* Ingest(grpc::CallbackServerContext* call) override;
+  grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer>* Ingest(grpc::CallbackServerContext* call) override;
 
  private:
   ServiceContext context_;

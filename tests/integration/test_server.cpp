@@ -346,6 +346,37 @@ TEST_F(Server, UnknownMapsAndTooManyMapsAreRefusedWhenConfigured) {
   EXPECT_EQ(maps->maps_size(), 2);
 }
 
+// A message semmapd cannot parse (here a label that is not UTF-8, which
+// proto3 refuses) gets a reply saying so, and the stream goes on: gRPC itself
+// would drop it and end the stream as if the client had closed it.
+TEST_F(Server, AnUndecodableMessageIsAnsweredAndTheStreamGoesOn) {
+  const KitchenScene k;
+  std::vector<v1::Frame> frames = k.frames(3, "", "robot-a", 1);
+  frames[0].set_t_map_camera(0, std::nan(""));  // decoded, then refused
+  frames[1].mutable_detections(0)->set_label("Mug\xff\xfe");
+  auto stub = v1::IngestService::NewStub(grpc::CreateChannel(server_->address(), grpc::InsecureChannelCredentials()));
+  grpc::ClientContext context;
+  auto stream = stub->Ingest(&context);
+  for (const v1::Frame& f : frames) {
+    v1::IngestRequest request;
+    *request.mutable_frame() = f;
+    ASSERT_TRUE(stream->Write(request));
+  }
+  stream->WritesDone();
+  std::vector<v1::IngestReply> replies;
+  for (v1::IngestReply r; stream->Read(&r);) replies.push_back(r);
+  const grpc::Status ended = stream->Finish();
+  EXPECT_TRUE(ended.ok()) << ended.error_message();
+  ASSERT_EQ(replies.size(), 3u) << "one reply per message";
+  std::map<std::uint64_t, v1::IngestReply> by_sequence;
+  for (const v1::IngestReply& r : replies) by_sequence[r.sequence()] = r;
+  EXPECT_EQ(by_sequence.at(1).status().code(), v1::FrameStatus::INVALID_ARGUMENT);
+  EXPECT_EQ(by_sequence.at(0).status().code(), v1::FrameStatus::INVALID_ARGUMENT) << "sequence unknown: not decoded";
+  EXPECT_THAT(by_sequence.at(0).status().message(), HasSubstr("message 2 of this stream is not an IngestRequest"));
+  EXPECT_THAT(by_sequence.at(0).status().message(), HasSubstr("UTF-8"));
+  EXPECT_EQ(by_sequence.at(3).status().code(), v1::FrameStatus::OK) << "the frame after it is applied";
+}
+
 // A client that sends frames and never reads the replies (nor grants HTTP/2
 // window for them) must not make semmapd queue replies without bound: the
 // stream stops being read once a bounded number are unsent, and frames stop
