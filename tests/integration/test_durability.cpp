@@ -6,6 +6,14 @@
 #include <google/protobuf/util/json_util.h>
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+
+#include <cstdio>
+
+#include <cstdlib>
+
+#include <mutex>
+
+#include <map>
 #include <unistd.h>
 
 #include <atomic>
@@ -231,6 +239,85 @@ TEST(Durability, SigkillAtAnyPointLosesNoAcknowledgedFrame) {
   EXPECT_GE(info->map_version(), acked_version);
   EXPECT_GE(info->frames_applied(), acked_frames);
   EXPECT_GT(acked_frames, 10u) << "the kill points let frames through";
+}
+
+// Four robots stream into one map at once; semmapd is SIGKILLed at random
+// moments. After each restart the file is intact, and every robot has at
+// least as many frames applied as were acknowledged durable to it before
+// the kill. SEMMAP_CRASH_KILLS sets the number of kills (default 8; the
+// issue's full run: 20 or more).
+TEST(Durability, FourRobotsSigkilledAtRandomMomentsLoseNoAcknowledgedFrame) {
+  const fs::path dir = testDir(), db = dir / "semmap.db";
+  const ts::KitchenScene kitchen;
+  const char* kills_env = std::getenv("SEMMAP_CRASH_KILLS");
+  const int kills = kills_env ? std::max(1, std::atoi(kills_env)) : 8;
+  const std::vector<std::string> robots = {"robot-a", "robot-b", "robot-c", "robot-d"};
+  std::map<std::string, std::uint64_t> acked, sent;  // per robot, over all rounds
+  std::uint64_t sequence = 0;
+  const std::vector<v1::Frame> base = kitchen.frames(100, "", "", 1);  // rendered once, sent by every robot
+  std::mt19937 random(20261224);
+  std::printf("kill | after ms | frames acknowledged (so far) | frames found after restart | lost\n");
+  int after_ms = 0;
+  for (int round = 0; round <= kills; ++round) {
+    SCOPED_TRACE("round " + std::to_string(round));
+    auto server = startServer(dir, db, "robots-" + std::to_string(round) + ".log");
+    ASSERT_TRUE(server);
+    const client::Client c = clientOf(*server);
+    auto info = c.getMap("");
+    ASSERT_TRUE(info.ok()) << info.status();
+    std::uint64_t found = 0, lost = 0, acknowledged = 0;
+    for (const std::string& robot : robots) {
+      std::uint64_t applied = 0;
+      for (const v1::RobotStats& r : info->robots()) applied = r.robot_id() == robot ? r.frames_applied() : applied;
+      EXPECT_GE(applied, acked[robot]) << robot << ": an acknowledged frame was lost";
+      EXPECT_LE(applied, sent[robot]) << robot;
+      found += applied;
+      acknowledged += acked[robot];
+      lost += applied < acked[robot] ? acked[robot] - applied : 0;
+    }
+    EXPECT_EQ(integrity(db), "ok");
+    if (round > 0) {
+      std::printf("%4d | %8d | %28llu | %25llu | %4llu\n", round, after_ms,
+                  static_cast<unsigned long long>(acknowledged), static_cast<unsigned long long>(found),
+                  static_cast<unsigned long long>(lost));
+    }
+    if (round == kills) break;
+
+    std::vector<std::thread> threads;
+    std::mutex mutex;
+    for (const std::string& robot : robots) {
+      std::vector<v1::Frame> frames = base;
+      for (v1::Frame& f : frames) {
+        f.set_robot_id(robot);
+        f.set_sequence(++sequence);
+      }
+      threads.emplace_back([&, robot, frames] {
+        std::unique_ptr<client::IngestStream> stream = c.ingest();
+        std::thread sender([&] {
+          for (const v1::Frame& f : frames) {
+            if (!stream->send(f)) break;
+            std::lock_guard lock(mutex);
+            ++sent[robot];
+          }
+        });
+        while (auto reply = stream->receive()) {
+          if (reply->status().code() == v1::FrameStatus::OK && reply->durable()) {
+            std::lock_guard lock(mutex);
+            ++acked[robot];
+          }
+        }
+        sender.join();
+        (void)stream->finish();
+      });
+    }
+    after_ms = std::uniform_int_distribution<int>(5, 250)(random);  // 400 frames take longer
+    std::this_thread::sleep_for(std::chrono::milliseconds(after_ms));
+    server->stop(SIGKILL);
+    for (std::thread& t : threads) t.join();
+  }
+  std::uint64_t total = 0;
+  for (const auto& [robot, n] : acked) total += n;
+  EXPECT_GT(total, 0u) << "the kills let frames through";
 }
 
 TEST(Durability, FilesItCannotUseStopTheStartWithAClearMessage) {
