@@ -1,5 +1,7 @@
 #include "convert.h"
 
+#include <grpcpp/impl/codegen/proto_utils.h>
+
 #include <chrono>
 #include <cmath>
 #include <cstring>
@@ -106,6 +108,13 @@ v1::FrameStatus::Code toFrameStatusCode(StatusCode code) {
       return v1::FrameStatus::INTERNAL;
   }
   return v1::FrameStatus::INTERNAL;
+}
+
+Status parseIngestRequest(grpc::ByteBuffer& message, std::uint64_t number, v1::IngestRequest* request) {
+  if (grpc::SerializationTraits<v1::IngestRequest>::Deserialize(&message, request).ok()) return Status::Ok();
+  return Status::InvalidArgument("message " + std::to_string(number) +
+                                 " of this stream is not an IngestRequest: truncated or garbled bytes, or a string "
+                                 "(map, robot_id, a label) that is not UTF-8; it was skipped");
 }
 
 StatusOr<Frame> frameFromProto(const v1::Frame& f, const FrameLimits& limits) {

@@ -3,6 +3,7 @@
 // services only call these.
 #pragma once
 
+#include <grpcpp/support/byte_buffer.h>
 #include <grpcpp/support/status.h>
 
 #include <string>
@@ -21,6 +22,12 @@ namespace semmap::server {
 
 grpc::Status toGrpc(const Status& status);
 v1::FrameStatus::Code toFrameStatusCode(StatusCode code);
+
+// One message of an Ingest stream as it came off the wire (gRPC delimits
+// messages; semmapd parses them itself to answer one it cannot parse):
+// INVALID_ARGUMENT naming its place in the stream (`number`, from 1) when
+// it is no IngestRequest. Consumes `message`.
+Status parseIngestRequest(grpc::ByteBuffer& message, std::uint64_t number, v1::IngestRequest* request);
 
 // Decodes and checks a frame: byte sizes against the intrinsics, PNG depth,
 // the pose's 16 values; then validateFrame(). Messages name the frame's

@@ -115,7 +115,7 @@ std::string Metrics::render(const std::vector<std::pair<std::string, MapStats>>&
   };
   per_map("semmap_frames_applied_total", "counter", "Frames applied to the map.",
           [](const MapStats& s) { return s.frames_applied; });
-  per_map("semmap_frames_rejected_total", "counter", "Frames refused by the map (bad input, or a robot beyond server.max_robots_per_map; those refused because a commit failed are logged, not counted).",
+  per_map("semmap_frames_rejected_total", "counter", "Frames refused by the map (bad input, a robot beyond server.max_robots_per_map, or a commit that failed).",
           [](const MapStats& s) { return s.frames_rejected; });
   per_map("semmap_frames_dropped_total", "counter",
           "Frames refused because the map's queue was full (server.queue_full_policy drop_oldest or reject).",

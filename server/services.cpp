@@ -84,14 +84,8 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
       return;
     }
     ++messages_read_;
-    if (!grpc::SerializationTraits<v1::IngestRequest>::Deserialize(&message_, &request_).ok()) {
-      // The framing is intact (gRPC delimits messages): answer, read on.
-      v1::IngestReply reply;
-      return answerAndReadNext(
-          std::move(reply),
-          Status::InvalidArgument("message " + std::to_string(messages_read_) +
-                                  " of this stream is not an IngestRequest: truncated or garbled bytes, or a string "
-                                  "(map, robot_id, a label) that is not UTF-8; it was skipped"));
+    if (Status parsed = parseIngestRequest(message_, messages_read_, &request_); !parsed.ok()) {
+      return answerAndReadNext(v1::IngestReply(), parsed);  // gRPC delimits messages: the next one is intact
     }
     {
       std::lock_guard lock(mutex_);

@@ -1,5 +1,7 @@
-// Fuzzes what semmapd does with one IngestRequest before the frame reaches a
-// map's queue (services.cpp): the map name, then frameFromProto(), which
+// Fuzzes what semmapd does with one message of an Ingest stream before the
+// frame reaches a map's queue (services.cpp): the bytes as they come off the
+// wire parsed as semmapd parses them (parseIngestRequest, which must refuse
+// what it cannot parse with a message), the map name, then frameFromProto(), which
 // decodes the geometry (raw uint16 / float32 depth, 16-bit PNG depth, organized
 // cloud) and the detections and runs validateFrame(). The input is the
 // request's protobuf wire encoding. A frame that passes must be safe for the
@@ -9,6 +11,9 @@
 #include <cstddef>
 #include <cstdint>
 
+#include <grpcpp/support/byte_buffer.h>
+#include <grpcpp/support/slice.h>
+
 #include "convert.h"
 #include "fuzz_check.h"
 #include "semmap/v1/ingest.pb.h"
@@ -16,8 +21,14 @@
 using namespace semmap;
 
 extern "C" int LLVMFuzzerTestOneInput(const std::uint8_t* data, std::size_t size) {
+  grpc::Slice slice(data, size);
+  grpc::ByteBuffer message(&slice, 1);
   v1::IngestRequest request;
-  if (size > static_cast<std::size_t>(INT32_MAX) || !request.ParseFromArray(data, static_cast<int>(size))) return 0;
+  if (const Status parsed = server::parseIngestRequest(message, 1, &request); !parsed.ok()) {
+    SEMMAP_FUZZ_CHECK(parsed.code() == StatusCode::kInvalidArgument && !parsed.message().empty(),
+                      "an unparsable message needs INVALID_ARGUMENT and a message");
+    return 0;
+  }
   const v1::Frame& wire = request.frame();
   const StatusOr<std::string> map = server::mapNameFromProto(wire.map(), "default");
   SEMMAP_FUZZ_CHECK(map.ok() || !map.status().message().empty(), "a map name error needs a message");
