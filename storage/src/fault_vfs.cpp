@@ -2,10 +2,15 @@
 
 #include <sqlite3.h>
 
+#include <algorithm>
 #include <array>
 #include <atomic>
 #include <limits>
 #include <mutex>
+#include <set>
+#include <string>
+#include <utility>
+#include <vector>
 
 namespace semmap::storage {
 namespace {
@@ -16,42 +21,109 @@ struct Plan {
   int error = SQLITE_OK;
 };
 
-std::mutex plan_mutex;
+// What a file held at its last sync, for a simulated power cut: the bytes
+// that writes since then replaced, and its size then.
+struct Unsynced {
+  std::vector<std::pair<sqlite3_int64, std::string>> replaced;  // in write order
+  sqlite3_int64 synced_size = -1;                               // -1: nothing written since the sync
+};
+
+// A file of the fault VFS: our methods, then the default VFS's file.
+struct FaultFile {
+  sqlite3_file file;
+  Unsynced* unsynced;  // owned; new'd in xOpen (the struct itself is SQLite's raw memory)
+  sqlite3_file* real() { return reinterpret_cast<sqlite3_file*>(this + 1); }
+};
+
+std::mutex plan_mutex;  // guards plans, power_cut_at, open_files and every Unsynced
 std::array<Plan, 2> plans;
 std::array<std::atomic<long>, 2> operations{};
+long power_cut_at = 0;  // the sync (operation number) at which the power goes; 0: none
+std::set<FaultFile*> open_files;
+
+void cutPowerLocked();
 
 // The result the next operation of `op` gets from the plan.
 int nextOutcome(FaultOp op) {
   const auto k = static_cast<std::size_t>(op);
   const long n = ++operations[k];
   std::lock_guard lock(plan_mutex);
+  if (op == FaultOp::kSync && n == power_cut_at) {
+    cutPowerLocked();
+    return SQLITE_IOERR_FSYNC;
+  }
   const Plan& p = plans[k];
   return n >= p.first && n <= p.last ? p.error : SQLITE_OK;
 }
 
 sqlite3_vfs* base() { return sqlite3_vfs_find(nullptr); }  // the default VFS at registration
 
-// A file of the fault VFS: our methods, then the default VFS's file.
-struct FaultFile {
-  sqlite3_file file;
-  sqlite3_file* real() { return reinterpret_cast<sqlite3_file*>(this + 1); }
-};
-
 FaultFile* of(sqlite3_file* f) { return reinterpret_cast<FaultFile*>(f); }
 const sqlite3_io_methods* realMethods(sqlite3_file* f) { return of(f)->real()->pMethods; }
 
-int faultClose(sqlite3_file* f) { return realMethods(f)->xClose(of(f)->real()); }
+int faultClose(sqlite3_file* f) {
+  {
+    std::lock_guard lock(plan_mutex);
+    open_files.erase(of(f));
+    delete of(f)->unsynced;
+  }
+  return realMethods(f)->xClose(of(f)->real());
+}
+
+// Before a write or truncation while a power cut is planned: keeps what the
+// range [offset, offset + n) of the file held (up to its size).
+void rememberLocked(sqlite3_file* f, sqlite3_int64 offset, sqlite3_int64 n) {
+  Unsynced& u = *of(f)->unsynced;
+  sqlite3_int64 size = 0;
+  if (realMethods(f)->xFileSize(of(f)->real(), &size) != SQLITE_OK) return;
+  if (u.synced_size < 0) u.synced_size = size;
+  const sqlite3_int64 end = std::min(offset + n, size);
+  if (end <= offset) return;
+  std::string old(static_cast<std::size_t>(end - offset), '\0');
+  if (realMethods(f)->xRead(of(f)->real(), old.data(), static_cast<int>(old.size()), offset) != SQLITE_OK) return;
+  u.replaced.emplace_back(offset, std::move(old));
+}
+
+// Every open file back to what its last sync made durable; then the disk is
+// gone (every later write and sync fails) until clearFaults().
+void cutPowerLocked() {
+  for (FaultFile* file : open_files) {
+    Unsynced& u = *file->unsynced;
+    sqlite3_file* real = file->real();
+    for (auto it = u.replaced.rbegin(); it != u.replaced.rend(); ++it) {
+      real->pMethods->xWrite(real, it->second.data(), static_cast<int>(it->second.size()), it->first);
+    }
+    if (u.synced_size >= 0) real->pMethods->xTruncate(real, u.synced_size);
+    real->pMethods->xSync(real, SQLITE_SYNC_NORMAL);
+    u = {};
+  }
+  for (Plan& p : plans) p = {1, std::numeric_limits<long>::max(), SQLITE_IOERR};
+  power_cut_at = 0;
+}
 int faultRead(sqlite3_file* f, void* data, int n, sqlite3_int64 offset) {
   return realMethods(f)->xRead(of(f)->real(), data, n, offset);
 }
 int faultWrite(sqlite3_file* f, const void* data, int n, sqlite3_int64 offset) {
   if (const int injected = nextOutcome(FaultOp::kWrite); injected != SQLITE_OK) return injected;
+  {
+    std::lock_guard lock(plan_mutex);
+    if (power_cut_at > 0) rememberLocked(f, offset, n);
+  }
   return realMethods(f)->xWrite(of(f)->real(), data, n, offset);
 }
-int faultTruncate(sqlite3_file* f, sqlite3_int64 size) { return realMethods(f)->xTruncate(of(f)->real(), size); }
+int faultTruncate(sqlite3_file* f, sqlite3_int64 size) {
+  {
+    std::lock_guard lock(plan_mutex);
+    if (power_cut_at > 0) rememberLocked(f, size, std::numeric_limits<int>::max());
+  }
+  return realMethods(f)->xTruncate(of(f)->real(), size);
+}
 int faultSync(sqlite3_file* f, int flags) {
   if (const int injected = nextOutcome(FaultOp::kSync); injected != SQLITE_OK) return injected;
-  return realMethods(f)->xSync(of(f)->real(), flags);
+  const int rc = realMethods(f)->xSync(of(f)->real(), flags);
+  std::lock_guard lock(plan_mutex);
+  if (rc == SQLITE_OK) *of(f)->unsynced = {};  // durable now
+  return rc;
 }
 int faultFileSize(sqlite3_file* f, sqlite3_int64* size) { return realMethods(f)->xFileSize(of(f)->real(), size); }
 int faultLock(sqlite3_file* f, int lock) { return realMethods(f)->xLock(of(f)->real(), lock); }
@@ -91,7 +163,12 @@ int faultOpen(sqlite3_vfs*, sqlite3_filename name, sqlite3_file* f, int flags, i
   file->file.pMethods = nullptr;
   const int rc = base()->xOpen(base(), name, file->real(), flags, out_flags);
   // Ours are version 3 as the unix VFS's of every file (WAL needs 2).
-  if (file->real()->pMethods != nullptr) file->file.pMethods = &kMethods;
+  if (file->real()->pMethods != nullptr) {
+    file->file.pMethods = &kMethods;
+    std::lock_guard lock(plan_mutex);
+    file->unsynced = new Unsynced;
+    open_files.insert(file);
+  }
   return rc;
 }
 int faultDelete(sqlite3_vfs*, const char* name, int sync_dir) { return base()->xDelete(base(), name, sync_dir); }
@@ -152,9 +229,16 @@ void injectFault(FaultOp op, long skip, int sqlite_error, long count) {
   p.error = sqlite_error;
 }
 
+void injectPowerCut(long skip) {
+  std::lock_guard lock(plan_mutex);
+  power_cut_at = operations[static_cast<std::size_t>(FaultOp::kSync)].load() + 1 + skip;
+  for (FaultFile* file : open_files) *file->unsynced = {};  // from here on, what is unsynced is known
+}
+
 void clearFaults() {
   std::lock_guard lock(plan_mutex);
   plans = {};
+  power_cut_at = 0;
 }
 
 long faultVfsOperations(FaultOp op) { return operations[static_cast<std::size_t>(op)].load(); }

@@ -470,6 +470,45 @@ TEST(LiveMap, EveryFailedWriteOrSyncOfACommitRefusesItsFrameAndIngestResumesAfte
   EXPECT_EQ(stored->counters.map_version, durable);
 }
 
+// A power cut at a sync point (the first, second and third sync from now):
+// what was written but not synced is lost. Reopened, the file holds exactly
+// the frames acknowledged durable before the cut.
+TEST(LiveMap, AfterAPowerCutAtASyncTheFileHoldsExactlyTheDurableFrames) {
+  for (long cut_at = 0; cut_at < 3; ++cut_at) {
+    SCOPED_TRACE("power cut at sync " + std::to_string(cut_at));
+    const std::string path = tempDb("power-cut.db");
+    std::shared_ptr<storage::MapStore> store = openFaultyStore(path);
+    ASSERT_TRUE(store);
+    auto map = LiveMap::create("m", MapperConfig{}, LiveMapOptions{8, 1000, 1, ""}, store);
+    ASSERT_TRUE(map.ok());
+    Outcomes outcomes;
+    std::uint64_t durable = 0;
+    for (std::uint64_t i = 1; i <= 6; ++i) {
+      if (i == 3) storage::injectPowerCut(cut_at);
+      ASSERT_TRUE((*map)->submit(outcomes.job(chairFrame(i)), nullptr).ok());
+      outcomes.waitFor(i);
+      durable += outcomes.done.back().second.durable ? 1 : 0;
+    }
+    EXPECT_EQ(durable, 2u + static_cast<std::uint64_t>(cut_at)) << "the frames before the cut, none after";
+    (*map)->close(Status::Unavailable("test"), false);
+    map->reset();
+    store.reset();  // closing writes nothing: the disk is gone
+    storage::clearFaults();
+
+    auto reopened = storage::MapStore::open(path);
+    ASSERT_TRUE(reopened.ok()) << reopened.status();
+    auto stored = (*reopened)->loadMap("m", 0);
+    ASSERT_TRUE(stored.ok()) << stored.status();
+    EXPECT_EQ(stored->counters.frames_applied, durable);
+    EXPECT_EQ(stored->counters.map_version, durable);
+    auto db = storage::Database::open(path, storage::Database::Mode::kReadOnly);
+    ASSERT_TRUE(db.ok());
+    auto check = db->integrityCheck();
+    ASSERT_TRUE(check.ok());
+    EXPECT_EQ(*check, "ok");
+  }
+}
+
 // A commit of several frames that fails (here a write that fails once) is
 // retried a frame at a time: no frame is refused for another's trouble.
 TEST(LiveMap, AFailedCommitOfABatchRefusesNoFrameThatCommitsAlone) {

@@ -22,6 +22,11 @@ const char* registerFaultVfs();
 // clearFaults()) fail with `sqlite_error` (SQLITE_IOERR_WRITE, SQLITE_FULL,
 // SQLITE_IOERR_FSYNC, ...), as a failing disk would answer.
 void injectFault(FaultOp op, long skip, int sqlite_error, long count = -1);
+// A power cut at the `skip`-th next sync from now: every open file of the
+// VFS goes back to what its last sync made durable (what was written but
+// not synced is lost, as a disk cache loses it), that sync fails, and so
+// does every write and sync after it until clearFaults().
+void injectPowerCut(long skip);
 void clearFaults();
 
 // Operations of kind `op` through the VFS since it was registered (also
