@@ -458,38 +458,7 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
     for (const std::string& robot : robots_touched) commit.robots[robot] = robots_.at(robot);
     const Status committed = store_->commit(name_, commit);
     const double commit_ms = msSince(commit_started);
-    if (!committed.ok()) {
-      spdlog::error("map={}: commit of {} frames failed: {}", name_, batch.size(), committed.toString());
-      frames_rejected_ = rejected_before;
-      Status rolled_back = rollBackToStored();
-      if (!rolled_back.ok()) {
-        broken_ = Status::Unavailable("map '" + name_ + "' stopped taking frames: its database failed (" +
-                                      committed.message() + ") and could not be read back (" +
-                                      rolled_back.message() + "); restart semmapd");
-        spdlog::critical("{}", broken_.message());
-      } else if (batch.size() > 1) {
-        // What failed may be one frame's (or a passing fault): it must not
-        // refuse the others, so each is applied and committed again alone.
-        spdlog::warn("map={}: committing the {} frames one at a time", name_, batch.size());
-        for (Queued& q : batch) {
-          std::vector<Queued> one;
-          one.push_back(std::move(q));
-          applyBatch(one);
-        }
-        return;
-      }
-      const Status refused(committed.code(), "frame not applied: the map could not be stored: " + committed.message());
-      frames_rejected_ += batch.size();  // stored with the next commit that succeeds
-      {
-        std::lock_guard lock(stats_mutex_);
-        stats_.frames_rejected = frames_rejected_;
-      }
-      for (std::size_t i = 0; i < batch.size(); ++i) {
-        const Status& own = outcomes[i].status;
-        batch[i].job.done(FrameOutcome{own.ok() ? refused : own, {}, outcomes[i].queue_ms, commit_ms, false});
-      }
-      return;
-    }
+    if (!committed.ok()) return commitFailed(batch, outcomes, committed, commit_ms, rejected_before);
     for (FrameOutcome& o : outcomes) {
       o.commit_ms = commit_ms;
       o.durable = true;
@@ -518,6 +487,39 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
   }
   for (auto& [version, events] : frame_events) events_.append(version, std::move(events));
   for (std::size_t i = 0; i < batch.size(); ++i) batch[i].job.done(std::move(outcomes[i]));
+}
+
+void LiveMap::commitFailed(std::vector<Queued>& batch, const std::vector<FrameOutcome>& outcomes,
+                           const Status& committed, double commit_ms, std::uint64_t rejected_before) {
+  spdlog::error("map={}: commit of {} frames failed: {}", name_, batch.size(), committed.toString());
+  Status rolled_back = rollBackToStored();
+  frames_rejected_ = rejected_before;  // the stored count lags behind the refusals since the last commit
+  if (!rolled_back.ok()) {
+    broken_ = Status::Unavailable("map '" + name_ + "' stopped taking frames: its database failed (" +
+                                  committed.message() + ") and could not be read back (" + rolled_back.message() +
+                                  "); restart semmapd");
+    spdlog::critical("{}", broken_.message());
+  } else if (batch.size() > 1) {
+    // What failed may be one frame's (or a passing fault): it must not
+    // refuse the others, so each is applied and committed again alone.
+    spdlog::warn("map={}: committing the {} frames one at a time", name_, batch.size());
+    for (Queued& q : batch) {
+      std::vector<Queued> one;
+      one.push_back(std::move(q));
+      applyBatch(one);
+    }
+    return;
+  }
+  const Status refused(committed.code(), "frame not applied: the map could not be stored: " + committed.message());
+  frames_rejected_ += batch.size();  // stored with the next commit that succeeds
+  {
+    std::lock_guard lock(stats_mutex_);
+    stats_.frames_rejected = frames_rejected_;
+  }
+  for (std::size_t i = 0; i < batch.size(); ++i) {
+    const Status& own = outcomes[i].status;
+    batch[i].job.done(FrameOutcome{own.ok() ? refused : own, {}, outcomes[i].queue_ms, commit_ms, false});
+  }
 }
 
 namespace {

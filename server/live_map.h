@@ -182,6 +182,11 @@ class LiveMap {
   std::vector<StatusOr<PreparedFrame>> prepareFrames(const std::vector<Queued>& batch) const;
   // After a failed commit: the mapper goes back to what the database holds.
   Status rollBackToStored();
+  // A batch whose commit failed: rolled back, then each frame again alone
+  // (a batch of several), or refused and counted (one frame, or a map that
+  // could not be read back).
+  void commitFailed(std::vector<Queued>& batch, const std::vector<FrameOutcome>& outcomes, const Status& committed,
+                    double commit_ms, std::uint64_t rejected_before);
 
   const std::string name_;
   const MapperConfig config_;

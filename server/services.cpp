@@ -200,7 +200,9 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
     {
       std::lock_guard lock(mutex_);
       if (reading_done_) return;
-      if (unansweredLocked() >= kMaxUnsentReplies) {  // OnWriteDone reads on
+      // OnWriteDone reads on; a broken stream writes nothing more, so it reads
+      // on now (the read fails and ends the stream).
+      if (!broken_ && unansweredLocked() >= kMaxUnsentReplies) {
         read_paused_ = true;
         return;
       }

@@ -6,7 +6,6 @@ add_library(semmap_storage
   src/sqlite.cpp
   src/object_codec.cpp
   src/map_store.cpp
-  src/fault_vfs.cpp
 )
 add_library(semmap::storage ALIAS semmap_storage)
 target_include_directories(semmap_storage PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

@@ -12,7 +12,8 @@ namespace {
 // regular 16-gon whose edges touch the circle (the grown outline is never
 // inside the exact one, and at most 2 % outside).
 Polygon2 grown(const Polygon2& hull, double radius) {
-  if (hull.empty() || !(radius > 0.0)) return hull;
+  // A line or a point stays one: it has no outline to grow.
+  if (hull.size() < 3 || !(radius > 0.0)) return hull;
   constexpr int kSides = 16;
   const double step = 2.0 * std::numbers::pi / kSides;
   const double r = radius / std::cos(step / 2.0);

@@ -425,9 +425,19 @@ TEST_F(Server, AClientThatReadsNoRepliesIsNoLongerRead) {
               static_cast<unsigned long long>(written.load()));
   EXPECT_LT(applied, kFrames / 4) << written << " frames written without a reply read";
   EXPECT_GT(applied, 0u);
-  context.TryCancel();
-  writer.join();
-  EXPECT_TRUE(client_->getMap("").ok()) << "semmapd goes on";
+  // Once the client reads, the stream is read again: every frame is applied.
+  std::uint64_t replies = 0;
+  std::thread closer([&] {
+    writer.join();
+    stream->WritesDone();
+  });
+  for (v1::IngestReply r; stream->Read(&r);) replies += r.status().code() == v1::FrameStatus::OK ? 1 : 0;
+  closer.join();
+  EXPECT_TRUE(stream->Finish().ok());
+  EXPECT_EQ(replies, kFrames);
+  auto info = client_->getMap("");
+  ASSERT_TRUE(info.ok());
+  EXPECT_EQ(info->frames_applied(), kFrames);
 }
 
 // A refused frame for a map that does not exist yet creates nothing: no

@@ -2,6 +2,7 @@
 
 #include <grpcpp/grpcpp.h>
 
+#include <atomic>
 #include <filesystem>
 #include <fstream>
 
@@ -60,9 +61,11 @@ Status fromGrpc(const grpc::Status& s, const std::string& server) {
     case grpc::StatusCode::DEADLINE_EXCEEDED:
       return Status::Unavailable("semmapd at " + server + " did not answer in time: " + s.error_message());
     case grpc::StatusCode::CANCELLED:
-      // gRPC cancels calls that reach a server while it shuts down: retry
-      // as for UNAVAILABLE (or the caller's own context was cancelled).
-      return Status::Unavailable("semmapd at " + server + " cancelled the call (it is shutting down; retry): " +
+      // gRPC cancels calls that reach a server while it shuts down: retry as
+      // for UNAVAILABLE. This client's own cancels are told apart where it
+      // makes them (IngestStream::cancel; a watch's `cancel` context is the
+      // caller's).
+      return Status::Unavailable("semmapd at " + server + " cancelled the call (it may be shutting down): " +
                                  s.error_message());
     default:
       return Status::Internal(s.error_message().empty() ? "gRPC status " + std::to_string(s.error_code())
@@ -75,6 +78,7 @@ struct IngestStream::State {
   std::unique_ptr<grpc::ClientReaderWriter<v1::IngestRequest, v1::IngestReply>> stream;
   std::string server;
   bool send_closed = false;
+  std::atomic<bool> cancelled{false};  // by cancel(): not the server's doing
 };
 
 IngestStream::IngestStream(std::unique_ptr<State> state) : state_(std::move(state)) {}
@@ -105,12 +109,19 @@ void IngestStream::closeSend() {
 }
 
 Status IngestStream::finish() {
-  Status s = fromGrpc(state_->stream->Finish(), state_->server);
+  const grpc::Status ended = state_->stream->Finish();
   state_->stream.reset();
-  return s;
+  if (state_->cancelled && ended.error_code() == grpc::StatusCode::CANCELLED) {
+    return Status::FailedPrecondition("the ingest stream to semmapd at " + state_->server +
+                                      " was cancelled by this client (IngestStream::cancel)");
+  }
+  return fromGrpc(ended, state_->server);
 }
 
-void IngestStream::cancel() { state_->context.TryCancel(); }
+void IngestStream::cancel() {
+  state_->cancelled = true;
+  state_->context.TryCancel();
+}
 
 Client::Client(ClientOptions options) : options_(std::move(options)) {
   grpc::ChannelArguments args;

@@ -530,6 +530,7 @@ class Client:
         try:
             return method(request, timeout=self.timeout_s)
         except grpc.RpcError as e:
+            self._check_open()  # closed meanwhile: that, not the server, ended the call
             raise from_grpc(e, self.address) from None
 
     def _register(self, stream: _Stream) -> _Stream:

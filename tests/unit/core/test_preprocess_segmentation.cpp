@@ -162,8 +162,8 @@ TEST(Preprocess, OrganizedCloudGivesTheSameResultAsDepth) {
 // and a strip along the far edge leaves the band (plane-sample seeds 1-30,
 // three geometry kinds: 2 of 90 runs left points, at most 28). Over ten
 // seeds: in nearly every run no table-top point left, and at most one run
-// whose strip is a cluster (seed 2, organized cloud: 27 points, once trimmed
-// by the statistical outlier stage, which is off by default: preprocess.h).
+// whose strip is a cluster (seed 2, organized cloud: 27 points). The mapper
+// removes a mapped table's band from observations (structure memory).
 TEST(Preprocess, TableTopIsSupport) {
   const RoomCorner room;
   int runs = 0, runs_with_points_left = 0, runs_with_a_top_cluster = 0;

@@ -16,7 +16,7 @@
 
 #include "live_map.h"
 #include "map_registry.h"
-#include "semmap/storage/fault_vfs.h"
+#include "fault_vfs.h"
 #include "semmap/storage/sqlite.h"
 #include "synthetic_scene.h"
 
@@ -458,6 +458,13 @@ TEST(LiveMap, EveryFailedWriteOrSyncOfACommitRefusesItsFrameAndIngestResumesAfte
               static_cast<unsigned long long>(refused));
   EXPECT_GT(refused, 0u);
   EXPECT_EQ((*map)->stats().frames_rejected, refused) << "refused frames are counted";
+  // A disk that stays full: refusals in a row are all counted.
+  storage::injectFault(storage::FaultOp::kWrite, 0, SQLITE_FULL);
+  for (int i = 0; i < 3; ++i) EXPECT_FALSE(apply().status.ok());
+  storage::clearFaults();
+  EXPECT_EQ((*map)->stats().frames_rejected, refused + 3);
+  ASSERT_TRUE(apply().durable);
+  ++durable;
   (*map)->close(Status::Unavailable("test"), true);
   map->reset();
   store.reset();
@@ -524,9 +531,11 @@ TEST(LiveMap, AFailedCommitOfABatchRefusesNoFrameThatCommitsAlone) {
   for (std::uint64_t i = 2; i <= 5; ++i) ASSERT_TRUE((*map)->submit(outcomes.job(chairFrame(i)), nullptr).ok());
   // Frame 1 is committed (its answer holds the writer): the batch's first write fails, once.
   storage::injectFault(storage::FaultOp::kWrite, 0, SQLITE_IOERR_WRITE, /*count=*/1);
+  const long failures_before = storage::faultVfsFailures();
   gate.release.set_value();
   outcomes.waitFor(4);
   storage::clearFaults();
+  EXPECT_EQ(storage::faultVfsFailures(), failures_before + 1) << "the batch's commit met the fault";
   for (const auto& [seq, o] : outcomes.done) {
     EXPECT_TRUE(o.status.ok() && o.durable) << "frame " << seq << ": " << o.status;
   }

@@ -33,7 +33,7 @@ struct StoreOptions {
   // Migrate a new or older file only this far: for tests of the upgrade path.
   int migrate_to = kSchemaVersion;
   // The SQLite VFS to open the file with; empty = the default. Tests give
-  // kFaultVfsName (fault_vfs.h) to fail chosen writes and syncs.
+  // their fault-injecting one (tests/support/fault_vfs.h).
   std::string vfs;
 };
 

@@ -65,7 +65,8 @@ class IngestStream {
   void closeSend();
   // Waits for the stream's final status (after receive() returned nullopt).
   Status finish();
-  // Cancels the stream from any thread.
+  // Cancels the stream from any thread; finish() then says so
+  // (FAILED_PRECONDITION), unlike a stream the server ended (UNAVAILABLE).
   void cancel();
 
  private:
@@ -103,8 +104,8 @@ class Client {
   // Calls `on_event` for each change event until it returns false, the
   // server ends the stream or `cancel` (if given) is cancelled. Returns the
   // stream's final status: OK when on_event stopped it, UNAVAILABLE when the
-  // server ended it at shutdown (also when gRPC cancelled it then) or
-  // `cancel` was cancelled.
+  // server ended it at shutdown (also when gRPC cancelled it then), and
+  // also when the caller cancelled `cancel` (the caller knows it did).
   Status watch(const v1::WatchRequest& request, const std::function<bool(const v1::ChangeEvent&)>& on_event,
                grpc::ClientContext* cancel = nullptr) const;
 

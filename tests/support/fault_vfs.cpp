@@ -1,4 +1,4 @@
-#include "semmap/storage/fault_vfs.h"
+#include "fault_vfs.h"
 
 #include <sqlite3.h>
 
@@ -35,10 +35,12 @@ struct FaultFile {
   sqlite3_file* real() { return reinterpret_cast<sqlite3_file*>(this + 1); }
 };
 
-std::mutex plan_mutex;  // guards plans, power_cut_at, open_files and every Unsynced
+std::mutex plan_mutex;  // guards what follows (not operations) and every Unsynced
 std::array<Plan, 2> plans;
 std::array<std::atomic<long>, 2> operations{};
 long power_cut_at = 0;  // the sync (operation number) at which the power goes; 0: none
+bool disk_gone = false;  // after a power cut: truncations and deletions fail too
+long failures = 0;       // operations failed on purpose
 std::set<FaultFile*> open_files;
 
 void cutPowerLocked();
@@ -50,13 +52,22 @@ int nextOutcome(FaultOp op) {
   std::lock_guard lock(plan_mutex);
   if (op == FaultOp::kSync && n == power_cut_at) {
     cutPowerLocked();
+    ++failures;
     return SQLITE_IOERR_FSYNC;
   }
   const Plan& p = plans[k];
-  return n >= p.first && n <= p.last ? p.error : SQLITE_OK;
+  if (n < p.first || n > p.last) return SQLITE_OK;
+  ++failures;
+  return p.error;
 }
 
-sqlite3_vfs* base() { return sqlite3_vfs_find(nullptr); }  // the default VFS at registration
+bool diskGone() {
+  std::lock_guard lock(plan_mutex);
+  return disk_gone;
+}
+
+sqlite3_vfs* default_vfs = nullptr;  // the default VFS at registration
+sqlite3_vfs* base() { return default_vfs; }
 
 FaultFile* of(sqlite3_file* f) { return reinterpret_cast<FaultFile*>(f); }
 const sqlite3_io_methods* realMethods(sqlite3_file* f) { return of(f)->real()->pMethods; }
@@ -99,6 +110,7 @@ void cutPowerLocked() {
   }
   for (Plan& p : plans) p = {1, std::numeric_limits<long>::max(), SQLITE_IOERR};
   power_cut_at = 0;
+  disk_gone = true;
 }
 int faultRead(sqlite3_file* f, void* data, int n, sqlite3_int64 offset) {
   return realMethods(f)->xRead(of(f)->real(), data, n, offset);
@@ -112,6 +124,7 @@ int faultWrite(sqlite3_file* f, const void* data, int n, sqlite3_int64 offset) {
   return realMethods(f)->xWrite(of(f)->real(), data, n, offset);
 }
 int faultTruncate(sqlite3_file* f, sqlite3_int64 size) {
+  if (diskGone()) return SQLITE_IOERR_TRUNCATE;
   {
     std::lock_guard lock(plan_mutex);
     if (power_cut_at > 0) rememberLocked(f, size, std::numeric_limits<int>::max());
@@ -152,26 +165,39 @@ int faultUnfetch(sqlite3_file* f, sqlite3_int64 offset, void* p) {
   return realMethods(f)->xUnfetch(of(f)->real(), offset, p);
 }
 
-const sqlite3_io_methods kMethods = {
+constexpr sqlite3_io_methods kMethods = {
     3,           faultClose,      faultRead,       faultWrite,      faultTruncate,     faultSync,
     faultFileSize, faultLock,     faultUnlock,     faultCheckReservedLock, faultFileControl, faultSectorSize,
     faultDeviceCharacteristics, faultShmMap, faultShmLock, faultShmBarrier, faultShmUnmap, faultFetch,
     faultUnfetch};
 
+// Ours at the real file's version: SQLite calls xShm* and xFetch only on
+// files whose methods are version 2 and 3.
+const sqlite3_io_methods* methodsLike(const sqlite3_io_methods* real) {
+  static const std::array<sqlite3_io_methods, 3> by_version = [] {
+    std::array<sqlite3_io_methods, 3> all{kMethods, kMethods, kMethods};
+    for (int v = 1; v <= 3; ++v) all[static_cast<std::size_t>(v - 1)].iVersion = v;
+    return all;
+  }();
+  return &by_version[static_cast<std::size_t>(std::clamp(real->iVersion, 1, 3) - 1)];
+}
+
 int faultOpen(sqlite3_vfs*, sqlite3_filename name, sqlite3_file* f, int flags, int* out_flags) {
   FaultFile* file = of(f);
   file->file.pMethods = nullptr;
   const int rc = base()->xOpen(base(), name, file->real(), flags, out_flags);
-  // Ours are version 3 as the unix VFS's of every file (WAL needs 2).
   if (file->real()->pMethods != nullptr) {
-    file->file.pMethods = &kMethods;
+    file->file.pMethods = methodsLike(file->real()->pMethods);
     std::lock_guard lock(plan_mutex);
     file->unsynced = new Unsynced;
     open_files.insert(file);
   }
   return rc;
 }
-int faultDelete(sqlite3_vfs*, const char* name, int sync_dir) { return base()->xDelete(base(), name, sync_dir); }
+int faultDelete(sqlite3_vfs*, const char* name, int sync_dir) {
+  if (diskGone()) return SQLITE_IOERR_DELETE;
+  return base()->xDelete(base(), name, sync_dir);
+}
 int faultAccess(sqlite3_vfs*, const char* name, int flags, int* out) {
   return base()->xAccess(base(), name, flags, out);
 }
@@ -197,7 +223,8 @@ const char* registerFaultVfs() {
   static sqlite3_vfs vfs{};
   std::call_once(once, [] {
     sqlite3_initialize();
-    const sqlite3_vfs* real = base();
+    default_vfs = sqlite3_vfs_find(nullptr);
+    const sqlite3_vfs* real = default_vfs;
     vfs.iVersion = 2;
     vfs.szOsFile = static_cast<int>(sizeof(FaultFile)) + real->szOsFile;
     vfs.mxPathname = real->mxPathname;
@@ -239,8 +266,14 @@ void clearFaults() {
   std::lock_guard lock(plan_mutex);
   plans = {};
   power_cut_at = 0;
+  disk_gone = false;
 }
 
 long faultVfsOperations(FaultOp op) { return operations[static_cast<std::size_t>(op)].load(); }
+
+long faultVfsFailures() {
+  std::lock_guard lock(plan_mutex);
+  return failures;
+}
 
 }  // namespace semmap::storage

@@ -2,7 +2,8 @@
 // an SQLite VFS named kFaultVfsName, registered beside the default one (never
 // as the default), that forwards everything to the default VFS but fails
 // chosen writes or syncs of the files opened through it. Only a store opened
-// with StoreOptions::vfs = kFaultVfsName uses it; production never does.
+// with StoreOptions::vfs = kFaultVfsName uses it; it is a test library,
+// never linked into semmapd.
 //
 // The plan is process-wide (one per operation kind), for single-threaded
 // test set-ups: arm it, run the commit, look at the outcome, clear it.
@@ -32,5 +33,7 @@ void clearFaults();
 // Operations of kind `op` through the VFS since it was registered (also
 // those that failed): a test walks every write of a commit with it.
 long faultVfsOperations(FaultOp op);
+// Operations failed on purpose since registration: that a fault was hit.
+long faultVfsFailures();
 
 }  // namespace semmap::storage
