@@ -397,12 +397,33 @@ TEST(LiveMap, WhenItsDatabaseFailsTheFrameIsRefusedAndTheMapStaysAsStored) {
   EXPECT_EQ((*map)->snapshot()->map_version, 1u) << "queries keep the last stored state";
 }
 
-std::shared_ptr<storage::MapStore> openFaultyStore(const std::string& path) {
-  storage::StoreOptions options;
-  options.vfs = storage::registerFaultVfs();
-  auto store = storage::MapStore::open(path, options);
+// Map "m" in a store at `path` opened through the fault VFS (the map owns
+// the store: resetting it after close() closes the file).
+std::shared_ptr<LiveMap> faultyMap(const std::string& path, const LiveMapOptions& options) {
+  storage::StoreOptions store_options;
+  store_options.vfs = storage::registerFaultVfs();
+  auto store = storage::MapStore::open(path, store_options);
   EXPECT_TRUE(store.ok()) << store.status();
-  return store.ok() ? std::shared_ptr<storage::MapStore>(std::move(store).value()) : nullptr;
+  if (!store.ok()) return nullptr;
+  auto map = LiveMap::create("m", MapperConfig{}, options, std::shared_ptr<storage::MapStore>(std::move(store).value()));
+  EXPECT_TRUE(map.ok()) << map.status();
+  return map.ok() ? *map : nullptr;
+}
+
+// Reopened with the default VFS, the file at `path` is intact and holds
+// exactly `durable` frames of map "m".
+void expectStoredExactly(const std::string& path, std::uint64_t durable) {
+  auto reopened = storage::MapStore::open(path);
+  ASSERT_TRUE(reopened.ok()) << reopened.status();
+  auto stored = (*reopened)->loadMap("m", 0);
+  ASSERT_TRUE(stored.ok()) << stored.status();
+  EXPECT_EQ(stored->counters.frames_applied, durable) << "exactly the frames acknowledged durable";
+  EXPECT_EQ(stored->counters.map_version, durable);
+  auto db = storage::Database::open(path, storage::Database::Mode::kReadOnly);
+  ASSERT_TRUE(db.ok());
+  auto check = db->integrityCheck();
+  ASSERT_TRUE(check.ok());
+  EXPECT_EQ(*check, "ok");
 }
 
 // Storage faults as a failing disk gives them, at every write and every
@@ -412,14 +433,12 @@ std::shared_ptr<storage::MapStore> openFaultyStore(const std::string& path) {
 // the file holds exactly the frames acknowledged durable.
 TEST(LiveMap, EveryFailedWriteOrSyncOfACommitRefusesItsFrameAndIngestResumesAfterwards) {
   const std::string path = tempDb("faults.db");
-  std::shared_ptr<storage::MapStore> store = openFaultyStore(path);
-  ASSERT_TRUE(store);
-  auto map = LiveMap::create("m", MapperConfig{}, LiveMapOptions{8, 1000, 1, ""}, store);
-  ASSERT_TRUE(map.ok());
+  std::shared_ptr<LiveMap> map = faultyMap(path, LiveMapOptions{8, 1000, 1, ""});
+  ASSERT_TRUE(map);
   Outcomes outcomes;
   std::uint64_t sequence = 0;
   auto apply = [&] {
-    EXPECT_TRUE((*map)->submit(outcomes.job(chairFrame(++sequence)), nullptr).ok());
+    EXPECT_TRUE(map->submit(outcomes.job(chairFrame(++sequence)), nullptr).ok());
     outcomes.waitFor(sequence);
     return outcomes.done.back().second;
   };
@@ -448,7 +467,7 @@ TEST(LiveMap, EveryFailedWriteOrSyncOfACommitRefusesItsFrameAndIngestResumesAfte
         EXPECT_FALSE(failed.durable);
         ++refused;
       }
-      EXPECT_EQ((*map)->snapshot()->map_version, durable) << "queries answer the stored state";
+      EXPECT_EQ(map->snapshot()->map_version, durable) << "queries answer the stored state";
       const FrameOutcome healed = apply();
       EXPECT_TRUE(healed.status.ok() && healed.durable) << "ingest resumes by itself: " << healed.status;
       ++durable;
@@ -457,24 +476,17 @@ TEST(LiveMap, EveryFailedWriteOrSyncOfACommitRefusesItsFrameAndIngestResumesAfte
   std::printf("a commit: %ld writes, %ld syncs; a fault at %llu of them refused the frame\n", writes, syncs,
               static_cast<unsigned long long>(refused));
   EXPECT_GT(refused, 0u);
-  EXPECT_EQ((*map)->stats().frames_rejected, refused) << "refused frames are counted";
+  EXPECT_EQ(map->stats().frames_rejected, refused) << "refused frames are counted";
   // A disk that stays full: refusals in a row are all counted.
   storage::injectFault(storage::FaultOp::kWrite, 0, SQLITE_FULL);
   for (int i = 0; i < 3; ++i) EXPECT_FALSE(apply().status.ok());
   storage::clearFaults();
-  EXPECT_EQ((*map)->stats().frames_rejected, refused + 3);
+  EXPECT_EQ(map->stats().frames_rejected, refused + 3);
   ASSERT_TRUE(apply().durable);
   ++durable;
-  (*map)->close(Status::Unavailable("test"), true);
-  map->reset();
-  store.reset();
-
-  auto reopened = storage::MapStore::open(path);
-  ASSERT_TRUE(reopened.ok()) << reopened.status();
-  auto stored = (*reopened)->loadMap("m", 0);
-  ASSERT_TRUE(stored.ok()) << stored.status();
-  EXPECT_EQ(stored->counters.frames_applied, durable) << "exactly the frames acknowledged durable";
-  EXPECT_EQ(stored->counters.map_version, durable);
+  map->close(Status::Unavailable("test"), true);
+  map.reset();
+  expectStoredExactly(path, durable);
 }
 
 // A power cut at a sync point (the first, second and third sync from now):
@@ -484,51 +496,34 @@ TEST(LiveMap, AfterAPowerCutAtASyncTheFileHoldsExactlyTheDurableFrames) {
   for (long cut_at = 0; cut_at < 3; ++cut_at) {
     SCOPED_TRACE("power cut at sync " + std::to_string(cut_at));
     const std::string path = tempDb("power-cut.db");
-    std::shared_ptr<storage::MapStore> store = openFaultyStore(path);
-    ASSERT_TRUE(store);
-    auto map = LiveMap::create("m", MapperConfig{}, LiveMapOptions{8, 1000, 1, ""}, store);
-    ASSERT_TRUE(map.ok());
+    std::shared_ptr<LiveMap> map = faultyMap(path, LiveMapOptions{8, 1000, 1, ""});
+    ASSERT_TRUE(map);
     Outcomes outcomes;
     std::uint64_t durable = 0;
     for (std::uint64_t i = 1; i <= 6; ++i) {
       if (i == 3) storage::injectPowerCut(cut_at);
-      ASSERT_TRUE((*map)->submit(outcomes.job(chairFrame(i)), nullptr).ok());
+      ASSERT_TRUE(map->submit(outcomes.job(chairFrame(i)), nullptr).ok());
       outcomes.waitFor(i);
       durable += outcomes.done.back().second.durable ? 1 : 0;
     }
     EXPECT_EQ(durable, 2u + static_cast<std::uint64_t>(cut_at)) << "the frames before the cut, none after";
-    (*map)->close(Status::Unavailable("test"), false);
-    map->reset();
-    store.reset();  // closing writes nothing: the disk is gone
+    map->close(Status::Unavailable("test"), false);
+    map.reset();  // closing the file writes nothing: the disk is gone
     storage::clearFaults();
-
-    auto reopened = storage::MapStore::open(path);
-    ASSERT_TRUE(reopened.ok()) << reopened.status();
-    auto stored = (*reopened)->loadMap("m", 0);
-    ASSERT_TRUE(stored.ok()) << stored.status();
-    EXPECT_EQ(stored->counters.frames_applied, durable);
-    EXPECT_EQ(stored->counters.map_version, durable);
-    auto db = storage::Database::open(path, storage::Database::Mode::kReadOnly);
-    ASSERT_TRUE(db.ok());
-    auto check = db->integrityCheck();
-    ASSERT_TRUE(check.ok());
-    EXPECT_EQ(*check, "ok");
+    expectStoredExactly(path, durable);
   }
 }
 
 // A commit of several frames that fails (here a write that fails once) is
 // retried a frame at a time: no frame is refused for another's trouble.
 TEST(LiveMap, AFailedCommitOfABatchRefusesNoFrameThatCommitsAlone) {
-  const std::string path = tempDb("batch-fault.db");
-  std::shared_ptr<storage::MapStore> store = openFaultyStore(path);
-  ASSERT_TRUE(store);
-  auto map = LiveMap::create("m", MapperConfig{}, LiveMapOptions{16, 1000, 8, ""}, store);
-  ASSERT_TRUE(map.ok());
+  std::shared_ptr<LiveMap> map = faultyMap(tempDb("batch-fault.db"), LiveMapOptions{16, 1000, 8, ""});
+  ASSERT_TRUE(map);
   WriterGate gate;
   Outcomes outcomes;
-  ASSERT_TRUE((*map)->submit(gate.job(chairFrame(1)), nullptr).ok());
+  ASSERT_TRUE(map->submit(gate.job(chairFrame(1)), nullptr).ok());
   gate.entered.get_future().wait();  // the writer holds frame 1: frames 2 to 5 queue up as one batch
-  for (std::uint64_t i = 2; i <= 5; ++i) ASSERT_TRUE((*map)->submit(outcomes.job(chairFrame(i)), nullptr).ok());
+  for (std::uint64_t i = 2; i <= 5; ++i) ASSERT_TRUE(map->submit(outcomes.job(chairFrame(i)), nullptr).ok());
   // Frame 1 is committed (its answer holds the writer): the batch's first write fails, once.
   storage::injectFault(storage::FaultOp::kWrite, 0, SQLITE_IOERR_WRITE, /*count=*/1);
   const long failures_before = storage::faultVfsFailures();
@@ -539,8 +534,8 @@ TEST(LiveMap, AFailedCommitOfABatchRefusesNoFrameThatCommitsAlone) {
   for (const auto& [seq, o] : outcomes.done) {
     EXPECT_TRUE(o.status.ok() && o.durable) << "frame " << seq << ": " << o.status;
   }
-  EXPECT_EQ((*map)->stats().frames_applied, 5u);
-  EXPECT_EQ((*map)->stats().frames_rejected, 0u);
+  EXPECT_EQ(map->stats().frames_applied, 5u);
+  EXPECT_EQ(map->stats().frames_rejected, 0u);
 }
 
 // A map of one chair seen in `frames` frames, stored in `store`; returns
