@@ -399,6 +399,7 @@ void eventToProto(const ChangeEvent& e, v1::ChangeEvent* out) {
   out->set_robot_id(e.robot_id);
   out->set_timestamp_s(e.timestamp_s);
   out->set_recorded_unix_s(e.recorded_unix_s);
+  out->set_confirms(e.confirms);
 }
 
 void mapInfoToProto(const std::string& name, const MapStats& s, v1::MapInfo* out) {

@@ -29,6 +29,9 @@ struct ChangeEvent {
   // The object after the change (removals: its last state), without its
   // point cloud: events are many and a cloud is the bulk of an object.
   std::shared_ptr<const MapObject> object;
+  // The change confirmed the object: it is confirmed now and was new or
+  // tentative before. A confirmed-only stream shows it as the creation.
+  bool confirms = false;
   std::string robot_id;  // whose frame caused it
   double timestamp_s = 0.0;      // that frame's
   double recorded_unix_s = 0.0;  // server wall clock when it was committed

@@ -115,20 +115,19 @@ class EventStream : public std::enable_shared_from_this<EventStream<Stream>> {
       StatusOr<std::vector<ChangeEvent>> events = map_->events().readAfter(next_after_, kEventsPerWrite);
       if (!events.ok()) return end(events.status());
       if (events->empty()) return;  // woken again by the next append
-      std::vector<const ChangeEvent*> passing;
+      std::vector<v1::ChangeEvent> passing;
       for (const ChangeEvent& e : *events) {
-        if (!e.object || filter_.matches(*e.object, map_->config().labels)) passing.push_back(&e);
+        v1::ChangeEvent message;
+        if (streamedChangeToProto(e, filter_, map_->config().labels, &message)) passing.push_back(std::move(message));
       }
       next_after_ = events->back().map_version;
       for (std::size_t i = 0; i < passing.size(); ++i) {
-        v1::ChangeEvent message;
-        eventToProto(*passing[i], &message);
         out += "event: change\n";
         // The id goes on a version's last event only, so that a client's
         // Last-Event-ID names a version it has received completely.
-        const bool last_of_version = i + 1 == passing.size() || passing[i + 1]->map_version != passing[i]->map_version;
-        if (last_of_version) out += "id: " + std::to_string(passing[i]->map_version) + "\n";
-        out += "data: " + toJson(message) + "\n\n";
+        const bool last_of_version = i + 1 == passing.size() || passing[i + 1].map_version() != passing[i].map_version();
+        if (last_of_version) out += "id: " + std::to_string(passing[i].map_version()) + "\n";
+        out += "data: " + toJson(passing[i]) + "\n\n";
       }
     }
     pending_ = std::move(out);

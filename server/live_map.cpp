@@ -45,6 +45,7 @@ storage::StoredChange toStored(const ChangeEvent& e) {
   c.timestamp_s = e.timestamp_s;
   c.recorded_unix_s = e.recorded_unix_s;
   if (e.object) c.object = *e.object;
+  c.confirms = e.confirms;
   return c;
 }
 
@@ -73,6 +74,7 @@ ChangeEvent fromStored(storage::StoredChange c) {
   e.timestamp_s = c.timestamp_s;
   e.recorded_unix_s = c.recorded_unix_s;
   if (c.object) e.object = std::make_shared<const MapObject>(std::move(*c.object));
+  e.confirms = c.confirms;
   return e;
 }
 
@@ -421,9 +423,12 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
     for (const auto* list : {&changes.created, &changes.updated}) {
       for (const ObjectChange& c : *list) {
         auto state = withoutCloud(*objects.find(c.id));
+        const auto earlier = latest.find(c.id);
+        const MapObject* previous = earlier != latest.end() ? earlier->second.get() : before->objects.find(c.id);
         latest[c.id] = state;
         upserted.insert(c.id);
         add(list == &changes.created ? ChangeEvent::Kind::kCreated : ChangeEvent::Kind::kUpdated, c, state);
+        events.back().confirms = state->belief.confirmed() && !(previous && previous->belief.confirmed());
       }
     }
     for (const ObjectChange& c : changes.removed) {

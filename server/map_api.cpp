@@ -98,7 +98,7 @@ Status MapApi::on(const v1::OnRequest& request, v1::PairsResponse* response) con
 
 Status MapApi::listChanges(const v1::ListChangesRequest& request, v1::ListChangesResponse* response) const {
   SEMMAP_ASSIGN_OR_RETURN(const View v, view(request.map(), {}));
-  SEMMAP_ASSIGN_OR_RETURN(const ObjectFilter filter, changeFilter(request.filter()));
+  SEMMAP_ASSIGN_OR_RETURN(const ObjectFilter filter, filterFromProto(request.filter(), "filter", config_.query_limits));
   const std::uint64_t version = v.map->events().lastVersion();
   std::vector<ChangeEvent> events;
   switch (request.since_case()) {
@@ -117,26 +117,29 @@ Status MapApi::listChanges(const v1::ListChangesRequest& request, v1::ListChange
   }
   for (const ChangeEvent& e : events) {
     if (e.map_version > version) break;  // appended after this answer began
-    if (e.object && !filter.matches(*e.object, v.labels())) continue;
-    eventToProto(e, response->add_events());
+    v1::ChangeEvent message;
+    if (!streamedChangeToProto(e, filter, v.labels(), &message)) continue;
+    *response->add_events() = std::move(message);
     if (filter.limit && static_cast<std::size_t>(response->events_size()) >= filter.limit) break;
   }
   response->set_map_version(version);
   return Status::Ok();
 }
 
-// Change streams report tentative objects too (each event's object says
-// whether it is confirmed): a stream that left them out would show an object
-// first as an update, and never the removal of a ghost it did not show.
-StatusOr<ObjectFilter> MapApi::changeFilter(const v1::ObjectFilter& proto) const {
-  SEMMAP_ASSIGN_OR_RETURN(ObjectFilter filter, filterFromProto(proto, "filter", config_.query_limits));
-  filter.include_tentative = true;
-  return filter;
+
+// A removal whose last state is unknown is always sent: a client that never
+// saw the object ignores it.
+bool streamedChangeToProto(const ChangeEvent& event, const ObjectFilter& filter, const LabelPolicy& labels,
+                           v1::ChangeEvent* out) {
+  if (event.object && !filter.matches(*event.object, labels)) return false;
+  eventToProto(event, out);
+  if (!filter.include_tentative && event.confirms) out->set_kind(v1::ChangeEvent::CREATED);
+  return true;
 }
 
 StatusOr<WatchStart> MapApi::watch(const v1::WatchRequest& request) const {
   SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, existingMap(request.map()));
-  SEMMAP_ASSIGN_OR_RETURN(ObjectFilter filter, changeFilter(request.filter()));
+  SEMMAP_ASSIGN_OR_RETURN(ObjectFilter filter, filterFromProto(request.filter(), "filter", config_.query_limits));
   // The start version is fixed here, before the caller subscribes: nothing
   // appended later can be missed.
   const std::uint64_t after =

@@ -366,8 +366,8 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::ChangeEvent> {
       if (events->empty()) return;  // woken again on the next append
       for (const ChangeEvent& e : *events) {
         next_after_ = e.map_version;
-        if (e.object && !filter_.matches(*e.object, map_->config().labels)) continue;
-        eventToProto(e, &pending_.emplace_back());
+        v1::ChangeEvent message;
+        if (streamedChangeToProto(e, filter_, map_->config().labels, &message)) pending_.push_back(std::move(message));
       }
     }
     writing_ = true;

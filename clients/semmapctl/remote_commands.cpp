@@ -27,8 +27,10 @@ environment variable SEMMAP_TOKEN, for a server with access control; for a serve
       as it acknowledges (at most N frames ahead, default 4) or at HZ frames/s.
       --first/--every send frames K, K+N, K+2N, ... (e.g. two robots sharing a
       sequence: --robot a --every 2 and --robot b --first 1 --every 2).
-  semmapctl objects [--label L[,L...]] [--min-likelihood P] [--seen-by ROBOT] [--limit N] [--json]
-      Lists objects (ascending id). --json prints a JSON array with every
+  semmapctl objects [--label L[,L...]] [--min-likelihood P] [--seen-by ROBOT] [--limit N]
+                  [--include-tentative] [--json]
+      Lists confirmed objects (ascending id; tentative ones too with
+      --include-tentative). --json prints a JSON array with every
       representation except the point cloud.
   semmapctl get ID [--cloud] [--json]
   semmapctl nearest LABEL --x X --y Y [-k K] [--json]
@@ -36,9 +38,11 @@ environment variable SEMMAP_TOKEN, for a server with access control; for a serve
       e.g. semmapctl near cup --to "coffee machine" --within 1.5
   semmapctl on [LABEL] --support LABEL|ID [--json]
       e.g. semmapctl on --support 3 (everything on object 3), semmapctl on Mug --support Table
-  semmapctl watch [--label L[,L...]] [--after-version V] [--count N] [--json]
-      Prints change events as they happen (resumes after map version V).
-  semmapctl changes (--after-version V | --after-time UNIX_S) [--label L[,L...]] [--limit N] [--json]
+  semmapctl watch [--label L[,L...]] [--after-version V] [--count N] [--include-tentative] [--json]
+      Prints change events as they happen (resumes after map version V): of
+      the confirmed map, or of every object with --include-tentative.
+  semmapctl changes (--after-version V | --after-time UNIX_S) [--label L[,L...]] [--limit N]
+                  [--include-tentative] [--json]
       What changed since a map version or a time, from the server's change log.
   semmapctl export --out FILE.geojson        (one map; readable by semmapctl eval)
   semmapctl export --format sqlite --out FILE.db   (a consistent backup of every map: semmapd --db FILE serves it)
@@ -208,11 +212,13 @@ int runReplayRemote(int argc, char** argv) {
 }
 
 int runObjects(int argc, char** argv) {
-  auto args = parseArgs(argc, argv, 2, with({"--label", "--min-likelihood", "--seen-by", "--limit"}), {"--json"});
+  auto args = parseArgs(argc, argv, 2, with({"--label", "--min-likelihood", "--seen-by", "--limit"}),
+                        {"--json", "--include-tentative"});
   if (!args.ok()) return fail(args.status());
   if (!args->positional.empty()) return fail(Status::InvalidArgument("unexpected argument " + args->positional[0]));
   v1::ObjectFilter filter = client::labelFilter(splitLabels(args->get("--label")));
   filter.set_seen_by(args->get("--seen-by"));
+  filter.set_include_tentative(args->flags.count("--include-tentative") > 0);
   if (args->has("--min-likelihood")) {
     auto p = parseNumber(args->get("--min-likelihood"), "--min-likelihood");
     if (!p.ok()) return fail(p.status());
@@ -347,11 +353,12 @@ void printEvent(const v1::ChangeEvent& e, bool json) {
 }
 
 int runWatch(int argc, char** argv) {
-  auto args = parseArgs(argc, argv, 2, with({"--label", "--after-version", "--count"}), {"--json"});
+  auto args = parseArgs(argc, argv, 2, with({"--label", "--after-version", "--count"}), {"--json", "--include-tentative"});
   if (!args.ok()) return fail(args.status());
   v1::WatchRequest request;
   request.set_map(args->get("--map"));
   *request.mutable_filter() = client::labelFilter(splitLabels(args->get("--label")));
+  request.mutable_filter()->set_include_tentative(args->flags.count("--include-tentative") > 0);
   if (args->has("--after-version")) {
     auto v = parseCount(args->get("--after-version"), "--after-version");
     if (!v.ok()) return fail(v.status());
@@ -375,12 +382,14 @@ int runWatch(int argc, char** argv) {
 }
 
 int runChanges(int argc, char** argv) {
-  auto args = parseArgs(argc, argv, 2, with({"--after-version", "--after-time", "--label", "--limit"}), {"--json"});
+  auto args = parseArgs(argc, argv, 2, with({"--after-version", "--after-time", "--label", "--limit"}),
+                        {"--json", "--include-tentative"});
   if (!args.ok()) return fail(args.status());
   if (args->has("--after-version") == args->has("--after-time")) {
     return fail(Status::InvalidArgument("changes needs one of --after-version V or --after-time UNIX_S"));
   }
   v1::ObjectFilter filter = client::labelFilter(splitLabels(args->get("--label")));
+  filter.set_include_tentative(args->flags.count("--include-tentative") > 0);
   if (args->has("--limit")) {
     auto n = parseCount(args->get("--limit"), "--limit");
     if (!n.ok()) return fail(n.status());

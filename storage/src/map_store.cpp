@@ -99,6 +99,11 @@ ALTER TABLE objects ADD COLUMN existence_log_odds REAL;
 ALTER TABLE objects ADD COLUMN confirmed INTEGER;
 ALTER TABLE objects ADD COLUMN seen_apart BLOB;
 )sql",
+    // Whether a change confirmed its object (confirmed-only change streams
+    // show it as the object's creation); 0 for changes logged before.
+    R"sql(
+ALTER TABLE changes ADD COLUMN confirms INTEGER NOT NULL DEFAULT 0;
+)sql",
 };
 constexpr int kMigrationCount = static_cast<int>(std::size(kMigrations));
 static_assert(kMigrationCount == kSchemaVersion);
@@ -127,6 +132,7 @@ struct MapStore::State {
   // delete_cloud); before, the objects table's last column.
   std::optional<Statement> upsert_cloud, delete_cloud;
   bool has_belief = false;  // schema 4 and later: the objects' existence filter state and seen_apart
+  bool has_confirms = false;  // schema 5 and later: changes.confirms
   const char* cloud_table() const { return upsert_cloud ? "object_clouds" : "objects"; }
   std::map<std::string, int> commits_since_trim;  // per map
 };
@@ -193,6 +199,7 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
   Database& d = state->db;
   const bool clouds_apart = schema >= 3;
   state->has_belief = schema >= 4;
+  state->has_confirms = schema >= 5;
   SEMMAP_ASSIGN_OR_RETURN(
       state->upsert_object,
       d.prepare(std::string("INSERT OR REPLACE INTO objects (map, ") + kObjectColumnsButCloud +
@@ -208,8 +215,10 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
   }
   SEMMAP_ASSIGN_OR_RETURN(
       state->insert_change,
-      d.prepare("INSERT INTO changes (map, map_version, kind, object_id, object_version, robot_id, timestamp_s, "
-                "recorded_unix_s, object) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)"));
+      d.prepare(std::string("INSERT INTO changes (map, map_version, kind, object_id, object_version, robot_id, "
+                            "timestamp_s, recorded_unix_s, object") +
+                (state->has_confirms ? ", confirms) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)"
+                                     : ") VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)")));
   SEMMAP_ASSIGN_OR_RETURN(
       state->update_counters,
       d.prepare("UPDATE maps SET map_version = ?2, frames_applied = ?3, frames_rejected = ?4, next_object_id = ?5, "
@@ -329,11 +338,15 @@ StatusOr<StoredChange> readChange(const Statement& s) {
     SEMMAP_ASSIGN_OR_RETURN(MapObject o, codec::decodeObjectWithoutCloud(s.columnBlob(7)));
     c.object = std::move(o);
   }
+  c.confirms = s.columnInt(8) != 0;
   return c;
 }
 
-constexpr const char* kChangeColumns =
-    "map_version, kind, object_id, object_version, robot_id, timestamp_s, recorded_unix_s, object";
+// Before schema 5 no change was marked as confirming its object.
+std::string changeColumns(bool has_confirms) {
+  return std::string("map_version, kind, object_id, object_version, robot_id, timestamp_s, recorded_unix_s, object") +
+         (has_confirms ? ", confirms" : ", 0");
+}
 
 StatusOr<std::vector<StoredChange>> readChanges(Statement& s) {
   std::vector<StoredChange> out;
@@ -450,7 +463,7 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
   // The newest max_changes entries, whole versions, oldest first.
   SEMMAP_ASSIGN_OR_RETURN(
       Statement read_changes,
-      db.prepare(std::string("SELECT ") + kChangeColumns +
+      db.prepare("SELECT " + changeColumns(state_->has_confirms) +
                  " FROM changes WHERE map = ?1 AND map_version > COALESCE((SELECT map_version FROM changes WHERE "
                  "map = ?1 ORDER BY map_version DESC, seq DESC LIMIT 1 OFFSET ?2), 0) ORDER BY map_version, seq"));
   read_changes.bind(1, name).bind(2, asInt(max_changes));
@@ -620,6 +633,7 @@ Status MapStore::commit(const std::string& map, const MapCommit& commit) {
     } else {
       s.bindNull(9);
     }
+    if (st.has_confirms) s.bind(10, std::int64_t{c.confirms ? 1 : 0});
     SEMMAP_RETURN_IF_ERROR(s.run());
   }
   if (!commit.robots.empty() && !st.upsert_robot) {
@@ -665,7 +679,7 @@ Status MapStore::commit(const std::string& map, const MapCommit& commit) {
 StatusOr<std::vector<StoredChange>> MapStore::changesAfter(const std::string& map, std::uint64_t after_version,
                                                            std::size_t limit) {
   std::lock_guard lock(state_->mutex);
-  SEMMAP_ASSIGN_OR_RETURN(Statement s, state_->db.prepare(std::string("SELECT ") + kChangeColumns +
+  SEMMAP_ASSIGN_OR_RETURN(Statement s, state_->db.prepare("SELECT " + changeColumns(state_->has_confirms) +
                                                            " FROM changes WHERE map = ?1 AND map_version > ?2 "
                                                            "ORDER BY map_version, seq LIMIT ?3"));
   s.bind(1, map).bind(2, asInt(after_version)).bind(3, limit ? asInt(limit) : std::int64_t{-1});

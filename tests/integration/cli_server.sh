@@ -68,6 +68,19 @@ for o in objects:
         assert key in o, key
     assert "cloud" not in o
 PY
+# Tentative objects only when asked for, in objects and in the change log alike.
+c objects --include-tentative --json > "$out/all-objects.json"
+c changes --after-version 0 --json > "$out/changes.ndjson"
+c changes --after-version 0 --include-tentative --json > "$out/all-changes.ndjson"
+/usr/bin/python3 - "$out/objects-1.json" "$out/all-objects.json" "$out/changes.ndjson" "$out/all-changes.ndjson" <<'PY'
+import json, sys
+confirmed, everything = (json.load(open(p)) for p in sys.argv[1:3])
+changes, all_changes = ([json.loads(line) for line in open(p)] for p in sys.argv[3:5])
+assert len(everything) > len(confirmed), "the sample leaves tentative objects"
+assert all(o.get("confirmed") for o in confirmed) and not all(o.get("confirmed") for o in everything)
+assert 0 < len(changes) < len(all_changes)
+assert all(e["object"].get("confirmed") for e in changes if "object" in e)
+PY
 c near cup --to box --within 0.5 > "$out/near.txt" && grep -q "^Mug [0-9]* near Box" "$out/near.txt"
 table=$(c objects --label table --json | /usr/bin/python3 -c "import json,sys; print(json.load(sys.stdin)[0]['id'])")
 c on --support "$table" > "$out/on.txt" && grep -q " on Table $table" "$out/on.txt"

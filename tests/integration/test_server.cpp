@@ -554,6 +554,7 @@ TEST_F(Server, AWatcherSeesEveryCreateAndRemoveAndResumesWithoutGaps) {
   client::Client watched(clientOptions("watched"));
   v1::WatchRequest from_start;
   from_start.set_after_map_version(0);
+  from_start.mutable_filter()->set_include_tentative(true);  // every change the replies name
   EventCollector collector(watched, from_start);
 
   auto dataset = tools::loadDataset(kSample);
@@ -594,12 +595,60 @@ TEST_F(Server, AWatcherSeesEveryCreateAndRemoveAndResumesWithoutGaps) {
   for (const auto& e : events) {
     if (e.map_version() > resume_after) expected.emplace_back(e.map_version(), e.object_id());
   }
-  v1::WatchRequest resume;
+  v1::WatchRequest resume = from_start;
   resume.set_after_map_version(resume_after);
   EventCollector resumed(watched, resume);
   for (const auto& e : resumed.stopAfter(expected.size())) got.emplace_back(e.map_version(), e.object_id());
   ASSERT_FALSE(expected.empty());
   EXPECT_EQ(got, expected);
+}
+
+// Without include_tentative a watcher follows the confirmed map: its events,
+// applied in order, build exactly what ListObjects returns, and a ghost that
+// was never confirmed sends nothing.
+TEST_F(Server, AWatchOfTheConfirmedMapBuildsWhatListObjectsReturns) {
+  ASSERT_TRUE(client_->createMap("confirmed").ok());
+  client::Client watched(clientOptions("confirmed"));
+  auto dataset = tools::loadDataset(kSample);
+  ASSERT_TRUE(dataset.ok());
+  tools::RemoteReplayOptions options;
+  options.map = "confirmed";
+  ASSERT_TRUE(tools::replayToServer(*dataset, watched, options).ok());
+
+  v1::WatchRequest every;
+  every.set_after_map_version(0);
+  every.mutable_filter()->set_include_tentative(true);
+  const auto history = watched.changesAfterVersion(0, every.filter());
+  ASSERT_TRUE(history.ok()) << history.status();
+  std::set<std::uint64_t> ever_confirmed, ever_created;
+  std::size_t confirmed_events = 0;
+  for (const v1::ChangeEvent& e : history->events()) {
+    ever_created.insert(e.object_id());
+    if (e.object().confirmed()) ever_confirmed.insert(e.object_id());
+    confirmed_events += e.object().confirmed() ? 1 : 0;
+  }
+  ASSERT_LT(ever_confirmed.size(), ever_created.size()) << "the sample has ghosts that are never confirmed";
+
+  v1::WatchRequest confirmed_only;
+  confirmed_only.set_after_map_version(0);
+  std::map<std::uint64_t, v1::Object> shown;
+  for (const v1::ChangeEvent& e : EventCollector(watched, confirmed_only).stopAfter(confirmed_events)) {
+    EXPECT_TRUE(e.object().confirmed()) << e.ShortDebugString();
+    EXPECT_EQ(e.kind() == v1::ChangeEvent::CREATED, e.confirms()) << "created when confirmed: " << e.ShortDebugString();
+    EXPECT_EQ(shown.count(e.object_id()), e.kind() == v1::ChangeEvent::CREATED ? 0u : 1u)
+        << "created first, then updated or removed: " << e.ShortDebugString();
+    if (e.kind() == v1::ChangeEvent::REMOVED) {
+      shown.erase(e.object_id());
+    } else {
+      shown[e.object_id()] = e.object();
+    }
+  }
+  const auto objects = watched.listObjects(v1::ObjectFilter{});
+  ASSERT_TRUE(objects.ok()) << objects.status();
+  std::set<std::uint64_t> listed, built;
+  for (const v1::Object& o : objects->objects()) listed.insert(o.id());
+  for (const auto& [id, o] : shown) built.insert(id);
+  EXPECT_EQ(built, listed);
 }
 
 // A watcher of a map with nothing new gets the stream's headers at once, so
@@ -628,6 +677,7 @@ TEST_F(Server, AWatchFilterSelectsEventsByLabel) {
   }
   v1::WatchRequest everything;
   everything.set_after_map_version(0);
+  everything.mutable_filter()->set_include_tentative(true);
   const std::vector<v1::ChangeEvent> all = EventCollector(*client_, everything).stopAfter(changes);
   ASSERT_EQ(all.size(), changes);
   std::vector<std::uint64_t> expected;

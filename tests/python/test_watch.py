@@ -52,8 +52,8 @@ def test_a_watcher_sees_what_another_robots_frames_create(server, sample):
         assert all(r.ok for r in robot_a)
         start = client.map_info().map_version
 
-        everything = Collector(client.watch(after_version=start))
-        chairs = Collector(client.watch(after_version=start, label="chair"))
+        everything = Collector(client.watch(after_version=start, include_tentative=True))
+        chairs = Collector(client.watch(after_version=start, label="chair", include_tentative=True))
         robot_b = client.ingest(sample.iter_frames(6, 14), robot_id="b").results()
         assert all(r.ok for r in robot_b)
         expected = sum(len(r.changes.created) + len(r.changes.updated) + len(r.changes.removed) for r in robot_b)
@@ -95,10 +95,32 @@ def test_a_watcher_sees_what_another_robots_frames_create(server, sample):
         assert info.robots[1].last_frame_timestamp_s == pytest.approx(sample.frames[13].index / sample.fps)
 
         # The change log holds the same events.
-        log = client.changes(after_version=start)
+        log = client.changes(after_version=start, include_tentative=True)
         assert list(log) == events and log.map_version == info.map_version
-        assert list(client.changes(after_version=start, limit=2)) == events[:2]
-        assert list(client.changes(after_version=start, label="chair")) == chair_events
+        assert list(client.changes(after_version=start, limit=2, include_tentative=True)) == events[:2]
+        assert list(client.changes(after_version=start, label="chair", include_tentative=True)) == chair_events
+
+
+def test_the_confirmed_maps_events_build_what_objects_returns(sample_client):
+    every = list(sample_client.changes(after_version=0, include_tentative=True))
+    confirmed = list(sample_client.changes(after_version=0))
+    assert len(confirmed) < len(every), "the sample leaves some objects tentative: the test needs them"
+    shown = {}
+    for e in confirmed:
+        assert e.object is not None and e.object.confirmed, e
+        if e.kind == semmap.ChangeKind.CREATED:
+            assert e.object_id not in shown, "created once"
+            assert e.confirms, "the change that confirmed it"
+        else:
+            assert e.object_id in shown, "every update or removal follows its creation"
+        if e.kind == semmap.ChangeKind.REMOVED:
+            del shown[e.object_id]
+        else:
+            shown[e.object_id] = e.object
+    assert set(shown) == {o.id for o in sample_client.objects()}
+    assert any(e.confirms and e.kind == semmap.ChangeKind.UPDATED for e in every), "an update confirmed an object"
+    with sample_client.watch(after_version=0) as watch:
+        assert list(itertools.islice(watch, len(confirmed))) == confirmed
 
 
 def test_changes_after_a_time(server, sample):

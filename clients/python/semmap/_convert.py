@@ -229,6 +229,7 @@ def event_from_proto(e: query_pb2.ChangeEvent) -> ChangeEvent:
         robot_id=e.robot_id,
         timestamp_s=e.timestamp_s,
         recorded_unix_s=e.recorded_unix_s,
+        confirms=e.confirms,
     )
 
 

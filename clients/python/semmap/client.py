@@ -356,10 +356,16 @@ class Client:
         min_likelihood: float = 0.0,
         region: Optional[Region] = None,
         seen_by: Optional[str] = None,
+        include_tentative: bool = False,
         map: Optional[str] = None,  # noqa: A002
     ) -> "Watch":
         """Follows the map's changes: an iterator of :class:`ChangeEvent` in
         map-version order, for objects whose state passes the filter.
+
+        Without ``include_tentative`` the events are those of the confirmed
+        map, as :meth:`objects` returns it: a tentative object's events are
+        left out and the change that confirms an object comes as its
+        ``CREATED``. With it, every object's events with their own kinds.
 
         ``after_version`` ``None``: only changes from now on. A version (e.g.
         ``results.map_version`` of a query, or the last event's
@@ -374,7 +380,12 @@ class Client:
         arrive when iterating.
         """
         f = Filter(
-            labels=_labels(label), ids=list(ids), min_likelihood=min_likelihood, region=region, seen_by=seen_by
+            labels=_labels(label),
+            ids=list(ids),
+            min_likelihood=min_likelihood,
+            region=region,
+            seen_by=seen_by,
+            include_tentative=include_tentative,
         )
         self._check_open()
         request = query_pb2.WatchRequest(map=self._map(map), filter=_convert.filter_to_proto(f))
@@ -393,6 +404,7 @@ class Client:
         region: Optional[Region] = None,
         seen_by: Optional[str] = None,
         limit: int = 0,
+        include_tentative: bool = False,
         map: Optional[str] = None,  # noqa: A002
     ) -> ChangeLog:
         """What changed since a map version or a time (exactly one of them):
@@ -412,6 +424,7 @@ class Client:
             region=region,
             seen_by=seen_by,
             limit=limit,
+            include_tentative=include_tentative,
         )
         request = query_pb2.ListChangesRequest(map=self._map(map), filter=_convert.filter_to_proto(f))
         if after_version is not None:

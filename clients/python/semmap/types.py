@@ -364,6 +364,9 @@ class ChangeEvent:
     robot_id: str  # whose frame caused it
     timestamp_s: float  # that frame's timestamp
     recorded_unix_s: float  # server wall clock when it was committed
+    # This change confirmed the object (it was new or tentative before); a
+    # stream of confirmed objects reports it as CREATED.
+    confirms: bool = False
 
 
 @dataclass(frozen=True)

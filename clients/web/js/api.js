@@ -117,8 +117,15 @@ export function on(map, { label, support }) {
   return getJson(`${mapPath(map)}/on`, { label, support });
 }
 
-/** The Server-Sent Events stream of the map's ChangeEvents after a map version. */
-export function eventsUrl(map, afterVersion) {
+/**
+ * The Server-Sent Events stream of the map's ChangeEvents after a map version: of the
+ * confirmed map, or of every object with includeTentative.
+ */
+export function eventsUrl(map, afterVersion, includeTentative = false) {
   // EventSource cannot send headers: the token goes as a parameter.
-  return buildUrl(`${mapPath(map)}/events`, { after_version: afterVersion, access_token: storedToken() }).href;
+  return buildUrl(`${mapPath(map)}/events`, {
+    after_version: afterVersion,
+    include_tentative: includeTentative ? 'true' : undefined,
+    access_token: storedToken(),
+  }).href;
 }

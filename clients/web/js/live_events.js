@@ -74,7 +74,7 @@ export class LiveEvents {
   }
 
   #connect(afterVersion) {
-    const source = new EventSource(eventsUrl(this.#map, afterVersion));
+    const source = new EventSource(eventsUrl(this.#map, afterVersion, this.#store.includeTentative));
     this.#source = source;
     source.addEventListener('open', () => {
       this.#onState(StreamState.CONNECTED, 'receiving changes live');

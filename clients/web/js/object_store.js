@@ -67,14 +67,8 @@ export class ObjectStore extends EventTarget {
       return false;
     }
     const id = String(changeEvent.object_id);
-    // The page shows confirmed objects, as ListObjects does; change events
-    // also carry tentative ones (mostly ghosts of a wrong box).
-    const tentative = !this.includeTentative && changeEvent.kind !== 'REMOVED' &&
-      !(changeEvent.object && changeEvent.object.confirmed);
-    if (tentative && !this.#objectsById.has(id)) {
-      return true;
-    }
-    const kind = tentative ? 'REMOVED' : changeEvent.kind;
+    // The stream was asked for the same objects as the load (include_tentative).
+    const kind = changeEvent.kind;
     if (kind === 'REMOVED') {
       this.#objectsById.delete(id);
       this.#removedIds.add(id);

@@ -215,12 +215,19 @@ TEST(MapStore, AnOlderSchemaIsMigratedWithItsDataIntact) {
   before_the_filter.seen_apart.clear();
   expectSameObject(migrated, before_the_filter);
   ASSERT_EQ(m->changes.size(), 1u);
+  EXPECT_FALSE(m->changes.front().confirms) << "schema 1 did not say which change confirmed its object";
   EXPECT_TRUE(m->robots.empty());
   MapCommit next;
-  next.counters = {1, 3, 0, 4, 2.5, 1.7e9 + 6};
+  next.counters = {2, 3, 0, 4, 2.5, 1.7e9 + 6};
   next.robots = {{"robot-a", {1, 0, 2.5, 1.7e9 + 6}}};
+  next.changes = {change(StoredChange::Kind::kUpdated, 2, chair)};
+  next.changes.front().confirms = true;
   ASSERT_TRUE((*store)->commit("kitchen", next).ok());
-  EXPECT_EQ((*store)->loadMap("kitchen", 10)->robots.size(), 1u);
+  const auto reloaded = (*store)->loadMap("kitchen", 10);
+  ASSERT_TRUE(reloaded.ok()) << reloaded.status();
+  EXPECT_EQ(reloaded->robots.size(), 1u);
+  ASSERT_EQ(reloaded->changes.size(), 2u);
+  EXPECT_TRUE(reloaded->changes.back().confirms) << "the migrated file keeps which change confirmed its object";
   EXPECT_EQ((*store)->integrityCheck().value(), "ok");
 }
 

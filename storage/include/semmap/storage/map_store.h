@@ -24,8 +24,9 @@
 namespace semmap::storage {
 
 // 1: maps, objects, change log. 2: per-robot counters. 3: clouds in their
-// own table. 4: the objects' existence filter state.
-inline constexpr int kSchemaVersion = 4;
+// own table. 4: the objects' existence filter state. 5: which changes
+// confirmed their object.
+inline constexpr int kSchemaVersion = 5;
 
 struct StoreOptions {
   static constexpr std::size_t kDefaultChangeLogRetention = 100'000;  // events kept per map
@@ -48,6 +49,7 @@ struct StoredChange {
   double timestamp_s = 0.0;      // the frame's
   double recorded_unix_s = 0.0;  // server wall clock
   std::optional<MapObject> object;  // its state after the change, without the cloud
+  bool confirms = false;  // the change confirmed the object (it was tentative or new)
 };
 
 struct MapCounters {
