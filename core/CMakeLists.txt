@@ -17,6 +17,7 @@ add_library(semmap_core
   src/point_grid.cpp
   src/evidence.cpp
   src/support_planes.cpp
+  src/wall_memory.cpp
   src/mapper.cpp
   src/queries.cpp
 )

@@ -384,6 +384,15 @@ void visitParams(Config& c, Visit&& visit) {
   param("min_plane_fraction", m.flat_objects.min_plane_fraction,
         "share of those plane samples whose depth must agree with the plane (nothing stands in the box), 0..1");
 
+  table = "mapper.walls";
+  param("enabled", m.walls.enabled,
+        "remember the walls earlier frames removed and take their band out of later observations");
+  param("seen_through_frames", m.walls.seen_through_frames,
+        "a remembered wall is forgotten after this many frames in a row see through it");
+  param("seen_through_margin_m", m.walls.seen_through_margin_m,
+        "depth this far beyond a remembered wall sees through it, m");
+  param("max_walls", m.walls.max_walls, "walls remembered per map at most; the one found longest ago goes first");
+
   table = "mapper.evidence";
   param("min_observation_fraction", m.evidence.min_observation_fraction,
         "observations a voxel needs, as a share of those of the object's best-observed voxel, 0..1");
@@ -1005,6 +1014,7 @@ Status ServerConfig::validate() const {
   SEMMAP_RETURN_IF_ERROR(atKey(m.assignment.validate(), "mapper.assignment"));
   SEMMAP_RETURN_IF_ERROR(atKey(m.association.validate(), "mapper.association"));
   SEMMAP_RETURN_IF_ERROR(atKey(m.flat_objects.validate(), "mapper.flat_objects"));
+  SEMMAP_RETURN_IF_ERROR(atKey(m.walls.validate(), "mapper.walls"));
   SEMMAP_RETURN_IF_ERROR(atKey(m.evidence.validate(), "mapper.evidence"));
   SEMMAP_RETURN_IF_ERROR(atKey(m.refinement.validate(), "mapper.refinement"));
   SEMMAP_RETURN_IF_ERROR(atKey(m.existence.defaults.validate(), "mapper.existence"));

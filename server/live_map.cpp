@@ -93,8 +93,8 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
   if (clouds_deferred && !store) return Status::InvalidArgument("a map stored without clouds needs its store");
   if (stored) {
     const storage::MapCounters& c = stored->counters;
-    SEMMAP_ASSIGN_OR_RETURN(Mapper restored,
-                            Mapper::restore(config, std::move(stored->objects), c.map_version, c.frames_applied));
+    SEMMAP_ASSIGN_OR_RETURN(Mapper restored, Mapper::restore(config, std::move(stored->objects), c.map_version,
+                                                             c.frames_applied, std::move(stored->walls)));
     if (clouds_deferred) {
       // Frames go on meanwhile: each first reads the clouds it can reach.
       restored.deferClouds([store, map_name = name](const std::vector<ObjectId>& ids) {
@@ -461,6 +461,7 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
       for (const ChangeEvent& e : events) commit.changes.push_back(toStored(e));
     }
     for (const std::string& robot : robots_touched) commit.robots[robot] = robots_.at(robot);
+    if (applied_count) commit.walls = &mapper_.walls().remembered();
     const Status committed = store_->commit(name_, commit);
     const double commit_ms = msSince(commit_started);
     if (!committed.ok()) return commitFailed(batch, outcomes, committed, commit_ms, rejected_before);
@@ -575,8 +576,8 @@ std::vector<StatusOr<PreparedFrame>> LiveMap::prepareFrames(const std::vector<Qu
 Status LiveMap::rollBackToStored() {
   SEMMAP_ASSIGN_OR_RETURN(storage::StoredMap stored, store_->loadMap(name_, 0));
   const storage::MapCounters& c = stored.counters;
-  SEMMAP_ASSIGN_OR_RETURN(Mapper restored,
-                          Mapper::restore(config_, std::move(stored.objects), c.map_version, c.frames_applied));
+  SEMMAP_ASSIGN_OR_RETURN(Mapper restored, Mapper::restore(config_, std::move(stored.objects), c.map_version,
+                                                           c.frames_applied, std::move(stored.walls)));
   mapper_ = std::move(restored);
   frames_rejected_ = c.frames_rejected;
   robots_ = stored.robots;

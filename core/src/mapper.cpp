@@ -39,6 +39,7 @@ Status MapperConfig::validate() const {
   SEMMAP_RETURN_IF_ERROR(assignment.validate());
   SEMMAP_RETURN_IF_ERROR(association.validate());
   SEMMAP_RETURN_IF_ERROR(flat_objects.validate());
+  SEMMAP_RETURN_IF_ERROR(walls.validate());
   SEMMAP_RETURN_IF_ERROR(evidence.validate());
   SEMMAP_RETURN_IF_ERROR(refinement.validate());
   SEMMAP_RETURN_IF_ERROR(existence.validate());
@@ -87,9 +88,10 @@ StatusOr<Mapper> Mapper::create(MapperConfig config) {
 }
 
 StatusOr<Mapper> Mapper::restore(MapperConfig config, ObjectMap objects, std::uint64_t map_version,
-                                 std::uint64_t frames_applied) {
+                                 std::uint64_t frames_applied, std::vector<RememberedWall> walls) {
   SEMMAP_ASSIGN_OR_RETURN(Mapper mapper, create(std::move(config)));
   mapper.map_ = std::move(objects);
+  mapper.walls_.restore(std::move(walls));
   mapper.map_version_ = map_version;
   mapper.frames_applied_ = frames_applied;
   return mapper;
@@ -175,9 +177,9 @@ Box2 reachOf(const Frame& frame, double range_m, const Box2& points_box) {
 // created, touched or removed, and which were observed (hit).
 class Mapper::FrameUpdate {
  public:
-  FrameUpdate(ObjectMap& map, const MapperConfig& config, const Frame& frame,
+  FrameUpdate(ObjectMap& map, const MapperConfig& config, const WallMemory& walls, const Frame& frame,
               const std::vector<Observation>& observations)
-      : map_(map), config_(config), frame_(frame), depth_(frame), time_s_(frame.timestamp_s) {
+      : map_(map), config_(config), walls_(walls), frame_(frame), depth_(frame), time_s_(frame.timestamp_s) {
     std::vector<bool> observed(frame.detections.size(), false);
     for (const Observation& obs : observations) observed[obs.detection_index] = true;
     for (std::size_t i = 0; i < observed.size(); ++i) {
@@ -186,7 +188,7 @@ class Mapper::FrameUpdate {
   }
 
   void associate(const Observation& given) {
-    const std::optional<Observation> trimmed = withoutRememberedSupports(given);
+    const std::optional<Observation> trimmed = withoutRememberedStructure(given);
     const Observation& obs = trimmed ? *trimmed : given;
     if (obs.points.size() < static_cast<std::size_t>(config_.assignment.min_observation_points)) {
       pointless_detections_.push_back(obs.detection_index);
@@ -540,6 +542,19 @@ class Mapper::FrameUpdate {
     return semmap::seesSurface(camera, depth_, p, config_.evidence.surface_tolerance_m);
   }
 
+  // Structure memory: the bands of remembered table tops and walls are
+  // removed from the observation. nullopt when nothing is removed.
+  std::optional<Observation> withoutRememberedStructure(const Observation& obs) const {
+    if (obs.on_support_plane) return std::nullopt;
+    std::optional<Observation> out = withoutRememberedSupports(obs);
+    const Cloud& points = out ? out->points : obs.points;
+    Cloud kept = walls_.offTheWalls(points);
+    if (kept.size() == points.size()) return out;
+    if (!out) out = obs;
+    out->points = std::move(kept);
+    return out;
+  }
+
   // Structure memory for support surfaces: the mapped, confirmed support
   // objects (tables) are the surfaces earlier frames found, so the band of
   // a table's top is removed from other observations inside its footprint
@@ -658,6 +673,7 @@ class Mapper::FrameUpdate {
 
   ObjectMap& map_;
   const MapperConfig& config_;
+  const WallMemory& walls_;
   const Frame& frame_;
   const DepthView depth_;
   double time_s_;
@@ -697,6 +713,7 @@ StatusOr<PreparedFrame> Mapper::prepare(const Frame& frame) const {
   out.observations =
       assignDetections(frame, {&pre->object_points, &object_clusters}, {&pre->support_points, &support_clusters},
                        config_.labels, config_.assignment);
+  out.walls = std::move(pre->walls);
   out.points_box = pointsBox(*pre);
   t.assignment_ms = watch.lapMs();
   t.total_ms = total.lapMs();
@@ -713,7 +730,8 @@ StatusOr<FrameResult> Mapper::apply(const Frame& frame, PreparedFrame prepared) 
   if (!awaiting_cloud_.empty()) {
     SEMMAP_RETURN_IF_ERROR(readAwaitedClouds(reachOf(frame, config_.preprocess.max_range_m, prepared.points_box)));
   }
-  FrameUpdate update(map_, config_, frame, prepared.observations);
+  walls_.update(prepared.walls, frame, frames_applied_ + 1);
+  FrameUpdate update(map_, config_, walls_, frame, prepared.observations);
   for (const Observation& obs : prepared.observations) update.associate(obs);
   update.associateFlatObjects();
   update.joinPieces();

@@ -233,12 +233,41 @@ std::optional<FittedPlane> fitPlane(const PclCloud::Ptr& cloud, const std::vecto
   return out;
 }
 
+// The wall through `removed` (indices into `points`) of a vertical plane
+// with these coefficients; its offset is the removed points' mean, robust
+// to a fitted normal's tilt as a table's height is. nullopt if the plane
+// is not vertical enough to have a horizontal normal.
+std::optional<WallPlane> wallOf(const Cloud& points, const std::vector<int>& removed,
+                                const pcl::ModelCoefficients& coefficients) {
+  Eigen::Vector2d normal(coefficients.values[0], coefficients.values[1]);
+  if (!(normal.norm() > 0.5)) return std::nullopt;
+  normal.normalize();
+  const Eigen::Vector2d along(-normal.y(), normal.x());
+  WallPlane wall;
+  wall.normal = normal;
+  wall.along_min_m = wall.z_min_m = std::numeric_limits<double>::infinity();
+  wall.along_max_m = wall.z_max_m = -std::numeric_limits<double>::infinity();
+  double offset_sum = 0.0;
+  for (const int i : removed) {
+    const Eigen::Vector3d p = points[static_cast<std::size_t>(i)].cast<double>();
+    offset_sum += normal.dot(p.head<2>());
+    const double s = along.dot(p.head<2>());
+    wall.along_min_m = std::min(wall.along_min_m, s);
+    wall.along_max_m = std::max(wall.along_max_m, s);
+    wall.z_min_m = std::min(wall.z_min_m, p.z());
+    wall.z_max_m = std::max(wall.z_max_m, p.z());
+  }
+  wall.offset_m = offset_sum / static_cast<double>(removed.size());
+  return wall;
+}
+
 // Repeatedly fits the dominant plane of the kind's orientation among
 // `candidates` (sorted indices into `cloud`), marking its surface pieces in
 // `surface_of` as floor, support or wall (horizontal planes below
 // floor_max_height_m are floor). `candidates` keeps what is left, sorted.
 void removePlanes(const Cloud& points, const PclCloud::Ptr& cloud, PlaneKind kind, const PlaneRemovalConfig& config,
-                  double voxel_leaf_m, std::vector<int>& candidates, std::vector<Surface>& surface_of) {
+                  double voxel_leaf_m, std::vector<int>& candidates, std::vector<Surface>& surface_of,
+                  std::vector<WallPlane>* walls = nullptr) {
   const bool horizontal = kind != PlaneKind::kWall;
   const int min_points = kind == PlaneKind::kFloor     ? config.min_floor_points
                          : kind == PlaneKind::kSupport ? std::min(config.min_floor_points, config.min_support_points)
@@ -264,6 +293,9 @@ void removePlanes(const Cloud& points, const PclCloud::Ptr& cloud, PlaneKind kin
     }
     const std::vector<int> removed = surfacePieces(points, inliers, coefficients, config, surface_min, voxel_leaf_m);
     if (removed.empty()) break;  // the dominant plane is only scattered pieces: nothing planar is left
+    if (walls && surface == Surface::kWall) {
+      if (std::optional<WallPlane> wall = wallOf(points, removed, coefficients)) walls->push_back(*wall);
+    }
     for (const int i : removed) surface_of[static_cast<std::size_t>(i)] = surface;
     std::erase_if(candidates, [&](int i) { return surface_of[static_cast<std::size_t>(i)] != Surface::kNone; });
   }
@@ -390,7 +422,8 @@ StatusOr<PreprocessedFrame> preprocess(const Frame& frame, const PreprocessConfi
     rest.insert(rest.end(), low.begin(), low.end());
     std::inplace_merge(rest.begin(), rest.begin() + high, rest.end());
     removePlanes(voxel_points, voxels, PlaneKind::kSupport, config.planes, config.voxel_leaf_m, rest, surface_of);
-    removePlanes(voxel_points, voxels, PlaneKind::kWall, config.planes, config.voxel_leaf_m, rest, surface_of);
+    removePlanes(voxel_points, voxels, PlaneKind::kWall, config.planes, config.voxel_leaf_m, rest, surface_of,
+                 &out.walls);
   }
   std::vector<int> support;
   for (int i = 0; i < static_cast<int>(surface_of.size()); ++i) {

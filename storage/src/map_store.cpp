@@ -104,6 +104,11 @@ ALTER TABLE objects ADD COLUMN seen_apart BLOB;
     R"sql(
 ALTER TABLE changes ADD COLUMN confirms INTEGER NOT NULL DEFAULT 0;
 )sql",
+    // The map's remembered walls (the mapper's structure memory); NULL for
+    // maps stored before: they remember none.
+    R"sql(
+ALTER TABLE maps ADD COLUMN walls BLOB;
+)sql",
 };
 constexpr int kMigrationCount = static_cast<int>(std::size(kMigrations));
 static_assert(kMigrationCount == kSchemaVersion);
@@ -133,6 +138,7 @@ struct MapStore::State {
   std::optional<Statement> upsert_cloud, delete_cloud;
   bool has_belief = false;  // schema 4 and later: the objects' existence filter state and seen_apart
   bool has_confirms = false;  // schema 5 and later: changes.confirms
+  std::optional<Statement> update_walls;  // schema 6 and later: maps.walls
   const char* cloud_table() const { return upsert_cloud ? "object_clouds" : "objects"; }
   std::map<std::string, int> commits_since_trim;  // per map
 };
@@ -229,6 +235,9 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
       state->trim_changes,
       d.prepare("DELETE FROM changes WHERE map = ?1 AND map_version <= (SELECT map_version FROM changes WHERE map = "
                 "?1 ORDER BY map_version DESC, seq DESC LIMIT 1 OFFSET ?2)"));
+  if (schema >= 6) {
+    SEMMAP_ASSIGN_OR_RETURN(state->update_walls, d.prepare("UPDATE maps SET walls = ?2 WHERE name = ?1"));
+  }
   if (schema >= 2) {
     SEMMAP_ASSIGN_OR_RETURN(
         state->upsert_robot,
@@ -368,8 +377,9 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction read, db.beginRead());
   SEMMAP_ASSIGN_OR_RETURN(
       Statement read_map,
-      db.prepare("SELECT parameters, created_unix_s, map_version, frames_applied, frames_rejected, next_object_id, "
-                 "last_frame_timestamp_s, last_update_unix_s FROM maps WHERE name = ?1"));
+      db.prepare(std::string("SELECT parameters, created_unix_s, map_version, frames_applied, frames_rejected, "
+                             "next_object_id, last_frame_timestamp_s, last_update_unix_s") +
+                 (state_->update_walls ? ", walls" : ", NULL") + " FROM maps WHERE name = ?1"));
   read_map.bind(1, name);
   SEMMAP_ASSIGN_OR_RETURN(const bool found, read_map.step());
   if (!found) return Status::NotFound("map '" + name + "' is not in " + path());
@@ -386,6 +396,11 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
   c.last_update_unix_s = read_map.columnDouble(7);
   if (c.next_object_id == 0) {
     return Status::DataLoss("map '" + name + "' in " + path() + " has an invalid next object id");
+  }
+  if (!read_map.columnIsNull(8)) {
+    StatusOr<std::vector<RememberedWall>> walls = codec::decodeWalls(read_map.columnBlob(8));
+    if (!walls.ok()) return walls.status().withContext("map '" + name + "' in " + path());
+    map.walls = std::move(*walls);
   }
 
   SEMMAP_ASSIGN_OR_RETURN(Statement read_objects,
@@ -655,6 +670,13 @@ Status MapStore::commit(const std::string& map, const MapCommit& commit) {
       upsert.bindNull(7);
     }
     SEMMAP_RETURN_IF_ERROR(upsert.run());
+  }
+  if (commit.walls) {
+    if (!st.update_walls) {
+      return Status::FailedPrecondition(path() + " is at an older schema without remembered walls");
+    }
+    st.update_walls->reset();
+    SEMMAP_RETURN_IF_ERROR(st.update_walls->bind(1, map).bindBlob(2, codec::encodeWalls(*commit.walls)).run());
   }
   const MapCounters& k = commit.counters;
   Statement& counters = *st.update_counters;

@@ -301,6 +301,50 @@ StatusOr<std::vector<ObjectId>> decodeIds(std::span<const std::uint8_t> bytes) {
   return ids;
 }
 
+Bytes encodeWalls(const std::vector<RememberedWall>& walls) {
+  Writer w;
+  w.put<std::uint32_t>(static_cast<std::uint32_t>(walls.size()));
+  for (const RememberedWall& r : walls) {
+    const WallPlane& p = r.plane;
+    for (double v : {p.normal.x(), p.normal.y(), p.offset_m, p.along_min_m, p.along_max_m, p.z_min_m, p.z_max_m}) {
+      w.put(v);
+    }
+    w.put<std::int32_t>(r.times_found);
+    w.put<std::int32_t>(r.seen_through_in_a_row);
+    w.put<std::uint64_t>(r.last_found);
+  }
+  return w.take();
+}
+
+StatusOr<std::vector<RememberedWall>> decodeWalls(std::span<const std::uint8_t> bytes) {
+  constexpr std::size_t kWallBytes = 7 * sizeof(double) + 2 * sizeof(std::int32_t) + sizeof(std::uint64_t);
+  Reader r(bytes, "walls");
+  std::vector<RememberedWall> walls;
+  std::uint32_t n = 0;
+  if (r.getCount(n, kWallBytes)) {
+    walls.resize(n);
+    for (RememberedWall& wall : walls) {
+      WallPlane& p = wall.plane;
+      double nx = 0.0, ny = 0.0;
+      r.get(nx) && r.get(ny) && r.get(p.offset_m) && r.get(p.along_min_m) && r.get(p.along_max_m) &&
+          r.get(p.z_min_m) && r.get(p.z_max_m) && r.get(wall.times_found) && r.get(wall.seen_through_in_a_row) &&
+          r.get(wall.last_found);
+      p.normal = Eigen::Vector2d(nx, ny);
+    }
+  }
+  SEMMAP_RETURN_IF_ERROR(r.finish());
+  for (const RememberedWall& wall : walls) {
+    const WallPlane& p = wall.plane;
+    const bool finite = std::isfinite(p.offset_m) && std::isfinite(p.along_min_m) && std::isfinite(p.along_max_m) &&
+                        std::isfinite(p.z_min_m) && std::isfinite(p.z_max_m);
+    if (!finite || !(std::abs(p.normal.norm() - 1.0) < 1e-6) || p.along_min_m > p.along_max_m ||
+        p.z_min_m > p.z_max_m || wall.times_found < 1 || wall.seen_through_in_a_row < 0) {
+      return Status::DataLoss("damaged walls blob (a wall that cannot be)");
+    }
+  }
+  return walls;
+}
+
 ExistenceBelief beliefBeforeTheFilter(double likelihood) {
   constexpr double kMin = 0.05, kMax = 0.95;  // a stored ratio of 0 or 1 is no certainty
   const double p = std::clamp(likelihood, kMin, kMax);

@@ -10,6 +10,7 @@
 
 #include "semmap/core/object_map.h"
 #include "semmap/core/status.h"
+#include "semmap/core/wall_memory.h"
 
 namespace semmap::storage::codec {
 
@@ -39,6 +40,10 @@ StatusOr<MapObject> decodeObjectWithoutCloud(std::span<const std::uint8_t> bytes
 // Ascending object ids (MapObject::seen_apart).
 Bytes encodeIds(const std::vector<ObjectId>& ids);
 StatusOr<std::vector<ObjectId>> decodeIds(std::span<const std::uint8_t> bytes);
+
+// A map's remembered walls: n, then n * (7 f64 plane, i32, i32, u64).
+Bytes encodeWalls(const std::vector<RememberedWall>& walls);
+StatusOr<std::vector<RememberedWall>> decodeWalls(std::span<const std::uint8_t> bytes);
 
 // For an object stored before the existence filter: it was served, so it is
 // confirmed, with the paper's likelihood (clamped) as its probability.

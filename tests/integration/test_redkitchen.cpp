@@ -108,13 +108,16 @@ void expectKitchenQueries(const RunResult& r) {
 }
 
 // The two wall-mounted screens touch; each must be its own object (merging
-// every overlapping object made one object of 3x tv_1's area).
+// every overlapping object made one object of 3x tv_1's area). Strips of the
+// wall below and above them, left where a frame's RANSAC missed the wall,
+// made them twice as deep as they are: the remembered wall removes them
+// (tv_1 0.44 -> 0.52 IoU).
 void expectTheTwoScreensApart(const tools::EvalResult& eval) {
   std::map<std::string, const tools::EvalMatch*> tv;
   for (const auto& m : eval.matches) tv[m.gt_id] = &m;
   ASSERT_TRUE(tv.count("tv_1") && tv.count("tv_2")) << tools::evalToTable(eval);
   EXPECT_NE(tv["tv_1"]->map_id, tv["tv_2"]->map_id);
-  EXPECT_GE(tv["tv_1"]->polygon_iou, 0.35) << tools::evalToTable(eval);
+  EXPECT_GE(tv["tv_1"]->polygon_iou, 0.5) << tools::evalToTable(eval);
   EXPECT_GE(tv["tv_2"]->polygon_iou, 0.35) << tools::evalToTable(eval);
 }
 
@@ -129,9 +132,9 @@ TEST(RedkitchenFull, ReplayEvalAndQueries) {
   // (headline: over all matched pairs; beside it over the TPs only); the
   // issue's goals (TP >= 14, IoU >= 0.65, ...) are tracked there.
   EXPECT_GE(r.eval.tp, SEMMAP_REDKITCHEN_MIN_TP) << tools::evalToTable(r.eval);
-  EXPECT_LE(r.eval.fp, 6) << tools::evalToTable(r.eval);
-  EXPECT_GE(r.eval.polygon.iou.mean, 0.62);
-  EXPECT_LE(r.eval.polygon.hausdorff_m.mean, 0.13);
+  EXPECT_LE(r.eval.fp, 4) << tools::evalToTable(r.eval);
+  EXPECT_GE(r.eval.polygon.iou.mean, 0.64);
+  EXPECT_LE(r.eval.polygon.hausdorff_m.mean, 0.12);
   EXPECT_LE(r.eval.polygon.com_m.mean, 0.06);
   EXPECT_GE(r.eval.polygon_tp.iou.mean, 0.68);
   expectKitchenQueries(r);

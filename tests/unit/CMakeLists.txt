@@ -16,6 +16,7 @@ semmap_unit_test(mapper core/test_mapper.cpp)
 semmap_unit_test(queries core/test_queries.cpp)
 semmap_unit_test(query_index core/test_query_index.cpp)
 semmap_unit_test(evidence_refinement core/test_evidence_refinement.cpp)
+semmap_unit_test(wall_memory core/test_wall_memory.cpp)
 
 # The hash-grid components against the PCL components they replace: the only
 # unit test that links PCL and sees core's private headers.

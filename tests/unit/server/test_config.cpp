@@ -152,6 +152,10 @@ TEST(ConfigDefaults, EqualTheNamedConstants) {
   EXPECT_EQ(m.association.min_merge_cover, AssociationConfig::kDefaultMinMergeCover);
   EXPECT_TRUE(m.flat_objects.enabled);
   EXPECT_EQ(m.flat_objects.min_plane_fraction, FlatObjectConfig::kDefaultMinPlaneFraction);
+  EXPECT_TRUE(m.walls.enabled);
+  EXPECT_EQ(m.walls.seen_through_frames, WallMemoryConfig::kDefaultSeenThroughFrames);
+  EXPECT_EQ(m.walls.seen_through_margin_m, WallMemoryConfig::kDefaultSeenThroughMarginM);
+  EXPECT_EQ(m.walls.max_walls, WallMemoryConfig::kDefaultMaxWalls);
   EXPECT_TRUE(m.existence.per_class.empty());
   EXPECT_EQ(m.visibility.occlusion_margin_m, VisibilityConfig::kDefaultOcclusionMarginM);
   EXPECT_EQ(m.visibility.min_visible_fraction, VisibilityConfig::kDefaultMinVisibleFraction);
@@ -186,7 +190,8 @@ TEST(ConfigTable, NamesAreUniqueAndCoverEveryComponent) {
   }
   for (const char* section :
        {"server.", "mapper.limits.", "mapper.preprocess.", "mapper.preprocess.planes.", "mapper.preprocess.outliers.",
-        "mapper.clustering.", "mapper.assignment.", "mapper.association.", "mapper.flat_objects.", "mapper.evidence.",
+        "mapper.clustering.", "mapper.assignment.", "mapper.association.", "mapper.flat_objects.", "mapper.walls.",
+        "mapper.evidence.",
         "mapper.refinement.",
         "mapper.refinement.clustering.", "mapper.existence.", "mapper.visibility.", "on.", "tls."}) {
     EXPECT_TRUE(std::any_of(names.begin(), names.end(), [&](const std::string& n) { return n.starts_with(section); }))
@@ -194,10 +199,10 @@ TEST(ConfigTable, NamesAreUniqueAndCoverEveryComponent) {
   }
   // Every field of the engine structs MapperConfig holds, counted from the
   // headers: limits 5, preprocess 3 + planes 14 + outliers 4, clustering 3,
-  // assignment 5, association 2, flat objects 2, evidence 3, refinement 2 +
-  // clustering 3, existence 8, visibility 3; plus server 20, query limits 4,
-  // auth 1, tls 3 and on 2.
-  EXPECT_EQ(params.size(), 5u + 21u + 3u + 5u + 2u + 2u + 3u + 5u + 8u + 3u + 20u + 4u + 1u + 3u + 2u);
+  // assignment 5, association 2, flat objects 2, walls 4, evidence 3,
+  // refinement 2 + clustering 3, existence 8, visibility 3; plus server 20,
+  // query limits 4, auth 1, tls 3 and on 2.
+  EXPECT_EQ(params.size(), 5u + 21u + 3u + 5u + 2u + 2u + 4u + 3u + 5u + 8u + 3u + 20u + 4u + 1u + 3u + 2u);
 }
 
 // Setting each parameter through the file changes exactly its own value: no

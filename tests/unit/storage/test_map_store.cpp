@@ -170,6 +170,60 @@ TEST(MapStore, PerRobotCountersSurviveAReopen) {
   EXPECT_TRUE((*store)->loadMap("kitchen", 10)->robots.empty()) << "a deleted map's robots go with it";
 }
 
+// The mapper's structure memory goes on after a restart as it was: a commit
+// that names the walls replaces them, one that does not keeps them.
+TEST(MapStore, AMapsRememberedWallsSurviveAReopenExactly) {
+  const std::string path = tempPath("walls.db");
+  RememberedWall wall;
+  wall.plane.normal = Eigen::Vector2d(0.6, -0.8);
+  wall.plane.offset_m = -3.4312345678;
+  wall.plane.along_min_m = -2.69;
+  wall.plane.along_max_m = 2.45;
+  wall.plane.z_min_m = -0.03;
+  wall.plane.z_max_m = 1.92;
+  wall.times_found = 17;
+  wall.seen_through_in_a_row = 2;
+  wall.last_found = 12345678901ull;
+  const std::vector<RememberedWall> walls = {wall, RememberedWall{}};
+  {
+    auto store = MapStore::open(path);
+    ASSERT_TRUE(store.ok()) << store.status();
+    ASSERT_TRUE((*store)->createMap("kitchen", "", 1.7e9).ok());
+    EXPECT_TRUE((*store)->loadMap("kitchen", 0)->walls.empty()) << "a new map remembers no wall";
+    MapCommit commit;
+    commit.counters = {1, 1, 0, 1, 1.0, 1.7e9 + 1};
+    commit.walls = &walls;
+    ASSERT_TRUE((*store)->commit("kitchen", commit).ok());
+    MapCommit next;  // a batch of refused frames: the walls are as they were
+    next.counters = {1, 1, 1, 1, 1.0, 1.7e9 + 2};
+    ASSERT_TRUE((*store)->commit("kitchen", next).ok());
+  }
+  auto store = MapStore::open(path);
+  ASSERT_TRUE(store.ok()) << store.status();
+  auto m = (*store)->loadMap("kitchen", 0);
+  ASSERT_TRUE(m.ok()) << m.status();
+  ASSERT_EQ(m->walls.size(), 2u);
+  const RememberedWall& back = m->walls.front();
+  EXPECT_EQ(back.plane.normal, wall.plane.normal);
+  EXPECT_EQ(back.plane.offset_m, wall.plane.offset_m);
+  EXPECT_EQ(back.plane.along_min_m, wall.plane.along_min_m);
+  EXPECT_EQ(back.plane.along_max_m, wall.plane.along_max_m);
+  EXPECT_EQ(back.plane.z_min_m, wall.plane.z_min_m);
+  EXPECT_EQ(back.plane.z_max_m, wall.plane.z_max_m);
+  EXPECT_EQ(back.times_found, 17);
+  EXPECT_EQ(back.seen_through_in_a_row, 2);
+  EXPECT_EQ(back.last_found, 12345678901ull);
+
+  {
+    auto db = Database::open(path);
+    ASSERT_TRUE(db.ok());
+    ASSERT_TRUE(db->exec("UPDATE maps SET walls = x'0100000000'").ok());
+  }
+  auto damaged = (*store)->loadMap("kitchen", 0);
+  EXPECT_EQ(damaged.status().code(), StatusCode::kDataLoss);
+  EXPECT_THAT(damaged.status().message(), HasSubstr("damaged walls blob"));
+}
+
 // A file written by the first release (schema 1) is upgraded in place at
 // open: its maps, objects and change log are kept, and it takes the new
 // per-robot counters from then on.

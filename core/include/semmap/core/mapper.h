@@ -26,6 +26,7 @@
 #include "semmap/core/segmentation.h"
 #include "semmap/core/status.h"
 #include "semmap/core/visibility.h"
+#include "semmap/core/wall_memory.h"
 
 namespace semmap {
 
@@ -65,6 +66,7 @@ struct MapperConfig {
   AssignmentConfig assignment;
   AssociationConfig association;
   FlatObjectConfig flat_objects;
+  WallMemoryConfig walls;
   EvidenceConfig evidence;
   RefinementConfig refinement;
   ExistenceConfig existence;
@@ -103,6 +105,7 @@ struct StageTimings {
 // far (total_ms: of this part).
 struct PreparedFrame {
   std::vector<Observation> observations;
+  std::vector<WallPlane> walls;  // the walls its preprocessing removed
   Box2 points_box;
   StageTimings timings;
 };
@@ -118,10 +121,10 @@ class Mapper {
  public:
   // Fails with INVALID_ARGUMENT naming the bad field.
   static StatusOr<Mapper> create(MapperConfig config);
-  // Continues a stored map: its objects (ids and next id included) and
-  // counters, as the last applied frame left them.
+  // Continues a stored map: its objects (ids and next id included),
+  // counters and remembered walls, as the last applied frame left them.
   static StatusOr<Mapper> restore(MapperConfig config, ObjectMap objects, std::uint64_t map_version,
-                                  std::uint64_t frames_applied);
+                                  std::uint64_t frames_applied, std::vector<RememberedWall> walls = {});
 
   // The stored clouds of the objects asked for (any order; an object left
   // out has none stored), from the store a map was restored from.
@@ -157,17 +160,22 @@ class Mapper {
 
   const ObjectMap& objects() const { return map_; }
   const MapperConfig& config() const { return config_; }
+  const WallMemory& walls() const { return walls_; }
   // Increases by one with every frame that changed the map.
   std::uint64_t mapVersion() const { return map_version_; }
   std::uint64_t framesApplied() const { return frames_applied_; }
 
  private:
-  explicit Mapper(MapperConfig config) : config_(std::move(config)) {}
+  explicit Mapper(MapperConfig config)
+      : config_(std::move(config)),
+        walls_(config_.walls, config_.preprocess.planes.distance_threshold_m,
+               config_.preprocess.planes.axis_tolerance_deg) {}
   class FrameUpdate;
   // Reads the awaited clouds of the objects whose envelope meets `reach`.
   Status readAwaitedClouds(const Box2& reach);
 
   MapperConfig config_;
+  WallMemory walls_;
   ObjectMap map_;
   std::unordered_set<std::uint64_t> awaiting_cloud_;  // ObjectId values
   CloudSource cloud_source_;

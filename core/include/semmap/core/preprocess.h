@@ -106,6 +106,15 @@ struct PreprocessTimings {
   double outliers_ms = 0.0;
 };
 
+// A wall the frame removed: the vertical plane normal . (x, y) = offset_m
+// (map frame) over the extent of its removed pieces.
+struct WallPlane {
+  Eigen::Vector2d normal = Eigen::Vector2d::UnitX();  // unit, horizontal
+  double offset_m = 0.0;
+  double along_min_m = 0.0, along_max_m = 0.0;  // along (-normal.y(), normal.x())
+  double z_min_m = 0.0, z_max_m = 0.0;
+};
+
 struct PreprocessedFrame {
   Cloud object_points;           // map frame, after plane and outlier removal
   Cloud support_points;          // horizontal support surfaces (table tops), map frame
@@ -113,6 +122,7 @@ struct PreprocessedFrame {
   std::size_t voxel_points = 0;  // after downsampling
   std::size_t floor_points = 0;
   std::size_t wall_points = 0;
+  std::vector<WallPlane> walls;  // the planes of wall_points
   PreprocessTimings timings;
 };
 

@@ -20,13 +20,14 @@
 
 #include "semmap/core/object_map.h"
 #include "semmap/core/status.h"
+#include "semmap/core/wall_memory.h"
 
 namespace semmap::storage {
 
 // 1: maps, objects, change log. 2: per-robot counters. 3: clouds in their
 // own table. 4: the objects' existence filter state. 5: which changes
-// confirmed their object.
-inline constexpr int kSchemaVersion = 5;
+// confirmed their object. 6: the maps' remembered walls.
+inline constexpr int kSchemaVersion = 6;
 
 struct StoreOptions {
   static constexpr std::size_t kDefaultChangeLogRetention = 100'000;  // events kept per map
@@ -89,6 +90,7 @@ struct StoredMap {
   ObjectMap objects;                  // ids and next id as stored
   bool clouds_deferred = false;       // read with CloudLoading::kLater: the objects' clouds are empty
   std::vector<StoredChange> changes;  // the most recent, oldest first
+  std::vector<RememberedWall> walls;  // the mapper's structure memory
 };
 
 // What one commit writes for one map.
@@ -98,6 +100,7 @@ struct MapCommit {
   std::vector<ObjectId> removed;
   std::vector<StoredChange> changes;
   std::map<std::string, RobotCounters> robots;  // the robots whose counters changed
+  const std::vector<RememberedWall>* walls = nullptr;  // the map's remembered walls; nullptr: unchanged
 };
 
 class MapStore {

@@ -1,0 +1,82 @@
+// Structure memory for walls. RANSAC removes a wall only in the frames
+// where it finds the plane and where the plane's pieces are wide enough
+// (preprocess.h); in the others, strips of the wall stay with the objects in
+// front of it (the wall below and above the redkitchen televisions made them
+// twice as deep as they are). The memory keeps the walls earlier frames
+// removed, and their band is taken out of every observation. It follows the
+// scene: a wall that frames see through (measured depth well beyond it
+// where it should be) is forgotten. Stored with the map (remembered(),
+// restore()), so that a map goes on after a restart as it would have
+// without. Not thread-safe.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <vector>
+
+#include "semmap/core/frame.h"
+#include "semmap/core/preprocess.h"
+#include "semmap/core/status.h"
+#include "semmap/core/types.h"
+
+namespace semmap {
+
+struct WallMemoryConfig {
+  static constexpr bool kDefaultEnabled = true;
+  // A wall is forgotten after this many frames in a row that see through
+  // it; one frame could be a bad pose.
+  static constexpr int kDefaultSeenThroughFrames = 3;
+  // Depth this far beyond the wall sees through it (the visibility test's
+  // occlusion margin: depth noise plus a wall's roughness).
+  static constexpr double kDefaultSeenThroughMarginM = 0.10;
+  // Walls kept at most; the one found longest ago goes first. A building's
+  // floor has hundreds.
+  static constexpr int kDefaultMaxWalls = 1024;
+
+  bool enabled = kDefaultEnabled;
+  int seen_through_frames = kDefaultSeenThroughFrames;
+  double seen_through_margin_m = kDefaultSeenThroughMarginM;
+  int max_walls = kDefaultMaxWalls;
+
+  Status validate() const;
+};
+
+// One remembered wall and what decides its future.
+struct RememberedWall {
+  WallPlane plane;
+  int times_found = 1;  // weight of the plane's running mean
+  int seen_through_in_a_row = 0;
+  std::uint64_t last_found = 0;  // the frame number that last found it
+};
+
+class WallMemory {
+ public:
+  // band_m: a wall's half thickness (RANSAC's inlier band); axis_tolerance_deg:
+  // how far two planes' normals may differ and still be one wall.
+  WallMemory(WallMemoryConfig config, double band_m, double axis_tolerance_deg);
+
+  // One frame: its walls continue the remembered walls they lie on (the
+  // extent grows) or are remembered anew, and walls the frame sees through
+  // count towards being forgotten. frame_number orders the frames.
+  void update(const std::vector<WallPlane>& found, const Frame& frame, std::uint64_t frame_number);
+  // The points that lie in no remembered wall's band within its extent.
+  Cloud offTheWalls(const Cloud& points) const;
+
+  std::size_t size() const { return walls_.size(); }
+  const WallPlane& wall(std::size_t i) const { return walls_[i].plane; }
+  // The whole state, for storing it; restore() takes it back.
+  const std::vector<RememberedWall>& remembered() const { return walls_; }
+  void restore(std::vector<RememberedWall> walls) { walls_ = std::move(walls); }
+
+ private:
+  // The remembered wall `found` continues, or nullptr.
+  RememberedWall* continuedBy(const WallPlane& found);
+  bool seenThrough(const WallPlane& wall, const CameraProjection& camera, const DepthView& depth) const;
+
+  WallMemoryConfig config_;
+  double band_m_;
+  double min_normal_dot_;
+  std::vector<RememberedWall> walls_;
+};
+
+}  // namespace semmap

@@ -1,0 +1,149 @@
+#include "semmap/core/wall_memory.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "semmap/core/visibility.h"
+
+namespace semmap {
+namespace {
+
+// The weight a plane's running mean gives its past at most, so that it can
+// follow a wall whose first sightings were tilted.
+constexpr int kMaxPlaneWeight = 20;
+// Samples per side of the grid on which a frame tests a wall.
+constexpr int kSamplesPerSide = 8;
+
+Eigen::Vector2d alongOf(const WallPlane& w) { return {-w.normal.y(), w.normal.x()}; }
+
+Eigen::Vector2d pointOf(const WallPlane& w, double along_m) { return w.normal * w.offset_m + alongOf(w) * along_m; }
+
+// The same plane described with the opposite normal.
+WallPlane flipped(WallPlane w) {
+  w.normal = -w.normal;
+  w.offset_m = -w.offset_m;
+  std::swap(w.along_min_m, w.along_max_m);
+  w.along_min_m = -w.along_min_m;
+  w.along_max_m = -w.along_max_m;
+  return w;
+}
+
+}  // namespace
+
+Status WallMemoryConfig::validate() const {
+  if (seen_through_frames < 1) return Status::InvalidArgument("walls: seen_through_frames must be >= 1");
+  if (!(seen_through_margin_m > 0.0) || !std::isfinite(seen_through_margin_m)) {
+    return Status::InvalidArgument("walls: seen_through_margin_m must be > 0");
+  }
+  if (max_walls < 1) return Status::InvalidArgument("walls: max_walls must be >= 1");
+  return Status::Ok();
+}
+
+WallMemory::WallMemory(WallMemoryConfig config, double band_m, double axis_tolerance_deg)
+    : config_(config), band_m_(band_m), min_normal_dot_(std::cos(axis_tolerance_deg * M_PI / 180.0)) {}
+
+RememberedWall* WallMemory::continuedBy(const WallPlane& found) {
+  for (RememberedWall& r : walls_) {
+    const WallPlane& w = r.plane;
+    const WallPlane f = w.normal.dot(found.normal) < 0.0 ? flipped(found) : found;
+    if (w.normal.dot(f.normal) < min_normal_dot_) continue;
+    const Eigen::Vector2d a = pointOf(f, f.along_min_m), b = pointOf(f, f.along_max_m);
+    if (std::abs(w.normal.dot(0.5 * (a + b)) - w.offset_m) > band_m_) continue;
+    const double s1 = alongOf(w).dot(a), s2 = alongOf(w).dot(b);
+    if (std::min(s1, s2) > w.along_max_m + band_m_ || std::max(s1, s2) < w.along_min_m - band_m_) continue;
+    if (f.z_min_m > w.z_max_m + band_m_ || f.z_max_m < w.z_min_m - band_m_) continue;
+    return &r;
+  }
+  return nullptr;
+}
+
+// A majority of the wall's samples in view measure depth well beyond it.
+bool WallMemory::seenThrough(const WallPlane& wall, const CameraProjection& camera, const DepthView& depth) const {
+  const PinholeIntrinsics& k = camera.intrinsics();
+  int in_view = 0, beyond = 0;
+  for (int i = 0; i < kSamplesPerSide; ++i) {
+    const double s = wall.along_min_m + (wall.along_max_m - wall.along_min_m) * (i + 0.5) / kSamplesPerSide;
+    const Eigen::Vector2d xy = pointOf(wall, s);
+    for (int j = 0; j < kSamplesPerSide; ++j) {
+      const double z = wall.z_min_m + (wall.z_max_m - wall.z_min_m) * (j + 0.5) / kSamplesPerSide;
+      const auto px = camera.project(Eigen::Vector3f(static_cast<float>(xy.x()), static_cast<float>(xy.y()),
+                                                     static_cast<float>(z)));
+      if (!px) continue;
+      const int u = static_cast<int>(std::lround(px->u)), v = static_cast<int>(std::lround(px->v));
+      if (u < 0 || v < 0 || u >= k.width || v >= k.height) continue;
+      const float measured = depth.depthAt(u, v);
+      if (measured <= 0.0f) continue;
+      ++in_view;
+      beyond += measured > px->depth_m + config_.seen_through_margin_m ? 1 : 0;
+    }
+  }
+  return in_view > 0 && 2 * beyond > in_view;
+}
+
+void WallMemory::update(const std::vector<WallPlane>& found, const Frame& frame, std::uint64_t frame_number) {
+  if (!config_.enabled) return;
+  const CameraProjection camera(frame);
+  const DepthView depth(frame);
+  for (RememberedWall& r : walls_) {
+    r.seen_through_in_a_row = seenThrough(r.plane, camera, depth) ? r.seen_through_in_a_row + 1 : 0;
+  }
+  for (const WallPlane& f : found) {
+    RememberedWall* r = continuedBy(f);
+    if (!r) {
+      walls_.push_back({f, 1, 0, frame_number});
+      continue;
+    }
+    WallPlane& w = r->plane;
+    const WallPlane g = w.normal.dot(f.normal) < 0.0 ? flipped(f) : f;
+    const double s1 = alongOf(w).dot(pointOf(g, g.along_min_m)), s2 = alongOf(w).dot(pointOf(g, g.along_max_m));
+    w.along_min_m = std::min({w.along_min_m, s1, s2});
+    w.along_max_m = std::max({w.along_max_m, s1, s2});
+    w.z_min_m = std::min(w.z_min_m, g.z_min_m);
+    w.z_max_m = std::max(w.z_max_m, g.z_max_m);
+    const double weight = std::min(r->times_found, kMaxPlaneWeight);
+    w.normal = (w.normal * weight + g.normal).normalized();
+    w.offset_m = (w.offset_m * weight + g.offset_m) / (weight + 1.0);
+    ++r->times_found;
+    r->seen_through_in_a_row = 0;
+    r->last_found = frame_number;
+  }
+  std::erase_if(walls_, [&](const RememberedWall& r) { return r.seen_through_in_a_row >= config_.seen_through_frames; });
+  if (walls_.size() > static_cast<std::size_t>(config_.max_walls)) {
+    std::stable_sort(walls_.begin(), walls_.end(),
+                     [](const RememberedWall& a, const RememberedWall& b) { return a.last_found > b.last_found; });
+    walls_.resize(static_cast<std::size_t>(config_.max_walls));
+  }
+}
+
+Cloud WallMemory::offTheWalls(const Cloud& points) const {
+  if (walls_.empty() || points.empty()) return points;
+  Eigen::AlignedBox2d box;
+  for (const Eigen::Vector3f& p : points) box.extend(p.head<2>().cast<double>());
+  std::vector<const WallPlane*> near;
+  for (const RememberedWall& r : walls_) {
+    Eigen::AlignedBox2d wall_box;
+    wall_box.extend(pointOf(r.plane, r.plane.along_min_m));
+    wall_box.extend(pointOf(r.plane, r.plane.along_max_m));
+    const Eigen::Vector2d margin(band_m_, band_m_);
+    wall_box.extend(wall_box.min() - margin).extend(wall_box.max() + margin);
+    if (wall_box.intersects(box)) near.push_back(&r.plane);
+  }
+  if (near.empty()) return points;
+  auto onAWall = [&](const Eigen::Vector3f& p) {
+    const Eigen::Vector2d xy = p.head<2>().cast<double>();
+    return std::any_of(near.begin(), near.end(), [&](const WallPlane* w) {
+      const double s = alongOf(*w).dot(xy);
+      return std::abs(w->normal.dot(xy) - w->offset_m) <= band_m_ && s >= w->along_min_m - band_m_ &&
+             s <= w->along_max_m + band_m_ && p.z() >= w->z_min_m - band_m_ && p.z() <= w->z_max_m + band_m_;
+    });
+  };
+  Cloud out;
+  out.reserve(points.size());
+  for (const Eigen::Vector3f& p : points) {
+    if (!onAWall(p)) out.push_back(p);
+  }
+  return out;
+}
+
+}  // namespace semmap
