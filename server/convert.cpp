@@ -402,6 +402,18 @@ void eventToProto(const ChangeEvent& e, v1::ChangeEvent* out) {
   out->set_confirms(e.confirms);
 }
 
+// A removal whose last state is unknown is always sent: a client that never
+// saw the object ignores it.
+bool streamedChangeToProto(const ChangeEvent& event, const ObjectFilter& filter, const LabelPolicy& labels,
+                           v1::ChangeEvent* out) {
+  if (event.object && !filter.matches(*event.object, labels)) return false;
+  eventToProto(event, out);
+  if (!filter.include_tentative && event.confirms && event.kind != ChangeEvent::Kind::kRemoved) {
+    out->set_kind(v1::ChangeEvent::CREATED);
+  }
+  return true;
+}
+
 void mapInfoToProto(const std::string& name, const MapStats& s, v1::MapInfo* out) {
   out->set_name(name);
   out->set_object_count(s.object_count);

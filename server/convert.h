@@ -55,6 +55,11 @@ void changeSetToProto(const ChangeSet& changes, v1::ChangeSet* out);
 void timingsToProto(const StageTimings& timings, double decode_ms, double queue_ms, double commit_ms,
                     v1::StageTimings* out);
 void eventToProto(const ChangeEvent& event, v1::ChangeEvent* out);
+// `event` as a change stream with `filter` shows it; false when the stream
+// leaves it out. Without include_tentative the stream follows the confirmed
+// map: the change that confirms an object is sent as its creation.
+bool streamedChangeToProto(const ChangeEvent& event, const ObjectFilter& filter, const LabelPolicy& labels,
+                           v1::ChangeEvent* out);
 void mapInfoToProto(const std::string& name, const MapStats& stats, v1::MapInfo* out);
 
 // Empty = the server's default map; otherwise the name is validated.

@@ -126,17 +126,6 @@ Status MapApi::listChanges(const v1::ListChangesRequest& request, v1::ListChange
   return Status::Ok();
 }
 
-
-// A removal whose last state is unknown is always sent: a client that never
-// saw the object ignores it.
-bool streamedChangeToProto(const ChangeEvent& event, const ObjectFilter& filter, const LabelPolicy& labels,
-                           v1::ChangeEvent* out) {
-  if (event.object && !filter.matches(*event.object, labels)) return false;
-  eventToProto(event, out);
-  if (!filter.include_tentative && event.confirms) out->set_kind(v1::ChangeEvent::CREATED);
-  return true;
-}
-
 StatusOr<WatchStart> MapApi::watch(const v1::WatchRequest& request) const {
   SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, existingMap(request.map()));
   SEMMAP_ASSIGN_OR_RETURN(ObjectFilter filter, filterFromProto(request.filter(), "filter", config_.query_limits));

@@ -23,12 +23,6 @@ struct WatchStart {
   std::uint64_t after_version = 0;  // events of later versions are sent
 };
 
-// Converts `event` as a change stream with `filter` shows it; false when the
-// stream leaves it out. Without include_tentative the stream follows the
-// confirmed map: the change that confirms an object is sent as its creation.
-bool streamedChangeToProto(const ChangeEvent& event, const ObjectFilter& filter, const LabelPolicy& labels,
-                           v1::ChangeEvent* out);
-
 class MapApi {
  public:
   MapApi(MapRegistry& maps, const ServerConfig& config) : maps_(maps), config_(config) {}

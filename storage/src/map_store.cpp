@@ -6,6 +6,8 @@
 #include <filesystem>
 #include <memory>
 #include <optional>
+#include <set>
+#include <utility>
 #include <vector>
 
 #include "object_codec.h"
@@ -111,6 +113,7 @@ ALTER TABLE maps ADD COLUMN walls BLOB;
 )sql",
 };
 constexpr int kMigrationCount = static_cast<int>(std::size(kMigrations));
+constexpr int kConfirmsSchema = 5;  // the migration that adds changes.confirms
 static_assert(kMigrationCount == kSchemaVersion);
 static_assert(std::endian::native == std::endian::little, "stored poses are little-endian float64");
 
@@ -123,6 +126,33 @@ constexpr const char* kObjectColumnsButCloud =
 constexpr const char* kBeliefColumns = ", existence_log_odds, confirmed, seen_apart";  // schema 4 and later
 
 std::int64_t asInt(std::uint64_t v) { return static_cast<std::int64_t>(v); }
+
+// Changes logged before schema 5 do not say which confirmed their object.
+// An object stays confirmed once it is, so its first creation or update
+// whose logged state is confirmed did: marked, a confirmed-only stream that
+// replays the old history still shows every object's creation.
+Status markConfirmingChanges(Database& db) {
+  SEMMAP_ASSIGN_OR_RETURN(
+      Statement read, db.prepare("SELECT seq, map, object_id, object FROM changes WHERE kind IN (1, 2) AND object "
+                                 "IS NOT NULL ORDER BY seq"));
+  std::set<std::pair<std::string, std::int64_t>> confirmed;
+  std::vector<std::int64_t> confirming;
+  for (;;) {
+    SEMMAP_ASSIGN_OR_RETURN(const bool row, read.step());
+    if (!row) break;
+    StatusOr<MapObject> o = codec::decodeObjectWithoutCloud(read.columnBlob(3));
+    if (!o.ok()) return o.status().withContext("change log entry " + std::to_string(read.columnInt(0)));
+    if (o->belief.confirmed() && confirmed.emplace(read.columnText(1), read.columnInt(2)).second) {
+      confirming.push_back(read.columnInt(0));
+    }
+  }
+  SEMMAP_ASSIGN_OR_RETURN(Statement mark, db.prepare("UPDATE changes SET confirms = 1 WHERE seq = ?1"));
+  for (const std::int64_t seq : confirming) {
+    mark.reset();
+    SEMMAP_RETURN_IF_ERROR(mark.bind(1, seq).run());
+  }
+  return Status::Ok();
+}
 
 }  // namespace
 
@@ -192,6 +222,7 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
     SEMMAP_ASSIGN_OR_RETURN(Database::Transaction migration, db.begin());
     for (int v = version; v < target; ++v) {
       Status s = db.exec(kMigrations[v]);
+      if (s.ok() && v + 1 == kConfirmsSchema) s = markConfirmingChanges(db);
       if (!s.ok()) return s.withContext("migrating " + path + " to schema version " + std::to_string(v + 1));
     }
     SEMMAP_RETURN_IF_ERROR(db.exec("DELETE FROM schema_version"));

@@ -269,7 +269,7 @@ TEST(MapStore, AnOlderSchemaIsMigratedWithItsDataIntact) {
   before_the_filter.seen_apart.clear();
   expectSameObject(migrated, before_the_filter);
   ASSERT_EQ(m->changes.size(), 1u);
-  EXPECT_FALSE(m->changes.front().confirms) << "schema 1 did not say which change confirmed its object";
+  EXPECT_FALSE(m->changes.front().confirms) << "its logged state is tentative: nothing confirmed it";
   EXPECT_TRUE(m->robots.empty());
   MapCommit next;
   next.counters = {2, 3, 0, 4, 2.5, 1.7e9 + 6};
@@ -283,6 +283,39 @@ TEST(MapStore, AnOlderSchemaIsMigratedWithItsDataIntact) {
   ASSERT_EQ(reloaded->changes.size(), 2u);
   EXPECT_TRUE(reloaded->changes.back().confirms) << "the migrated file keeps which change confirmed its object";
   EXPECT_EQ((*store)->integrityCheck().value(), "ok");
+}
+
+// Before schema 5 the log did not say which change confirmed an object: the
+// migration marks each object's first creation or update logged confirmed.
+TEST(MapStore, MigratingMarksTheChangeThatConfirmedEachObject) {
+  const std::string path = tempPath("v4.db");
+  {
+    StoreOptions v4;
+    v4.migrate_to = 4;
+    auto store = MapStore::open(path, v4);
+    ASSERT_TRUE(store.ok()) << store.status();
+    ASSERT_TRUE((*store)->createMap("kitchen", "", 1.7e9).ok());
+    MapObject mug = sampleObject(1, "Mug"), ghost = sampleObject(2, "Chair");
+    MapCommit commit;
+    commit.counters = {4, 4, 0, 3, 2.0, 1.7e9 + 5};
+    mug.belief = ExistenceBelief(-1.0, false);
+    ghost.belief = ExistenceBelief(-2.0, false);
+    commit.changes = {change(StoredChange::Kind::kCreated, 1, mug), change(StoredChange::Kind::kCreated, 1, ghost)};
+    mug.belief = ExistenceBelief(3.0, true);
+    commit.changes.push_back(change(StoredChange::Kind::kUpdated, 2, mug));
+    commit.changes.push_back(change(StoredChange::Kind::kUpdated, 3, mug));
+    commit.changes.push_back(change(StoredChange::Kind::kRemoved, 4, ghost));
+    commit.changes.push_back(change(StoredChange::Kind::kRemoved, 4, mug));
+    ASSERT_TRUE((*store)->commit("kitchen", commit).ok());
+  }
+  auto store = MapStore::open(path);
+  ASSERT_TRUE(store.ok()) << store.status();
+  auto m = (*store)->loadMap("kitchen", 100);
+  ASSERT_TRUE(m.ok()) << m.status();
+  std::vector<bool> confirms;
+  for (const StoredChange& c : m->changes) confirms.push_back(c.confirms);
+  EXPECT_EQ(confirms, (std::vector<bool>{false, false, true, false, false, false}))
+      << "the mug's first confirmed update, never a removal, never the ghost";
 }
 
 TEST(MapStore, CommitsReplaceAndRemoveObjectsAndTheLogIsBounded) {
