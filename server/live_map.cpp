@@ -461,7 +461,7 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
       for (const ChangeEvent& e : events) commit.changes.push_back(toStored(e));
     }
     for (const std::string& robot : robots_touched) commit.robots[robot] = robots_.at(robot);
-    if (applied_count) commit.walls = &mapper_.walls().remembered();
+    if (applied_count && mapper_.config().walls.enabled) commit.walls = &mapper_.walls().remembered();
     const Status committed = store_->commit(name_, commit);
     const double commit_ms = msSince(commit_started);
     if (!committed.ok()) return commitFailed(batch, outcomes, committed, commit_ms, rejected_before);

@@ -49,7 +49,10 @@ RememberedWall* WallMemory::continuedBy(const WallPlane& found) {
     const WallPlane f = w.normal.dot(found.normal) < 0.0 ? flipped(found) : found;
     if (w.normal.dot(f.normal) < min_normal_dot_) continue;
     const Eigen::Vector2d a = pointOf(f, f.along_min_m), b = pointOf(f, f.along_max_m);
-    if (std::abs(w.normal.dot(0.5 * (a + b)) - w.offset_m) > band_m_) continue;
+    // The found wall lies on the remembered plane along all of its extent:
+    // a long wall fitted with a slightly different tilt in another frame is
+    // kept as a wall of its own rather than bent into this one.
+    if (std::abs(w.normal.dot(a) - w.offset_m) > band_m_ || std::abs(w.normal.dot(b) - w.offset_m) > band_m_) continue;
     const double s1 = alongOf(w).dot(a), s2 = alongOf(w).dot(b);
     if (std::min(s1, s2) > w.along_max_m + band_m_ || std::max(s1, s2) < w.along_min_m - band_m_) continue;
     if (f.z_min_m > w.z_max_m + band_m_ || f.z_max_m < w.z_min_m - band_m_) continue;
@@ -58,8 +61,10 @@ RememberedWall* WallMemory::continuedBy(const WallPlane& found) {
   return nullptr;
 }
 
-// A majority of the wall's samples in view measure depth well beyond it.
-bool WallMemory::seenThrough(const WallPlane& wall, const CameraProjection& camera, const DepthView& depth) const {
+// Through the wall when a majority of its samples in view measure depth well
+// beyond it; nothing when none is in view.
+WallMemory::Sight WallMemory::sightOf(const WallPlane& wall, const CameraProjection& camera,
+                                      const DepthView& depth) const {
   const PinholeIntrinsics& k = camera.intrinsics();
   int in_view = 0, beyond = 0;
   for (int i = 0; i < kSamplesPerSide; ++i) {
@@ -78,7 +83,30 @@ bool WallMemory::seenThrough(const WallPlane& wall, const CameraProjection& came
       beyond += measured > px->depth_m + config_.seen_through_margin_m ? 1 : 0;
     }
   }
-  return in_view > 0 && 2 * beyond > in_view;
+  if (in_view == 0) return Sight::kNothing;
+  return 2 * beyond > in_view ? Sight::kThrough : Sight::kNotThrough;
+}
+
+// The remembered wall and `found` (on its plane) as one: the plane moves by
+// a running mean through both walls' centres, and the extent is that of all
+// four ends on the new plane's axis.
+void WallMemory::extend(RememberedWall& r, const WallPlane& found) const {
+  WallPlane& w = r.plane;
+  const WallPlane g = w.normal.dot(found.normal) < 0.0 ? flipped(found) : found;
+  const Eigen::Vector2d ends[] = {pointOf(w, w.along_min_m), pointOf(w, w.along_max_m), pointOf(g, g.along_min_m),
+                                  pointOf(g, g.along_max_m)};
+  const double weight = std::min(r.times_found, kMaxPlaneWeight);
+  w.normal = (w.normal * weight + g.normal).normalized();
+  w.offset_m = (weight * w.normal.dot(0.5 * (ends[0] + ends[1])) + w.normal.dot(0.5 * (ends[2] + ends[3]))) /
+               (weight + 1.0);
+  w.along_min_m = std::numeric_limits<double>::infinity();
+  w.along_max_m = -std::numeric_limits<double>::infinity();
+  for (const Eigen::Vector2d& e : ends) {
+    w.along_min_m = std::min(w.along_min_m, alongOf(w).dot(e));
+    w.along_max_m = std::max(w.along_max_m, alongOf(w).dot(e));
+  }
+  w.z_min_m = std::min(w.z_min_m, g.z_min_m);
+  w.z_max_m = std::max(w.z_max_m, g.z_max_m);
 }
 
 void WallMemory::update(const std::vector<WallPlane>& found, const Frame& frame, std::uint64_t frame_number) {
@@ -86,7 +114,9 @@ void WallMemory::update(const std::vector<WallPlane>& found, const Frame& frame,
   const CameraProjection camera(frame);
   const DepthView depth(frame);
   for (RememberedWall& r : walls_) {
-    r.seen_through_in_a_row = seenThrough(r.plane, camera, depth) ? r.seen_through_in_a_row + 1 : 0;
+    // A frame that does not see the wall tells nothing (another robot's).
+    const Sight sight = sightOf(r.plane, camera, depth);
+    if (sight != Sight::kNothing) r.seen_through_in_a_row = sight == Sight::kThrough ? r.seen_through_in_a_row + 1 : 0;
   }
   for (const WallPlane& f : found) {
     RememberedWall* r = continuedBy(f);
@@ -94,16 +124,7 @@ void WallMemory::update(const std::vector<WallPlane>& found, const Frame& frame,
       walls_.push_back({f, 1, 0, frame_number});
       continue;
     }
-    WallPlane& w = r->plane;
-    const WallPlane g = w.normal.dot(f.normal) < 0.0 ? flipped(f) : f;
-    const double s1 = alongOf(w).dot(pointOf(g, g.along_min_m)), s2 = alongOf(w).dot(pointOf(g, g.along_max_m));
-    w.along_min_m = std::min({w.along_min_m, s1, s2});
-    w.along_max_m = std::max({w.along_max_m, s1, s2});
-    w.z_min_m = std::min(w.z_min_m, g.z_min_m);
-    w.z_max_m = std::max(w.z_max_m, g.z_max_m);
-    const double weight = std::min(r->times_found, kMaxPlaneWeight);
-    w.normal = (w.normal * weight + g.normal).normalized();
-    w.offset_m = (w.offset_m * weight + g.offset_m) / (weight + 1.0);
+    extend(*r, f);
     ++r->times_found;
     r->seen_through_in_a_row = 0;
     r->last_found = frame_number;
@@ -117,7 +138,7 @@ void WallMemory::update(const std::vector<WallPlane>& found, const Frame& frame,
 }
 
 Cloud WallMemory::offTheWalls(const Cloud& points) const {
-  if (walls_.empty() || points.empty()) return points;
+  if (!config_.enabled || walls_.empty() || points.empty()) return points;
   Eigen::AlignedBox2d box;
   for (const Eigen::Vector3f& p : points) box.extend(p.head<2>().cast<double>());
   std::vector<const WallPlane*> near;

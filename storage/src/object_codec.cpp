@@ -326,9 +326,9 @@ StatusOr<std::vector<RememberedWall>> decodeWalls(std::span<const std::uint8_t> 
     for (RememberedWall& wall : walls) {
       WallPlane& p = wall.plane;
       double nx = 0.0, ny = 0.0;
-      r.get(nx) && r.get(ny) && r.get(p.offset_m) && r.get(p.along_min_m) && r.get(p.along_max_m) &&
+      (void)(r.get(nx) && r.get(ny) && r.get(p.offset_m) && r.get(p.along_min_m) && r.get(p.along_max_m) &&
           r.get(p.z_min_m) && r.get(p.z_max_m) && r.get(wall.times_found) && r.get(wall.seen_through_in_a_row) &&
-          r.get(wall.last_found);
+          r.get(wall.last_found));
       p.normal = Eigen::Vector2d(nx, ny);
     }
   }

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <vector>
 
 namespace semmap {
@@ -68,6 +69,39 @@ TEST(WallMemory, AWallFoundAgainExtendsTheRememberedOneWhateverWayItsNormalPoint
   EXPECT_NEAR(walls.wall(0).offset_m, 2.005, 1e-9) << "the plane is the mean of its sightings";
 }
 
+// Far from the map origin, turning the plane's normal turns its along axis
+// about the origin: the extent must stay where the walls were seen.
+TEST(WallMemory, AMergedWallKeepsItsExtentWhereTheWallsWere) {
+  WallMemory walls = memory();
+  walls.update({wallAtY(10.0, -1.0, 1.0)}, lookingAlongY(0.5f), 1);
+  const double e = 0.01;  // the same wall fitted 0.01 rad turned about its centre
+  WallPlane turned = wallAtY(10.0, -1.0, 1.0);
+  turned.normal = Eigen::Vector2d(-std::sin(e), std::cos(e));
+  turned.offset_m = turned.normal.dot(Eigen::Vector2d(0.0, 10.0));
+  const Eigen::Vector2d along(-turned.normal.y(), turned.normal.x());
+  const double s1 = along.dot(Eigen::Vector2d(-1.0, 10.0 - std::tan(e))),
+               s2 = along.dot(Eigen::Vector2d(1.0, 10.0 + std::tan(e)));
+  turned.along_min_m = std::min(s1, s2);
+  turned.along_max_m = std::max(s1, s2);
+  walls.update({turned}, lookingAlongY(0.5f), 2);
+  ASSERT_EQ(walls.size(), 1u);
+  EXPECT_TRUE(walls.offTheWalls({Eigen::Vector3f(0.99f, 10.0f, 1), Eigen::Vector3f(-0.99f, 10.0f, 1)}).empty());
+  EXPECT_EQ(walls.offTheWalls({Eigen::Vector3f(1.1f, 10.0f, 1), Eigen::Vector3f(-1.1f, 10.0f, 1)}).size(), 2u);
+}
+
+TEST(WallMemory, AWallFittedWithAnotherTiltIsAWallOfItsOwn) {
+  WallMemory walls = memory();
+  walls.update({wallAtY(2.0, -1.0, 1.0)}, lookingAlongY(2.0f), 1);
+  // Through the same centre, but 5 cm off the plane at its ends: bending the
+  // first into it would put both 2-3 cm off where the other was fitted.
+  WallPlane tilted = wallAtY(2.0, -1.0, 1.0);
+  tilted.normal = Eigen::Vector2d(-0.05, 1.0).normalized();
+  tilted.offset_m = tilted.normal.y() * 2.0;
+  walls.update({tilted}, lookingAlongY(2.0f), 2);
+  EXPECT_EQ(walls.size(), 2u);
+  EXPECT_EQ(walls.wall(0).offset_m, 2.0) << "the first wall is as it was";
+}
+
 TEST(WallMemory, AWallThatFramesSeeThroughIsForgotten) {
   WallMemoryConfig config;
   config.seen_through_frames = 3;
@@ -82,8 +116,12 @@ TEST(WallMemory, AWallThatFramesSeeThroughIsForgotten) {
   walls.update({}, lookingAlongY(3.0f), 7);
   walls.update({}, lookingAlongY(3.0f), 8);
   EXPECT_EQ(walls.size(), 1u);
-  walls.update({}, lookingAlongY(3.0f), 9);
-  EXPECT_EQ(walls.size(), 0u) << "three frames in a row saw through it";
+  Frame elsewhere = lookingAlongY(3.0f);  // another robot's frame, facing away: tells nothing
+  elsewhere.T_map_camera.topLeftCorner<3, 3>() *= Eigen::AngleAxisd(M_PI, Eigen::Vector3d::UnitY()).matrix();
+  walls.update({}, elsewhere, 9);
+  EXPECT_EQ(walls.size(), 1u);
+  walls.update({}, lookingAlongY(3.0f), 10);
+  EXPECT_EQ(walls.size(), 0u) << "three frames in a row that saw it saw through it";
   EXPECT_EQ(walls.offTheWalls({Eigen::Vector3f(0, 2.0f, 1)}).size(), 1u);
 }
 
@@ -110,12 +148,16 @@ TEST(WallMemory, ConfigRefusesValuesThatMeanNothing) {
   EXPECT_EQ(c.validate().code(), StatusCode::kInvalidArgument);
 }
 
-TEST(WallMemory, DisabledItRemembersNothing) {
+TEST(WallMemory, DisabledItNeitherLearnsNorRemoves) {
   WallMemoryConfig config;
   config.enabled = false;
   WallMemory walls = memory(config);
   walls.update({wallAtY(2.0, -1.0, 1.0)}, lookingAlongY(2.0f), 1);
   EXPECT_EQ(walls.size(), 0u);
+  RememberedWall stored;  // a map stored while it was enabled
+  stored.plane = wallAtY(2.0, -1.0, 1.0);
+  walls.restore({stored});
+  EXPECT_EQ(walls.offTheWalls({Eigen::Vector3f(0, 2.0f, 1)}).size(), 1u);
 }
 
 }  // namespace

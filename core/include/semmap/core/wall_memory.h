@@ -24,10 +24,10 @@ namespace semmap {
 struct WallMemoryConfig {
   static constexpr bool kDefaultEnabled = true;
   // A wall is forgotten after this many frames in a row that see through
-  // it; one frame could be a bad pose.
+  // it (frames that do not see it do not count); one could be a bad pose.
   static constexpr int kDefaultSeenThroughFrames = 3;
-  // Depth this far beyond the wall sees through it (the visibility test's
-  // occlusion margin: depth noise plus a wall's roughness).
+  // Depth this far beyond the wall sees through it (depth noise plus a
+  // wall's roughness; the visibility test's occlusion margin is as wide).
   static constexpr double kDefaultSeenThroughMarginM = 0.10;
   // Walls kept at most; the one found longest ago goes first. A building's
   // floor has hundreds.
@@ -51,8 +51,11 @@ struct RememberedWall {
 
 class WallMemory {
  public:
-  // band_m: a wall's half thickness (RANSAC's inlier band); axis_tolerance_deg:
-  // how far two planes' normals may differ and still be one wall.
+  // band_m: a wall's half thickness (the mapper gives RANSAC's inlier band,
+  // mapper.preprocess.planes.distance_threshold_m); axis_tolerance_deg: how
+  // far two planes' normals may differ and still be one wall (the planes'
+  // axis tolerance). Disabled (config.enabled false), it neither learns nor
+  // removes anything.
   WallMemory(WallMemoryConfig config, double band_m, double axis_tolerance_deg);
 
   // One frame: its walls continue the remembered walls they lie on (the
@@ -71,7 +74,9 @@ class WallMemory {
  private:
   // The remembered wall `found` continues, or nullptr.
   RememberedWall* continuedBy(const WallPlane& found);
-  bool seenThrough(const WallPlane& wall, const CameraProjection& camera, const DepthView& depth) const;
+  enum class Sight { kNothing, kNotThrough, kThrough };
+  Sight sightOf(const WallPlane& wall, const CameraProjection& camera, const DepthView& depth) const;
+  void extend(RememberedWall& r, const WallPlane& found) const;
 
   WallMemoryConfig config_;
   double band_m_;
