@@ -379,20 +379,27 @@ class Mapper::FrameUpdate {
     return std::max(box.length_m, box.width_m) <= limit.max_extent_m && z_max - z_min <= limit.max_height_m;
   }
 
-  // Whether most of what the frame sees of `o` lies inside the detection
-  // (at least the points an observation needs must be seen).
-  bool boxHolds(const Detection& d, const MapObject& o, const CameraProjection& camera) const {
-    const std::size_t n = o.cloud.points.size();
+  // What the frame tells about `points` and the detection: not enough of
+  // them seen (at least the points an observation needs), most of what it
+  // sees inside the box, or outside it.
+  enum class BoxSight { kUnseen, kInside, kOutside };
+  BoxSight boxSight(const Detection& d, const Cloud& points, const CameraProjection& camera) const {
+    const std::size_t n = points.size();
     const std::size_t stride = std::max<std::size_t>(1, n / static_cast<std::size_t>(config_.visibility.max_samples));
     std::size_t seen = 0, held = 0;
     for (std::size_t i = 0; i < n; i += stride) {
-      const auto px = camera.project(o.cloud.points[i]);
-      if (!px || !seesSurface(camera, o.cloud.points[i])) continue;
+      const auto px = camera.project(points[i]);
+      if (!px || !seesSurface(camera, points[i])) continue;
       ++seen;
       held += detectionCovers(d, px->u, px->v, frame_.intrinsics) ? 1 : 0;
     }
-    return seen >= static_cast<std::size_t>(config_.assignment.min_observation_points) &&
-           static_cast<double>(held) >= config_.association.min_merge_cover * static_cast<double>(seen);
+    if (seen < static_cast<std::size_t>(config_.assignment.min_observation_points)) return BoxSight::kUnseen;
+    return static_cast<double>(held) >= config_.association.min_merge_cover * static_cast<double>(seen)
+               ? BoxSight::kInside
+               : BoxSight::kOutside;
+  }
+  bool boxHolds(const Detection& d, const MapObject& o, const CameraProjection& camera) const {
+    return boxSight(d, o.cloud.points, camera) == BoxSight::kInside;
   }
 
   // Detections that yielded no points get an observation from their box's
@@ -460,7 +467,7 @@ class Mapper::FrameUpdate {
     for (ObjectId id : due) {
       MapObject o = *map_.find(id);
       o.merges_since_refinement = 0;
-      const std::vector<std::vector<int>> parts = separateParts(o.cloud.points, config_.refinement.clustering);
+      const std::vector<std::vector<int>> parts = splitByTheBox(separateParts(o.cloud.points, config_.refinement.clustering), o);
       if (parts.empty()) {  // nothing is large enough on its own: keep the object as it is
         replace(std::move(o));
         continue;
@@ -489,6 +496,28 @@ class Mapper::FrameUpdate {
       o.shapes = shapesOf(o.cloud);
       replace(std::move(o));
     }
+  }
+
+  // Of the parts of `o` (biggest first), those the frame shows apart: seen
+  // outside the box that observed `o` in this frame. The others stay with
+  // the biggest: a part the box holds is the same object to the detector
+  // (a screen whose glossy middle has no depth), and one the frame does not
+  // see gives no evidence. Biggest first.
+  std::vector<std::vector<int>> splitByTheBox(std::vector<std::vector<int>> parts, const MapObject& o) const {
+    const auto observer = observed_by_.find(o.id);
+    if (parts.size() < 2 || observer == observed_by_.end()) return parts;
+    const Detection& d = frame_.detections[observer->second];
+    const CameraProjection camera(frame_);
+    std::vector<std::vector<int>> out(1, std::move(parts.front()));
+    for (std::size_t i = 1; i < parts.size(); ++i) {
+      if (boxSight(d, o.cloud.subset(parts[i]).points, camera) == BoxSight::kOutside) {
+        out.push_back(std::move(parts[i]));
+      } else {
+        out.front().insert(out.front().end(), parts[i].begin(), parts[i].end());
+      }
+    }
+    std::sort(out.front().begin(), out.front().end());
+    return out;
   }
 
   ChangeSet changes() const {

@@ -295,12 +295,15 @@ TEST(Mapper, ObjectThatDisappearedIsDeletedAfterEnoughInViewMisses) {
   EXPECT_TRUE(mapper.objects().empty());
 }
 
-TEST(Mapper, RefinementSplitsAWronglyMergedPairOfChairs) {
-  // Two chairs 6 cm apart. The frame-level clustering is set loose (10 cm)
-  // so that every frame sees them as one cluster, and one wide "Chair"
-  // detection covers both: the map holds one merged object. Refinement
-  // re-clusters with the default 3 cm and must split it once the object has
-  // been merged more than K = 5 times (the default), i.e. in frame 7.
+// Two chairs 6 cm apart. The frame-level clustering is set loose (10 cm) so
+// that every frame sees them as one cluster, and one wide "Chair" detection
+// covers both: the map holds one merged object. Refinement re-clusters with
+// the default 3 cm once the object has been merged more than K = 5 times
+// (the default), i.e. in frame 7, and splits off the part that frame shows
+// apart: seen outside the box that observed the object. `apart` false: the
+// 7th frame's box still holds both, the detector sees one object, and
+// refinement leaves it whole (a screen whose middle has no depth is one).
+void refineAPairOfChairs(bool apart) {
   ts::SyntheticScene scene = room();
   const ts::SceneBox left = ts::boxOnFloor(2.0, 0.23, kChairSize), right = ts::boxOnFloor(2.0, -0.23, kChairSize);
   scene.addBox(left).addBox(right);
@@ -328,8 +331,8 @@ TEST(Mapper, RefinementSplitsAWronglyMergedPairOfChairs) {
   right_only.addBox(right);
   auto frameOf = [&](int i) {
     const Eigen::Matrix4d T = viewFrom(i);
-    Frame f = i < 5 ? ts::makeFrame(right_only, T, {ts::detectionOf("Chair", k, T, right)}, i + 1)
-                    : ts::makeFrame(scene, T, {bothChairs(T)}, i + 1);
+    const Detection seen = i < 5 || (i == 6 && apart) ? ts::detectionOf("Chair", k, T, right) : bothChairs(T);
+    Frame f = ts::makeFrame(i < 5 ? right_only : scene, T, {seen}, i + 1);
     f.robot_id = "robot-" + std::to_string(i);
     return f;
   };
@@ -346,6 +349,11 @@ TEST(Mapper, RefinementSplitsAWronglyMergedPairOfChairs) {
   EXPECT_FALSE(allPointsOn(merged, right));
 
   const FrameResult r = applyOk(mapper, frameOf(6));
+  if (!apart) {
+    ASSERT_EQ(mapper.objects().size(), 1u) << "the box holds both parts: one object to the detector";
+    EXPECT_EQ(onlyObject(mapper)->merges_since_refinement, 0) << "refined, and left whole";
+    return;
+  }
   ASSERT_EQ(mapper.objects().size(), 2u) << "refinement after the 6th merge splits the object";
   ASSERT_EQ(r.changes.created.size(), 1u);
   EXPECT_EQ(idsOf(r.changes.updated), std::vector<ObjectId>{merged_id}) << "the biggest part keeps the id";
@@ -362,6 +370,10 @@ TEST(Mapper, RefinementSplitsAWronglyMergedPairOfChairs) {
   EXPECT_EQ(on_left, 1);
   EXPECT_EQ(on_right, 1);
 }
+
+TEST(Mapper, RefinementSplitsAWronglyMergedPairOfChairsThatAFrameShowsApart) { refineAPairOfChairs(true); }
+
+TEST(Mapper, RefinementLeavesWholeTheChairsThatTheFramesBoxHoldsTogether) { refineAPairOfChairs(false); }
 
 TEST(Mapper, BadFrameIsRejectedAndLeavesTheMapUnchanged) {
   ts::SyntheticScene scene = room();

@@ -1,7 +1,11 @@
 // Stage 7: refinement. An object merged more than K times is re-clustered so
 // that wrong merges are undone: the biggest part stays the object and every
-// other part above the minimum size becomes a new object of the same class
-// (the paper's behaviour; its reference code only discards them).
+// other part above the minimum size that the frame shows apart becomes a new
+// object of the same class (the paper splits every part; its reference code
+// only discards them). A part is shown apart when the frame sees it outside
+// the box that observed the object; one the box holds is the same object to
+// the detector (a screen whose glossy middle has no depth), and one the frame
+// does not see gives no evidence: both stay (Mapper's refine()).
 //
 // A part is a group of clusters whose footprints overlap: two chairs side by
 // side are two parts, while a chair seen as seat and backrest top (two
