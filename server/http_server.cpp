@@ -125,7 +125,8 @@ class EventStream : public std::enable_shared_from_this<EventStream<Stream>> {
         out += "event: change\n";
         // The id goes on a version's last event only, so that a client's
         // Last-Event-ID names a version it has received completely.
-        const bool last_of_version = i + 1 == passing.size() || passing[i + 1].map_version() != passing[i].map_version();
+        const bool last_of_version =
+            i + 1 == passing.size() || passing[i + 1].map_version() != passing[i].map_version();
         if (last_of_version) out += "id: " + std::to_string(passing[i].map_version()) + "\n";
         out += "data: " + toJson(passing[i]) + "\n\n";
       }

@@ -467,7 +467,8 @@ class Mapper::FrameUpdate {
     for (ObjectId id : due) {
       MapObject o = *map_.find(id);
       o.merges_since_refinement = 0;
-      const std::vector<std::vector<int>> parts = splitByTheBox(separateParts(o.cloud.points, config_.refinement.clustering), o);
+      const std::vector<std::vector<int>> parts =
+          splitByTheBox(separateParts(o.cloud.points, config_.refinement.clustering), o);
       if (parts.empty()) {  // nothing is large enough on its own: keep the object as it is
         replace(std::move(o));
         continue;

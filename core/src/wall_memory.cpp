@@ -72,8 +72,8 @@ WallMemory::Sight WallMemory::sightOf(const WallPlane& wall, const CameraProject
     const Eigen::Vector2d xy = pointOf(wall, s);
     for (int j = 0; j < kSamplesPerSide; ++j) {
       const double z = wall.z_min_m + (wall.z_max_m - wall.z_min_m) * (j + 0.5) / kSamplesPerSide;
-      const auto px = camera.project(Eigen::Vector3f(static_cast<float>(xy.x()), static_cast<float>(xy.y()),
-                                                     static_cast<float>(z)));
+      const auto px = camera.project(
+          Eigen::Vector3f(static_cast<float>(xy.x()), static_cast<float>(xy.y()), static_cast<float>(z)));
       if (!px) continue;
       const int u = static_cast<int>(std::lround(px->u)), v = static_cast<int>(std::lround(px->v));
       if (u < 0 || v < 0 || u >= k.width || v >= k.height) continue;
@@ -97,8 +97,8 @@ void WallMemory::extend(RememberedWall& r, const WallPlane& found) const {
                                   pointOf(g, g.along_max_m)};
   const double weight = std::min(r.times_found, kMaxPlaneWeight);
   w.normal = (w.normal * weight + g.normal).normalized();
-  w.offset_m = (weight * w.normal.dot(0.5 * (ends[0] + ends[1])) + w.normal.dot(0.5 * (ends[2] + ends[3]))) /
-               (weight + 1.0);
+  w.offset_m =
+      (weight * w.normal.dot(0.5 * (ends[0] + ends[1])) + w.normal.dot(0.5 * (ends[2] + ends[3]))) / (weight + 1.0);
   w.along_min_m = std::numeric_limits<double>::infinity();
   w.along_max_m = -std::numeric_limits<double>::infinity();
   for (const Eigen::Vector2d& e : ends) {
@@ -129,7 +129,8 @@ void WallMemory::update(const std::vector<WallPlane>& found, const Frame& frame,
     r->seen_through_in_a_row = 0;
     r->last_found = frame_number;
   }
-  std::erase_if(walls_, [&](const RememberedWall& r) { return r.seen_through_in_a_row >= config_.seen_through_frames; });
+  std::erase_if(walls_,
+                [&](const RememberedWall& r) { return r.seen_through_in_a_row >= config_.seen_through_frames; });
   if (walls_.size() > static_cast<std::size_t>(config_.max_walls)) {
     std::stable_sort(walls_.begin(), walls_.end(),
                      [](const RememberedWall& a, const RememberedWall& b) { return a.last_found > b.last_found; });

@@ -132,9 +132,9 @@ std::int64_t asInt(std::uint64_t v) { return static_cast<std::int64_t>(v); }
 // whose logged state is confirmed did: marked, a confirmed-only stream that
 // replays the old history still shows every object's creation.
 Status markConfirmingChanges(Database& db) {
-  SEMMAP_ASSIGN_OR_RETURN(
-      Statement read, db.prepare("SELECT seq, map, object_id, object FROM changes WHERE kind IN (1, 2) AND object "
-                                 "IS NOT NULL ORDER BY seq"));
+  SEMMAP_ASSIGN_OR_RETURN(Statement read,
+                          db.prepare("SELECT seq, map, object_id, object FROM changes WHERE kind IN (1, 2) AND object "
+                                     "IS NOT NULL ORDER BY seq"));
   std::set<std::pair<std::string, std::int64_t>> confirmed;
   std::vector<std::int64_t> confirming;
   for (;;) {
@@ -167,7 +167,7 @@ struct MapStore::State {
   // delete_cloud); before, the objects table's last column.
   std::optional<Statement> upsert_cloud, delete_cloud;
   bool has_belief = false;  // schema 4 and later: the objects' existence filter state and seen_apart
-  bool has_confirms = false;  // schema 5 and later: changes.confirms
+  bool has_confirms = false;              // schema 5 and later: changes.confirms
   std::optional<Statement> update_walls;  // schema 6 and later: maps.walls
   const char* cloud_table() const { return upsert_cloud ? "object_clouds" : "objects"; }
   std::map<std::string, int> commits_since_trim;  // per map
@@ -733,8 +733,8 @@ StatusOr<std::vector<StoredChange>> MapStore::changesAfter(const std::string& ma
                                                            std::size_t limit) {
   std::lock_guard lock(state_->mutex);
   SEMMAP_ASSIGN_OR_RETURN(Statement s, state_->db.prepare("SELECT " + changeColumns(state_->has_confirms) +
-                                                           " FROM changes WHERE map = ?1 AND map_version > ?2 "
-                                                           "ORDER BY map_version, seq LIMIT ?3"));
+                                                          " FROM changes WHERE map = ?1 AND map_version > ?2 "
+                                                          "ORDER BY map_version, seq LIMIT ?3"));
   s.bind(1, map).bind(2, asInt(after_version)).bind(3, limit ? asInt(limit) : std::int64_t{-1});
   return readChanges(s);
 }

@@ -327,8 +327,8 @@ StatusOr<std::vector<RememberedWall>> decodeWalls(std::span<const std::uint8_t> 
       WallPlane& p = wall.plane;
       double nx = 0.0, ny = 0.0;
       (void)(r.get(nx) && r.get(ny) && r.get(p.offset_m) && r.get(p.along_min_m) && r.get(p.along_max_m) &&
-          r.get(p.z_min_m) && r.get(p.z_max_m) && r.get(wall.times_found) && r.get(wall.seen_through_in_a_row) &&
-          r.get(wall.last_found));
+             r.get(p.z_min_m) && r.get(p.z_max_m) && r.get(wall.times_found) && r.get(wall.seen_through_in_a_row) &&
+             r.get(wall.last_found));
       p.normal = Eigen::Vector2d(nx, ny);
     }
   }

@@ -451,9 +451,8 @@ TEST(Mapper, ARestoredMapContinuesExactlyAsTheOriginal) {
   ASSERT_TRUE(copy.setNextId(original.objects().nextId()));
   for (const auto& [id, o] : original.objects().objects()) ASSERT_TRUE(copy.restore(o));
   EXPECT_FALSE(copy.restore(original.objects().objects().begin()->second)) << "ids are unique";
-  StatusOr<Mapper> restored =
-      Mapper::restore(MapperConfig{}, std::move(copy), original.mapVersion(), original.framesApplied(),
-                      original.walls().remembered());
+  StatusOr<Mapper> restored = Mapper::restore(MapperConfig{}, std::move(copy), original.mapVersion(),
+                                              original.framesApplied(), original.walls().remembered());
   ASSERT_TRUE(restored.ok());
 
   const FrameResult a = applyOk(original, frame(4)), b = applyOk(*restored, frame(4));
@@ -488,9 +487,8 @@ TEST(Mapper, CloudsAttachedAfterARestoreWithoutThemContinueAsTheOriginal) {
   for (int i = 0; i < 4; ++i) applyOk(original, frame(i));
 
   // What a server that reads clouds after it starts serving does.
-  StatusOr<Mapper> restored =
-      Mapper::restore(MapperConfig{}, withoutClouds(original), original.mapVersion(), original.framesApplied(),
-                      original.walls().remembered());
+  StatusOr<Mapper> restored = Mapper::restore(MapperConfig{}, withoutClouds(original), original.mapVersion(),
+                                              original.framesApplied(), original.walls().remembered());
   ASSERT_TRUE(restored.ok());
   restored->deferClouds({});
   EXPECT_EQ(restored->cloudsAwaited(), original.objects().size());
@@ -539,9 +537,8 @@ TEST(Mapper, AFrameOnAMapRestoredWithoutCloudsFirstReadsTheCloudsItReachesAndCon
   std::map<ObjectId, EvidenceCloud> stored;
   for (const auto& [id, o] : original.objects().objects()) stored[id] = o.cloud;
 
-  StatusOr<Mapper> deferred =
-      Mapper::restore(MapperConfig{}, withoutClouds(original), original.mapVersion(), original.framesApplied(),
-                      original.walls().remembered());
+  StatusOr<Mapper> deferred = Mapper::restore(MapperConfig{}, withoutClouds(original), original.mapVersion(),
+                                              original.framesApplied(), original.walls().remembered());
   ASSERT_TRUE(deferred.ok());
   std::vector<std::vector<ObjectId>> asked;
   deferred->deferClouds([&](const std::vector<ObjectId>& ids) -> StatusOr<Mapper::StoredClouds> {
@@ -597,9 +594,8 @@ TEST(Mapper, AFrameWhoseCloudsCannotBeReadIsRefusedAndChangesNothing) {
   };
   for (const Case& c : cases) {
     SCOPED_TRACE(c.what);
-    StatusOr<Mapper> deferred =
-        Mapper::restore(MapperConfig{}, withoutClouds(original), original.mapVersion(), original.framesApplied(),
-                      original.walls().remembered());
+    StatusOr<Mapper> deferred = Mapper::restore(MapperConfig{}, withoutClouds(original), original.mapVersion(),
+                                                original.framesApplied(), original.walls().remembered());
     ASSERT_TRUE(deferred.ok());
     deferred->deferClouds(c.source);
     const StatusOr<FrameResult> r = deferred->apply(chairFrameFrom(4));

@@ -1,9 +1,9 @@
-#include "semmap/core/wall_memory.h"
-
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <vector>
+
+#include "semmap/core/wall_memory.h"
 
 namespace semmap {
 namespace {
@@ -45,10 +45,10 @@ TEST(WallMemory, ARemovedWallsBandIsTakenOutOfLaterPointsWithinItsExtent) {
   EXPECT_EQ(walls.offTheWalls({Eigen::Vector3f(0, 2.01f, 1)}).size(), 1u) << "nothing remembered yet";
   walls.update({wallAtY(2.0, -1.0, 1.0)}, lookingAlongY(2.0f), 1);
   ASSERT_EQ(walls.size(), 1u);
-  const Cloud kept = walls.offTheWalls({Eigen::Vector3f(0, 2.01f, 1),     // in the band: wall
-                                        Eigen::Vector3f(0, 1.9f, 1),      // 10 cm in front: an object
-                                        Eigen::Vector3f(1.5f, 2.0f, 1),   // beyond the wall's end
-                                        Eigen::Vector3f(0, 2.0f, 2.5f)}); // above its top
+  const Cloud kept = walls.offTheWalls({Eigen::Vector3f(0, 2.01f, 1),      // in the band: wall
+                                        Eigen::Vector3f(0, 1.9f, 1),       // 10 cm in front: an object
+                                        Eigen::Vector3f(1.5f, 2.0f, 1),    // beyond the wall's end
+                                        Eigen::Vector3f(0, 2.0f, 2.5f)});  // above its top
   ASSERT_EQ(kept.size(), 3u);
   EXPECT_FLOAT_EQ(kept[0].y(), 1.9f);
   EXPECT_FLOAT_EQ(kept[1].x(), 1.5f);
