@@ -110,8 +110,7 @@ void expectKitchenQueries(const RunResult& r) {
 // The two wall-mounted screens touch; each must be its own object (merging
 // every overlapping object made one object of 3x tv_1's area). Strips of the
 // wall below and above them, left where a frame's RANSAC missed the wall,
-// made them twice as deep as they are: the remembered wall removes them
-// (tv_1 0.44 -> 0.54 IoU).
+// made them twice as deep as they are: the remembered wall removes them.
 void expectTheTwoScreensApart(const tools::EvalResult& eval) {
   std::map<std::string, const tools::EvalMatch*> tv;
   for (const auto& m : eval.matches) tv[m.gt_id] = &m;

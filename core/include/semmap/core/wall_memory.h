@@ -1,11 +1,10 @@
 // Structure memory for walls. RANSAC removes a wall only in the frames
 // where it finds the plane and where the plane's pieces are wide enough
 // (preprocess.h); in the others, strips of the wall stay with the objects in
-// front of it (the wall below and above the redkitchen televisions made them
-// twice as deep as they are). The memory keeps the walls earlier frames
-// removed, and their band is taken out of every observation. It follows the
-// scene: a wall that frames see through (measured depth well beyond it
-// where it should be) is forgotten. Stored with the map (remembered(),
+// front of it (docs/MAP_QUALITY.md: the televisions). The memory keeps the
+// walls earlier frames removed, and their band is taken out of every
+// observation. It follows the scene: a wall that frames see through
+// (measured depth well beyond it where it should be) is forgotten. Stored with the map (remembered(),
 // restore()), so that a map goes on after a restart as it would have
 // without. Not thread-safe.
 #pragma once
