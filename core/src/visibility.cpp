@@ -17,18 +17,13 @@ Status VisibilityConfig::validate() const {
 double visibleFraction(const Cloud& points_map, const CameraProjection& camera, const DepthView& depth,
                        const SensorRange& range, const VisibilityConfig& config) {
   if (points_map.empty()) return 0.0;
-  const PinholeIntrinsics& k = camera.intrinsics();
   const std::size_t stride = std::max<std::size_t>(1, points_map.size() / static_cast<std::size_t>(config.max_samples));
   std::size_t tested = 0, seen = 0;
   for (std::size_t i = 0; i < points_map.size(); i += stride) {
     ++tested;
-    const auto px = camera.project(points_map[i]);
-    if (!px || px->depth_m < range.min_m || px->depth_m > range.max_m) continue;
-    const int u = static_cast<int>(std::lround(px->u)), v = static_cast<int>(std::lround(px->v));
-    if (u < 0 || v < 0 || u >= k.width || v >= k.height) continue;
-    const float measured = depth.depthAt(u, v);
-    if (measured <= 0.0f) continue;                                    // no measurement: unknown
-    if (measured < px->depth_m - config.occlusion_margin_m) continue;  // something in front: occluded
+    const std::optional<DepthAtPoint> d = depthAtPoint(camera, depth, points_map[i]);
+    if (!d || d->point_m < range.min_m || d->point_m > range.max_m) continue;  // not measured there: unknown
+    if (d->measured_m < d->point_m - config.occlusion_margin_m) continue;      // something in front: occluded
     ++seen;
   }
   return tested ? static_cast<double>(seen) / static_cast<double>(tested) : 0.0;

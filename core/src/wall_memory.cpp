@@ -19,14 +19,16 @@ Eigen::Vector2d alongOf(const WallPlane& w) { return {-w.normal.y(), w.normal.x(
 
 Eigen::Vector2d pointOf(const WallPlane& w, double along_m) { return w.normal * w.offset_m + alongOf(w) * along_m; }
 
-// The same plane described with the opposite normal.
-WallPlane flipped(WallPlane w) {
-  w.normal = -w.normal;
-  w.offset_m = -w.offset_m;
-  std::swap(w.along_min_m, w.along_max_m);
-  w.along_min_m = -w.along_min_m;
-  w.along_max_m = -w.along_max_m;
-  return w;
+// `found` described with its normal on the side of w's (RANSAC's sign is
+// arbitrary).
+WallPlane facing(const WallPlane& w, WallPlane found) {
+  if (w.normal.dot(found.normal) >= 0.0) return found;
+  found.normal = -found.normal;
+  found.offset_m = -found.offset_m;
+  std::swap(found.along_min_m, found.along_max_m);
+  found.along_min_m = -found.along_min_m;
+  found.along_max_m = -found.along_max_m;
+  return found;
 }
 
 }  // namespace
@@ -46,7 +48,7 @@ WallMemory::WallMemory(WallMemoryConfig config, double band_m, double axis_toler
 RememberedWall* WallMemory::continuedBy(const WallPlane& found) {
   for (RememberedWall& r : walls_) {
     const WallPlane& w = r.plane;
-    const WallPlane f = w.normal.dot(found.normal) < 0.0 ? flipped(found) : found;
+    const WallPlane f = facing(w, found);
     if (w.normal.dot(f.normal) < min_normal_dot_) continue;
     const Eigen::Vector2d a = pointOf(f, f.along_min_m), b = pointOf(f, f.along_max_m);
     // The found wall lies on the remembered plane along all of its extent:
@@ -65,22 +67,18 @@ RememberedWall* WallMemory::continuedBy(const WallPlane& found) {
 // beyond it; nothing when none is in view.
 WallMemory::Sight WallMemory::sightOf(const WallPlane& wall, const CameraProjection& camera,
                                       const DepthView& depth) const {
-  const PinholeIntrinsics& k = camera.intrinsics();
   int in_view = 0, beyond = 0;
   for (int i = 0; i < kSamplesPerSide; ++i) {
     const double s = wall.along_min_m + (wall.along_max_m - wall.along_min_m) * (i + 0.5) / kSamplesPerSide;
     const Eigen::Vector2d xy = pointOf(wall, s);
     for (int j = 0; j < kSamplesPerSide; ++j) {
       const double z = wall.z_min_m + (wall.z_max_m - wall.z_min_m) * (j + 0.5) / kSamplesPerSide;
-      const auto px = camera.project(
-          Eigen::Vector3f(static_cast<float>(xy.x()), static_cast<float>(xy.y()), static_cast<float>(z)));
-      if (!px) continue;
-      const int u = static_cast<int>(std::lround(px->u)), v = static_cast<int>(std::lround(px->v));
-      if (u < 0 || v < 0 || u >= k.width || v >= k.height) continue;
-      const float measured = depth.depthAt(u, v);
-      if (measured <= 0.0f) continue;
+      const std::optional<DepthAtPoint> d =
+          depthAtPoint(camera, depth,
+                       Eigen::Vector3f(static_cast<float>(xy.x()), static_cast<float>(xy.y()), static_cast<float>(z)));
+      if (!d) continue;
       ++in_view;
-      beyond += measured > px->depth_m + config_.seen_through_margin_m ? 1 : 0;
+      beyond += d->measured_m > d->point_m + config_.seen_through_margin_m ? 1 : 0;
     }
   }
   if (in_view == 0) return Sight::kNothing;
@@ -92,7 +90,7 @@ WallMemory::Sight WallMemory::sightOf(const WallPlane& wall, const CameraProject
 // four ends on the new plane's axis.
 void WallMemory::extend(RememberedWall& r, const WallPlane& found) const {
   WallPlane& w = r.plane;
-  const WallPlane g = w.normal.dot(found.normal) < 0.0 ? flipped(found) : found;
+  const WallPlane g = facing(w, found);
   const Eigen::Vector2d ends[] = {pointOf(w, w.along_min_m), pointOf(w, w.along_max_m), pointOf(g, g.along_min_m),
                                   pointOf(g, g.along_max_m)};
   const double weight = std::min(r.times_found, kMaxPlaneWeight);

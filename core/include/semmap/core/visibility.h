@@ -7,6 +7,7 @@
 #pragma once
 
 #include <cmath>
+#include <optional>
 
 #include "semmap/core/frame.h"
 #include "semmap/core/status.h"
@@ -33,18 +34,32 @@ struct SensorRange {
   double max_m = 0.0;
 };
 
+// The depth the frame measured at p's pixel beside p's own depth (both
+// along the optical axis); nullopt when p is behind the camera, outside the
+// image or its pixel has no measurement. Inline: asked per voxel.
+struct DepthAtPoint {
+  float measured_m = 0.0f;
+  float point_m = 0.0f;
+};
+inline std::optional<DepthAtPoint> depthAtPoint(const CameraProjection& camera, const DepthView& depth,
+                                                const Eigen::Vector3f& p_map) {
+  const auto px = camera.project(p_map);
+  if (!px) return std::nullopt;
+  const int u = static_cast<int>(std::lround(px->u)), v = static_cast<int>(std::lround(px->v));
+  const PinholeIntrinsics& k = camera.intrinsics();
+  if (u < 0 || v < 0 || u >= k.width || v >= k.height) return std::nullopt;
+  const float measured = depth.depthAt(u, v);
+  if (!(measured > 0.0f)) return std::nullopt;
+  return DepthAtPoint{measured, px->depth_m};
+}
+
 // Whether the frame's measured depth at p's pixel agrees with p's depth
 // within tolerance_m: the frame sees the surface at p (not hidden, not
 // missing, not empty space). Inline: evidence votes ask it per voxel.
 inline bool seesSurface(const CameraProjection& camera, const DepthView& depth, const Eigen::Vector3f& p_map,
                         double tolerance_m) {
-  const auto px = camera.project(p_map);
-  if (!px) return false;
-  const int u = static_cast<int>(std::lround(px->u)), v = static_cast<int>(std::lround(px->v));
-  const PinholeIntrinsics& k = camera.intrinsics();
-  if (u < 0 || v < 0 || u >= k.width || v >= k.height) return false;
-  const float measured = depth.depthAt(u, v);
-  return measured > 0.0f && std::abs(measured - px->depth_m) <= tolerance_m;
+  const std::optional<DepthAtPoint> d = depthAtPoint(camera, depth, p_map);
+  return d && std::abs(d->measured_m - d->point_m) <= tolerance_m;
 }
 
 // Fraction in [0, 1] of the (deterministically subsampled) points that the
