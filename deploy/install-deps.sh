@@ -7,7 +7,8 @@ set -euo pipefail
 # The engine (PCL, Eigen, Boost), semmapd (gRPC, protobuf, Abseil, spdlog,
 # toml++, SQLite),
 # semmapctl and the tests (GoogleTest, Python for the scripts' checks), the
-# Python client (Debian's grpcio and protobuf for /usr/bin/python3, pytest),
+# Python client (Debian's grpcio and protobuf for /usr/bin/python3, pytest; h2
+# for the test that speaks raw HTTP/2 to semmapd),
 # the dashboard's browser test (Chromium), the fuzz targets (clang and its
 # libFuzzer runtime, tests/fuzz).
 packages=(
@@ -17,7 +18,7 @@ packages=(
   libspdlog-dev libtomlplusplus-dev libsqlite3-dev
   libgtest-dev libgmock-dev
   nlohmann-json3-dev libpng-dev libssl-dev openssl
-  python3 python3-grpcio python3-protobuf python3-pytest
+  python3 python3-grpcio python3-protobuf python3-pytest python3-h2
   chromium
   clang-14 libclang-rt-14-dev
 )

@@ -277,6 +277,9 @@ void visitParams(Config& c, Visit&& visit) {
   param("grpc_address", c.grpc_address, "gRPC listen address HOST:PORT ([::]:PORT for IPv6; port 0 picks a free one)");
   param("log_level", c.log_level, "trace, debug, info, warn, error or off");
   param("max_message_bytes", c.max_message_bytes, "largest gRPC message received or sent, bytes");
+  param("grpc_memory_bytes", c.grpc_memory_bytes,
+        "memory gRPC may hold for connections, all together (0 = 4 x max_message_bytes, at least 2 x); past it "
+        "gRPC resets streams until it fits");
   param("keepalive_time_s", c.keepalive_time_s, "ping a connection idle this long, seconds");
   param("keepalive_timeout_s", c.keepalive_timeout_s, "drop a connection whose ping is unanswered this long, seconds");
   param("queue_capacity", c.queue_capacity, "frames waiting per map");
@@ -982,6 +985,13 @@ Status ServerConfig::validate() const {
   if (max_message_bytes == 0 || max_message_bytes > kMaxGrpcMessageBytes) {
     return Status::InvalidArgument("server.max_message_bytes must be in 1.." + std::to_string(kMaxGrpcMessageBytes) +
                                    " (gRPC's limit is an int), got " + std::to_string(max_message_bytes));
+  }
+  if (grpc_memory_bytes != 0 && grpc_memory_bytes / 2 < max_message_bytes) {
+    return Status::InvalidArgument(
+        "server.grpc_memory_bytes must be 0 (4 x max_message_bytes) or at least 2 x "
+        "server.max_message_bytes (" +
+        std::to_string(2 * max_message_bytes) + "), so that a largest message fits, got " +
+        std::to_string(grpc_memory_bytes));
   }
   SEMMAP_RETURN_IF_ERROR(checkPositive(keepalive_time_s, "server.keepalive_time_s"));
   SEMMAP_RETURN_IF_ERROR(checkPositive(keepalive_timeout_s, "server.keepalive_timeout_s"));

@@ -91,6 +91,12 @@ struct ServerConfig {
   static constexpr const char* kDefaultGrpcAddress = "127.0.0.1:50051";  // loopback: safe without tokens
   static constexpr const char* kDefaultLogLevel = "info";                // trace, debug, info, warn, error, off
   static constexpr std::size_t kDefaultMaxMessageBytes = 64u << 20;      // a 640x480 float depth frame is 1.2 MB
+  // Memory gRPC's transport may hold, all connections together, in units of
+  // max_message_bytes when grpc_memory_bytes is 0: room for a few largest
+  // messages at once. gRPC 1.51 checks a message's size only once all of it
+  // has arrived (grpc/grpc#43012), so this is what bounds a client that
+  // announces a huge message and keeps sending.
+  static constexpr std::size_t kDefaultGrpcMemoryMessages = 4;
   static constexpr double kDefaultKeepaliveTimeS = 30.0;                 // ping idle connections (robots on Wi-Fi)
   static constexpr double kDefaultKeepaliveTimeoutS = 10.0;              // drop a connection whose ping is unanswered
   static constexpr std::size_t kDefaultQueueCapacity = 16;  // frames waiting per map
@@ -114,6 +120,7 @@ struct ServerConfig {
   std::string grpc_address = kDefaultGrpcAddress;
   std::string log_level = kDefaultLogLevel;
   std::size_t max_message_bytes = kDefaultMaxMessageBytes;
+  std::size_t grpc_memory_bytes = 0;  // 0 = kDefaultGrpcMemoryMessages x max_message_bytes
   double keepalive_time_s = kDefaultKeepaliveTimeS;
   double keepalive_timeout_s = kDefaultKeepaliveTimeoutS;
   std::size_t queue_capacity = kDefaultQueueCapacity;
@@ -149,6 +156,10 @@ struct ServerConfig {
   // starts with the failing key path, e.g. "mapper.preprocess: voxel_leaf_m
   // must be > 0".
   Status validate() const;
+  // grpc_memory_bytes, or its default.
+  std::size_t grpcMemoryBytes() const {
+    return grpc_memory_bytes != 0 ? grpc_memory_bytes : kDefaultGrpcMemoryMessages * max_message_bytes;
+  }
 };
 
 struct CommandLine {

@@ -3,6 +3,7 @@
 #include <grpcpp/ext/proto_server_reflection_plugin.h>
 #include <grpcpp/grpcpp.h>
 #include <grpcpp/health_check_service_interface.h>
+#include <grpcpp/resource_quota.h>
 
 #include <chrono>
 #include <mutex>
@@ -45,6 +46,11 @@ StatusOr<std::unique_ptr<GrpcServer>> GrpcServer::start(ServiceContext context, 
   builder.AddListeningPort(config.grpc_address, credentials(tls), &port);
   builder.SetMaxReceiveMessageSize(static_cast<int>(config.max_message_bytes));
   builder.SetMaxSendMessageSize(static_cast<int>(config.max_message_bytes));
+  // What the transport may buffer; it refuses a message larger than the
+  // limit above only once all of it is in (ServerConfig::kDefaultGrpcMemoryMessages).
+  grpc::ResourceQuota quota("semmapd");
+  quota.Resize(config.grpcMemoryBytes());
+  builder.SetResourceQuota(quota);
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIME_MS, millis(config.keepalive_time_s));
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_TIMEOUT_MS, millis(config.keepalive_timeout_s));
   builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);

@@ -200,9 +200,9 @@ TEST(ConfigTable, NamesAreUniqueAndCoverEveryComponent) {
   // Every field of the engine structs MapperConfig holds, counted from the
   // headers: limits 5, preprocess 3 + planes 14 + outliers 4, clustering 3,
   // assignment 5, association 2, flat objects 2, walls 4, evidence 3,
-  // refinement 2 + clustering 3, existence 8, visibility 3; plus server 20,
+  // refinement 2 + clustering 3, existence 8, visibility 3; plus server 21,
   // query limits 4, auth 1, tls 3 and on 2.
-  EXPECT_EQ(params.size(), 5u + 21u + 3u + 5u + 2u + 2u + 4u + 3u + 5u + 8u + 3u + 20u + 4u + 1u + 3u + 2u);
+  EXPECT_EQ(params.size(), 5u + 21u + 3u + 5u + 2u + 2u + 4u + 3u + 5u + 8u + 3u + 21u + 4u + 1u + 3u + 2u);
 }
 
 // Setting each parameter through the file changes exactly its own value: no
@@ -451,10 +451,21 @@ TEST(ConfigValidate, LogLevelMustBeKnown) {
   }
 }
 
+TEST(ConfigValidate, GrpcMemoryIsFourLargestMessagesUnlessSet) {
+  ServerConfig config;
+  config.max_message_bytes = 1024;
+  EXPECT_EQ(config.grpcMemoryBytes(), 4096u);
+  config.grpc_memory_bytes = 2048;
+  EXPECT_TRUE(config.validate().ok());
+  EXPECT_EQ(config.grpcMemoryBytes(), 2048u);
+}
+
 TEST(ConfigValidate, BadValuesAreRejectedWithTheFieldNamed) {
   EXPECT_THAT(parseError({"--server.queue_capacity=0"}), HasSubstr("server.queue_capacity must be > 0"));
   EXPECT_THAT(parseError({"--server.max_message_bytes=0"}), HasSubstr("server.max_message_bytes must be in 1.."));
   EXPECT_THAT(parseError({"--server.max_message_bytes=4294967296"}), HasSubstr("gRPC's limit is an int"));
+  EXPECT_THAT(parseError({"--server.max_message_bytes=1024", "--server.grpc_memory_bytes=2047"}),
+              HasSubstr("server.grpc_memory_bytes must be 0 (4 x max_message_bytes) or at least 2 x"));
   EXPECT_THAT(parseError({"--server.keepalive_time_s=0"}), HasSubstr("server.keepalive_time_s must be > 0"));
   EXPECT_THAT(parseError({"--server.shutdown_grace_s=-1"}), HasSubstr("server.shutdown_grace_s must be > 0"));
   EXPECT_THAT(parseError({"--server.default_map="}), HasSubstr("server.default_map must not be empty"));
