@@ -349,7 +349,7 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
   std::map<ObjectId, std::shared_ptr<const MapObject>> latest;
   std::vector<std::pair<std::uint64_t, std::vector<ChangeEvent>>> frame_events;
   std::set<ObjectId> upserted, removed;
-  const std::uint64_t rejected_before = frames_rejected_;
+  RefusalCounts counted{frames_rejected_, robots_};
   std::set<std::string> robots_touched;
   const double now = unixNowS();
   double last_applied_timestamp_s = 0.0;
@@ -359,14 +359,10 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
     FrameOutcome& outcome = outcomes[i];
     outcome.queue_ms = msSince(batch[i].queued_at);
     StatusOr<FrameResult> applied = Status::Internal("not applied");
-    // Every frame, refused ones included, counts against its robot; but one
-    // robot too many, or an id too long to keep (validation refuses it), gets
-    // no entry, so that what clients send cannot grow the table without
-    // bound. Such frames are never applied.
-    const bool new_robot = robots_.count(frame.robot_id) == 0;
-    const bool robot_limit_reached = new_robot && robots_.size() >= options_.max_robots;
-    const bool keeps_no_entry =
-        robot_limit_reached || (new_robot && frame.robot_id.size() > mapper_.config().limits.max_label_length);
+    // Every frame, refused ones included, counts against its robot, unless
+    // it keeps no entry; such frames are never applied.
+    const bool robot_limit_reached = robotLimitReachedBy(frame.robot_id);
+    const bool keeps_no_entry = keepsNoEntryFor(frame.robot_id);
     if (!batch[i].job.refused.ok()) {
       applied = batch[i].job.refused;
     } else if (robot_limit_reached) {
@@ -460,11 +456,13 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
     for (const auto& [version, events] : frame_events) {
       for (const ChangeEvent& e : events) commit.changes.push_back(toStored(e));
     }
+    robots_touched.insert(unstored_robots_.begin(), unstored_robots_.end());
     for (const std::string& robot : robots_touched) commit.robots[robot] = robots_.at(robot);
     if (applied_count && mapper_.config().walls.enabled) commit.walls = &mapper_.walls().remembered();
     const Status committed = store_->commit(name_, commit);
     const double commit_ms = msSince(commit_started);
-    if (!committed.ok()) return commitFailed(batch, outcomes, committed, commit_ms, rejected_before);
+    if (!committed.ok()) return commitFailed(batch, outcomes, committed, commit_ms, std::move(counted));
+    unstored_robots_.clear();
     for (FrameOutcome& o : outcomes) {
       o.commit_ms = commit_ms;
       o.durable = true;
@@ -496,10 +494,13 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
 }
 
 void LiveMap::commitFailed(std::vector<Queued>& batch, const std::vector<FrameOutcome>& outcomes,
-                           const Status& committed, double commit_ms, std::uint64_t rejected_before) {
+                           const Status& committed, double commit_ms, RefusalCounts counted) {
   spdlog::error("map={}: commit of {} frames failed: {}", name_, batch.size(), committed.toString());
   Status rolled_back = rollBackToStored();
-  frames_rejected_ = rejected_before;  // the stored count lags behind the refusals since the last commit
+  // The counts as they were before the batch: the store's lag behind the
+  // refusals since the last commit that succeeded.
+  frames_rejected_ = counted.frames_rejected;
+  robots_ = std::move(counted.robots);
   if (!rolled_back.ok()) {
     broken_ = Status::Unavailable("map '" + name_ + "' stopped taking frames: its database failed (" +
                                   committed.message() + ") and could not be read back (" + rolled_back.message() +
@@ -517,10 +518,18 @@ void LiveMap::commitFailed(std::vector<Queued>& batch, const std::vector<FrameOu
     return;
   }
   const Status refused(committed.code(), "frame not applied: the map could not be stored: " + committed.message());
-  frames_rejected_ += batch.size();  // stored with the next commit that succeeds
+  // Stored with the next commit that succeeds.
+  frames_rejected_ += batch.size();
+  for (const Queued& q : batch) {
+    const std::string& robot = q.job.frame.robot_id;
+    if (keepsNoEntryFor(robot)) continue;
+    ++robots_[robot].frames_rejected;
+    unstored_robots_.insert(robot);
+  }
   {
     std::lock_guard lock(stats_mutex_);
     stats_.frames_rejected = frames_rejected_;
+    stats_.robots = robots_;
   }
   for (std::size_t i = 0; i < batch.size(); ++i) {
     const Status& own = outcomes[i].status;
@@ -573,14 +582,21 @@ std::vector<StatusOr<PreparedFrame>> LiveMap::prepareFrames(const std::vector<Qu
   return prepared;
 }
 
+bool LiveMap::robotLimitReachedBy(const std::string& robot) const {
+  return robots_.count(robot) == 0 && robots_.size() >= options_.max_robots;
+}
+
+bool LiveMap::keepsNoEntryFor(const std::string& robot) const {
+  return robotLimitReachedBy(robot) ||
+         (robots_.count(robot) == 0 && robot.size() > mapper_.config().limits.max_label_length);
+}
+
 Status LiveMap::rollBackToStored() {
   SEMMAP_ASSIGN_OR_RETURN(storage::StoredMap stored, store_->loadMap(name_, 0));
   const storage::MapCounters& c = stored.counters;
   SEMMAP_ASSIGN_OR_RETURN(Mapper restored, Mapper::restore(config_, std::move(stored.objects), c.map_version,
                                                            c.frames_applied, std::move(stored.walls)));
   mapper_ = std::move(restored);
-  frames_rejected_ = c.frames_rejected;
-  robots_ = stored.robots;
   return Status::Ok();
 }
 

@@ -22,6 +22,7 @@
 #include <memory>
 #include <mutex>
 #include <optional>
+#include <set>
 #include <string>
 #include <thread>
 
@@ -180,13 +181,23 @@ class LiveMap {
   // Mapper::prepare of every frame of `batch` not refused already, on up to
   // options_.prepare_threads threads.
   std::vector<StatusOr<PreparedFrame>> prepareFrames(const std::vector<Queued>& batch) const;
+  // Whether frames from `robot` get no counter entry: one robot too many,
+  // or an id too long to keep (validation refuses it), so that what clients
+  // send cannot grow the table without bound.
+  bool robotLimitReachedBy(const std::string& robot) const;
+  bool keepsNoEntryFor(const std::string& robot) const;
   // After a failed commit: the mapper goes back to what the database holds.
   Status rollBackToStored();
+  // The refusal counts before a batch, which the store may lag behind.
+  struct RefusalCounts {
+    std::uint64_t frames_rejected = 0;
+    std::map<std::string, storage::RobotCounters> robots;
+  };
   // A batch whose commit failed: rolled back, then each frame again alone
   // (a batch of several), or refused and counted (one frame, or a map that
   // could not be read back).
   void commitFailed(std::vector<Queued>& batch, const std::vector<FrameOutcome>& outcomes, const Status& committed,
-                    double commit_ms, std::uint64_t rejected_before);
+                    double commit_ms, RefusalCounts counted);
 
   const std::string name_;
   const MapperConfig config_;
@@ -195,6 +206,7 @@ class LiveMap {
   Mapper mapper_;  // touched by the writer thread only
   std::uint64_t frames_rejected_ = 0;  // writer thread only
   std::map<std::string, storage::RobotCounters> robots_;  // writer thread only
+  std::set<std::string> unstored_robots_;  // writer thread only: refusals not in the store yet
   Status broken_;  // writer thread only: set when the database can no longer be trusted
   EventLog events_;
 

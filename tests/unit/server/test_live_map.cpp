@@ -476,17 +476,27 @@ TEST(LiveMap, EveryFailedWriteOrSyncOfACommitRefusesItsFrameAndIngestResumesAfte
   std::printf("a commit: %ld writes, %ld syncs; a fault at %llu of them refused the frame\n", writes, syncs,
               static_cast<unsigned long long>(refused));
   EXPECT_GT(refused, 0u);
+  const std::string robot = chairFrame(1).robot_id;
   EXPECT_EQ(map->stats().frames_rejected, refused) << "refused frames are counted";
+  EXPECT_EQ(map->stats().robots.at(robot).frames_rejected, refused) << "and counted for their robot";
   // A disk that stays full: refusals in a row are all counted.
   storage::injectFault(storage::FaultOp::kWrite, 0, SQLITE_FULL);
   for (int i = 0; i < 3; ++i) EXPECT_FALSE(apply().status.ok());
   storage::clearFaults();
   EXPECT_EQ(map->stats().frames_rejected, refused + 3);
+  EXPECT_EQ(map->stats().robots.at(robot).frames_rejected, refused + 3);
   ASSERT_TRUE(apply().durable);
   ++durable;
   map->close(Status::Unavailable("test"), true);
   map.reset();
   expectStoredExactly(path, durable);
+  auto reopened = storage::MapStore::open(path);
+  ASSERT_TRUE(reopened.ok()) << reopened.status();
+  auto stored = (*reopened)->loadMap("m", 0);
+  ASSERT_TRUE(stored.ok()) << stored.status();
+  EXPECT_EQ(stored->counters.frames_rejected, refused + 3) << "the refusals are stored with the next commit";
+  EXPECT_EQ(stored->robots.at(robot).frames_rejected, refused + 3);
+  EXPECT_EQ(stored->robots.at(robot).frames_applied, durable);
 }
 
 // A power cut at a sync point (the first, second and third sync from now):
