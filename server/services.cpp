@@ -73,7 +73,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
       finishIfDone(lock);
       return;
     }
-    StartRead(&message_);
+    readNext();
   }
 
   void OnReadDone(bool ok) override {
@@ -206,8 +206,12 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
         read_paused_ = true;
         return;
       }
+      ++starting_reads_;
     }
     StartRead(&message_);
+    std::unique_lock lock(mutex_);
+    --starting_reads_;
+    finishIfDone(lock);  // a stop() meanwhile left the finishing to this
   }
 
   std::size_t unansweredLocked() const { return static_cast<std::size_t>(in_flight_) + replies_.size(); }
@@ -255,7 +259,10 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
   }
 
   void finishIfDone(std::unique_lock<std::mutex>& lock) {
-    if (finished_ || !reading_done_ || in_flight_ > 0 || writing_ || (!replies_.empty() && !broken_)) return;
+    if (finished_ || !reading_done_ || in_flight_ > 0 || writing_ || starting_reads_ > 0 ||
+        (!replies_.empty() && !broken_)) {
+      return;
+    }
     finished_ = true;
     const grpc::Status status = refusal_                ? *refusal_
                                 : stopped_              ? toGrpc(kShuttingDown)
@@ -288,6 +295,9 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
   std::deque<v1::IngestReply> replies_;
   bool writing_ = false;
   bool read_paused_ = false;  // too many replies unsent: no read is outstanding
+  // readNext() calls between their check and StartRead's return: the call
+  // must not finish (OnDone deletes the reactor) under a StartRead.
+  int starting_reads_ = 0;
   bool reading_done_ = false;
   bool stopped_ = false;
   bool broken_ = false;
