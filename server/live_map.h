@@ -206,7 +206,7 @@ class LiveMap {
   Mapper mapper_;  // touched by the writer thread only
   std::uint64_t frames_rejected_ = 0;  // writer thread only
   std::map<std::string, storage::RobotCounters> robots_;  // writer thread only
-  std::set<std::string> unstored_robots_;  // writer thread only: refusals not in the store yet
+  std::set<std::string> unstored_robots_;                 // writer thread only: refusals not in the store yet
   Status broken_;  // writer thread only: set when the database can no longer be trusted
   EventLog events_;
 
