@@ -114,7 +114,7 @@ struct ServerConfig {
   static constexpr std::size_t kDefaultHttpThreads = 2;  // asynchronous: open event streams hold no thread
   static constexpr double kDefaultSseKeepaliveS = 15.0;  // comment lines keep idle event streams open through proxies
   static constexpr std::size_t kDefaultMaxMaps = 256;    // each map has a writer thread and a frame queue
-  static constexpr bool kDefaultCreateMapsOnIngest = true;  // issue 3: a frame's map is created on first use
+  static constexpr bool kDefaultCreateMapsOnIngest = true;  // a frame's map is created on first use
   static constexpr std::size_t kDefaultMaxRobotsPerMap = 1024;  // robot counters kept (and stored) per map
 
   std::string grpc_address = kDefaultGrpcAddress;

@@ -36,23 +36,12 @@ void blockShutdownSignals() {
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 }
 
-// semmapd keeps every object's point cloud in its heap: gigabytes for a
-// large map. With 4 KiB pages, reloading such a map is mostly page faults
-// (100,000 objects with clouds, 2.4 GB, measured here: 10 to 12.8 s with
-// 4 KiB pages, 2 to 7 s with 2 MiB pages, depending on how fragmented free
-// memory is; docs/OPERATIONS.md). glibc puts its heap on transparent huge
-// pages with the tunable glibc.malloc.hugetlb=1 (glibc 2.35 and later; it
-// takes effect when /sys/kernel/mm/transparent_hugepage/enabled is "madvise"
-// or "always"), but only its main arena and large blocks: the arenas it
-// makes for other threads grow a page at a time and never get huge pages,
-// and the clouds are read on each map's writer thread (measured: 13.6 s for
-// those 2.4 GB instead of 7.1 s). So one arena for all threads
-// (arena_max=1); small blocks still come from each thread's cache without
-// a lock, and ingest ran as fast (4 streams, 3 runs each, 67-79 frames/s
-// both ways). glibc reads tunables only when a process starts: so semmapd
-// starts itself once more with them. An environment that sets
-// GLIBC_TUNABLES (to anything, even nothing) keeps its own allocator
-// settings.
+// Reloading a large map's clouds is mostly page faults with 4 KiB pages, so
+// the heap goes on transparent huge pages, in one arena (glibc gives other
+// threads' arenas, where the writers read the clouds, no huge pages).
+// glibc reads tunables only at process start, so semmapd restarts itself
+// once with them; a GLIBC_TUNABLES already set (even empty) is kept. Why and
+// the measurements: docs/OPERATIONS.md "Capacity".
 constexpr const char* kHeapTunables = "glibc.malloc.hugetlb=1:glibc.malloc.arena_max=1";
 
 void restartWithHugePageHeap(char** argv) {

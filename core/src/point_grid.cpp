@@ -410,8 +410,7 @@ void VoxelAccumulator::addBlock(const float* x, const float* y, const float* z, 
   // Each step in a loop of its own, so that the cells vectorize and the
   // run boundaries are found without a branch per point; the lookups then
   // go run by run, each run's table entry prefetched a few runs ahead (the
-  // lookups' latency, not their number, is most of the voxel grid's time;
-  // measured in git history and docs/PERFORMANCE.md).
+  // lookups' latency, not their number, is most of the voxel grid's time).
   const float scale = inverse_leaf_;
   std::int32_t* cx = cell_x_.data();
   std::int32_t* cy = cell_y_.data();

@@ -28,10 +28,9 @@ using pclb::PclCloud;
 // The frame's valid measurements within range, in the map frame, voxel
 // downsampled (config.voxel_leaf_m): the voxel grid takes them a chunk of
 // rows at a time as they are back-projected, so the full-resolution cloud
-// (3.7 MB at 640x480) is never allocated. Allocated anew every frame, the
-// heap sometimes handed it back to the kernel in between, and the frame
-// paid its page faults again: transform's p95 was 9 ms against a 0.8 ms
-// median in semmap-bench frame (default heap, 500 redkitchen frames).
+// (3.7 MB at 640x480) is never allocated: allocated anew every frame, it
+// was sometimes handed back to the kernel in between, and its page faults
+// were paid again.
 // Fills the transform and voxel timings.
 Cloud backProjectToVoxels(const Frame& frame, const PreprocessConfig& config, std::size_t& input_points,
                           PreprocessTimings& timings) {

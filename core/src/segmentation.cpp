@@ -20,7 +20,7 @@ Clusters findClusters(const Cloud& points, const ClusterConfig& config) {
   std::iota(all.begin(), all.end(), 0);
   // Connected components on a hash grid of cells of edge tolerance_m: the
   // same clusters as pcl::EuclideanClusterExtraction over a kd-tree (unit
-  // test), without building the tree (issue 7: 39 ms of a frame with PCL).
+  // test), without building the tree (the tree was most of a frame's time).
   return grid::euclideanClusters(points, all, config.tolerance_m, config.min_points, config.max_points);
 }
 

@@ -39,7 +39,7 @@ struct AssignmentConfig {
   // A cluster that spans this share of the box and lies in front makes the
   // clusters more than background_gap_m behind it background.
   static constexpr double kDefaultMinFrontCoverage = 0.5;
-  static constexpr double kDefaultBackgroundGapM = 1.0;  // issue 26: "background one metre behind"
+  static constexpr double kDefaultBackgroundGapM = 1.0;  // a wall or shelf behind the object, not its far side
 
   double min_inside_fraction = kDefaultMinInsideFraction;
   double min_front_coverage = kDefaultMinFrontCoverage;

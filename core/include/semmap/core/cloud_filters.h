@@ -8,7 +8,7 @@ namespace semmap {
 // One point per occupied voxel (the centroid of its points), in a
 // deterministic order. leaf_m > 0. The same voxels and centroids as PCL's
 // VoxelGrid, computed with a hash over voxel coordinates instead of sorting
-// every point (point_grid.h; measured in the frame bench, issue 7).
+// every point (point_grid.h).
 Cloud voxelDownsample(const Cloud& points, double leaf_m);
 
 }  // namespace semmap

@@ -28,7 +28,7 @@ struct LikelihoodConfig {
   // it | it exists): at most the detector's recall, or misses would weigh
   // too much (on redkitchen the matched objects are observed in 0.97 of
   // the frames that should see them with clean boxes, 0.64 with the heavy
-  // noise profile's; docs/PERFORMANCE.md).
+  // noise profile's; docs/MAP_QUALITY.md).
   static constexpr double kDefaultDetectionProbability = 0.5;
   // P(an observation of this class lands on the object | it does not exist):
   // how often a wrong box or a stray cluster repeats at one place. With 0.5

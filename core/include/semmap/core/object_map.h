@@ -79,8 +79,6 @@ class ObjectMap {
     std::uint32_t label_fingerprint = 0;  // labelFingerprint(object->label)
     std::shared_ptr<const MapObject> object;
   };
-  static_assert(sizeof(Slot) == sizeof(ObjectId) + 8 + sizeof(std::shared_ptr<const MapObject>),
-                "tests/bench/reload_bench.cpp's memory estimate counts a slot at this size");
   using Pieces = std::vector<Slot>;  // ascending id
 
  public:

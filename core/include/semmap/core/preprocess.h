@@ -26,10 +26,8 @@ struct PlaneRemovalConfig {
   // inliers among all (0 = score on all, as pcl::SACSegmentation). 2000 keep
   // a plane of 5 % of the points at ~100 +- 10 sample inliers; the smallest
   // plane that counts (min_floor_points) is still found when it is the
-  // largest left. Issue 7: RANSAC's inlier counts were most of a frame.
-  // Measured on redkitchen (500 frames, semmapctl eval): 2000 gives TP 9,
-  // FP 13, IoU 0.696, CoM 0.031 m at 55.6 ms median a frame; 0 gives TP 9,
-  // FP 15, IoU 0.678, CoM 0.034 m at 110 ms.
+  // largest left. Counting every point's inliers was most of a frame's time
+  // (the maps it gives: git log of this line).
   static constexpr int kDefaultRansacSamplePoints = 2000;
   // Seed of that random subset: the same frame always gives the same planes
   // (as PCL's RANSAC, which draws its hypotheses with a fixed seed of its
