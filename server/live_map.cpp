@@ -334,147 +334,173 @@ void LiveMap::writerLoop(bool read_clouds_first) {
   }
 }
 
-void LiveMap::applyBatch(std::vector<Queued>& batch) {
-  std::vector<FrameOutcome> outcomes(batch.size());
-  if (!broken_.ok()) {
-    for (std::size_t i = 0; i < batch.size(); ++i) {
-      batch[i].job.done(FrameOutcome{broken_, {}, msSince(batch[i].queued_at), 0.0, false});
+// What applying a batch's frames gathered for its commit and publication.
+struct LiveMap::BatchChanges {
+  // The latest state of every object the batch touched, for the events of
+  // later frames (a removal's last state) and for the commit.
+  std::map<ObjectId, std::shared_ptr<const MapObject>> latest;
+  std::vector<std::pair<std::uint64_t, std::vector<ChangeEvent>>> frame_events;  // by map version
+  std::set<ObjectId> upserted, removed;
+  std::set<std::string> robots_touched;
+  std::size_t applied = 0;  // frames
+  double last_applied_timestamp_s = 0.0;
+
+  // The events of a frame the mapper applied; `before` is the state the
+  // batch started from.
+  void addFrame(const Frame& frame, const FrameResult& result, const ObjectMap& objects, const MapSnapshot& before,
+                double now);
+};
+
+void LiveMap::BatchChanges::addFrame(const Frame& frame, const FrameResult& result, const ObjectMap& objects,
+                                     const MapSnapshot& before, double now) {
+  const ChangeSet& changes = result.changes;
+  if (changes.empty()) return;
+  std::vector<ChangeEvent> events;
+  auto add = [&](ChangeEvent::Kind kind, const ObjectChange& c, std::shared_ptr<const MapObject> state) {
+    ChangeEvent e;
+    e.kind = kind;
+    e.map_version = result.map_version;
+    e.object_id = c.id;
+    e.object_version = c.version;
+    e.object = std::move(state);
+    e.robot_id = frame.robot_id;
+    e.timestamp_s = frame.timestamp_s;
+    e.recorded_unix_s = now;
+    events.push_back(std::move(e));
+  };
+  for (const auto* list : {&changes.created, &changes.updated}) {
+    for (const ObjectChange& c : *list) {
+      auto state = withoutCloud(*objects.find(c.id));
+      const auto earlier = latest.find(c.id);
+      const MapObject* previous = earlier != latest.end() ? earlier->second.get() : before.objects.find(c.id);
+      latest[c.id] = state;
+      upserted.insert(c.id);
+      add(list == &changes.created ? ChangeEvent::Kind::kCreated : ChangeEvent::Kind::kUpdated, c, state);
+      events.back().confirms = state->belief.confirmed() && !(previous && previous->belief.confirmed());
     }
+  }
+  for (const ObjectChange& c : changes.removed) {
+    std::shared_ptr<const MapObject> last;
+    if (auto it = latest.find(c.id); it != latest.end()) {
+      last = it->second;
+    } else if (const MapObject* o = before.objects.find(c.id)) {
+      last = withoutCloud(*o);
+    }
+    upserted.erase(c.id);
+    removed.insert(c.id);
+    add(ChangeEvent::Kind::kRemoved, c, std::move(last));
+  }
+  frame_events.emplace_back(result.map_version, std::move(events));
+}
+
+void LiveMap::applyBatch(std::vector<Queued>& batch) {
+  if (!broken_.ok()) {
+    for (Queued& q : batch) q.job.done(FrameOutcome{broken_, {}, msSince(q.queued_at), 0.0, false});
     return;
   }
   std::vector<StatusOr<PreparedFrame>> prepared = prepareFrames(batch);
   const std::shared_ptr<const MapSnapshot> before = snapshot();
-  // The latest state of every object this batch touched, for the events of
-  // later frames (a removal's last state) and for the commit.
-  std::map<ObjectId, std::shared_ptr<const MapObject>> latest;
-  std::vector<std::pair<std::uint64_t, std::vector<ChangeEvent>>> frame_events;
-  std::set<ObjectId> upserted, removed;
   RefusalCounts counted{frames_rejected_, robots_};
-  std::set<std::string> robots_touched;
   const double now = unixNowS();
-  double last_applied_timestamp_s = 0.0;
-
+  std::vector<FrameOutcome> outcomes(batch.size());
+  BatchChanges changes;
   for (std::size_t i = 0; i < batch.size(); ++i) {
     const Frame& frame = batch[i].job.frame;
     FrameOutcome& outcome = outcomes[i];
     outcome.queue_ms = msSince(batch[i].queued_at);
-    StatusOr<FrameResult> applied = Status::Internal("not applied");
-    // Every frame, refused ones included, counts against its robot, unless
-    // it keeps no entry; such frames are never applied.
-    const bool robot_limit_reached = robotLimitReachedBy(frame.robot_id);
-    const bool keeps_no_entry = keepsNoEntryFor(frame.robot_id);
-    if (!batch[i].job.refused.ok()) {
-      applied = batch[i].job.refused;
-    } else if (robot_limit_reached) {
-      applied = Status::ResourceExhausted("frame " + std::to_string(frame.sequence) + ": map '" + name_ +
-                                          "' already keeps " + std::to_string(robots_.size()) +
-                                          " robots, its limit server.max_robots_per_map; frames from a new robot "
-                                          "are not taken");
-    } else if (!prepared[i].ok()) {
-      applied = prepared[i].status();
-    } else {
-      applied = guarded(name_, frame, [&] { return mapper_.apply(frame, std::move(*prepared[i])); });
-    }
+    StatusOr<FrameResult> applied = applyFrame(frame, batch[i].job.refused, prepared[i]);
+    countForRobot(frame, applied.ok(), now, changes);
     if (!applied.ok()) {
       outcome.status = applied.status();
       outcome.result.map_version = mapper_.mapVersion();  // unchanged by it
       ++frames_rejected_;
-      if (!keeps_no_entry) {
-        ++robots_[frame.robot_id].frames_rejected;
-        robots_touched.insert(frame.robot_id);
-      }
       spdlog::debug("map={} robot={} seq={} rejected: {}", name_,
-                    keeps_no_entry ? std::string_view("(not kept)") : std::string_view(frame.robot_id), frame.sequence,
-                    applied.status().toString());
+                    robots_.count(frame.robot_id) ? std::string_view(frame.robot_id) : std::string_view("(not kept)"),
+                    frame.sequence, applied.status().toString());
       continue;
     }
-    storage::RobotCounters& robot = robots_[frame.robot_id];
-    robots_touched.insert(frame.robot_id);
     outcome.result = std::move(*applied);
-    ++robot.frames_applied;
-    last_applied_timestamp_s = frame.timestamp_s;
-    robot.last_frame_timestamp_s = frame.timestamp_s;
-    robot.last_t_map_camera.resize(16);
-    for (int r = 0; r < 4; ++r) {
-      for (int c = 0; c < 4; ++c) robot.last_t_map_camera[static_cast<std::size_t>(4 * r + c)] = frame.T_map_camera(r, c);
-    }
-    robot.horizontal_fov_rad = 2.0 * std::atan(0.5 * frame.intrinsics.width / frame.intrinsics.fx);
-    robot.last_frame_unix_s = now;
-    const ChangeSet& changes = outcome.result.changes;
-    if (changes.empty()) continue;
-    const ObjectMap& objects = mapper_.objects();
-    std::vector<ChangeEvent> events;
-    auto add = [&](ChangeEvent::Kind kind, const ObjectChange& c, std::shared_ptr<const MapObject> state) {
-      ChangeEvent e;
-      e.kind = kind;
-      e.map_version = outcome.result.map_version;
-      e.object_id = c.id;
-      e.object_version = c.version;
-      e.object = std::move(state);
-      e.robot_id = frame.robot_id;
-      e.timestamp_s = frame.timestamp_s;
-      e.recorded_unix_s = now;
-      events.push_back(std::move(e));
-    };
-    for (const auto* list : {&changes.created, &changes.updated}) {
-      for (const ObjectChange& c : *list) {
-        auto state = withoutCloud(*objects.find(c.id));
-        const auto earlier = latest.find(c.id);
-        const MapObject* previous = earlier != latest.end() ? earlier->second.get() : before->objects.find(c.id);
-        latest[c.id] = state;
-        upserted.insert(c.id);
-        add(list == &changes.created ? ChangeEvent::Kind::kCreated : ChangeEvent::Kind::kUpdated, c, state);
-        events.back().confirms = state->belief.confirmed() && !(previous && previous->belief.confirmed());
-      }
-    }
-    for (const ObjectChange& c : changes.removed) {
-      std::shared_ptr<const MapObject> last;
-      if (auto it = latest.find(c.id); it != latest.end()) {
-        last = it->second;
-      } else if (const MapObject* o = before->objects.find(c.id)) {
-        last = withoutCloud(*o);
-      }
-      upserted.erase(c.id);
-      removed.insert(c.id);
-      add(ChangeEvent::Kind::kRemoved, c, std::move(last));
-    }
-    frame_events.emplace_back(outcome.result.map_version, std::move(events));
+    ++changes.applied;
+    changes.last_applied_timestamp_s = frame.timestamp_s;
+    changes.addFrame(frame, outcome.result, mapper_.objects(), *before, now);
   }
-
-  const ObjectMap& objects = mapper_.objects();
-  std::size_t applied_count = 0;
-  for (const FrameOutcome& o : outcomes) applied_count += o.status.ok() ? 1 : 0;
-
   if (store_) {
-    const auto commit_started = Clock::now();
-    storage::MapCommit commit;
-    commit.counters = {mapper_.mapVersion(), mapper_.framesApplied(), frames_rejected_, objects.nextId(),
-                       applied_count ? last_applied_timestamp_s : stats().last_frame_timestamp_s,
-                       applied_count ? now : stats().last_update_unix_s};
-    for (ObjectId id : upserted) commit.upserts.push_back(objects.find(id));
-    commit.removed.assign(removed.begin(), removed.end());
-    for (const auto& [version, events] : frame_events) {
-      for (const ChangeEvent& e : events) commit.changes.push_back(toStored(e));
-    }
-    robots_touched.insert(unstored_robots_.begin(), unstored_robots_.end());
-    for (const std::string& robot : robots_touched) commit.robots[robot] = robots_.at(robot);
-    if (applied_count && mapper_.config().walls.enabled) commit.walls = &mapper_.walls().remembered();
-    const Status committed = store_->commit(name_, commit);
-    const double commit_ms = msSince(commit_started);
+    double commit_ms = 0.0;
+    const Status committed = commitBatch(changes, now, commit_ms);
     if (!committed.ok()) return commitFailed(batch, outcomes, committed, commit_ms, std::move(counted));
-    unstored_robots_.clear();
     for (FrameOutcome& o : outcomes) {
       o.commit_ms = commit_ms;
       o.durable = true;
     }
   }
+  publishBatch(changes, *before, now);
+  for (std::size_t i = 0; i < batch.size(); ++i) batch[i].job.done(std::move(outcomes[i]));
+}
 
-  if (!frame_events.empty()) {
+StatusOr<FrameResult> LiveMap::applyFrame(const Frame& frame, const Status& refused,
+                                          StatusOr<PreparedFrame>& prepared) {
+  if (!refused.ok()) return refused;
+  if (robotLimitReachedBy(frame.robot_id)) {
+    return Status::ResourceExhausted("frame " + std::to_string(frame.sequence) + ": map '" + name_ +
+                                     "' already keeps " + std::to_string(robots_.size()) +
+                                     " robots, its limit server.max_robots_per_map; frames from a new robot "
+                                     "are not taken");
+  }
+  if (!prepared.ok()) return prepared.status();
+  return guarded(name_, frame, [&] { return mapper_.apply(frame, std::move(*prepared)); });
+}
+
+void LiveMap::countForRobot(const Frame& frame, bool applied, double now, BatchChanges& changes) {
+  if (keepsNoEntryFor(frame.robot_id)) return;  // never applied
+  storage::RobotCounters& robot = robots_[frame.robot_id];
+  changes.robots_touched.insert(frame.robot_id);
+  if (!applied) {
+    ++robot.frames_rejected;
+    return;
+  }
+  ++robot.frames_applied;
+  robot.last_frame_timestamp_s = frame.timestamp_s;
+  robot.last_t_map_camera.resize(16);
+  for (int r = 0; r < 4; ++r) {
+    for (int c = 0; c < 4; ++c) robot.last_t_map_camera[static_cast<std::size_t>(4 * r + c)] = frame.T_map_camera(r, c);
+  }
+  robot.horizontal_fov_rad = 2.0 * std::atan(0.5 * frame.intrinsics.width / frame.intrinsics.fx);
+  robot.last_frame_unix_s = now;
+}
+
+Status LiveMap::commitBatch(const BatchChanges& changes, double now, double& commit_ms) {
+  const auto started = Clock::now();
+  const ObjectMap& objects = mapper_.objects();
+  storage::MapCommit commit;
+  commit.counters = {mapper_.mapVersion(),
+                     mapper_.framesApplied(),
+                     frames_rejected_,
+                     objects.nextId(),
+                     changes.applied ? changes.last_applied_timestamp_s : stats().last_frame_timestamp_s,
+                     changes.applied ? now : stats().last_update_unix_s};
+  for (ObjectId id : changes.upserted) commit.upserts.push_back(objects.find(id));
+  commit.removed.assign(changes.removed.begin(), changes.removed.end());
+  for (const auto& [version, events] : changes.frame_events) {
+    for (const ChangeEvent& e : events) commit.changes.push_back(toStored(e));
+  }
+  std::set<std::string> robots = changes.robots_touched;
+  robots.insert(unstored_robots_.begin(), unstored_robots_.end());
+  for (const std::string& robot : robots) commit.robots[robot] = robots_.at(robot);
+  if (changes.applied && mapper_.config().walls.enabled) commit.walls = &mapper_.walls().remembered();
+  const Status committed = store_->commit(name_, commit);
+  commit_ms = msSince(started);
+  if (committed.ok()) unstored_robots_.clear();
+  return committed;
+}
+
+void LiveMap::publishBatch(BatchChanges& changes, const MapSnapshot& before, double now) {
+  const ObjectMap& objects = mapper_.objects();
+  if (!changes.frame_events.empty()) {
     auto next = std::make_shared<MapSnapshot>();
     next->objects = objects;
     next->map_version = mapper_.mapVersion();
-    next->point_clouds = before->point_clouds;  // until the stored clouds are read, or could not be
-    next->clouds_in_store = before->clouds_in_store;
+    next->point_clouds = before.point_clouds;  // until the stored clouds are read, or could not be
+    next->clouds_in_store = before.clouds_in_store;
     publish(std::move(next), /*clouds_settled=*/false);
   }
   {
@@ -484,15 +510,13 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
     stats_.robots = robots_;
     stats_.object_count = objects.size();
     stats_.map_version = mapper_.mapVersion();
-    if (applied_count) {
-      stats_.last_frame_timestamp_s = last_applied_timestamp_s;
+    if (changes.applied) {
+      stats_.last_frame_timestamp_s = changes.last_applied_timestamp_s;
       stats_.last_update_unix_s = now;
     }
   }
-  for (auto& [version, events] : frame_events) events_.append(version, std::move(events));
-  for (std::size_t i = 0; i < batch.size(); ++i) batch[i].job.done(std::move(outcomes[i]));
+  for (auto& [version, events] : changes.frame_events) events_.append(version, std::move(events));
 }
-
 void LiveMap::commitFailed(std::vector<Queued>& batch, const std::vector<FrameOutcome>& outcomes,
                            const Status& committed, double commit_ms, RefusalCounts counted) {
   spdlog::error("map={}: commit of {} frames failed: {}", name_, batch.size(), committed.toString());

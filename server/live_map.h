@@ -177,7 +177,19 @@ class LiveMap {
   bool readStoredClouds(CloudReading& reading, bool closing);
   // `clouds_settled`: the stored clouds are read (or will not be).
   void publish(std::shared_ptr<MapSnapshot> snapshot, bool clouds_settled);
+  // Prepares, applies, commits (or rolls back) and publishes a batch, then
+  // answers its frames.
   void applyBatch(std::vector<Queued>& batch);
+  struct BatchChanges;
+  // One frame of a batch: refused as it came, by the robot limit or by its
+  // preparation, or applied by the mapper.
+  StatusOr<FrameResult> applyFrame(const Frame& frame, const Status& refused, StatusOr<PreparedFrame>& prepared);
+  // The frame's robot counts it, applied or refused, unless it keeps no entry.
+  void countForRobot(const Frame& frame, bool applied, double now, BatchChanges& changes);
+  // Stores what the batch changed; its duration in commit_ms.
+  Status commitBatch(const BatchChanges& changes, double now, double& commit_ms);
+  // Serves the batch: a snapshot if objects changed, the stats, the events.
+  void publishBatch(BatchChanges& changes, const MapSnapshot& before, double now);
   // Mapper::prepare of every frame of `batch` not refused already, on up to
   // options_.prepare_threads threads.
   std::vector<StatusOr<PreparedFrame>> prepareFrames(const std::vector<Queued>& batch) const;
