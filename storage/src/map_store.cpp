@@ -171,6 +171,16 @@ struct MapStore::State {
   std::optional<Statement> update_walls;  // schema 6 and later: maps.walls
   const char* cloud_table() const { return upsert_cloud ? "object_clouds" : "objects"; }
   std::map<std::string, int> commits_since_trim;  // per map
+
+  // The writers of a commit, a table each; the caller holds `mutex` and the
+  // transaction.
+  Status writeObjects(const std::string& map, const MapCommit& commit);
+  Status writeChanges(const std::string& map, const std::vector<StoredChange>& changes);
+  Status writeRobots(const std::string& map, const std::map<std::string, RobotCounters>& robots);
+  Status writeWalls(const std::string& map, const std::vector<RememberedWall>& walls);
+  Status writeCounters(const std::string& map, const MapCounters& k);
+  // Every kTrimEveryCommits commits that logged changes.
+  Status trimChangeLog(const std::string& map);
 };
 
 // Trimming scans the retained entries, so it runs every this many commits:
@@ -398,125 +408,155 @@ StatusOr<std::vector<StoredChange>> readChanges(Statement& s) {
   }
 }
 
+// The readers of loadMap, a table each. Statements end when they return,
+// inside loadMap's read transaction.
+
+// The map's row: parameters, counters and remembered walls.
+Status readMapRow(Database& db, const std::string& name, const std::string& path, bool has_walls, StoredMap& map) {
+  SEMMAP_ASSIGN_OR_RETURN(
+      Statement s,
+      db.prepare(std::string("SELECT parameters, created_unix_s, map_version, frames_applied, "
+                             "frames_rejected, next_object_id, last_frame_timestamp_s, last_update_unix_s") +
+                 (has_walls ? ", walls" : ", NULL") + " FROM maps WHERE name = ?1"));
+  s.bind(1, name);
+  SEMMAP_ASSIGN_OR_RETURN(const bool found, s.step());
+  if (!found) return Status::NotFound("map '" + name + "' is not in " + path);
+  map.name = name;
+  map.parameters = s.columnText(0);
+  map.created_unix_s = s.columnDouble(1);
+  MapCounters& c = map.counters;
+  c.map_version = static_cast<std::uint64_t>(s.columnInt(2));
+  c.frames_applied = static_cast<std::uint64_t>(s.columnInt(3));
+  c.frames_rejected = static_cast<std::uint64_t>(s.columnInt(4));
+  c.next_object_id = static_cast<std::uint64_t>(s.columnInt(5));
+  c.last_frame_timestamp_s = s.columnDouble(6);
+  c.last_update_unix_s = s.columnDouble(7);
+  if (c.next_object_id == 0)
+    return Status::DataLoss("map '" + name + "' in " + path + " has an invalid next object id");
+  if (!s.columnIsNull(8)) {
+    StatusOr<std::vector<RememberedWall>> walls = codec::decodeWalls(s.columnBlob(8));
+    if (!walls.ok()) return walls.status().withContext("map '" + name + "' in " + path);
+    map.walls = std::move(*walls);
+  }
+  return Status::Ok();
+}
+
+// The map's objects without their clouds, in ascending id, each below the
+// map's next object id.
+StatusOr<std::vector<std::shared_ptr<MapObject>>> readObjects(Database& db, const std::string& name,
+                                                              const std::string& path, bool has_belief,
+                                                              std::uint64_t next_object_id) {
+  SEMMAP_ASSIGN_OR_RETURN(
+      Statement s, db.prepare(std::string("SELECT ") + kObjectColumnsButCloud + (has_belief ? kBeliefColumns : "") +
+                              " FROM objects WHERE map = ?1 ORDER BY id"));
+  s.bind(1, name);
+  std::vector<std::shared_ptr<MapObject>> objects;
+  for (;;) {
+    SEMMAP_ASSIGN_OR_RETURN(const bool row, s.step());
+    if (!row) return objects;
+    StatusOr<MapObject> o = readObject(s, has_belief);
+    if (!o.ok()) return o.status().withContext("map '" + name + "' in " + path);
+    if (o->id.value == 0 || o->id.value >= next_object_id) {
+      return Status::DataLoss("map '" + name + "' in " + path + ": object " + std::to_string(o->id.value) +
+                              " is not below the map's next object id");
+    }
+    objects.push_back(std::make_shared<MapObject>(std::move(*o)));
+  }
+}
+
+// Gives every object (ascending id) its stored cloud: both in ascending id,
+// one pass matches them.
+Status readClouds(Database& db, const std::string& name, const std::string& path, const char* cloud_table,
+                  std::vector<std::shared_ptr<MapObject>>& objects) {
+  SEMMAP_ASSIGN_OR_RETURN(
+      Statement s, db.prepare(std::string("SELECT id, cloud FROM ") + cloud_table + " WHERE map = ?1 ORDER BY id"));
+  s.bind(1, name);
+  auto next = objects.begin();
+  auto noCloud = [&] {
+    return Status::DataLoss("map '" + name + "' in " + path + ": object " + std::to_string((*next)->id.value) +
+                            " has no stored point cloud");
+  };
+  for (;;) {
+    SEMMAP_ASSIGN_OR_RETURN(const bool row, s.step());
+    if (!row) break;
+    SEMMAP_ASSIGN_OR_RETURN(MapStore::CloudBatch::value_type cloud, readCloud(s, name, path));
+    if (next != objects.end() && (*next)->id.value < cloud.first.value) return noCloud();
+    if (next == objects.end() || (*next)->id != cloud.first) continue;  // a cloud left of a removed object: harmless
+    (*next)->cloud = std::move(cloud.second);
+    ++next;
+  }
+  return next == objects.end() ? Status::Ok() : noCloud();
+}
+
+// The counters of the robots that sent the map frames.
+StatusOr<std::map<std::string, RobotCounters>> readRobots(Database& db, const std::string& name,
+                                                          const std::string& path) {
+  SEMMAP_ASSIGN_OR_RETURN(
+      Statement s, db.prepare("SELECT robot_id, frames_applied, frames_rejected, last_frame_timestamp_s, "
+                              "last_frame_unix_s, last_t_map_camera, horizontal_fov_rad FROM robots WHERE map = ?1"));
+  s.bind(1, name);
+  std::map<std::string, RobotCounters> robots;
+  for (;;) {
+    SEMMAP_ASSIGN_OR_RETURN(const bool row, s.step());
+    if (!row) return robots;
+    RobotCounters& r = robots[s.columnText(0)];
+    r.frames_applied = static_cast<std::uint64_t>(s.columnInt(1));
+    r.frames_rejected = static_cast<std::uint64_t>(s.columnInt(2));
+    r.last_frame_timestamp_s = s.columnDouble(3);
+    r.last_frame_unix_s = s.columnDouble(4);
+    const std::span<const std::uint8_t> pose = s.columnBlob(5);
+    if (pose.size() == 16 * sizeof(double)) {
+      r.last_t_map_camera.resize(16);
+      std::memcpy(r.last_t_map_camera.data(), pose.data(), pose.size());
+    } else if (!pose.empty()) {
+      return Status::DataLoss(path + ": map '" + name + "', robot '" + s.columnText(0) +
+                              "': its stored camera pose has " + std::to_string(pose.size()) + " bytes, not 128");
+    }
+    r.horizontal_fov_rad = s.columnDouble(6);
+  }
+}
+
+// The newest max_changes entries of the map's change log, whole versions,
+// oldest first.
+StatusOr<std::vector<StoredChange>> readChangeLog(Database& db, const std::string& name, const std::string& path,
+                                                  bool has_confirms, std::size_t max_changes) {
+  SEMMAP_ASSIGN_OR_RETURN(
+      Statement s,
+      db.prepare("SELECT " + changeColumns(has_confirms) +
+                 " FROM changes WHERE map = ?1 AND map_version > COALESCE((SELECT map_version FROM changes WHERE "
+                 "map = ?1 ORDER BY map_version DESC, seq DESC LIMIT 1 OFFSET ?2), 0) ORDER BY map_version, seq"));
+  s.bind(1, name).bind(2, asInt(max_changes));
+  StatusOr<std::vector<StoredChange>> changes = readChanges(s);
+  if (!changes.ok()) return changes.status().withContext("map '" + name + "' in " + path);
+  return changes;
+}
+
 }  // namespace
 
 StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_changes, CloudLoading clouds) {
   std::lock_guard lock(state_->mutex);
   Database& db = state_->db;
   // The map's row, objects, robots and change log as one state of the file.
-  // Declared before the statements so that it ends after them.
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction read, db.beginRead());
-  SEMMAP_ASSIGN_OR_RETURN(
-      Statement read_map,
-      db.prepare(std::string("SELECT parameters, created_unix_s, map_version, frames_applied, frames_rejected, "
-                             "next_object_id, last_frame_timestamp_s, last_update_unix_s") +
-                 (state_->update_walls ? ", walls" : ", NULL") + " FROM maps WHERE name = ?1"));
-  read_map.bind(1, name);
-  SEMMAP_ASSIGN_OR_RETURN(const bool found, read_map.step());
-  if (!found) return Status::NotFound("map '" + name + "' is not in " + path());
   StoredMap map;
-  map.name = name;
-  map.parameters = read_map.columnText(0);
-  map.created_unix_s = read_map.columnDouble(1);
-  MapCounters& c = map.counters;
-  c.map_version = static_cast<std::uint64_t>(read_map.columnInt(2));
-  c.frames_applied = static_cast<std::uint64_t>(read_map.columnInt(3));
-  c.frames_rejected = static_cast<std::uint64_t>(read_map.columnInt(4));
-  c.next_object_id = static_cast<std::uint64_t>(read_map.columnInt(5));
-  c.last_frame_timestamp_s = read_map.columnDouble(6);
-  c.last_update_unix_s = read_map.columnDouble(7);
-  if (c.next_object_id == 0) {
-    return Status::DataLoss("map '" + name + "' in " + path() + " has an invalid next object id");
-  }
-  if (!read_map.columnIsNull(8)) {
-    StatusOr<std::vector<RememberedWall>> walls = codec::decodeWalls(read_map.columnBlob(8));
-    if (!walls.ok()) return walls.status().withContext("map '" + name + "' in " + path());
-    map.walls = std::move(*walls);
-  }
-
-  SEMMAP_ASSIGN_OR_RETURN(Statement read_objects,
-                          db.prepare(std::string("SELECT ") + kObjectColumnsButCloud +
-                                     (state_->has_belief ? kBeliefColumns : "") + " FROM objects WHERE map = ?1 ORDER BY id"));
-  read_objects.bind(1, name);
-  std::vector<std::shared_ptr<MapObject>> objects_read;
-  for (;;) {
-    SEMMAP_ASSIGN_OR_RETURN(const bool row, read_objects.step());
-    if (!row) break;
-    StatusOr<MapObject> o = readObject(read_objects, state_->has_belief);
-    if (!o.ok()) return o.status().withContext("map '" + name + "' in " + path());
-    if (o->id.value == 0 || o->id.value >= c.next_object_id) {
-      return Status::DataLoss("map '" + name + "' in " + path() + ": object " + std::to_string(o->id.value) +
-                              " is not below the map's next object id");
-    }
-    objects_read.push_back(std::make_shared<MapObject>(std::move(*o)));
-  }
+  SEMMAP_RETURN_IF_ERROR(readMapRow(db, name, path(), state_->update_walls.has_value(), map));
+  SEMMAP_ASSIGN_OR_RETURN(std::vector<std::shared_ptr<MapObject>> objects_read,
+                          readObjects(db, name, path(), state_->has_belief, map.counters.next_object_id));
   if (clouds == CloudLoading::kWithObjects) {
-    // Both in ascending id: one pass matches every object with its cloud.
-    SEMMAP_ASSIGN_OR_RETURN(Statement read_clouds,
-                            db.prepare(std::string("SELECT id, cloud FROM ") + state_->cloud_table() +
-                                       " WHERE map = ?1 ORDER BY id"));
-    read_clouds.bind(1, name);
-    auto next = objects_read.begin();
-    auto noCloud = [&] {
-      return Status::DataLoss("map '" + name + "' in " + path() + ": object " + std::to_string((*next)->id.value) +
-                              " has no stored point cloud");
-    };
-    for (;;) {
-      SEMMAP_ASSIGN_OR_RETURN(const bool row, read_clouds.step());
-      if (!row) break;
-      SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read_clouds, name, path()));
-      if (next != objects_read.end() && (*next)->id.value < cloud.first.value) return noCloud();
-      if (next == objects_read.end() || (*next)->id != cloud.first) continue;  // a cloud left of a removed object: harmless
-      (*next)->cloud = std::move(cloud.second);
-      ++next;
-    }
-    if (next != objects_read.end()) return noCloud();
+    SEMMAP_RETURN_IF_ERROR(readClouds(db, name, path(), state_->cloud_table(), objects_read));
   }
   std::vector<std::shared_ptr<const MapObject>> objects(std::make_move_iterator(objects_read.begin()),
                                                        std::make_move_iterator(objects_read.end()));
   // Ids are the table's primary key per map, read in ascending order.
-  std::optional<ObjectMap> restored = ObjectMap::restored(c.next_object_id, std::move(objects));
+  std::optional<ObjectMap> restored = ObjectMap::restored(map.counters.next_object_id, std::move(objects));
   if (!restored) return Status::DataLoss("map '" + name + "' in " + path() + " has objects with repeated ids");
   map.objects = std::move(*restored);
   map.clouds_deferred = clouds == CloudLoading::kLater;
-
   if (state_->upsert_robot) {
-    SEMMAP_ASSIGN_OR_RETURN(
-        Statement read_robots,
-        db.prepare("SELECT robot_id, frames_applied, frames_rejected, last_frame_timestamp_s, last_frame_unix_s, "
-                   "last_t_map_camera, horizontal_fov_rad FROM robots WHERE map = ?1"));
-    read_robots.bind(1, name);
-    for (;;) {
-      SEMMAP_ASSIGN_OR_RETURN(const bool row, read_robots.step());
-      if (!row) break;
-      RobotCounters& r = map.robots[read_robots.columnText(0)];
-      r.frames_applied = static_cast<std::uint64_t>(read_robots.columnInt(1));
-      r.frames_rejected = static_cast<std::uint64_t>(read_robots.columnInt(2));
-      r.last_frame_timestamp_s = read_robots.columnDouble(3);
-      r.last_frame_unix_s = read_robots.columnDouble(4);
-      const std::span<const std::uint8_t> pose = read_robots.columnBlob(5);
-      if (pose.size() == 16 * sizeof(double)) {
-        r.last_t_map_camera.resize(16);
-        std::memcpy(r.last_t_map_camera.data(), pose.data(), pose.size());
-      } else if (!pose.empty()) {
-        return Status::DataLoss(path() + ": map '" + name + "', robot '" + read_robots.columnText(0) +
-                                "': its stored camera pose has " + std::to_string(pose.size()) + " bytes, not 128");
-      }
-      r.horizontal_fov_rad = read_robots.columnDouble(6);
-    }
+    SEMMAP_ASSIGN_OR_RETURN(map.robots, readRobots(db, name, path()));
   }
-
-  // The newest max_changes entries, whole versions, oldest first.
-  SEMMAP_ASSIGN_OR_RETURN(
-      Statement read_changes,
-      db.prepare("SELECT " + changeColumns(state_->has_confirms) +
-                 " FROM changes WHERE map = ?1 AND map_version > COALESCE((SELECT map_version FROM changes WHERE "
-                 "map = ?1 ORDER BY map_version DESC, seq DESC LIMIT 1 OFFSET ?2), 0) ORDER BY map_version, seq"));
-  read_changes.bind(1, name).bind(2, asInt(max_changes));
-  StatusOr<std::vector<StoredChange>> changes = readChanges(read_changes);
-  if (!changes.ok()) return changes.status().withContext("map '" + name + "' in " + path());
-  map.changes = std::move(*changes);
-  return map;  // `read` ends when it goes out of scope, after the statements
+  SEMMAP_ASSIGN_OR_RETURN(map.changes, readChangeLog(db, name, path(), state_->has_confirms, max_changes));
+  return map;
 }
 
 Status MapStore::setMemoryMapBytes(std::int64_t bytes) {
@@ -638,33 +678,33 @@ Status MapStore::deleteMap(const std::string& name) {
   return t.commit();
 }
 
-Status MapStore::commit(const std::string& map, const MapCommit& commit) {
-  std::lock_guard lock(state_->mutex);
-  State& st = *state_;
-  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, st.db.begin());
+Status MapStore::State::writeObjects(const std::string& map, const MapCommit& commit) {
   for (const MapObject* o : commit.upserts) {
-    Statement& upsert = *st.upsert_object;
-    upsert.reset();
-    bindObject(upsert, map, *o, st.has_belief);
-    if (st.upsert_cloud) {
-      SEMMAP_RETURN_IF_ERROR(upsert.run());
-      st.upsert_cloud->reset();
+    upsert_object->reset();
+    bindObject(*upsert_object, map, *o, has_belief);
+    if (upsert_cloud) {
+      SEMMAP_RETURN_IF_ERROR(upsert_object->run());
+      upsert_cloud->reset();
       SEMMAP_RETURN_IF_ERROR(
-          st.upsert_cloud->bind(1, map).bind(2, asInt(o->id.value)).bindBlob(3, codec::encodeCloud(o->cloud)).run());
+          upsert_cloud->bind(1, map).bind(2, asInt(o->id.value)).bindBlob(3, codec::encodeCloud(o->cloud)).run());
     } else {
-      SEMMAP_RETURN_IF_ERROR(upsert.bindBlob(27, codec::encodeCloud(o->cloud)).run());
+      SEMMAP_RETURN_IF_ERROR(upsert_object->bindBlob(27, codec::encodeCloud(o->cloud)).run());
     }
   }
   for (ObjectId id : commit.removed) {
-    st.delete_object->reset();
-    SEMMAP_RETURN_IF_ERROR(st.delete_object->bind(1, map).bind(2, asInt(id.value)).run());
-    if (st.delete_cloud) {
-      st.delete_cloud->reset();
-      SEMMAP_RETURN_IF_ERROR(st.delete_cloud->bind(1, map).bind(2, asInt(id.value)).run());
+    delete_object->reset();
+    SEMMAP_RETURN_IF_ERROR(delete_object->bind(1, map).bind(2, asInt(id.value)).run());
+    if (delete_cloud) {
+      delete_cloud->reset();
+      SEMMAP_RETURN_IF_ERROR(delete_cloud->bind(1, map).bind(2, asInt(id.value)).run());
     }
   }
-  for (const StoredChange& c : commit.changes) {
-    Statement& s = *st.insert_change;
+  return Status::Ok();
+}
+
+Status MapStore::State::writeChanges(const std::string& map, const std::vector<StoredChange>& changes) {
+  for (const StoredChange& c : changes) {
+    Statement& s = *insert_change;
     s.reset();
     s.bind(1, map)
         .bind(2, asInt(c.map_version))
@@ -679,14 +719,25 @@ Status MapStore::commit(const std::string& map, const MapCommit& commit) {
     } else {
       s.bindNull(9);
     }
-    if (st.has_confirms) s.bind(10, std::int64_t{c.confirms ? 1 : 0});
+    if (has_confirms) s.bind(10, std::int64_t{c.confirms ? 1 : 0});
     SEMMAP_RETURN_IF_ERROR(s.run());
   }
-  if (!commit.robots.empty() && !st.upsert_robot) {
-    return Status::FailedPrecondition(path() + " is at an older schema without per-robot counters");
+  return Status::Ok();
+}
+
+Status MapStore::State::trimChangeLog(const std::string& map) {
+  if (++commits_since_trim[map] < kTrimEveryCommits) return Status::Ok();
+  commits_since_trim[map] = 0;
+  trim_changes->reset();
+  return trim_changes->bind(1, map).bind(2, asInt(options.change_log_retention)).run();
+}
+
+Status MapStore::State::writeRobots(const std::string& map, const std::map<std::string, RobotCounters>& robots) {
+  if (!robots.empty() && !upsert_robot) {
+    return Status::FailedPrecondition(db.path() + " is at an older schema without per-robot counters");
   }
-  for (const auto& [robot, r] : commit.robots) {
-    Statement& upsert = *st.upsert_robot;
+  for (const auto& [robot, r] : robots) {
+    Statement& upsert = *upsert_robot;
     upsert.reset();
     upsert.bind(1, map)
         .bind(2, robot)
@@ -702,17 +753,18 @@ Status MapStore::commit(const std::string& map, const MapCommit& commit) {
     }
     SEMMAP_RETURN_IF_ERROR(upsert.run());
   }
-  if (commit.walls) {
-    if (!st.update_walls) {
-      return Status::FailedPrecondition(path() + " is at an older schema without remembered walls");
-    }
-    st.update_walls->reset();
-    SEMMAP_RETURN_IF_ERROR(st.update_walls->bind(1, map).bindBlob(2, codec::encodeWalls(*commit.walls)).run());
-  }
-  const MapCounters& k = commit.counters;
-  Statement& counters = *st.update_counters;
-  counters.reset();
-  SEMMAP_RETURN_IF_ERROR(counters.bind(1, map)
+  return Status::Ok();
+}
+
+Status MapStore::State::writeWalls(const std::string& map, const std::vector<RememberedWall>& walls) {
+  if (!update_walls) return Status::FailedPrecondition(db.path() + " is at an older schema without remembered walls");
+  update_walls->reset();
+  return update_walls->bind(1, map).bindBlob(2, codec::encodeWalls(walls)).run();
+}
+
+Status MapStore::State::writeCounters(const std::string& map, const MapCounters& k) {
+  update_counters->reset();
+  SEMMAP_RETURN_IF_ERROR(update_counters->bind(1, map)
                              .bind(2, asInt(k.map_version))
                              .bind(3, asInt(k.frames_applied))
                              .bind(4, asInt(k.frames_rejected))
@@ -720,12 +772,20 @@ Status MapStore::commit(const std::string& map, const MapCommit& commit) {
                              .bind(6, k.last_frame_timestamp_s)
                              .bind(7, k.last_update_unix_s)
                              .run());
-  if (st.db.changes() != 1) return Status::NotFound("map '" + map + "' is not in " + path());
-  if (!commit.changes.empty() && ++st.commits_since_trim[map] >= kTrimEveryCommits) {
-    st.commits_since_trim[map] = 0;
-    st.trim_changes->reset();
-    SEMMAP_RETURN_IF_ERROR(st.trim_changes->bind(1, map).bind(2, asInt(st.options.change_log_retention)).run());
-  }
+  if (db.changes() != 1) return Status::NotFound("map '" + map + "' is not in " + db.path());
+  return Status::Ok();
+}
+
+Status MapStore::commit(const std::string& map, const MapCommit& commit) {
+  std::lock_guard lock(state_->mutex);
+  State& st = *state_;
+  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, st.db.begin());
+  SEMMAP_RETURN_IF_ERROR(st.writeObjects(map, commit));
+  SEMMAP_RETURN_IF_ERROR(st.writeChanges(map, commit.changes));
+  SEMMAP_RETURN_IF_ERROR(st.writeRobots(map, commit.robots));
+  if (commit.walls) SEMMAP_RETURN_IF_ERROR(st.writeWalls(map, *commit.walls));
+  SEMMAP_RETURN_IF_ERROR(st.writeCounters(map, commit.counters));
+  if (!commit.changes.empty()) SEMMAP_RETURN_IF_ERROR(st.trimChangeLog(map));
   return t.commit();
 }
 
