@@ -117,76 +117,70 @@ Status parseIngestRequest(grpc::ByteBuffer& message, std::uint64_t number, v1::I
                                  "(map, robot_id, a label) that is not UTF-8; it was skipped");
 }
 
-StatusOr<Frame> frameFromProto(const v1::Frame& f, const FrameLimits& limits) {
-  Frame out;
-  out.sequence = f.sequence();
-  out.timestamp_s = f.timestamp_s();
-  out.robot_id = f.robot_id();
-  const v1::CameraIntrinsics& k = f.intrinsics();
-  const auto max_side = static_cast<std::uint32_t>(limits.max_image_side);
-  if (k.width() == 0 || k.height() == 0 || k.width() > max_side || k.height() > max_side) {
-    return Status::InvalidArgument(frameName(f) + ": intrinsics.width and height must be 1.." +
-                                   std::to_string(max_side) + " (got " + std::to_string(k.width()) + "x" +
-                                   std::to_string(k.height()) + ")");
-  }
-  out.intrinsics = {static_cast<int>(k.width()), static_cast<int>(k.height()), k.fx(), k.fy(), k.cx(), k.cy()};
-  const std::size_t pixels = static_cast<std::size_t>(k.width()) * k.height();
+namespace {
 
-  if (f.t_map_camera_size() != 16) {
-    return Status::InvalidArgument(frameName(f) + ": t_map_camera must have 16 values (4x4 row-major), got " +
-                                   std::to_string(f.t_map_camera_size()));
+// The frame's depth image, whichever of the three encodings it came in.
+StatusOr<DepthImage> depthFromProto(const v1::Frame& f, const FrameLimits& limits, const PinholeIntrinsics& k) {
+  const v1::DepthImage& d = f.depth();
+  const std::size_t pixels = static_cast<std::size_t>(k.width) * static_cast<std::size_t>(k.height);
+  DepthImage depth;
+  switch (d.data_case()) {
+    case v1::DepthImage::kUint16Mm:
+      SEMMAP_RETURN_IF_ERROR(checkBytes(f, "depth.uint16_mm", d.uint16_mm().size(), 2, pixels));
+      depth.data = copyLittleEndian<std::uint16_t>(d.uint16_mm());
+      return depth;
+    case v1::DepthImage::kFloat32M:
+      SEMMAP_RETURN_IF_ERROR(checkBytes(f, "depth.float32_m", d.float32_m().size(), 4, pixels));
+      depth.data = copyLittleEndian<float>(d.float32_m());
+      return depth;
+    case v1::DepthImage::kPngUint16Mm: {
+      const std::string& png = d.png_uint16_mm();
+      // The size is checked on the PNG's header, before decoding.
+      StatusOr<storage::DepthPng> decoded = storage::decodeDepthPng(
+          {reinterpret_cast<const std::uint8_t*>(png.data()), png.size()}, frameName(f) + ": depth.png_uint16_mm",
+          limits.max_image_side, storage::ImageSize{k.width, k.height});
+      if (!decoded.ok()) return decoded.status();
+      depth.data = std::move(decoded->millimetres);
+      return depth;
+    }
+    case v1::DepthImage::DATA_NOT_SET:
+      break;
   }
-  for (int r = 0; r < 4; ++r) {
-    for (int c = 0; c < 4; ++c) out.T_map_camera(r, c) = f.t_map_camera(4 * r + c);
-  }
+  return Status::InvalidArgument(frameName(f) + ": depth has no data (set uint16_mm, float32_m or png_uint16_mm)");
+}
 
+// The frame's depth image or organized cloud.
+Status geometryFromProto(const v1::Frame& f, const FrameLimits& limits, Frame& out) {
   switch (f.geometry_case()) {
     case v1::Frame::kDepth: {
-      const v1::DepthImage& d = f.depth();
-      DepthImage depth;
-      switch (d.data_case()) {
-        case v1::DepthImage::kUint16Mm:
-          SEMMAP_RETURN_IF_ERROR(checkBytes(f, "depth.uint16_mm", d.uint16_mm().size(), 2, pixels));
-          depth.data = copyLittleEndian<std::uint16_t>(d.uint16_mm());
-          break;
-        case v1::DepthImage::kFloat32M:
-          SEMMAP_RETURN_IF_ERROR(checkBytes(f, "depth.float32_m", d.float32_m().size(), 4, pixels));
-          depth.data = copyLittleEndian<float>(d.float32_m());
-          break;
-        case v1::DepthImage::kPngUint16Mm: {
-          const std::string& png = d.png_uint16_mm();
-          // The size is checked on the PNG's header, before decoding.
-          StatusOr<storage::DepthPng> decoded = storage::decodeDepthPng(
-              {reinterpret_cast<const std::uint8_t*>(png.data()), png.size()}, frameName(f) + ": depth.png_uint16_mm",
-              limits.max_image_side, storage::ImageSize{out.intrinsics.width, out.intrinsics.height});
-          if (!decoded.ok()) return decoded.status();
-          depth.data = std::move(decoded->millimetres);
-          break;
-        }
-        case v1::DepthImage::DATA_NOT_SET:
-          return Status::InvalidArgument(frameName(f) +
-                                         ": depth has no data (set uint16_mm, float32_m or png_uint16_mm)");
-      }
+      SEMMAP_ASSIGN_OR_RETURN(DepthImage depth, depthFromProto(f, limits, out.intrinsics));
       out.geometry = std::move(depth);
-      break;
+      return Status::Ok();
     }
     case v1::Frame::kCloud: {
+      const std::size_t pixels = static_cast<std::size_t>(out.intrinsics.width) * out.intrinsics.height;
       SEMMAP_RETURN_IF_ERROR(checkBytes(f, "cloud.xyz_f32", f.cloud().xyz_f32().size(), 12, pixels));
       const std::vector<float> xyz = copyLittleEndian<float>(f.cloud().xyz_f32());
       OrganizedCloud cloud;
       cloud.points_camera.resize(pixels);
       for (std::size_t i = 0; i < pixels; ++i) cloud.points_camera[i] = {xyz[3 * i], xyz[3 * i + 1], xyz[3 * i + 2]};
       out.geometry = std::move(cloud);
-      break;
+      return Status::Ok();
     }
     case v1::Frame::GEOMETRY_NOT_SET:
-      return Status::InvalidArgument(frameName(f) + ": the frame has no geometry (set depth or cloud)");
+      break;
   }
+  return Status::InvalidArgument(frameName(f) + ": the frame has no geometry (set depth or cloud)");
+}
 
+// The frame's detections (at most limits.max_detections), masks checked
+// against the image size.
+Status detectionsFromProto(const v1::Frame& f, const FrameLimits& limits, Frame& out) {
   if (static_cast<std::size_t>(f.detections_size()) > limits.max_detections) {
     return Status::InvalidArgument(frameName(f) + ": " + std::to_string(f.detections_size()) +
                                    " detections exceed the limit of " + std::to_string(limits.max_detections));
   }
+  const std::size_t pixels = static_cast<std::size_t>(out.intrinsics.width) * out.intrinsics.height;
   out.detections.reserve(static_cast<std::size_t>(f.detections_size()));
   for (int i = 0; i < f.detections_size(); ++i) {
     const v1::Detection& d = f.detections(i);
@@ -204,6 +198,33 @@ StatusOr<Frame> frameFromProto(const v1::Frame& f, const FrameLimits& limits) {
     }
     out.detections.push_back(std::move(det));
   }
+  return Status::Ok();
+}
+
+}  // namespace
+
+StatusOr<Frame> frameFromProto(const v1::Frame& f, const FrameLimits& limits) {
+  Frame out;
+  out.sequence = f.sequence();
+  out.timestamp_s = f.timestamp_s();
+  out.robot_id = f.robot_id();
+  const v1::CameraIntrinsics& k = f.intrinsics();
+  const auto max_side = static_cast<std::uint32_t>(limits.max_image_side);
+  if (k.width() == 0 || k.height() == 0 || k.width() > max_side || k.height() > max_side) {
+    return Status::InvalidArgument(frameName(f) + ": intrinsics.width and height must be 1.." +
+                                   std::to_string(max_side) + " (got " + std::to_string(k.width()) + "x" +
+                                   std::to_string(k.height()) + ")");
+  }
+  out.intrinsics = {static_cast<int>(k.width()), static_cast<int>(k.height()), k.fx(), k.fy(), k.cx(), k.cy()};
+  if (f.t_map_camera_size() != 16) {
+    return Status::InvalidArgument(frameName(f) + ": t_map_camera must have 16 values (4x4 row-major), got " +
+                                   std::to_string(f.t_map_camera_size()));
+  }
+  for (int r = 0; r < 4; ++r) {
+    for (int c = 0; c < 4; ++c) out.T_map_camera(r, c) = f.t_map_camera(4 * r + c);
+  }
+  SEMMAP_RETURN_IF_ERROR(geometryFromProto(f, limits, out));
+  SEMMAP_RETURN_IF_ERROR(detectionsFromProto(f, limits, out));
   SEMMAP_RETURN_IF_ERROR(validateFrame(out, limits));
   return out;
 }
