@@ -276,10 +276,7 @@ void LiveMap::writerLoop(bool read_clouds_first) {
   if (read_clouds_first) reading.emplace(CloudReading{Clock::now()});
   bool clouds_turn = false;  // a batch of frames was applied: a batch of clouds comes next
   for (;;) {
-    std::vector<Queued> batch, dropped;
-    std::vector<std::function<void()>> now_queued;
-    bool refuse = false;
-    Status refusal;
+    std::vector<Queued> dropped;
     bool frames_waiting = false, closing = false;
     {
       std::unique_lock lock(queue_mutex_);
@@ -288,12 +285,7 @@ void LiveMap::writerLoop(bool read_clouds_first) {
       frames_waiting = !queue_.empty();
       closing = closing_;
     }
-    for (Queued& q : dropped) {
-      q.job.done(FrameOutcome{Status::ResourceExhausted("frame " + std::to_string(q.job.frame.sequence) +
-                                                        " dropped unapplied: map '" + name_ +
-                                                        "' was full and server.queue_full_policy is drop_oldest"),
-                              {}, msSince(q.queued_at), 0.0, false});
-    }
+    answerDropped(dropped);
     // The stored clouds are read a batch at a time while no frame waits, and
     // after every batch of frames while frames keep coming (so that a busy
     // map still gets them all): a frame reads the clouds it reaches itself,
@@ -304,34 +296,50 @@ void LiveMap::writerLoop(bool read_clouds_first) {
       continue;
     }
     clouds_turn = reading.has_value();
-    {
-      std::unique_lock lock(queue_mutex_);
-      if (queue_.empty()) {
-        if (closing_ && dropped_.empty()) return;  // closing and drained
-        continue;
-      }
-      // What is already queued goes into one transaction.
-      while (!queue_.empty() && batch.size() < options_.commit_batch_frames) {
-        batch.push_back(std::move(queue_.front()));
-        queue_.pop_front();
-      }
-      refuse = closing_ && !drain_;
-      refusal = close_reason_;
-      // Slots are free: the oldest parked frames move in, and their streams
-      // may read again.
-      while (!parked_.empty() && queue_.size() < options_.queue_capacity) {
-        queue_.push_back({std::move(parked_.front().job), Clock::now()});
-        if (parked_.front().on_queued) now_queued.push_back(std::move(parked_.front().on_queued));
-        parked_.pop_front();
-      }
+    TakenBatch taken = takeBatch();
+    if (taken.drained) return;
+    for (auto& f : taken.now_queued) f();
+    if (taken.refusal) {
+      for (Queued& q : taken.frames) q.job.done(FrameOutcome{*taken.refusal, {}, msSince(q.queued_at), 0.0, false});
+    } else if (!taken.frames.empty()) {
+      applyBatch(taken.frames);
     }
-    for (auto& f : now_queued) f();
-    if (refuse) {
-      for (Queued& q : batch) q.job.done(FrameOutcome{refusal, {}, msSince(q.queued_at), 0.0, false});
-      continue;
-    }
-    applyBatch(batch);
   }
+}
+
+void LiveMap::answerDropped(std::vector<Queued>& dropped) {
+  for (Queued& q : dropped) {
+    q.job.done(FrameOutcome{
+        Status::ResourceExhausted("frame " + std::to_string(q.job.frame.sequence) + " dropped unapplied: map '" +
+                                  name_ + "' was full and server.queue_full_policy is drop_oldest"),
+        {},
+        msSince(q.queued_at),
+        0.0,
+        false});
+  }
+}
+
+LiveMap::TakenBatch LiveMap::takeBatch() {
+  TakenBatch taken;
+  std::unique_lock lock(queue_mutex_);
+  if (queue_.empty()) {
+    taken.drained = closing_ && dropped_.empty();
+    return taken;
+  }
+  // What is already queued goes into one transaction.
+  while (!queue_.empty() && taken.frames.size() < options_.commit_batch_frames) {
+    taken.frames.push_back(std::move(queue_.front()));
+    queue_.pop_front();
+  }
+  if (closing_ && !drain_) taken.refusal = close_reason_;
+  // Slots are free: the oldest parked frames move in, and their streams may
+  // read again.
+  while (!parked_.empty() && queue_.size() < options_.queue_capacity) {
+    queue_.push_back({std::move(parked_.front().job), Clock::now()});
+    if (parked_.front().on_queued) taken.now_queued.push_back(std::move(parked_.front().on_queued));
+    parked_.pop_front();
+  }
+  return taken;
 }
 
 // What applying a batch's frames gathered for its commit and publication.

@@ -164,6 +164,16 @@ class LiveMap {
     std::function<void()> on_queued;
   };
   void writerLoop(bool read_clouds_first);
+  // Answers frames that kDropOldest pushed out.
+  void answerDropped(std::vector<Queued>& dropped);
+  // The next queued frames (at most commit_batch_frames), as one batch.
+  struct TakenBatch {
+    std::vector<Queued> frames;
+    std::vector<std::function<void()>> now_queued;  // parked frames moved into the freed slots: their streams read on
+    std::optional<Status> refusal;                  // closing without draining: the frames' answer
+    bool drained = false;                           // closing, and nothing is left: the writer ends
+  };
+  TakenBatch takeBatch();
   // How far a map reloaded without its clouds has read them.
   struct CloudReading {
     std::chrono::steady_clock::time_point started;
