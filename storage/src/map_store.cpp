@@ -181,6 +181,7 @@ struct MapStore::State {
   Status writeCounters(const std::string& map, const MapCounters& k);
   // Every kTrimEveryCommits commits that logged changes.
   Status trimChangeLog(const std::string& map);
+  Status prepareStatements(int schema);
 };
 
 // Trimming scans the retained entries, so it runs every this many commits:
@@ -193,7 +194,10 @@ MapStore::~MapStore() = default;
 
 const std::string& MapStore::path() const { return state_->db.path(); }
 
-StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, const StoreOptions& options) {
+namespace {
+
+// The file at `path` opened as a database in WAL mode with full syncs.
+StatusOr<Database> openDatabase(const std::string& path, const StoreOptions& options) {
   const std::filesystem::path p(path);
   std::error_code ec;
   if (p.has_parent_path() && !std::filesystem::is_directory(p.parent_path(), ec)) {
@@ -214,7 +218,12 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
     }
   }  // a statement left mid-way would block the commits below
   SEMMAP_RETURN_IF_ERROR(db.exec("PRAGMA synchronous = FULL"));
+  return db;
+}
 
+// Brings the schema of `db` up to options.migrate_to (at most
+// kSchemaVersion) in one transaction; returns the schema it then has.
+StatusOr<int> migrate(Database& db, const std::string& path, const StoreOptions& options) {
   SEMMAP_RETURN_IF_ERROR(db.exec("CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL)"));
   int version = 0;
   {
@@ -240,52 +249,63 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
     SEMMAP_RETURN_IF_ERROR(set_version.bind(1, std::int64_t{target}).run());
     SEMMAP_RETURN_IF_ERROR(migration.commit());
   }
+  return std::max(version, target);
+}
 
-  const int schema = std::max(version, target);
-  auto state = std::make_unique<State>(std::move(db), options);
-  Database& d = state->db;
+}  // namespace
+
+// Every write goes through statements prepared here, once, for the file's schema.
+Status MapStore::State::prepareStatements(int schema) {
+  Database& d = db;
   const bool clouds_apart = schema >= 3;
-  state->has_belief = schema >= 4;
-  state->has_confirms = schema >= 5;
+  has_belief = schema >= 4;
+  has_confirms = schema >= 5;
   SEMMAP_ASSIGN_OR_RETURN(
-      state->upsert_object,
+      upsert_object,
       d.prepare(std::string("INSERT OR REPLACE INTO objects (map, ") + kObjectColumnsButCloud +
-                (clouds_apart ? "" : ", cloud") + (state->has_belief ? kBeliefColumns : "") +
+                (clouds_apart ? "" : ", cloud") + (has_belief ? kBeliefColumns : "") +
                 ") VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, "
-                "?20, ?21, ?22, ?23, ?24, ?25, ?26" + (clouds_apart ? "" : ", ?27") +
-                (state->has_belief ? ", ?27, ?28, ?29)" : ")")));
-  SEMMAP_ASSIGN_OR_RETURN(state->delete_object, d.prepare("DELETE FROM objects WHERE map = ?1 AND id = ?2"));
+                "?20, ?21, ?22, ?23, ?24, ?25, ?26" +
+                (clouds_apart ? "" : ", ?27") + (has_belief ? ", ?27, ?28, ?29)" : ")")));
+  SEMMAP_ASSIGN_OR_RETURN(delete_object, d.prepare("DELETE FROM objects WHERE map = ?1 AND id = ?2"));
   if (clouds_apart) {
-    SEMMAP_ASSIGN_OR_RETURN(state->upsert_cloud,
+    SEMMAP_ASSIGN_OR_RETURN(upsert_cloud,
                             d.prepare("INSERT OR REPLACE INTO object_clouds (map, id, cloud) VALUES (?1, ?2, ?3)"));
-    SEMMAP_ASSIGN_OR_RETURN(state->delete_cloud, d.prepare("DELETE FROM object_clouds WHERE map = ?1 AND id = ?2"));
+    SEMMAP_ASSIGN_OR_RETURN(delete_cloud, d.prepare("DELETE FROM object_clouds WHERE map = ?1 AND id = ?2"));
   }
   SEMMAP_ASSIGN_OR_RETURN(
-      state->insert_change,
+      insert_change,
       d.prepare(std::string("INSERT INTO changes (map, map_version, kind, object_id, object_version, robot_id, "
                             "timestamp_s, recorded_unix_s, object") +
-                (state->has_confirms ? ", confirms) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)"
-                                     : ") VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)")));
+                (has_confirms ? ", confirms) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)"
+                              : ") VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)")));
   SEMMAP_ASSIGN_OR_RETURN(
-      state->update_counters,
+      update_counters,
       d.prepare("UPDATE maps SET map_version = ?2, frames_applied = ?3, frames_rejected = ?4, next_object_id = ?5, "
                 "last_frame_timestamp_s = ?6, last_update_unix_s = ?7 WHERE name = ?1"));
   // Keep the newest `retention` entries of the map; whole map versions are
   // kept or dropped together.
   SEMMAP_ASSIGN_OR_RETURN(
-      state->trim_changes,
+      trim_changes,
       d.prepare("DELETE FROM changes WHERE map = ?1 AND map_version <= (SELECT map_version FROM changes WHERE map = "
                 "?1 ORDER BY map_version DESC, seq DESC LIMIT 1 OFFSET ?2)"));
   if (schema >= 6) {
-    SEMMAP_ASSIGN_OR_RETURN(state->update_walls, d.prepare("UPDATE maps SET walls = ?2 WHERE name = ?1"));
+    SEMMAP_ASSIGN_OR_RETURN(update_walls, d.prepare("UPDATE maps SET walls = ?2 WHERE name = ?1"));
   }
   if (schema >= 2) {
     SEMMAP_ASSIGN_OR_RETURN(
-        state->upsert_robot,
-        d.prepare("INSERT OR REPLACE INTO robots (map, robot_id, frames_applied, frames_rejected, "
-                  "last_frame_timestamp_s, last_frame_unix_s, last_t_map_camera, horizontal_fov_rad) "
-                  "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)"));
+        upsert_robot, d.prepare("INSERT OR REPLACE INTO robots (map, robot_id, frames_applied, frames_rejected, "
+                                "last_frame_timestamp_s, last_frame_unix_s, last_t_map_camera, horizontal_fov_rad) "
+                                "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)"));
   }
+  return Status::Ok();
+}
+
+StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, const StoreOptions& options) {
+  SEMMAP_ASSIGN_OR_RETURN(Database db, openDatabase(path, options));
+  SEMMAP_ASSIGN_OR_RETURN(const int schema, migrate(db, path, options));
+  auto state = std::make_unique<State>(std::move(db), options);
+  SEMMAP_RETURN_IF_ERROR(state->prepareStatements(schema));
   return std::unique_ptr<MapStore>(new MapStore(std::move(state)));
 }
 
