@@ -503,43 +503,125 @@ std::optional<HttpResponse> HttpRoutes::refuse(const HttpRequest& request, Role 
   return r;
 }
 
+// A request matched to a route, with its path's {map} and {id} segments.
+struct RouteMatch {
+  const HttpRequest& request;
+  const ParsedTarget& target;
+  std::string map, id;
+  bool get() const { return request.method == "GET" || request.method == "HEAD"; }
+};
+
+namespace {
+
+// The path's segments, empty ones (doubled or trailing slashes) left out.
+std::vector<std::string_view> pathSegments(std::string_view path) {
+  std::vector<std::string_view> out;
+  for (std::string_view s : split(path.substr(path.starts_with('/') ? 1 : 0), '/')) {
+    if (!s.empty()) out.push_back(s);
+  }
+  return out;
+}
+
+// Whether `path` has the segments of `pattern`, where "{map}" and "{id}"
+// match any one segment (and are kept in `match`).
+bool matches(std::string_view pattern, const std::vector<std::string_view>& path, RouteMatch& match) {
+  const std::vector<std::string_view> want = pathSegments(pattern);
+  if (want.size() != path.size()) return false;
+  for (std::size_t i = 0; i < want.size(); ++i) {
+    if (want[i] == "{map}") {
+      match.map = std::string(path[i]);
+    } else if (want[i] == "{id}") {
+      match.id = std::string(path[i]);
+    } else if (want[i] != path[i]) {
+      return false;
+    }
+  }
+  return true;
+}
+
+// Runs one API call, timed for the metrics, and encodes its answer.
+template <typename Run>
+HttpResponse timed(Metrics& metrics, std::string_view name, const google::protobuf::Message& response, const Run& run,
+                   int ok_status = 200) {
+  const auto started = Clock::now();
+  const Status status = run();
+  metrics.observeQuery(name, "http", std::chrono::duration<double>(Clock::now() - started).count());
+  return status.ok() ? jsonResponse(response, ok_status) : errorResponse(status);
+}
+
+Status noParams(const RouteMatch& m) { return Params(m.target, {}).checkNames(); }
+
+// A query from parameters (GET) or from a JSON body (POST), run by `run`.
+template <typename Request, typename FromParams, typename Run>
+HttpResponse query(Metrics& metrics, const RouteMatch& m, std::string_view name,
+                   const google::protobuf::Message& response, const FromParams& from_params, const Run& run) {
+  return timed(metrics, name, response, [&]() -> Status {
+    Request q;
+    if (m.get()) {
+      SEMMAP_ASSIGN_OR_RETURN(q, from_params(m.target, m.map));
+    } else {
+      SEMMAP_RETURN_IF_ERROR(noParams(m));
+      SEMMAP_ASSIGN_OR_RETURN(q, fromJsonBody<Request>(m.request));
+      SEMMAP_RETURN_IF_ERROR(takeMapFromPath(q, m.map));
+    }
+    return run(q);
+  });
+}
+
+}  // namespace
+
+// Every endpoint but the dashboard's files. Authorization, 405 answers and
+// their Allow header come from here; GET routes also answer HEAD.
+const std::vector<HttpRoutes::Route>& HttpRoutes::routes() {
+  static const std::vector<Route> table = {
+      {"GET", "/healthz", std::nullopt, &HttpRoutes::healthz},
+      {"GET", "/metrics", Role::kRead, &HttpRoutes::metrics},
+      {"GET", "/v1/maps", Role::kRead, &HttpRoutes::listMaps},
+      {"POST", "/v1/maps", Role::kAdmin, &HttpRoutes::createMap},
+      {"GET", "/v1/maps/{map}", Role::kRead, &HttpRoutes::getMap},
+      {"DELETE", "/v1/maps/{map}", Role::kAdmin, &HttpRoutes::deleteMap},
+      {"GET", "/v1/maps/{map}/events", Role::kRead, &HttpRoutes::events},
+      {"GET", "/v1/maps/{map}/export", Role::kRead, &HttpRoutes::exportMap},
+      {"GET", "/v1/maps/{map}/objects/{id}", Role::kRead, &HttpRoutes::getObject},
+      {"GET", "/v1/maps/{map}/objects", Role::kRead, &HttpRoutes::listObjects},
+      {"POST", "/v1/maps/{map}/objects", Role::kRead, &HttpRoutes::listObjects},
+      {"GET", "/v1/maps/{map}/nearest", Role::kRead, &HttpRoutes::nearest},
+      {"POST", "/v1/maps/{map}/nearest", Role::kRead, &HttpRoutes::nearest},
+      {"GET", "/v1/maps/{map}/near", Role::kRead, &HttpRoutes::near},
+      {"POST", "/v1/maps/{map}/near", Role::kRead, &HttpRoutes::near},
+      {"GET", "/v1/maps/{map}/on", Role::kRead, &HttpRoutes::on},
+      {"POST", "/v1/maps/{map}/on", Role::kRead, &HttpRoutes::on},
+      {"GET", "/v1/maps/{map}/changes", Role::kRead, &HttpRoutes::changes},
+      {"POST", "/v1/maps/{map}/changes", Role::kRead, &HttpRoutes::changes},
+  };
+  return table;
+}
+
 HttpResult HttpRoutes::route(const HttpRequest& request, const ParsedTarget& target) const {
-  const std::string& path = target.path;
-  const bool get = request.method == "GET" || request.method == "HEAD";
-  if (path == "/healthz") {
-    if (!get) return methodNotAllowed("GET");
-    const bool serving = serving_();
-    google::protobuf::Struct body;
-    (*body.mutable_fields())["status"].set_string_value(serving ? "SERVING" : "NOT_SERVING");
-    HttpResponse r;
-    r.status = serving ? 200 : 503;
-    r.body = toJson(body);
-    return r;
-  }
-  if (path == "/metrics") {
-    if (!get) return methodNotAllowed("GET");
-    if (auto refused = refuse(request, Role::kRead, "GET /metrics")) return *refused;
-    return metricsResponse();
-  }
-  if (path == "/v1" || path.starts_with("/v1/")) {
-    std::vector<std::string> segments;
-    for (std::string_view s : split(std::string_view(path).substr(1), '/')) {
-      if (!s.empty()) segments.emplace_back(s);
+  const std::vector<std::string_view> segments = pathSegments(target.path);
+  const std::string_view method = request.method == "HEAD" ? std::string_view("GET") : request.method;
+  std::string allow;  // the methods of the routes with this path
+  for (const Route& r : routes()) {
+    RouteMatch match{request, target, {}, {}};
+    if (!matches(r.pattern, segments, match)) continue;
+    if (r.method != method) {
+      allow += (allow.empty() ? "" : ", ") + std::string(r.method);
+      continue;
     }
-    // Event streams are the one answer that is not a response.
-    if (segments.size() == 4 && segments[1] == "maps" && segments[3] == "events") {
-      if (!get) return methodNotAllowed("GET");
-      if (auto refused = refuse(request, Role::kRead, "the event stream")) return *refused;
-      StatusOr<v1::WatchRequest> watch = watchFromParams(target, segments[2], request.last_event_id);
-      if (!watch.ok()) return errorResponse(watch.status());
-      StatusOr<WatchStart> start = api_.watch(*watch);
-      if (!start.ok()) return errorResponse(start.status());
-      return EventStreamRequest{std::move(*start)};
+    if (r.role) {
+      if (auto refused = refuse(request, *r.role, request.method + " " + target.path)) return *refused;
     }
-    return mapRoutes(request, target, segments);
+    return (this->*r.handler)(match);
   }
-  // The dashboard's files.
-  if (!get) return methodNotAllowed("GET");
+  if (!allow.empty()) return methodNotAllowed(allow);
+  if (target.path == "/v1" || target.path.starts_with("/v1/")) {
+    return errorResponse(Status::NotFound("no such endpoint: " + target.path + " (see docs/HTTP.md)"));
+  }
+  return dashboardFile(request, target.path);
+}
+
+HttpResponse HttpRoutes::dashboardFile(const HttpRequest& request, const std::string& path) const {
+  if (request.method != "GET" && request.method != "HEAD") return methodNotAllowed("GET");
   const std::string_view file = path == "/" ? std::string_view("/index.html") : std::string_view(path);
   for (const WebAsset& asset : webAssets()) {
     if (asset.path != file) continue;
@@ -552,147 +634,126 @@ HttpResult HttpRoutes::route(const HttpRequest& request, const ParsedTarget& tar
   return errorResponse(Status::NotFound("no such page: " + path + " (the API is under /v1/, see docs/HTTP.md)"));
 }
 
-HttpResponse HttpRoutes::mapRoutes(const HttpRequest& request, const ParsedTarget& target,
-                                   const std::vector<std::string>& segments) const {
-  const std::string& method = request.method;
-  const bool get = method == "GET" || method == "HEAD";
-  const bool post = method == "POST";
-  // Runs one API call, timed for the metrics, and encodes its answer.
-  const auto call = [&](std::string_view name, const auto& run, auto& response, int ok_status = 200) {
-    const auto started = Clock::now();
-    const Status status = run();
-    metrics_.observeQuery(name, "http", std::chrono::duration<double>(Clock::now() - started).count());
-    return status.ok() ? jsonResponse(response, ok_status) : errorResponse(status);
-  };
-  const auto no_params = [&]() -> Status { return Params(target, {}).checkNames(); };
+HttpResult HttpRoutes::healthz(const RouteMatch&) const {
+  const bool serving = serving_();
+  google::protobuf::Struct body;
+  (*body.mutable_fields())["status"].set_string_value(serving ? "SERVING" : "NOT_SERVING");
+  HttpResponse r;
+  r.status = serving ? 200 : 503;
+  r.body = toJson(body);
+  return r;
+}
 
-  if (segments.size() < 2 || segments[1] != "maps") {
-    return errorResponse(Status::NotFound("no such endpoint: " + target.path + " (see docs/HTTP.md)"));
-  }
-  // Creating and deleting maps is for admins; everything else reads.
-  const bool changes_maps = (segments.size() == 2 && post) || (segments.size() == 3 && method == "DELETE");
-  if (auto refused = refuse(request, changes_maps ? Role::kAdmin : Role::kRead, method + " " + target.path)) {
-    return *refused;
-  }
-  if (segments.size() == 2) {  // /v1/maps
-    if (get) {
-      v1::ListMapsResponse response;
-      return call("ListMaps", [&]() -> Status {
-        SEMMAP_RETURN_IF_ERROR(no_params());
-        return api_.listMaps(&response);
-      }, response);
-    }
-    if (post) {
-      v1::MapInfo response;
-      return call("CreateMap", [&]() -> Status {
-        SEMMAP_RETURN_IF_ERROR(no_params());
-        SEMMAP_ASSIGN_OR_RETURN(const v1::CreateMapRequest create, fromJsonBody<v1::CreateMapRequest>(request));
+HttpResult HttpRoutes::metrics(const RouteMatch&) const { return metricsResponse(); }
+
+// Event streams are the one answer that is not a response.
+HttpResult HttpRoutes::events(const RouteMatch& m) const {
+  StatusOr<v1::WatchRequest> watch = watchFromParams(m.target, m.map, m.request.last_event_id);
+  if (!watch.ok()) return errorResponse(watch.status());
+  StatusOr<WatchStart> start = api_.watch(*watch);
+  if (!start.ok()) return errorResponse(start.status());
+  return EventStreamRequest{std::move(*start)};
+}
+
+HttpResult HttpRoutes::listMaps(const RouteMatch& m) const {
+  v1::ListMapsResponse response;
+  return timed(metrics_, "ListMaps", response, [&]() -> Status {
+    SEMMAP_RETURN_IF_ERROR(noParams(m));
+    return api_.listMaps(&response);
+  });
+}
+
+HttpResult HttpRoutes::createMap(const RouteMatch& m) const {
+  v1::MapInfo response;
+  return timed(
+      metrics_, "CreateMap", response,
+      [&]() -> Status {
+        SEMMAP_RETURN_IF_ERROR(noParams(m));
+        SEMMAP_ASSIGN_OR_RETURN(const v1::CreateMapRequest create, fromJsonBody<v1::CreateMapRequest>(m.request));
         return api_.createMap(create, &response);
-      }, response, 201);
-    }
-    return methodNotAllowed("GET, POST");
-  }
-  const std::string& map = segments[2];
-  if (segments.size() == 3) {  // /v1/maps/{map}
-    if (get) {
-      v1::GetMapRequest get_map;
-      get_map.set_name(map);
-      v1::MapInfo response;
-      return call("GetMap", [&]() -> Status {
-        SEMMAP_RETURN_IF_ERROR(no_params());
-        return api_.getMap(get_map, &response);
-      }, response);
-    }
-    if (method == "DELETE") {
-      v1::DeleteMapRequest remove;
-      remove.set_name(map);
-      v1::DeleteMapResponse response;
-      return call("DeleteMap", [&]() -> Status {
-        SEMMAP_RETURN_IF_ERROR(no_params());
-        return api_.deleteMap(remove);
-      }, response);
-    }
-    return methodNotAllowed("GET, DELETE");
-  }
-  const std::string& what = segments[3];
-  if (segments.size() == 4 && what == "export") {
-    if (!get) return methodNotAllowed("GET");
-    v1::ExportMapRequest request_export;
-    request_export.set_name(map);
-    v1::ExportMapResponse response;
-    HttpResponse r = call("ExportMap", [&]() -> Status {
-        const Params p(target, {"include_tentative"});
-        SEMMAP_RETURN_IF_ERROR(p.checkNames());
-        SEMMAP_ASSIGN_OR_RETURN(const std::optional<bool> tentative, p.boolean("include_tentative"));
-        request_export.set_include_tentative(tentative.value_or(false));
-        return api_.exportMap(request_export, &response);
-      }, response);
-    if (r.status != 200) return r;
-    r.content_type = "application/geo+json";
-    r.body = response.geojson();
-    return r;
-  }
-  if (segments.size() == 5 && what == "objects") {  // one object
-    if (!get) return methodNotAllowed("GET");
-    v1::Object response;
-    return call("GetObject", [&]() -> Status {
-      const Params p(target, {"representations"});
-      SEMMAP_RETURN_IF_ERROR(p.checkNames());
-      v1::GetObjectRequest one;
-      one.set_map(map);
-      SEMMAP_ASSIGN_OR_RETURN(const std::uint64_t id, parseCount(segments[4], "object id"));
-      one.set_id(id);
-      SEMMAP_RETURN_IF_ERROR(fillRepresentations(p, one.mutable_representations()));
-      return api_.getObject(one, &response);
-    }, response);
-  }
-  if (segments.size() != 4) {
-    return errorResponse(Status::NotFound("no such endpoint: " + target.path + " (see docs/HTTP.md)"));
-  }
-  if (!get && !post) return methodNotAllowed("GET, POST");
+      },
+      201);
+}
 
-  // A query: from parameters (GET) or from a JSON body (POST).
-  const auto query = [&](std::string_view name, const auto& from_params, auto request_type, auto& response,
-                         const auto& run) {
-    using Request = decltype(request_type);
-    return call(name, [&]() -> Status {
-      Request q;
-      if (get) {
-        SEMMAP_ASSIGN_OR_RETURN(q, from_params(target, map));
-      } else {
-        SEMMAP_RETURN_IF_ERROR(no_params());
-        SEMMAP_ASSIGN_OR_RETURN(q, fromJsonBody<Request>(request));
-        SEMMAP_RETURN_IF_ERROR(takeMapFromPath(q, map));
-      }
-      return run(q);
-    }, response);
-  };
-  if (what == "objects") {
-    v1::ListObjectsResponse response;
-    return query("ListObjects", listObjectsFromParams, v1::ListObjectsRequest(), response,
-                 [&](const v1::ListObjectsRequest& q) { return api_.listObjects(q, &response); });
-  }
-  if (what == "nearest") {
-    v1::NearestResponse response;
-    return query("Nearest", nearestFromParams, v1::NearestRequest(), response,
-                 [&](const v1::NearestRequest& q) { return api_.nearest(q, &response); });
-  }
-  if (what == "near") {
-    v1::PairsResponse response;
-    return query("Near", nearFromParams, v1::NearRequest(), response,
-                 [&](const v1::NearRequest& q) { return api_.near(q, &response); });
-  }
-  if (what == "on") {
-    v1::PairsResponse response;
-    return query("On", onFromParams, v1::OnRequest(), response,
-                 [&](const v1::OnRequest& q) { return api_.on(q, &response); });
-  }
-  if (what == "changes") {
-    v1::ListChangesResponse response;
-    return query("ListChanges", changesFromParams, v1::ListChangesRequest(), response,
-                 [&](const v1::ListChangesRequest& q) { return api_.listChanges(q, &response); });
-  }
-  return errorResponse(Status::NotFound("no such endpoint: " + target.path + " (see docs/HTTP.md)"));
+HttpResult HttpRoutes::getMap(const RouteMatch& m) const {
+  v1::GetMapRequest get_map;
+  get_map.set_name(m.map);
+  v1::MapInfo response;
+  return timed(metrics_, "GetMap", response, [&]() -> Status {
+    SEMMAP_RETURN_IF_ERROR(noParams(m));
+    return api_.getMap(get_map, &response);
+  });
+}
+
+HttpResult HttpRoutes::deleteMap(const RouteMatch& m) const {
+  v1::DeleteMapRequest remove;
+  remove.set_name(m.map);
+  v1::DeleteMapResponse response;
+  return timed(metrics_, "DeleteMap", response, [&]() -> Status {
+    SEMMAP_RETURN_IF_ERROR(noParams(m));
+    return api_.deleteMap(remove);
+  });
+}
+
+HttpResult HttpRoutes::exportMap(const RouteMatch& m) const {
+  v1::ExportMapRequest request;
+  request.set_name(m.map);
+  v1::ExportMapResponse response;
+  HttpResponse r = timed(metrics_, "ExportMap", response, [&]() -> Status {
+    const Params p(m.target, {"include_tentative"});
+    SEMMAP_RETURN_IF_ERROR(p.checkNames());
+    SEMMAP_ASSIGN_OR_RETURN(const std::optional<bool> tentative, p.boolean("include_tentative"));
+    request.set_include_tentative(tentative.value_or(false));
+    return api_.exportMap(request, &response);
+  });
+  if (r.status != 200) return r;
+  r.content_type = "application/geo+json";
+  r.body = response.geojson();
+  return r;
+}
+
+HttpResult HttpRoutes::getObject(const RouteMatch& m) const {
+  v1::Object response;
+  return timed(metrics_, "GetObject", response, [&]() -> Status {
+    const Params p(m.target, {"representations"});
+    SEMMAP_RETURN_IF_ERROR(p.checkNames());
+    v1::GetObjectRequest one;
+    one.set_map(m.map);
+    SEMMAP_ASSIGN_OR_RETURN(const std::uint64_t id, parseCount(m.id, "object id"));
+    one.set_id(id);
+    SEMMAP_RETURN_IF_ERROR(fillRepresentations(p, one.mutable_representations()));
+    return api_.getObject(one, &response);
+  });
+}
+
+HttpResult HttpRoutes::listObjects(const RouteMatch& m) const {
+  v1::ListObjectsResponse response;
+  return query<v1::ListObjectsRequest>(metrics_, m, "ListObjects", response, listObjectsFromParams,
+                                       [&](const v1::ListObjectsRequest& q) { return api_.listObjects(q, &response); });
+}
+
+HttpResult HttpRoutes::nearest(const RouteMatch& m) const {
+  v1::NearestResponse response;
+  return query<v1::NearestRequest>(metrics_, m, "Nearest", response, nearestFromParams,
+                                   [&](const v1::NearestRequest& q) { return api_.nearest(q, &response); });
+}
+
+HttpResult HttpRoutes::near(const RouteMatch& m) const {
+  v1::PairsResponse response;
+  return query<v1::NearRequest>(metrics_, m, "Near", response, nearFromParams,
+                                [&](const v1::NearRequest& q) { return api_.near(q, &response); });
+}
+
+HttpResult HttpRoutes::on(const RouteMatch& m) const {
+  v1::PairsResponse response;
+  return query<v1::OnRequest>(metrics_, m, "On", response, onFromParams,
+                              [&](const v1::OnRequest& q) { return api_.on(q, &response); });
+}
+
+HttpResult HttpRoutes::changes(const RouteMatch& m) const {
+  v1::ListChangesResponse response;
+  return query<v1::ListChangesRequest>(metrics_, m, "ListChanges", response, changesFromParams,
+                                       [&](const v1::ListChangesRequest& q) { return api_.listChanges(q, &response); });
 }
 
 HttpResponse HttpRoutes::metricsResponse() const {

@@ -6,6 +6,7 @@
 #pragma once
 
 #include <map>
+#include <optional>
 #include <string>
 #include <string_view>
 #include <utility>
@@ -76,6 +77,8 @@ struct WebAsset {
 };
 const std::vector<WebAsset>& webAssets();  // generated at build time (web_assets.cpp)
 
+struct RouteMatch;  // a request matched to one of HttpRoutes' routes (http_routes.cpp)
+
 class HttpRoutes {
  public:
   // `serving` tells /healthz whether the server still takes requests.
@@ -86,9 +89,32 @@ class HttpRoutes {
   HttpResult handle(const HttpRequest& request) const;
 
  private:
+  // An endpoint: a method on a path pattern, the role it needs (none:
+  // anyone) and its handler.
+  struct Route {
+    std::string_view method;
+    std::string_view pattern;  // "/v1/maps/{map}/objects/{id}": {map} and {id} match any one segment
+    std::optional<Role> role;
+    HttpResult (HttpRoutes::*handler)(const RouteMatch&) const;
+  };
+  static const std::vector<Route>& routes();
   HttpResult route(const HttpRequest& request, const ParsedTarget& target) const;
-  HttpResponse mapRoutes(const HttpRequest& request, const ParsedTarget& target,
-                         const std::vector<std::string>& segments) const;
+  HttpResponse dashboardFile(const HttpRequest& request, const std::string& path) const;
+  // The handlers, one per endpoint.
+  HttpResult healthz(const RouteMatch& m) const;
+  HttpResult metrics(const RouteMatch& m) const;
+  HttpResult events(const RouteMatch& m) const;
+  HttpResult listMaps(const RouteMatch& m) const;
+  HttpResult createMap(const RouteMatch& m) const;
+  HttpResult getMap(const RouteMatch& m) const;
+  HttpResult deleteMap(const RouteMatch& m) const;
+  HttpResult exportMap(const RouteMatch& m) const;
+  HttpResult getObject(const RouteMatch& m) const;
+  HttpResult listObjects(const RouteMatch& m) const;
+  HttpResult nearest(const RouteMatch& m) const;
+  HttpResult near(const RouteMatch& m) const;
+  HttpResult on(const RouteMatch& m) const;
+  HttpResult changes(const RouteMatch& m) const;
   // The error response when the request may not do `what` (needs `role`).
   std::optional<HttpResponse> refuse(const HttpRequest& request, Role role, std::string_view what) const;
   HttpResponse metricsResponse() const;
