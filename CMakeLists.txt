@@ -57,6 +57,11 @@ endif()
 # Warnings for our own targets only (third-party headers are SYSTEM includes).
 add_library(semmap_warnings INTERFACE)
 target_compile_options(semmap_warnings INTERFACE -Wall -Wextra -Wpedantic)
+# Clang checks the locking that semmap/core/mutex.h annotates (the fuzz build
+# in tests/run is clang's).
+if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+  target_compile_options(semmap_warnings INTERFACE -Wthread-safety -Werror=thread-safety)
+endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(Boost 1.74 REQUIRED)

@@ -6,12 +6,12 @@
 namespace semmap::server {
 
 void Waker::wake() {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   if (wake_) wake_();
 }
 
 void Waker::disarm() {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   wake_ = nullptr;
 }
 
@@ -20,7 +20,7 @@ EventLog::EventLog(std::size_t capacity) : capacity_(capacity) {}
 void EventLog::append(std::uint64_t map_version, std::vector<ChangeEvent> events) {
   std::vector<std::shared_ptr<Waker>> to_wake;
   {
-    std::lock_guard lock(mutex_);
+    MutexLock lock(mutex_);
     last_version_ = std::max(last_version_, map_version);
     for (ChangeEvent& e : events) {
       e.map_version = map_version;
@@ -39,7 +39,7 @@ void EventLog::append(std::uint64_t map_version, std::vector<ChangeEvent> events
 }
 
 StatusOr<std::vector<ChangeEvent>> EventLog::readAfter(std::uint64_t after_version, std::size_t max_events) const {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   if (after_version < evicted_through_) {
     return Status::OutOfRange("the change history starts after map version " + std::to_string(evicted_through_) +
                               "; list the objects again and watch from the current version");
@@ -61,7 +61,7 @@ StatusOr<std::vector<ChangeEvent>> EventLog::readAfter(std::uint64_t after_versi
 }
 
 void EventLog::restore(std::vector<ChangeEvent> events, std::uint64_t map_version) {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   events_.assign(std::make_move_iterator(events.begin()), std::make_move_iterator(events.end()));
   last_version_ = map_version;
   evicted_through_ = events_.empty() ? map_version : events_.front().map_version - 1;
@@ -76,7 +76,7 @@ void EventLog::restore(std::vector<ChangeEvent> events, std::uint64_t map_versio
 StatusOr<std::vector<ChangeEvent>> EventLog::readSince(double unix_s, std::size_t max_events) const {
   std::uint64_t after_version = 0;
   {
-    std::lock_guard lock(mutex_);
+    MutexLock lock(mutex_);
     // Frames are committed one after the other, so recorded times ascend.
     auto it = std::partition_point(events_.begin(), events_.end(),
                                    [&](const ChangeEvent& e) { return e.recorded_unix_s < unix_s; });
@@ -90,29 +90,29 @@ StatusOr<std::vector<ChangeEvent>> EventLog::readSince(double unix_s, std::size_
 }
 
 std::size_t EventLog::size() const {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   return events_.size();
 }
 
 std::uint64_t EventLog::lastVersion() const {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   return last_version_;
 }
 
 void EventLog::subscribe(std::shared_ptr<Waker> waker) {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   subscribers_.push_back(std::move(waker));
 }
 
 void EventLog::unsubscribe(const std::shared_ptr<Waker>& waker) {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   std::erase(subscribers_, waker);
 }
 
 void EventLog::close(Status reason) {
   std::vector<std::shared_ptr<Waker>> to_wake;
   {
-    std::lock_guard lock(mutex_);
+    MutexLock lock(mutex_);
     if (is_closed_) return;
     is_closed_ = true;
     closed_ = std::move(reason);
@@ -122,7 +122,7 @@ void EventLog::close(Status reason) {
 }
 
 Status EventLog::closedReason() const {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   return closed_;
 }
 

@@ -15,6 +15,7 @@
 #include <string>
 #include <vector>
 
+#include "semmap/core/mutex.h"
 #include "semmap/core/object_map.h"
 #include "semmap/core/status.h"
 
@@ -46,8 +47,8 @@ class Waker {
   void disarm();
 
  private:
-  std::mutex mutex_;  // guards wake_, held while it runs
-  std::function<void()> wake_;
+  Mutex mutex_;  // held while wake_ runs
+  std::function<void()> wake_ SEMMAP_GUARDED_BY(mutex_);
 };
 
 class EventLog {
@@ -88,13 +89,14 @@ class EventLog {
 
  private:
   const std::size_t capacity_;
-  mutable std::mutex mutex_;  // guards everything below
-  std::deque<ChangeEvent> events_;  // ascending map_version
-  std::uint64_t evicted_through_ = 0;  // every event of this version and older is gone
-  std::uint64_t last_version_ = 0;
-  std::vector<std::shared_ptr<Waker>> subscribers_;
-  Status closed_;
-  bool is_closed_ = false;
+  mutable Mutex mutex_;
+  std::deque<ChangeEvent> events_ SEMMAP_GUARDED_BY(mutex_);  // ascending map_version
+  // Every event of this version and older is gone.
+  std::uint64_t evicted_through_ SEMMAP_GUARDED_BY(mutex_) = 0;
+  std::uint64_t last_version_ SEMMAP_GUARDED_BY(mutex_) = 0;
+  std::vector<std::shared_ptr<Waker>> subscribers_ SEMMAP_GUARDED_BY(mutex_);
+  Status closed_ SEMMAP_GUARDED_BY(mutex_);
+  bool is_closed_ SEMMAP_GUARDED_BY(mutex_) = false;
 };
 
 }  // namespace semmap::server

@@ -117,8 +117,11 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
   std::shared_ptr<LiveMap> map(new LiveMap(std::move(name), config, options, std::move(store), std::move(*mapper)));
   stats.object_count = map->mapper_.objects().size();
   stats.view_range_m = config.preprocess.max_range_m;
-  map->stats_ = stats;
-  map->clouds_loading_ = clouds_deferred;
+  {
+    // No other thread knows the map yet; the locks are for the analysis.
+    MutexLock stats_lock(map->stats_mutex_);
+    map->stats_ = stats;
+  }
   map->frames_rejected_ = stats.frames_rejected;
   map->robots_ = stats.robots;
   auto snapshot = std::make_shared<MapSnapshot>();
@@ -130,7 +133,11 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
         "map '" + map->name_ + "' is still reading its point clouds from the database (semmapd has just started); "
         "every other representation is served already: retry in a few seconds");
   }
-  map->snapshot_ = std::move(snapshot);
+  {
+    MutexLock snapshot_lock(map->snapshot_mutex_);
+    map->clouds_loading_ = clouds_deferred;
+    map->snapshot_ = std::move(snapshot);
+  }
   map->events_.restore(std::move(history), map->mapper_.mapVersion());
   map->writer_ = std::thread([raw = map.get(), clouds_deferred] { raw->writerLoop(clouds_deferred); });
   return map;
@@ -148,7 +155,7 @@ LiveMap::LiveMap(std::string name, const MapperConfig& config, const LiveMapOpti
 LiveMap::~LiveMap() { close(Status::Unavailable("map '" + name_ + "' is closing"), /*drain=*/false); }
 
 StatusOr<LiveMap::Admission> LiveMap::submit(FrameJob job, std::function<void()> on_queued) {
-  std::lock_guard lock(queue_mutex_);
+  MutexLock lock(queue_mutex_);
   if (closing_) return close_reason_;
   if (queue_.size() < options_.queue_capacity) {
     queue_.push_back({std::move(job), Clock::now()});
@@ -178,7 +185,7 @@ StatusOr<LiveMap::Admission> LiveMap::submit(FrameJob job, std::function<void()>
 }
 
 std::shared_ptr<const MapSnapshot> LiveMap::snapshot() const {
-  std::lock_guard lock(snapshot_mutex_);
+  MutexLock lock(snapshot_mutex_);
   return snapshot_;
 }
 
@@ -196,14 +203,17 @@ StatusOr<EvidenceCloud> LiveMap::storedCloud(ObjectId id, std::uint64_t version)
 }
 
 std::shared_ptr<const MapSnapshot> LiveMap::snapshotWithPointClouds(std::chrono::milliseconds timeout) const {
-  std::unique_lock lock(snapshot_mutex_);
-  snapshot_published_.wait_for(lock, timeout, [&] { return !clouds_loading_; });
+  MutexLock lock(snapshot_mutex_);
+  lock.waitFor(snapshot_published_, timeout, [&] {
+    snapshot_mutex_.assertHeld();
+    return !clouds_loading_;
+  });
   return snapshot_;
 }
 
 void LiveMap::publish(std::shared_ptr<MapSnapshot> snapshot, bool clouds_settled) {
   {
-    std::lock_guard lock(snapshot_mutex_);
+    MutexLock lock(snapshot_mutex_);
     snapshot_ = std::move(snapshot);
     if (clouds_settled) clouds_loading_ = false;
   }
@@ -257,14 +267,14 @@ bool LiveMap::readStoredClouds(CloudReading& reading, bool closing) {
 MapStats LiveMap::stats() const {
   MapStats s;
   {
-    std::lock_guard lock(stats_mutex_);
+    MutexLock lock(stats_mutex_);
     s = stats_;
   }
   {
-    std::lock_guard lock(snapshot_mutex_);
+    MutexLock lock(snapshot_mutex_);
     s.loading_point_clouds = clouds_loading_;
   }
-  std::lock_guard lock(queue_mutex_);
+  MutexLock lock(queue_mutex_);
   s.queue_depth = queue_.size() + parked_.size();
   s.frames_dropped = frames_dropped_;
   s.history_events = events_.size();
@@ -279,8 +289,11 @@ void LiveMap::writerLoop(bool read_clouds_first) {
     std::vector<Queued> dropped;
     bool frames_waiting = false, closing = false;
     {
-      std::unique_lock lock(queue_mutex_);
-      queue_changed_.wait(lock, [&] { return reading || !queue_.empty() || !dropped_.empty() || closing_; });
+      MutexLock lock(queue_mutex_);
+      lock.wait(queue_changed_, [&] {
+        queue_mutex_.assertHeld();
+        return reading || !queue_.empty() || !dropped_.empty() || closing_;
+      });
       dropped.swap(dropped_);
       frames_waiting = !queue_.empty();
       closing = closing_;
@@ -321,7 +334,7 @@ void LiveMap::answerDropped(std::vector<Queued>& dropped) {
 
 LiveMap::TakenBatch LiveMap::takeBatch() {
   TakenBatch taken;
-  std::unique_lock lock(queue_mutex_);
+  MutexLock lock(queue_mutex_);
   if (queue_.empty()) {
     taken.drained = closing_ && dropped_.empty();
     return taken;
@@ -512,7 +525,7 @@ void LiveMap::publishBatch(BatchChanges& changes, const MapSnapshot& before, dou
     publish(std::move(next), /*clouds_settled=*/false);
   }
   {
-    std::lock_guard lock(stats_mutex_);
+    MutexLock lock(stats_mutex_);
     stats_.frames_applied = mapper_.framesApplied();
     stats_.frames_rejected = frames_rejected_;
     stats_.robots = robots_;
@@ -559,7 +572,7 @@ void LiveMap::commitFailed(std::vector<Queued>& batch, const std::vector<FrameOu
     unstored_robots_.insert(robot);
   }
   {
-    std::lock_guard lock(stats_mutex_);
+    MutexLock lock(stats_mutex_);
     stats_.frames_rejected = frames_rejected_;
     stats_.robots = robots_;
   }
@@ -633,11 +646,11 @@ Status LiveMap::rollBackToStored() {
 }
 
 void LiveMap::close(Status reason, bool drain) {
-  std::lock_guard close_lock(close_mutex_);
+  MutexLock close_lock(close_mutex_);
   std::deque<Parked> refused;
   std::vector<std::function<void()>> now_queued;
   {
-    std::lock_guard lock(queue_mutex_);
+    MutexLock lock(queue_mutex_);
     if (!closing_) {
       closing_ = true;
       drain_ = drain;

@@ -28,6 +28,7 @@
 
 #include "event_log.h"
 #include "semmap/core/mapper.h"
+#include "semmap/core/mutex.h"
 #include "semmap/storage/map_store.h"
 
 namespace semmap::server {
@@ -232,25 +233,26 @@ class LiveMap {
   Status broken_;  // writer thread only: set when the database can no longer be trusted
   EventLog events_;
 
-  mutable std::mutex queue_mutex_;  // guards queue_, parked_, dropped_, frames_dropped_, closing_, close_reason_, drain_
+  mutable Mutex queue_mutex_;
   std::condition_variable queue_changed_;
-  std::deque<Queued> queue_;
-  std::deque<Parked> parked_;
-  std::vector<Queued> dropped_;  // pushed out by kDropOldest, answered by the writer
-  std::uint64_t frames_dropped_ = 0;
-  bool closing_ = false;
-  bool drain_ = true;
-  Status close_reason_;
+  std::deque<Queued> queue_ SEMMAP_GUARDED_BY(queue_mutex_);
+  std::deque<Parked> parked_ SEMMAP_GUARDED_BY(queue_mutex_);
+  std::vector<Queued> dropped_ SEMMAP_GUARDED_BY(queue_mutex_);  // pushed out by kDropOldest, answered by the writer
+  std::uint64_t frames_dropped_ SEMMAP_GUARDED_BY(queue_mutex_) = 0;
+  bool closing_ SEMMAP_GUARDED_BY(queue_mutex_) = false;
+  bool drain_ SEMMAP_GUARDED_BY(queue_mutex_) = true;
+  Status close_reason_ SEMMAP_GUARDED_BY(queue_mutex_);
 
-  mutable std::mutex snapshot_mutex_;  // guards snapshot_ (the pointer; the snapshot is immutable)
+  mutable Mutex snapshot_mutex_;
   mutable std::condition_variable snapshot_published_;
-  std::shared_ptr<const MapSnapshot> snapshot_;
-  bool clouds_loading_ = false;  // guarded by snapshot_mutex_: snapshot_ still waits for its clouds
+  // The pointer is guarded; the snapshot is immutable.
+  std::shared_ptr<const MapSnapshot> snapshot_ SEMMAP_GUARDED_BY(snapshot_mutex_);
+  bool clouds_loading_ SEMMAP_GUARDED_BY(snapshot_mutex_) = false;  // snapshot_ still waits for its clouds
 
-  mutable std::mutex stats_mutex_;  // guards stats_
-  MapStats stats_;
+  mutable Mutex stats_mutex_;
+  MapStats stats_ SEMMAP_GUARDED_BY(stats_mutex_);
 
-  std::mutex close_mutex_;  // serializes close()
+  Mutex close_mutex_;  // serializes close()
   std::thread writer_;
 };
 

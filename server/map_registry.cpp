@@ -44,7 +44,7 @@ Status MapRegistry::loadStored() {
     loaded.emplace(name, std::move(map));
   }
   {
-    std::lock_guard lock(mutex_);
+    MutexLock lock(mutex_);
     for (auto& [name, map] : loaded) maps_[name] = std::move(map);
   }
   spdlog::info("loaded maps={} objects={} from db={} in {:.0f} ms (their point clouds follow)", loaded.size(),
@@ -71,7 +71,7 @@ StatusOr<std::shared_ptr<LiveMap>> MapRegistry::createLocked(const std::string& 
 }
 
 StatusOr<std::shared_ptr<LiveMap>> MapRegistry::create(const std::string& name) {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   if (maps_.contains(name)) return Status::AlreadyExists("map '" + name + "' already exists");
   return createLocked(name);
 }
@@ -83,14 +83,14 @@ Status MapRegistry::notFoundLocked(const std::string& name) const {
 }
 
 StatusOr<std::shared_ptr<LiveMap>> MapRegistry::get(const std::string& name) const {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   auto it = maps_.find(name);
   if (it != maps_.end()) return it->second;
   return notFoundLocked(name);
 }
 
 StatusOr<std::shared_ptr<LiveMap>> MapRegistry::getOrCreateForIngest(const std::string& name) {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   auto it = maps_.find(name);
   if (it != maps_.end()) return it->second;
   if (!limits_.create_maps_on_ingest) {
@@ -105,7 +105,7 @@ StatusOr<std::shared_ptr<LiveMap>> MapRegistry::getOrCreateForIngest(const std::
 Status MapRegistry::remove(const std::string& name) {
   std::shared_ptr<LiveMap> map;
   {
-    std::lock_guard lock(mutex_);
+    MutexLock lock(mutex_);
     auto it = maps_.find(name);
     if (it == maps_.end()) return Status::NotFound("map '" + name + "' does not exist");
     if (store_) SEMMAP_RETURN_IF_ERROR(store_->deleteMap(name));
@@ -118,7 +118,7 @@ Status MapRegistry::remove(const std::string& name) {
 }
 
 std::vector<std::shared_ptr<LiveMap>> MapRegistry::list() const {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   std::vector<std::shared_ptr<LiveMap>> out;
   for (const auto& [n, m] : maps_) out.push_back(m);
   return out;
@@ -127,7 +127,7 @@ std::vector<std::shared_ptr<LiveMap>> MapRegistry::list() const {
 void MapRegistry::closeAll(const Status& reason) {
   std::vector<std::shared_ptr<LiveMap>> maps;
   {
-    std::lock_guard lock(mutex_);
+    MutexLock lock(mutex_);
     closed_ = true;
     for (const auto& [n, m] : maps_) maps.push_back(m);
   }

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "live_map.h"
+#include "semmap/core/mutex.h"
 
 namespace semmap::server {
 
@@ -51,16 +52,16 @@ class MapRegistry {
   void closeAll(const Status& reason);
 
  private:
-  StatusOr<std::shared_ptr<LiveMap>> createLocked(const std::string& name);
-  Status notFoundLocked(const std::string& name) const;
+  StatusOr<std::shared_ptr<LiveMap>> createLocked(const std::string& name) SEMMAP_REQUIRES(mutex_);
+  Status notFoundLocked(const std::string& name) const SEMMAP_REQUIRES(mutex_);
 
   const MapperConfig config_;
   const LiveMapOptions options_;
   const std::shared_ptr<storage::MapStore> store_;
   const MapRegistryLimits limits_;
-  mutable std::mutex mutex_;  // guards maps_ and closed_
-  std::map<std::string, std::shared_ptr<LiveMap>> maps_;
-  bool closed_ = false;
+  mutable Mutex mutex_;
+  std::map<std::string, std::shared_ptr<LiveMap>> maps_ SEMMAP_GUARDED_BY(mutex_);
+  bool closed_ SEMMAP_GUARDED_BY(mutex_) = false;
 };
 
 }  // namespace semmap::server

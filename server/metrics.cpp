@@ -78,30 +78,30 @@ void Histogram::render(const std::string& name, const std::string& labels, std::
 Metrics::Metrics() : frame_stages_(std::size(kFrameStages), Histogram(kFrameBucketsS)) {}
 
 void Metrics::observeFrame(const std::vector<double>& stage_ms) {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   for (std::size_t i = 0; i < std::min(stage_ms.size(), frame_stages_.size()); ++i) {
     frame_stages_[i].observe(stage_ms[i] / 1000.0);
   }
 }
 
 void Metrics::observeQuery(std::string_view method, std::string_view transport, double seconds) {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   auto [it, added] = queries_.try_emplace({std::string(method), std::string(transport)}, kQueryBucketsS);
   it->second.observe(seconds);
 }
 
 void Metrics::countHttpResponse(int status) {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   ++http_responses_[status];
 }
 
 void Metrics::streamOpened(std::string_view transport) {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   ++open_streams_[std::string(transport)];
 }
 
 void Metrics::streamClosed(std::string_view transport) {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   --open_streams_[std::string(transport)];
 }
 
@@ -129,7 +129,7 @@ std::string Metrics::render(const std::vector<std::pair<std::string, MapStats>>&
           "Change events held for watchers to resume from (at most about server.watch_history_events).",
           [](const MapStats& s) { return s.history_events; });
 
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   header(out, "semmap_frame_stage_seconds", "histogram", "Time per frame and pipeline stage.");
   for (std::size_t i = 0; i < frame_stages_.size(); ++i) {
     frame_stages_[i].render("semmap_frame_stage_seconds", "stage=\"" + std::string(kFrameStages[i]) + "\"", out);

@@ -13,6 +13,7 @@
 #include <vector>
 
 #include "live_map.h"
+#include "semmap/core/mutex.h"
 
 namespace semmap::server {
 
@@ -50,11 +51,11 @@ class Metrics {
   std::string render(const std::vector<std::pair<std::string, MapStats>>& maps) const;
 
  private:
-  mutable std::mutex mutex_;  // guards everything below
-  std::vector<Histogram> frame_stages_;  // kFrameStages order
-  std::map<std::pair<std::string, std::string>, Histogram> queries_;  // (method, transport)
-  std::map<int, std::uint64_t> http_responses_;                        // by status code
-  std::map<std::string, std::int64_t> open_streams_;                   // by transport
+  mutable Mutex mutex_;
+  std::vector<Histogram> frame_stages_ SEMMAP_GUARDED_BY(mutex_);                               // kFrameStages order
+  std::map<std::pair<std::string, std::string>, Histogram> queries_ SEMMAP_GUARDED_BY(mutex_);  // (method, transport)
+  std::map<int, std::uint64_t> http_responses_ SEMMAP_GUARDED_BY(mutex_);                       // by status code
+  std::map<std::string, std::int64_t> open_streams_ SEMMAP_GUARDED_BY(mutex_);                  // by transport
 };
 
 }  // namespace semmap::server

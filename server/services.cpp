@@ -458,12 +458,12 @@ class BackupReactor final : public grpc::ServerWriteReactor<v1::BackupChunk> {
 }  // namespace
 
 void OpenStreams::add(std::shared_ptr<Waker> stop) {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   streams_.insert(std::move(stop));
 }
 
 void OpenStreams::remove(const std::shared_ptr<Waker>& stop) {
-  std::lock_guard lock(mutex_);
+  MutexLock lock(mutex_);
   streams_.erase(stop);
 }
 
@@ -471,7 +471,7 @@ void OpenStreams::stopAll() {
   stopping_ = true;
   std::set<std::shared_ptr<Waker>> streams;
   {
-    std::lock_guard lock(mutex_);
+    MutexLock lock(mutex_);
     streams = streams_;
   }
   for (const auto& s : streams) s->wake();

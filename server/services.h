@@ -18,6 +18,7 @@
 #include "map_api.h"
 #include "map_registry.h"
 #include "metrics.h"
+#include "semmap/core/mutex.h"
 #include "semmap/v1/ingest.grpc.pb.h"
 #include "semmap/v1/maps.grpc.pb.h"
 #include "semmap/v1/query.grpc.pb.h"
@@ -36,8 +37,8 @@ class OpenStreams {
 
  private:
   std::atomic<bool> stopping_{false};
-  std::mutex mutex_;  // guards streams_
-  std::set<std::shared_ptr<Waker>> streams_;
+  Mutex mutex_;
+  std::set<std::shared_ptr<Waker>> streams_ SEMMAP_GUARDED_BY(mutex_);
 };
 
 // What the services share; owned by the server, outlives the services.

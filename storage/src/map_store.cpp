@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "object_codec.h"
+#include "semmap/core/mutex.h"
 #include "semmap/storage/sqlite.h"
 
 namespace semmap::storage {
@@ -157,31 +158,37 @@ Status markConfirmingChanges(Database& db) {
 }  // namespace
 
 struct MapStore::State {
-  State(Database d, const StoreOptions& o) : db(std::move(d)), options(o) {}
-  Database db;
-  StoreOptions options;
-  std::mutex mutex;  // guards db and the statements
+  State(Database d, const StoreOptions& o) : path(d.path()), options(o), db(std::move(d)) {}
+  const std::string path;
+  const StoreOptions options;
+  Mutex mutex;
+  Database db SEMMAP_GUARDED_BY(mutex);
   // Prepared once: every write goes through these.
-  std::optional<Statement> upsert_object, delete_object, insert_change, update_counters, trim_changes, upsert_robot;
+  std::optional<Statement> upsert_object SEMMAP_GUARDED_BY(mutex), delete_object SEMMAP_GUARDED_BY(mutex),
+      insert_change SEMMAP_GUARDED_BY(mutex), update_counters SEMMAP_GUARDED_BY(mutex),
+      trim_changes SEMMAP_GUARDED_BY(mutex), upsert_robot SEMMAP_GUARDED_BY(mutex);
   // Schema 3 and later: clouds in their own table (upsert_cloud,
   // delete_cloud); before, the objects table's last column.
-  std::optional<Statement> upsert_cloud, delete_cloud;
-  bool has_belief = false;  // schema 4 and later: the objects' existence filter state and seen_apart
-  bool has_confirms = false;              // schema 5 and later: changes.confirms
-  std::optional<Statement> update_walls;  // schema 6 and later: maps.walls
-  const char* cloud_table() const { return upsert_cloud ? "object_clouds" : "objects"; }
-  std::map<std::string, int> commits_since_trim;  // per map
+  std::optional<Statement> upsert_cloud SEMMAP_GUARDED_BY(mutex), delete_cloud SEMMAP_GUARDED_BY(mutex);
+  std::optional<Statement> update_walls SEMMAP_GUARDED_BY(mutex);  // schema 6 and later: maps.walls
+  // Set once by prepareStatements(), before the store is shared.
+  bool clouds_apart = false;  // schema 3 and later: clouds in object_clouds
+  bool has_belief = false;    // schema 4 and later: the objects' existence filter state and seen_apart
+  bool has_confirms = false;  // schema 5 and later: changes.confirms
+  bool has_walls = false;     // schema 6 and later
+  bool has_robots = false;    // schema 2 and later
+  const char* cloud_table() const { return clouds_apart ? "object_clouds" : "objects"; }
+  std::map<std::string, int> commits_since_trim SEMMAP_GUARDED_BY(mutex);  // per map
 
-  // The writers of a commit, a table each; the caller holds `mutex` and the
-  // transaction.
-  Status writeObjects(const std::string& map, const MapCommit& commit);
-  Status writeChanges(const std::string& map, const std::vector<StoredChange>& changes);
-  Status writeRobots(const std::string& map, const std::map<std::string, RobotCounters>& robots);
-  Status writeWalls(const std::string& map, const std::vector<RememberedWall>& walls);
-  Status writeCounters(const std::string& map, const MapCounters& k);
+  // The writers of a commit, a table each; the caller holds the transaction.
+  Status writeObjects(const std::string& map, const MapCommit& commit) SEMMAP_REQUIRES(mutex);
+  Status writeChanges(const std::string& map, const std::vector<StoredChange>& changes) SEMMAP_REQUIRES(mutex);
+  Status writeRobots(const std::string& map, const std::map<std::string, RobotCounters>& robots) SEMMAP_REQUIRES(mutex);
+  Status writeWalls(const std::string& map, const std::vector<RememberedWall>& walls) SEMMAP_REQUIRES(mutex);
+  Status writeCounters(const std::string& map, const MapCounters& k) SEMMAP_REQUIRES(mutex);
   // Every kTrimEveryCommits commits that logged changes.
-  Status trimChangeLog(const std::string& map);
-  Status prepareStatements(int schema);
+  Status trimChangeLog(const std::string& map) SEMMAP_REQUIRES(mutex);
+  Status prepareStatements(int schema) SEMMAP_REQUIRES(mutex);
 };
 
 // Trimming scans the retained entries, so it runs every this many commits:
@@ -192,7 +199,7 @@ constexpr int kTrimEveryCommits = 64;
 MapStore::MapStore(std::unique_ptr<State> state) : state_(std::move(state)) {}
 MapStore::~MapStore() = default;
 
-const std::string& MapStore::path() const { return state_->db.path(); }
+const std::string& MapStore::path() const { return state_->path; }
 
 namespace {
 
@@ -257,9 +264,11 @@ StatusOr<int> migrate(Database& db, const std::string& path, const StoreOptions&
 // Every write goes through statements prepared here, once, for the file's schema.
 Status MapStore::State::prepareStatements(int schema) {
   Database& d = db;
-  const bool clouds_apart = schema >= 3;
+  has_robots = schema >= 2;
+  clouds_apart = schema >= 3;
   has_belief = schema >= 4;
   has_confirms = schema >= 5;
+  has_walls = schema >= 6;
   SEMMAP_ASSIGN_OR_RETURN(
       upsert_object,
       d.prepare(std::string("INSERT OR REPLACE INTO objects (map, ") + kObjectColumnsButCloud +
@@ -305,7 +314,10 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
   SEMMAP_ASSIGN_OR_RETURN(Database db, openDatabase(path, options));
   SEMMAP_ASSIGN_OR_RETURN(const int schema, migrate(db, path, options));
   auto state = std::make_unique<State>(std::move(db), options);
-  SEMMAP_RETURN_IF_ERROR(state->prepareStatements(schema));
+  {
+    MutexLock lock(state->mutex);  // no other thread has the store yet; for the analysis
+    SEMMAP_RETURN_IF_ERROR(state->prepareStatements(schema));
+  }
   return std::unique_ptr<MapStore>(new MapStore(std::move(state)));
 }
 
@@ -554,12 +566,12 @@ StatusOr<std::vector<StoredChange>> readChangeLog(Database& db, const std::strin
 }  // namespace
 
 StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_changes, CloudLoading clouds) {
-  std::lock_guard lock(state_->mutex);
+  MutexLock lock(state_->mutex);
   Database& db = state_->db;
   // The map's row, objects, robots and change log as one state of the file.
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction read, db.beginRead());
   StoredMap map;
-  SEMMAP_RETURN_IF_ERROR(readMapRow(db, name, path(), state_->update_walls.has_value(), map));
+  SEMMAP_RETURN_IF_ERROR(readMapRow(db, name, path(), state_->has_walls, map));
   SEMMAP_ASSIGN_OR_RETURN(std::vector<std::shared_ptr<MapObject>> objects_read,
                           readObjects(db, name, path(), state_->has_belief, map.counters.next_object_id));
   if (clouds == CloudLoading::kWithObjects) {
@@ -572,7 +584,7 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
   if (!restored) return Status::DataLoss("map '" + name + "' in " + path() + " has objects with repeated ids");
   map.objects = std::move(*restored);
   map.clouds_deferred = clouds == CloudLoading::kLater;
-  if (state_->upsert_robot) {
+  if (state_->has_robots) {
     SEMMAP_ASSIGN_OR_RETURN(map.robots, readRobots(db, name, path()));
   }
   SEMMAP_ASSIGN_OR_RETURN(map.changes, readChangeLog(db, name, path(), state_->has_confirms, max_changes));
@@ -580,14 +592,14 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
 }
 
 Status MapStore::setMemoryMapBytes(std::int64_t bytes) {
-  std::lock_guard lock(state_->mutex);
+  MutexLock lock(state_->mutex);
   return state_->db.exec("PRAGMA mmap_size = " + std::to_string(bytes));
 }
 
 StatusOr<std::vector<StoredMap>> MapStore::loadAll(std::size_t max_changes, CloudLoading clouds) {
   std::vector<std::string> names;
   {
-    std::lock_guard lock(state_->mutex);
+    MutexLock lock(state_->mutex);
     SEMMAP_ASSIGN_OR_RETURN(Statement list, state_->db.prepare("SELECT name FROM maps ORDER BY name"));
     for (;;) {
       SEMMAP_ASSIGN_OR_RETURN(const bool row, list.step());
@@ -631,7 +643,7 @@ StatusOr<MapStore::CloudBatch> MapStore::loadCloudBatch(const std::string& name,
                                                         std::size_t batch_objects) {
   if (batch_objects == 0) return Status::InvalidArgument("loadClouds: batch_objects must be at least 1");
   CloudBatch batch;
-  std::lock_guard lock(state_->mutex);
+  MutexLock lock(state_->mutex);
   SEMMAP_ASSIGN_OR_RETURN(Statement read,
                           state_->db.prepare(std::string("SELECT id, cloud FROM ") + state_->cloud_table() +
                                              " WHERE map = ?1 AND id > ?2 ORDER BY id LIMIT ?3"));
@@ -646,7 +658,7 @@ StatusOr<MapStore::CloudBatch> MapStore::loadCloudBatch(const std::string& name,
 
 StatusOr<MapStore::CloudBatch> MapStore::loadCloudsOf(const std::string& name, const std::vector<ObjectId>& ids) {
   CloudBatch found;
-  std::lock_guard lock(state_->mutex);
+  MutexLock lock(state_->mutex);
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.beginRead());
   SEMMAP_ASSIGN_OR_RETURN(Statement read, state_->db.prepare(std::string("SELECT id, cloud FROM ") +
                                                              state_->cloud_table() + " WHERE map = ?1 AND id = ?2"));
@@ -662,7 +674,7 @@ StatusOr<MapStore::CloudBatch> MapStore::loadCloudsOf(const std::string& name, c
 }
 
 StatusOr<std::optional<MapStore::VersionedCloud>> MapStore::loadCloudOf(const std::string& name, ObjectId id) {
-  std::lock_guard lock(state_->mutex);
+  MutexLock lock(state_->mutex);
   SEMMAP_ASSIGN_OR_RETURN(Statement read,
                           state_->db.prepare(std::string("SELECT o.id, c.cloud, o.version FROM objects o JOIN ") +
                                              state_->cloud_table() +
@@ -675,7 +687,7 @@ StatusOr<std::optional<MapStore::VersionedCloud>> MapStore::loadCloudOf(const st
 }
 
 Status MapStore::createMap(const std::string& name, const std::string& parameters, double created_unix_s) {
-  std::lock_guard lock(state_->mutex);
+  MutexLock lock(state_->mutex);
   SEMMAP_ASSIGN_OR_RETURN(
       Statement insert,
       state_->db.prepare("INSERT INTO maps (name, parameters, created_unix_s, map_version, frames_applied, "
@@ -685,11 +697,11 @@ Status MapStore::createMap(const std::string& name, const std::string& parameter
 }
 
 Status MapStore::deleteMap(const std::string& name) {
-  std::lock_guard lock(state_->mutex);
+  MutexLock lock(state_->mutex);
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
   std::vector<const char*> statements = {"DELETE FROM changes WHERE map = ?1", "DELETE FROM objects WHERE map = ?1"};
-  if (state_->upsert_cloud) statements.push_back("DELETE FROM object_clouds WHERE map = ?1");
-  if (state_->upsert_robot) statements.push_back("DELETE FROM robots WHERE map = ?1");
+  if (state_->clouds_apart) statements.push_back("DELETE FROM object_clouds WHERE map = ?1");
+  if (state_->has_robots) statements.push_back("DELETE FROM robots WHERE map = ?1");
   statements.push_back("DELETE FROM maps WHERE name = ?1");
   for (const char* sql : statements) {
     SEMMAP_ASSIGN_OR_RETURN(Statement s, state_->db.prepare(sql));
@@ -797,8 +809,8 @@ Status MapStore::State::writeCounters(const std::string& map, const MapCounters&
 }
 
 Status MapStore::commit(const std::string& map, const MapCommit& commit) {
-  std::lock_guard lock(state_->mutex);
   State& st = *state_;
+  MutexLock lock(st.mutex);
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, st.db.begin());
   SEMMAP_RETURN_IF_ERROR(st.writeObjects(map, commit));
   SEMMAP_RETURN_IF_ERROR(st.writeChanges(map, commit.changes));
@@ -811,7 +823,7 @@ Status MapStore::commit(const std::string& map, const MapCommit& commit) {
 
 StatusOr<std::vector<StoredChange>> MapStore::changesAfter(const std::string& map, std::uint64_t after_version,
                                                            std::size_t limit) {
-  std::lock_guard lock(state_->mutex);
+  MutexLock lock(state_->mutex);
   SEMMAP_ASSIGN_OR_RETURN(Statement s, state_->db.prepare("SELECT " + changeColumns(state_->has_confirms) +
                                                           " FROM changes WHERE map = ?1 AND map_version > ?2 "
                                                           "ORDER BY map_version, seq LIMIT ?3"));
@@ -820,12 +832,12 @@ StatusOr<std::vector<StoredChange>> MapStore::changesAfter(const std::string& ma
 }
 
 Status MapStore::backupTo(const std::string& path) {
-  std::lock_guard lock(state_->mutex);
+  MutexLock lock(state_->mutex);
   return state_->db.backupTo(path);
 }
 
 StatusOr<std::string> MapStore::integrityCheck() {
-  std::lock_guard lock(state_->mutex);
+  MutexLock lock(state_->mutex);
   return state_->db.integrityCheck();
 }
 

@@ -32,6 +32,10 @@ cmake -S "$root" -B "$build" -G Ninja -DCMAKE_BUILD_TYPE=None \
   -DSEMMAP_FUZZ=ON -DSEMMAP_BUILD_TESTS=OFF > "$build/configure.log" 2>&1 ||
   { cat "$build/configure.log"; exit 1; }
 cmake --build "$build" -j2 --target fuzz
+# The transport files the fuzzers leave out, compiled too: clang's
+# thread-safety analysis (-Werror=thread-safety) then covers all of server/.
+cmake --build "$build" -j2 --target server/CMakeFiles/semmap_server.dir/services.cpp.o \
+  server/CMakeFiles/semmap_server.dir/grpc_server.cpp.o server/CMakeFiles/semmap_server.dir/http_server.cpp.o
 
 export ASAN_OPTIONS=${ASAN_OPTIONS:-abort_on_error=1:detect_leaks=1}
 export UBSAN_OPTIONS=${UBSAN_OPTIONS:-print_stacktrace=1:halt_on_error=1}
