@@ -278,8 +278,8 @@ void visitParams(Config& c, Visit&& visit) {
   param("log_level", c.log_level, "trace, debug, info, warn, error or off");
   param("max_message_bytes", c.max_message_bytes, "largest gRPC message received or sent, bytes");
   param("grpc_memory_bytes", c.grpc_memory_bytes,
-        "memory gRPC may hold for connections, all together (0 = 4 x max_message_bytes, at least 2 x); past it "
-        "gRPC resets streams until it fits");
+        "memory gRPC may hold for connections, all together (0 = 4 x max_message_bytes; else at least 2 x); "
+        "past it gRPC resets streams until it fits");
   param("keepalive_time_s", c.keepalive_time_s, "ping a connection idle this long, seconds");
   param("keepalive_timeout_s", c.keepalive_timeout_s, "drop a connection whose ping is unanswered this long, seconds");
   param("queue_capacity", c.queue_capacity, "frames waiting per map");
@@ -986,12 +986,12 @@ Status ServerConfig::validate() const {
     return Status::InvalidArgument("server.max_message_bytes must be in 1.." + std::to_string(kMaxGrpcMessageBytes) +
                                    " (gRPC's limit is an int), got " + std::to_string(max_message_bytes));
   }
-  if (grpc_memory_bytes != 0 && grpc_memory_bytes / 2 < max_message_bytes) {
-    return Status::InvalidArgument(
-        "server.grpc_memory_bytes must be 0 (4 x max_message_bytes) or at least 2 x "
-        "server.max_message_bytes (" +
-        std::to_string(2 * max_message_bytes) + "), so that a largest message fits, got " +
-        std::to_string(grpc_memory_bytes));
+  if (grpc_memory_bytes != 0 && grpc_memory_bytes / kMinGrpcMemoryMessages < max_message_bytes) {
+    return Status::InvalidArgument("server.grpc_memory_bytes must be 0 (" + std::to_string(kDefaultGrpcMemoryMessages) +
+                                   " x max_message_bytes) or at least " + std::to_string(kMinGrpcMemoryMessages) +
+                                   " x server.max_message_bytes (" +
+                                   std::to_string(kMinGrpcMemoryMessages * max_message_bytes) +
+                                   "), so that a largest message fits, got " + std::to_string(grpc_memory_bytes));
   }
   SEMMAP_RETURN_IF_ERROR(checkPositive(keepalive_time_s, "server.keepalive_time_s"));
   SEMMAP_RETURN_IF_ERROR(checkPositive(keepalive_timeout_s, "server.keepalive_timeout_s"));

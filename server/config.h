@@ -97,6 +97,7 @@ struct ServerConfig {
   // has arrived (grpc/grpc#43012), so this is what bounds a client that
   // announces a huge message and keeps sending.
   static constexpr std::size_t kDefaultGrpcMemoryMessages = 4;
+  static constexpr std::size_t kMinGrpcMemoryMessages = 2;               // a largest message, and the next one arriving
   static constexpr double kDefaultKeepaliveTimeS = 30.0;                 // ping idle connections (robots on Wi-Fi)
   static constexpr double kDefaultKeepaliveTimeoutS = 10.0;              // drop a connection whose ping is unanswered
   static constexpr std::size_t kDefaultQueueCapacity = 16;  // frames waiting per map

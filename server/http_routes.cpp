@@ -575,12 +575,12 @@ HttpResponse query(Metrics& metrics, const RouteMatch& m, std::string_view name,
 const std::vector<HttpRoutes::Route>& HttpRoutes::routes() {
   static const std::vector<Route> table = {
       {"GET", "/healthz", std::nullopt, &HttpRoutes::healthz},
-      {"GET", "/metrics", Role::kRead, &HttpRoutes::metrics},
+      {"GET", "/metrics", Role::kRead, &HttpRoutes::metrics, "GET /metrics"},
       {"GET", "/v1/maps", Role::kRead, &HttpRoutes::listMaps},
       {"POST", "/v1/maps", Role::kAdmin, &HttpRoutes::createMap},
       {"GET", "/v1/maps/{map}", Role::kRead, &HttpRoutes::getMap},
       {"DELETE", "/v1/maps/{map}", Role::kAdmin, &HttpRoutes::deleteMap},
-      {"GET", "/v1/maps/{map}/events", Role::kRead, &HttpRoutes::events},
+      {"GET", "/v1/maps/{map}/events", Role::kRead, &HttpRoutes::events, "the event stream"},
       {"GET", "/v1/maps/{map}/export", Role::kRead, &HttpRoutes::exportMap},
       {"GET", "/v1/maps/{map}/objects/{id}", Role::kRead, &HttpRoutes::getObject},
       {"GET", "/v1/maps/{map}/objects", Role::kRead, &HttpRoutes::listObjects},
@@ -598,25 +598,28 @@ const std::vector<HttpRoutes::Route>& HttpRoutes::routes() {
 }
 
 HttpResult HttpRoutes::route(const HttpRequest& request, const ParsedTarget& target) const {
+  // Under /v1/ a doubled or trailing slash is no matter; other paths match
+  // exactly (a proxy's rule for /metrics is not passed by //metrics).
+  const bool api = target.path == "/v1" || target.path.starts_with("/v1/");
   const std::vector<std::string_view> segments = pathSegments(target.path);
   const std::string_view method = request.method == "HEAD" ? std::string_view("GET") : request.method;
   std::string allow;  // the methods of the routes with this path
   for (const Route& r : routes()) {
     RouteMatch match{request, target, {}, {}};
-    if (!matches(r.pattern, segments, match)) continue;
+    if (api != r.pattern.starts_with("/v1/")) continue;
+    if (api ? !matches(r.pattern, segments, match) : r.pattern != target.path) continue;
     if (r.method != method) {
       allow += (allow.empty() ? "" : ", ") + std::string(r.method);
       continue;
     }
     if (r.role) {
-      if (auto refused = refuse(request, *r.role, request.method + " " + target.path)) return *refused;
+      const std::string what = r.what.empty() ? request.method + " " + target.path : std::string(r.what);
+      if (auto refused = refuse(request, *r.role, what)) return *refused;
     }
     return (this->*r.handler)(match);
   }
   if (!allow.empty()) return methodNotAllowed(allow);
-  if (target.path == "/v1" || target.path.starts_with("/v1/")) {
-    return errorResponse(Status::NotFound("no such endpoint: " + target.path + " (see docs/HTTP.md)"));
-  }
+  if (api) return errorResponse(Status::NotFound("no such endpoint: " + target.path + " (see docs/HTTP.md)"));
   return dashboardFile(request, target.path);
 }
 

@@ -96,6 +96,7 @@ class HttpRoutes {
     std::string_view pattern;  // "/v1/maps/{map}/objects/{id}": {map} and {id} match any one segment
     std::optional<Role> role;
     HttpResult (HttpRoutes::*handler)(const RouteMatch&) const;
+    std::string_view what = {};  // what a refusal names; empty: the method and path
   };
   static const std::vector<Route>& routes();
   HttpResult route(const HttpRequest& request, const ParsedTarget& target) const;

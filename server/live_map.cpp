@@ -538,6 +538,7 @@ void LiveMap::publishBatch(BatchChanges& changes, const MapSnapshot& before, dou
   }
   for (auto& [version, events] : changes.frame_events) events_.append(version, std::move(events));
 }
+
 void LiveMap::commitFailed(std::vector<Queued>& batch, const std::vector<FrameOutcome>& outcomes,
                            const Status& committed, double commit_ms, RefusalCounts counted) {
   spdlog::error("map={}: commit of {} frames failed: {}", name_, batch.size(), committed.toString());

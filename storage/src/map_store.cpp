@@ -463,8 +463,9 @@ Status readMapRow(Database& db, const std::string& name, const std::string& path
   c.next_object_id = static_cast<std::uint64_t>(s.columnInt(5));
   c.last_frame_timestamp_s = s.columnDouble(6);
   c.last_update_unix_s = s.columnDouble(7);
-  if (c.next_object_id == 0)
+  if (c.next_object_id == 0) {
     return Status::DataLoss("map '" + name + "' in " + path + " has an invalid next object id");
+  }
   if (!s.columnIsNull(8)) {
     StatusOr<std::vector<RememberedWall>> walls = codec::decodeWalls(s.columnBlob(8));
     if (!walls.ok()) return walls.status().withContext("map '" + name + "' in " + path);

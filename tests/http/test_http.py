@@ -52,6 +52,20 @@ def test_unknown_paths_and_wrong_methods_are_json_errors(http: Http) -> None:
     error_of(r, 405, "INVALID_ARGUMENT")
     assert r.headers["allow"] == "GET, POST"
     assert error_of(http.request("DELETE", "/healthz"), 405, "INVALID_ARGUMENT")
+    # Every endpoint's methods come from the route table.
+    for path, allow in (("/v1/maps/sample", "GET, DELETE"), ("/v1/maps/sample/objects", "GET, POST"),
+                        ("/v1/maps/sample/nearest", "GET, POST"), ("/v1/maps/sample/export", "GET"),
+                        ("/v1/maps/sample/objects/1", "GET"), ("/v1/maps/sample/events", "GET"),
+                        ("/metrics", "GET")):
+        r = http.request("PUT", path)
+        error_of(r, 405, "INVALID_ARGUMENT")
+        assert r.headers["allow"] == allow, path
+    assert "no such endpoint" in error_of(http.get("/v1/maps/sample/objects/1/2"), 404, "NOT_FOUND")
+    assert "no such endpoint" in error_of(http.request("PUT", "/v1/maps/sample/nothing"), 404, "NOT_FOUND")
+    # Doubled and trailing slashes are no matter under /v1/ only.
+    assert http.get("/v1/maps/").status == 200
+    assert "no such page" in error_of(http.get("//metrics"), 404, "NOT_FOUND")
+    assert "no such page" in error_of(http.get("/healthz/"), 404, "NOT_FOUND")
     assert "malformed %-escape" in error_of(http.get("/v1/maps/sample/objects?label=%zz"), 400, "INVALID_ARGUMENT")
 
 
@@ -358,7 +372,11 @@ def test_tokens_guard_every_endpoint_but_health_and_the_dashboard(semmapd_binary
         error_of(http.get("/v1/maps", headers={"Authorization": "Bearer wrong-0123456789abcdef"}), 401,
                  "UNAUTHENTICATED")
         error_of(http.get("/metrics"), 401, "UNAUTHENTICATED")
-        error_of(http.get("/v1/maps/default/events"), 401, "UNAUTHENTICATED")
+        assert "the event stream needs a token" in error_of(http.get("/v1/maps/default/events"), 401,
+                                                            "UNAUTHENTICATED")
+        # A wrong method or an unknown endpoint is told before the token is asked for.
+        error_of(http.request("PUT", "/v1/maps"), 405, "INVALID_ARGUMENT")
+        error_of(http.get("/v1/maps/default/nothing"), 404, "NOT_FOUND")
 
         assert http.get("/v1/maps", headers=read).status == 200
         assert http.get("/metrics", headers=read).status == 200

@@ -117,6 +117,7 @@ def test_a_message_announcing_more_than_it_sends_is_cut_off_at_grpcs_memory_boun
     attack.close()
     memory_bound = 4 * MAX_MESSAGE_BYTES
     assert attack.ended is not None, f"all {sent} bytes were taken without an error (RSS +{held >> 20} MiB)"
+    assert attack.ended == "stream reset (HTTP/2 error 11)", attack.ended  # ENHANCE_YOUR_CALM: gRPC's memory bound
     assert sent < offered // 2, f"{sent >> 20} MiB were taken before the stream ended ({attack.ended})"
     assert held < memory_bound + (16 << 20), f"RSS grew by {held >> 20} MiB"
     # The server goes on answering.
