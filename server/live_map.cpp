@@ -78,6 +78,34 @@ ChangeEvent fromStored(storage::StoredChange c) {
   return e;
 }
 
+// The stats of a map as stored.
+MapStats storedStats(const storage::StoredMap& stored) {
+  const storage::MapCounters& c = stored.counters;
+  MapStats stats;
+  stats.frames_applied = c.frames_applied;
+  stats.frames_rejected = c.frames_rejected;
+  stats.map_version = c.map_version;
+  stats.last_frame_timestamp_s = c.last_frame_timestamp_s;
+  stats.last_update_unix_s = c.last_update_unix_s;
+  stats.robots = stored.robots;
+  return stats;
+}
+
+// What a map serves before its writer applies a frame.
+std::shared_ptr<MapSnapshot> firstSnapshot(const std::string& name, const Mapper& mapper, bool clouds_deferred) {
+  auto snapshot = std::make_shared<MapSnapshot>();
+  snapshot->objects = mapper.objects();
+  snapshot->map_version = mapper.mapVersion();
+  snapshot->clouds_in_store = clouds_deferred;
+  if (clouds_deferred) {
+    snapshot->point_clouds =
+        Status::Unavailable("map '" + name +
+                            "' is still reading its point clouds from the database (semmapd has just started); "
+                            "every other representation is served already: retry in a few seconds");
+  }
+  return snapshot;
+}
+
 }  // namespace
 
 StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const MapperConfig& config,
@@ -102,12 +130,7 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
       });
     }
     mapper.emplace(std::move(restored));
-    stats.frames_applied = c.frames_applied;
-    stats.frames_rejected = c.frames_rejected;
-    stats.map_version = c.map_version;
-    stats.last_frame_timestamp_s = c.last_frame_timestamp_s;
-    stats.last_update_unix_s = c.last_update_unix_s;
-    stats.robots = stored->robots;
+    stats = storedStats(*stored);
     for (storage::StoredChange& change : stored->changes) history.push_back(fromStored(std::move(change)));
   } else {
     SEMMAP_ASSIGN_OR_RETURN(Mapper fresh, Mapper::create(config));
@@ -124,19 +147,10 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
   }
   map->frames_rejected_ = stats.frames_rejected;
   map->robots_ = stats.robots;
-  auto snapshot = std::make_shared<MapSnapshot>();
-  snapshot->objects = map->mapper_.objects();
-  snapshot->map_version = map->mapper_.mapVersion();
-  snapshot->clouds_in_store = clouds_deferred;
-  if (clouds_deferred) {
-    snapshot->point_clouds = Status::Unavailable(
-        "map '" + map->name_ + "' is still reading its point clouds from the database (semmapd has just started); "
-        "every other representation is served already: retry in a few seconds");
-  }
   {
     MutexLock snapshot_lock(map->snapshot_mutex_);
     map->clouds_loading_ = clouds_deferred;
-    map->snapshot_ = std::move(snapshot);
+    map->snapshot_ = firstSnapshot(map->name_, map->mapper_, clouds_deferred);
   }
   map->events_.restore(std::move(history), map->mapper_.mapVersion());
   map->writer_ = std::thread([raw = map.get(), clouds_deferred] { raw->writerLoop(clouds_deferred); });
@@ -362,7 +376,7 @@ struct LiveMap::BatchChanges {
   std::map<ObjectId, std::shared_ptr<const MapObject>> latest;
   std::vector<std::pair<std::uint64_t, std::vector<ChangeEvent>>> frame_events;  // by map version
   std::set<ObjectId> upserted, removed;
-  std::set<std::string> robots_touched;
+  RefusalCounts before;     // its keys are the robots the batch counted
   std::size_t applied = 0;  // frames
   double last_applied_timestamp_s = 0.0;
 
@@ -421,10 +435,10 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
   }
   std::vector<StatusOr<PreparedFrame>> prepared = prepareFrames(batch);
   const std::shared_ptr<const MapSnapshot> before = snapshot();
-  RefusalCounts counted{frames_rejected_, robots_};
   const double now = unixNowS();
   std::vector<FrameOutcome> outcomes(batch.size());
   BatchChanges changes;
+  changes.before.frames_rejected = frames_rejected_;
   for (std::size_t i = 0; i < batch.size(); ++i) {
     const Frame& frame = batch[i].job.frame;
     FrameOutcome& outcome = outcomes[i];
@@ -448,7 +462,7 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
   if (store_) {
     double commit_ms = 0.0;
     const Status committed = commitBatch(changes, now, commit_ms);
-    if (!committed.ok()) return commitFailed(batch, outcomes, committed, commit_ms, std::move(counted));
+    if (!committed.ok()) return commitFailed(batch, outcomes, committed, commit_ms, std::move(changes.before));
     for (FrameOutcome& o : outcomes) {
       o.commit_ms = commit_ms;
       o.durable = true;
@@ -473,8 +487,10 @@ StatusOr<FrameResult> LiveMap::applyFrame(const Frame& frame, const Status& refu
 
 void LiveMap::countForRobot(const Frame& frame, bool applied, double now, BatchChanges& changes) {
   if (keepsNoEntryFor(frame.robot_id)) return;  // never applied
+  const auto known = robots_.find(frame.robot_id);
+  changes.before.robots.try_emplace(
+      frame.robot_id, known != robots_.end() ? std::optional<storage::RobotCounters>(known->second) : std::nullopt);
   storage::RobotCounters& robot = robots_[frame.robot_id];
-  changes.robots_touched.insert(frame.robot_id);
   if (!applied) {
     ++robot.frames_rejected;
     return;
@@ -504,7 +520,8 @@ Status LiveMap::commitBatch(const BatchChanges& changes, double now, double& com
   for (const auto& [version, events] : changes.frame_events) {
     for (const ChangeEvent& e : events) commit.changes.push_back(toStored(e));
   }
-  std::set<std::string> robots = changes.robots_touched;
+  std::set<std::string> robots = unstored_robots_;
+  for (const auto& [robot, counters] : changes.before.robots) robots.insert(robot);
   robots.insert(unstored_robots_.begin(), unstored_robots_.end());
   for (const std::string& robot : robots) commit.robots[robot] = robots_.at(robot);
   if (changes.applied && mapper_.config().walls.enabled) commit.walls = &mapper_.walls().remembered();
@@ -546,7 +563,13 @@ void LiveMap::commitFailed(std::vector<Queued>& batch, const std::vector<FrameOu
   // The counts as they were before the batch: the store's lag behind the
   // refusals since the last commit that succeeded.
   frames_rejected_ = counted.frames_rejected;
-  robots_ = std::move(counted.robots);
+  for (auto& [robot, counters] : counted.robots) {
+    if (counters) {
+      robots_[robot] = std::move(*counters);
+    } else {
+      robots_.erase(robot);
+    }
+  }
   if (!rolled_back.ok()) {
     broken_ = Status::Unavailable("map '" + name_ + "' stopped taking frames: its database failed (" +
                                   committed.message() + ") and could not be read back (" + rolled_back.message() +

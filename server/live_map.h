@@ -211,10 +211,12 @@ class LiveMap {
   bool keepsNoEntryFor(const std::string& robot) const;
   // After a failed commit: the mapper goes back to what the database holds.
   Status rollBackToStored();
-  // The refusal counts before a batch, which the store may lag behind.
+  // The counts before a batch (which the store may lag behind), to go back
+  // to when its commit fails.
   struct RefusalCounts {
     std::uint64_t frames_rejected = 0;
-    std::map<std::string, storage::RobotCounters> robots;
+    // The robots the batch counted, as they were (nullopt: no entry yet).
+    std::map<std::string, std::optional<storage::RobotCounters>> robots;
   };
   // A batch whose commit failed: rolled back, then each frame again alone
   // (a batch of several), or refused and counted (one frame, or a map that
