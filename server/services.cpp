@@ -148,23 +148,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
     const std::uint64_t token = ++next_token_;
     ++in_flight_;
     job.done = [this, reply, decode_ms, token](FrameOutcome outcome) mutable {
-      reply.set_map_version(outcome.result.map_version);
-      if (!outcome.status.ok()) {
-        setStatus(reply, outcome.status);
-      } else {
-        changeSetToProto(outcome.result.changes, reply.mutable_changes());
-        reply.set_observations(static_cast<std::uint32_t>(outcome.result.observations));
-      }
-      reply.set_durable(outcome.durable);
-      timingsToProto(outcome.result.timings, decode_ms, outcome.queue_ms, outcome.commit_ms, reply.mutable_timings());
-      if (outcome.status.ok()) {
-        const v1::StageTimings& t = reply.timings();
-        // kFrameStages order.
-        context_.metrics.observeFrame({t.decode_ms(), t.transform_ms(), t.preprocess_ms(), t.segmentation_ms(),
-                                       t.assignment_ms(), t.association_ms(), t.likelihood_ms(), t.total_ms(),
-                                       t.queue_ms(), t.commit_ms()});
-      }
-      frameDone(std::move(reply), token);
+      frameDone(replyFor(std::move(reply), decode_ms, outcome), token);
     };
     StatusOr<LiveMap::Admission> admitted = (*map)->submit(std::move(job), [this, token] { resumeAfter(token); });
     if (!admitted.ok()) {  // the map closed between lookup and submit, or is full (policy reject)
@@ -178,6 +162,28 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
     }
     lock.unlock();
     readNext();
+  }
+
+  // The reply to a frame its map answered; an applied frame's timings go
+  // into the metrics.
+  v1::IngestReply replyFor(v1::IngestReply reply, double decode_ms, const FrameOutcome& outcome) {
+    reply.set_map_version(outcome.result.map_version);
+    if (!outcome.status.ok()) {
+      setStatus(reply, outcome.status);
+    } else {
+      changeSetToProto(outcome.result.changes, reply.mutable_changes());
+      reply.set_observations(static_cast<std::uint32_t>(outcome.result.observations));
+    }
+    reply.set_durable(outcome.durable);
+    timingsToProto(outcome.result.timings, decode_ms, outcome.queue_ms, outcome.commit_ms, reply.mutable_timings());
+    if (outcome.status.ok()) {
+      const v1::StageTimings& t = reply.timings();
+      // kFrameStages order.
+      context_.metrics.observeFrame({t.decode_ms(), t.transform_ms(), t.preprocess_ms(), t.segmentation_ms(),
+                                     t.assignment_ms(), t.association_ms(), t.likelihood_ms(), t.total_ms(),
+                                     t.queue_ms(), t.commit_ms()});
+    }
+    return reply;
   }
 
   static void setStatus(v1::IngestReply& reply, const Status& status) {
