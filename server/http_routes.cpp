@@ -522,10 +522,9 @@ std::vector<std::string_view> pathSegments(std::string_view path) {
   return out;
 }
 
-// Whether `path` has the segments of `pattern`, where "{map}" and "{id}"
+// Whether `path` has the segments of a pattern, where "{map}" and "{id}"
 // match any one segment (and are kept in `match`).
-bool matches(std::string_view pattern, const std::vector<std::string_view>& path, RouteMatch& match) {
-  const std::vector<std::string_view> want = pathSegments(pattern);
+bool matches(const std::vector<std::string_view>& want, const std::vector<std::string_view>& path, RouteMatch& match) {
   if (want.size() != path.size()) return false;
   for (std::size_t i = 0; i < want.size(); ++i) {
     if (want[i] == "{map}") {
@@ -573,27 +572,31 @@ HttpResponse query(Metrics& metrics, const RouteMatch& m, std::string_view name,
 // Every endpoint but the dashboard's files. Authorization, 405 answers and
 // their Allow header come from here; GET routes also answer HEAD.
 const std::vector<HttpRoutes::Route>& HttpRoutes::routes() {
-  static const std::vector<Route> table = {
-      {"GET", "/healthz", std::nullopt, &HttpRoutes::healthz},
-      {"GET", "/metrics", Role::kRead, &HttpRoutes::metrics, "GET /metrics"},
-      {"GET", "/v1/maps", Role::kRead, &HttpRoutes::listMaps},
-      {"POST", "/v1/maps", Role::kAdmin, &HttpRoutes::createMap},
-      {"GET", "/v1/maps/{map}", Role::kRead, &HttpRoutes::getMap},
-      {"DELETE", "/v1/maps/{map}", Role::kAdmin, &HttpRoutes::deleteMap},
-      {"GET", "/v1/maps/{map}/events", Role::kRead, &HttpRoutes::events, "the event stream"},
-      {"GET", "/v1/maps/{map}/export", Role::kRead, &HttpRoutes::exportMap},
-      {"GET", "/v1/maps/{map}/objects/{id}", Role::kRead, &HttpRoutes::getObject},
-      {"GET", "/v1/maps/{map}/objects", Role::kRead, &HttpRoutes::listObjects},
-      {"POST", "/v1/maps/{map}/objects", Role::kRead, &HttpRoutes::listObjects},
-      {"GET", "/v1/maps/{map}/nearest", Role::kRead, &HttpRoutes::nearest},
-      {"POST", "/v1/maps/{map}/nearest", Role::kRead, &HttpRoutes::nearest},
-      {"GET", "/v1/maps/{map}/near", Role::kRead, &HttpRoutes::near},
-      {"POST", "/v1/maps/{map}/near", Role::kRead, &HttpRoutes::near},
-      {"GET", "/v1/maps/{map}/on", Role::kRead, &HttpRoutes::on},
-      {"POST", "/v1/maps/{map}/on", Role::kRead, &HttpRoutes::on},
-      {"GET", "/v1/maps/{map}/changes", Role::kRead, &HttpRoutes::changes},
-      {"POST", "/v1/maps/{map}/changes", Role::kRead, &HttpRoutes::changes},
-  };
+  static const std::vector<Route> table = [] {
+    std::vector<Route> all = {
+        {"GET", "/healthz", std::nullopt, &HttpRoutes::healthz},
+        {"GET", "/metrics", Role::kRead, &HttpRoutes::metrics, "GET /metrics"},
+        {"GET", "/v1/maps", Role::kRead, &HttpRoutes::listMaps},
+        {"POST", "/v1/maps", Role::kAdmin, &HttpRoutes::createMap},
+        {"GET", "/v1/maps/{map}", Role::kRead, &HttpRoutes::getMap},
+        {"DELETE", "/v1/maps/{map}", Role::kAdmin, &HttpRoutes::deleteMap},
+        {"GET", "/v1/maps/{map}/events", Role::kRead, &HttpRoutes::events, "the event stream"},
+        {"GET", "/v1/maps/{map}/export", Role::kRead, &HttpRoutes::exportMap},
+        {"GET", "/v1/maps/{map}/objects/{id}", Role::kRead, &HttpRoutes::getObject},
+        {"GET", "/v1/maps/{map}/objects", Role::kRead, &HttpRoutes::listObjects},
+        {"POST", "/v1/maps/{map}/objects", Role::kRead, &HttpRoutes::listObjects},
+        {"GET", "/v1/maps/{map}/nearest", Role::kRead, &HttpRoutes::nearest},
+        {"POST", "/v1/maps/{map}/nearest", Role::kRead, &HttpRoutes::nearest},
+        {"GET", "/v1/maps/{map}/near", Role::kRead, &HttpRoutes::near},
+        {"POST", "/v1/maps/{map}/near", Role::kRead, &HttpRoutes::near},
+        {"GET", "/v1/maps/{map}/on", Role::kRead, &HttpRoutes::on},
+        {"POST", "/v1/maps/{map}/on", Role::kRead, &HttpRoutes::on},
+        {"GET", "/v1/maps/{map}/changes", Role::kRead, &HttpRoutes::changes},
+        {"POST", "/v1/maps/{map}/changes", Role::kRead, &HttpRoutes::changes},
+    };
+    for (Route& r : all) r.segments = pathSegments(r.pattern);
+    return all;
+  }();
   return table;
 }
 
@@ -607,7 +610,7 @@ HttpResult HttpRoutes::route(const HttpRequest& request, const ParsedTarget& tar
   for (const Route& r : routes()) {
     RouteMatch match{request, target, {}, {}};
     if (api != r.pattern.starts_with("/v1/")) continue;
-    if (api ? !matches(r.pattern, segments, match) : r.pattern != target.path) continue;
+    if (api ? !matches(r.segments, segments, match) : r.pattern != target.path) continue;
     if (r.method != method) {
       allow += (allow.empty() ? "" : ", ") + std::string(r.method);
       continue;

@@ -97,6 +97,7 @@ class HttpRoutes {
     std::optional<Role> role;
     HttpResult (HttpRoutes::*handler)(const RouteMatch&) const;
     std::string_view what = {};  // what a refusal names; empty: the method and path
+    std::vector<std::string_view> segments = {};  // the pattern's, split once by routes()
   };
   static const std::vector<Route>& routes();
   HttpResult route(const HttpRequest& request, const ParsedTarget& target) const;
