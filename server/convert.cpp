@@ -119,10 +119,14 @@ Status parseIngestRequest(grpc::ByteBuffer& message, std::uint64_t number, v1::I
 
 namespace {
 
+std::size_t pixelsOf(const PinholeIntrinsics& k) {
+  return static_cast<std::size_t>(k.width) * static_cast<std::size_t>(k.height);
+}
+
 // The frame's depth image, whichever of the three encodings it came in.
 StatusOr<DepthImage> depthFromProto(const v1::Frame& f, const FrameLimits& limits, const PinholeIntrinsics& k) {
   const v1::DepthImage& d = f.depth();
-  const std::size_t pixels = static_cast<std::size_t>(k.width) * static_cast<std::size_t>(k.height);
+  const std::size_t pixels = pixelsOf(k);
   DepthImage depth;
   switch (d.data_case()) {
     case v1::DepthImage::kUint16Mm:
@@ -158,7 +162,7 @@ Status geometryFromProto(const v1::Frame& f, const FrameLimits& limits, Frame& o
       return Status::Ok();
     }
     case v1::Frame::kCloud: {
-      const std::size_t pixels = static_cast<std::size_t>(out.intrinsics.width) * out.intrinsics.height;
+      const std::size_t pixels = pixelsOf(out.intrinsics);
       SEMMAP_RETURN_IF_ERROR(checkBytes(f, "cloud.xyz_f32", f.cloud().xyz_f32().size(), 12, pixels));
       const std::vector<float> xyz = copyLittleEndian<float>(f.cloud().xyz_f32());
       OrganizedCloud cloud;
@@ -180,7 +184,7 @@ Status detectionsFromProto(const v1::Frame& f, const FrameLimits& limits, Frame&
     return Status::InvalidArgument(frameName(f) + ": " + std::to_string(f.detections_size()) +
                                    " detections exceed the limit of " + std::to_string(limits.max_detections));
   }
-  const std::size_t pixels = static_cast<std::size_t>(out.intrinsics.width) * out.intrinsics.height;
+  const std::size_t pixels = pixelsOf(out.intrinsics);
   out.detections.reserve(static_cast<std::size_t>(f.detections_size()));
   for (int i = 0; i < f.detections_size(); ++i) {
     const v1::Detection& d = f.detections(i);
