@@ -64,7 +64,7 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "Clang")
 endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
-find_package(Boost 1.74 REQUIRED)
+find_package(Boost 1.74 REQUIRED COMPONENTS program_options)
 find_package(PCL 1.13 REQUIRED COMPONENTS common filters kdtree search sample_consensus segmentation io)
 find_package(nlohmann_json 3 REQUIRED)
 find_package(PNG REQUIRED)

@@ -5,7 +5,7 @@
 set -euo pipefail
 
 # The engine (PCL, Eigen, Boost), semmapd (gRPC, protobuf, Abseil, spdlog,
-# toml++, SQLite),
+# toml++, SQLite, Boost.Program_options for the flags),
 # semmapctl and the tests (GoogleTest, Python for the scripts' checks), the
 # Python client (Debian's grpcio and protobuf for /usr/bin/python3, pytest; h2
 # for the test that speaks raw HTTP/2 to semmapd),
@@ -13,7 +13,7 @@ set -euo pipefail
 # libFuzzer runtime, tests/fuzz).
 packages=(
   build-essential cmake ninja-build ccache pkg-config git
-  libpcl-dev libeigen3-dev libboost-dev
+  libpcl-dev libeigen3-dev libboost-dev libboost-program-options-dev
   libgrpc++-dev libabsl-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
   libspdlog-dev libtomlplusplus-dev libsqlite3-dev
   libgtest-dev libgmock-dev

@@ -1,9 +1,9 @@
 # semmapd. config: defaults + TOML file + flags (no gRPC here, unit-tested on its own).
-add_library(semmap_server_config config.cpp utf8.cpp)
+add_library(semmap_server_config config.cpp flags.cpp utf8.cpp)
 target_include_directories(semmap_server_config PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(semmap_server_config
   PUBLIC semmap::core
-  PRIVATE tomlplusplus::tomlplusplus semmap_warnings)
+  PRIVATE tomlplusplus::tomlplusplus Boost::program_options semmap_warnings)
 
 # The dashboard (clients/web), built into semmapd so that it serves it with no
 # files beside the binary.

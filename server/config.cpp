@@ -23,6 +23,7 @@
 #include <system_error>
 #include <utility>
 
+#include "flags.h"
 #include "utf8.h"
 
 namespace semmap::server {
@@ -267,13 +268,26 @@ void visitLikelihood(Likelihood& l, const std::string& name_prefix, const std::s
   param("max_probability", l.max_probability, "existence is capped here, so that a gone object is dropped in time");
 }
 
-template <typename Config, typename Visit>  // Config: [const] ServerConfig
-void visitParams(Config& c, Visit&& visit) {
-  std::string table;
-  const auto param = [&](const char* key, auto& field, std::string_view description) {
-    visit(ParamSite{table + "." + key, table, key}, field, description);
-  };
-  table = "server";
+// Rows of the parameter table: param(key, field, description) names a
+// parameter of the current section.
+template <typename Visit>
+class ParamRows {
+ public:
+  explicit ParamRows(Visit& visit) : visit_(visit) {}
+  void section(std::string table) { table_ = std::move(table); }
+  template <typename Field>
+  void operator()(const char* key, Field& field, std::string_view description) {
+    visit_(ParamSite{table_ + "." + key, table_, key}, field, description);
+  }
+
+ private:
+  Visit& visit_;
+  std::string table_;
+};
+
+template <typename Config, typename Rows>  // Config: [const] ServerConfig
+void visitServerParams(Config& c, Rows& param) {
+  param.section("server");
   param("grpc_address", c.grpc_address, "gRPC listen address HOST:PORT ([::]:PORT for IPv6; port 0 picks a free one)");
   param("log_level", c.log_level, "trace, debug, info, warn, error or off");
   param("max_message_bytes", c.max_message_bytes, "largest gRPC message received or sent, bytes");
@@ -304,26 +318,28 @@ void visitParams(Config& c, Visit&& visit) {
   param("max_robots_per_map", c.max_robots_per_map,
         "most robots a map keeps counters for; a frame from one more is RESOURCE_EXHAUSTED");
 
-  table = "query_limits";
+  param.section("query_limits");
   param("max_labels", c.query_limits.max_labels, "most query terms (labels) in one filter");
   param("max_ids", c.query_limits.max_ids, "most object ids in one filter");
   param("max_region_vertices", c.query_limits.max_region_vertices, "most vertices of a query's region polygon");
   param("max_term_length", c.query_limits.max_term_length, "longest label or robot id in a query, bytes");
 
-  table = "auth";
+  param.section("auth");
   param("allow_insecure_remote", c.auth.allow_insecure_remote,
         "serve non-loopback addresses without [auth.tokens] or tls.client_ca_file (anyone who can connect may read "
         "and change maps)");
 
-  table = "tls";
+  param.section("tls");
   param("cert_file", c.tls.cert_file,
         "PEM certificate chain (leaf first) that both APIs serve over TLS; \"\" = plaintext");
   param("key_file", c.tls.key_file, "PEM private key of tls.cert_file (unencrypted; keep it readable by semmapd only)");
   param("client_ca_file", c.tls.client_ca_file,
         "PEM CA certificates; set: every client must present a certificate they signed (mutual TLS)");
+}
 
-  auto& m = c.mapper;
-  table = "mapper.limits";
+template <typename Mapper, typename Rows>  // Mapper: [const] MapperConfig
+void visitFrameParams(Mapper& m, Rows& param) {
+  param.section("mapper.limits");
   param("max_image_side", m.limits.max_image_side, "largest image width or height accepted, pixels");
   param("rigid_tolerance", m.limits.rigid_tolerance, "largest entry of |R^T R - I| accepted in a camera pose");
   param("max_camera_distance_m", m.limits.max_camera_distance_m,
@@ -331,12 +347,12 @@ void visitParams(Config& c, Visit&& visit) {
   param("max_detections", m.limits.max_detections, "most detections accepted per frame");
   param("max_label_length", m.limits.max_label_length, "longest detection label (and robot id) accepted, bytes");
 
-  table = "mapper.preprocess";
+  param.section("mapper.preprocess");
   param("min_range_m", m.preprocess.min_range_m, "depth measurements closer than this are dropped, m");
   param("max_range_m", m.preprocess.max_range_m, "depth measurements farther than this are dropped, m");
   param("voxel_leaf_m", m.preprocess.voxel_leaf_m, "voxel grid leaf size, m");
   auto& planes = m.preprocess.planes;
-  table = "mapper.preprocess.planes";
+  param.section("mapper.preprocess.planes");
   param("distance_threshold_m", planes.distance_threshold_m, "RANSAC inlier band around a plane, m");
   param("max_iterations", planes.max_iterations, "RANSAC draws per plane");
   param("axis_tolerance_deg", planes.axis_tolerance_deg, "how far a plane may tilt from horizontal or vertical, deg");
@@ -353,19 +369,19 @@ void visitParams(Config& c, Visit&& visit) {
   param("min_piece_points", planes.min_piece_points, "voxels a further piece needs to go with its plane");
   param("min_piece_width_m", planes.min_piece_width_m, "narrow side a further piece needs to go with its plane, m");
   param("min_piece_fill", planes.min_piece_fill, "share of its outline a piece's voxels must fill, 0..1");
-  table = "mapper.preprocess.outliers";
+  param.section("mapper.preprocess.outliers");
   param("enabled", m.preprocess.outliers.enabled, "remove statistical outliers");
   param("mean_k", m.preprocess.outliers.mean_k, "neighbours per point in the outlier statistics");
   param("stddev_mul", m.preprocess.outliers.stddev_mul, "outliers lie beyond mean + this many standard deviations");
   param("statistic_cell_m", m.preprocess.outliers.statistic_cell_m,
         "the points of one cell of this edge share its first point's outlier statistic, m (0 = each its own, as PCL)");
 
-  table = "mapper.clustering";
+  param.section("mapper.clustering");
   param("tolerance_m", m.clustering.tolerance_m, "largest gap between points of one cluster, m");
   param("min_points", m.clustering.min_points, "smallest cluster kept, points");
   param("max_points", m.clustering.max_points, "largest cluster kept, points");
 
-  table = "mapper.assignment";
+  param.section("mapper.assignment");
   param("min_inside_fraction", m.assignment.min_inside_fraction,
         "share of a cluster's points inside a box for the cluster to be preferred, 0..1");
   param("min_observation_points", m.assignment.min_observation_points, "in-box points an observation needs");
@@ -375,19 +391,22 @@ void visitParams(Config& c, Visit&& visit) {
         "a cluster spanning this share of the box makes those far behind it background, 0..1");
   param("background_gap_m", m.assignment.background_gap_m,
         "clusters this far behind a front cluster that spans the box are background, m");
+}
 
-  table = "mapper.association";
+template <typename Mapper, typename Rows>
+void visitObjectParams(Mapper& m, Rows& param) {
+  param.section("mapper.association");
   param("merge_voxel_leaf_m", m.association.merge_voxel_leaf_m, "voxel leaf size of merged object clouds, m");
   param("min_merge_cover", m.association.min_merge_cover,
         "another overlapping object merges into the best match only when the observation covers this share of it");
 
-  table = "mapper.flat_objects";
+  param.section("mapper.flat_objects");
   param("enabled", m.flat_objects.enabled,
         "a detection without points of its own gets its box's rays on a mapped table top (books, magazines)");
   param("min_plane_fraction", m.flat_objects.min_plane_fraction,
         "share of those plane samples whose depth must agree with the plane (nothing stands in the box), 0..1");
 
-  table = "mapper.walls";
+  param.section("mapper.walls");
   param("enabled", m.walls.enabled,
         "remember the walls earlier frames removed and take their band out of later observations");
   param("seen_through_frames", m.walls.seen_through_frames,
@@ -396,35 +415,43 @@ void visitParams(Config& c, Visit&& visit) {
         "depth this far beyond a remembered wall sees through it, m");
   param("max_walls", m.walls.max_walls, "walls remembered per map at most; the one found longest ago goes first");
 
-  table = "mapper.evidence";
+  param.section("mapper.evidence");
   param("min_observation_fraction", m.evidence.min_observation_fraction,
         "observations a voxel needs, as a share of those of the object's best-observed voxel, 0..1");
   param("min_support_ratio", m.evidence.min_support_ratio,
         "observations / (observations + contradictions) a voxel needs, 0..1");
   param("surface_tolerance_m", m.evidence.surface_tolerance_m, "a measured depth this close to a voxel sees it, m");
 
-  table = "mapper.refinement";
+  param.section("mapper.refinement");
   param("enabled", m.refinement.enabled, "re-cluster objects merged too often, undoing wrong merges");
   param("max_merges", m.refinement.max_merges, "merges after which an object is re-clustered (paper: K = 5)");
-  table = "mapper.refinement.clustering";
+  param.section("mapper.refinement.clustering");
   param("tolerance_m", m.refinement.clustering.tolerance_m, "largest gap between points of one part, m");
   param("min_points", m.refinement.clustering.min_points, "smallest part kept, points");
   param("max_points", m.refinement.clustering.max_points, "largest part kept, points");
+}
 
+template <typename Config, typename Visit>  // Config: [const] ServerConfig
+void visitParams(Config& c, Visit&& visit) {
+  ParamRows param(visit);
+  visitServerParams(c, param);
+  auto& m = c.mapper;
+  visitFrameParams(m, param);
+  visitObjectParams(m, param);
   visitLikelihood(m.existence.defaults, "mapper.existence.", "mapper.existence", visit);
   for (auto& [label, likelihood] : m.existence.per_class) {
     visitLikelihood(likelihood, std::string(kPerClassPrefix) + label + ".",
                     std::string(kPerClassPrefix) + tomlKey(label), visit);
   }
 
-  table = "mapper.visibility";
+  param.section("mapper.visibility");
   param("occlusion_margin_m", m.visibility.occlusion_margin_m,
         "a point is hidden where the measured depth is closer by more than this, m");
   param("min_visible_fraction", m.visibility.min_visible_fraction,
         "share of an object's points in view for a missing detection to count as a miss, 0..1");
   param("max_samples", m.visibility.max_samples, "points tested per object");
 
-  table = "on";
+  param.section("on");
   param("min_footprint_inside", c.on.min_footprint_inside, "share of A's footprint inside B's for \"A on B\", 0..1");
   param("max_gap_m", c.on.max_gap_m, "largest gap between A's bottom and B's top for \"A on B\", m");
 }
@@ -469,23 +496,8 @@ bool isSection(std::string_view name) {
   return false;
 }
 
-std::size_t editDistance(std::string_view a, std::string_view b) {
-  std::vector<std::size_t> row(b.size() + 1);
-  for (std::size_t j = 0; j <= b.size(); ++j) row[j] = j;
-  for (std::size_t i = 1; i <= a.size(); ++i) {
-    std::size_t diagonal = row[0];
-    row[0] = i;
-    for (std::size_t j = 1; j <= b.size(); ++j) {
-      const std::size_t above = row[j];
-      row[j] = std::min({row[j] + 1, row[j - 1] + 1, diagonal + (a[i - 1] == b[j - 1] ? 0 : 1)});
-      diagonal = above;
-    }
-  }
-  return row[b.size()];
-}
-
-// The parameter a mistyped name probably meant: the one it is the last part of
-// (with '-' for '_', as in --queue-capacity), else the closest within a few edits.
+// The parameter a mistyped name probably meant (flags::closestWord), the
+// class's overrides among the candidates for a per-class name.
 std::optional<std::string> closestName(std::string_view name) {
   std::vector<std::string> candidates = fixedNames();
   if (const auto per_class = splitPerClass(name)) {
@@ -493,21 +505,7 @@ std::optional<std::string> closestName(std::string_view name) {
     visitLikelihood(probe, std::string(kPerClassPrefix) + per_class->first + ".", "",
                     [&](const ParamSite& site, auto&, std::string_view) { candidates.push_back(site.name); });
   }
-  std::string underscored(name);
-  std::replace(underscored.begin(), underscored.end(), '-', '_');
-  for (const std::string& c : candidates) {
-    if (c.ends_with("." + underscored)) return c;
-  }
-  std::optional<std::string> best;
-  std::size_t best_distance = kMaxSuggestionDistance + 1;
-  for (const std::string& c : candidates) {
-    const std::size_t d = editDistance(underscored, c);
-    if (d < best_distance) {
-      best_distance = d;
-      best = c;
-    }
-  }
-  return best;
+  return flags::closestWord(name, candidates, kMaxSuggestionDistance);
 }
 
 // The existing override for `label` (labels compare after normalization), or
@@ -1073,6 +1071,63 @@ Status applyToml(const std::string& toml_text, const std::string& source_name, S
   return Status::Ok();
 }
 
+namespace {
+
+// The flags semmapd knows: every parameter, the per-class overrides that argv
+// names (their classes are the user's), the short forms, --config and --print-config.
+flags::FlagSpec semmapdFlags(int argc, const char* const* argv) {
+  flags::FlagSpec spec;
+  spec.valued = {"--config", "--grpc", "--log-level", "--db", "--http"};
+  for (const std::string& name : fixedNames()) spec.valued.push_back("--" + name);
+  for (int i = 1; i < argc; ++i) {
+    const std::string_view arg = argv[i];
+    if (!arg.starts_with("--")) continue;
+    const std::string flag(arg.substr(0, arg.find('=')));
+    const std::string name = flag.substr(2);
+    if (splitPerClass(name) && isParamName(name) &&
+        std::find(spec.valued.begin(), spec.valued.end(), flag) == spec.valued.end()) {
+      spec.valued.push_back(flag);
+    }
+  }
+  spec.switches = {"--print-config"};
+  return spec;
+}
+
+std::optional<std::string> semmapdUnknownFlag(const std::string& flag) {
+  const std::string name = flag.substr(std::min(flag.find_first_not_of('-'), flag.size()));
+  if (name == kLabelsTable || name.starts_with(std::string(kLabelsTable) + ".")) {
+    return std::string("the label policy is set in the config file only ([labels]; ") + kSeeHelp + ")";
+  }
+  if (name == kTokensTable || name.starts_with(std::string(kTokensTable) + ".")) {
+    return std::string(
+               "tokens are set in the config file only ([auth.tokens], so that they do not show in the "
+               "process list; ") +
+           kSeeHelp + ")";
+  }
+  if (std::optional<std::string> removed = removedKeyHint(name)) return removed;
+  const std::optional<std::string> meant = closestName(name);
+  return "unknown flag (" + (meant ? "did you mean --" + *meant + "? " : std::string()) + kSeeHelp + ")";
+}
+
+// The settings of the file, then of the flags in order, into `config`.
+Status applySources(const std::optional<std::string>& config_path, std::vector<FlagSetting> settings,
+                    ServerConfig& config) {
+  if (config_path) {
+    auto text = readFile(*config_path);
+    if (!text.ok()) return text.status();
+    SEMMAP_RETURN_IF_ERROR(applyToml(*text, *config_path, config));
+  }
+  std::stable_sort(settings.begin(), settings.end(),
+                   [](const FlagSetting& a, const FlagSetting& b) { return appliedBefore(a.name, b.name); });
+  for (const FlagSetting& s : settings) {
+    const SetOutcome outcome = setParam(config, s.name, std::string_view(s.value));
+    if (outcome.problem) return Status::InvalidArgument(s.flag + ": " + *outcome.problem);
+  }
+  return Status::Ok();
+}
+
+}  // namespace
+
 StatusOr<CommandLine> parseCommandLine(int argc, const char* const* argv) {
   CommandLine out;
   for (int i = 1; i < argc; ++i) {
@@ -1082,65 +1137,26 @@ StatusOr<CommandLine> parseCommandLine(int argc, const char* const* argv) {
   }
   if (out.show_help || out.show_version) return out;
 
+  auto parsed = flags::parseFlags(argc, argv, 1, semmapdFlags(argc, argv), {kSeeHelp, semmapdUnknownFlag});
+  if (!parsed.ok()) return parsed.status();
+  if (!parsed->positional.empty()) {
+    return Status::InvalidArgument("unexpected argument " + tomlString(parsed->positional.front()) +
+                                   ": semmapd takes only flags (" + kSeeHelp + ")");
+  }
   std::optional<std::string> config_path;
   std::vector<FlagSetting> settings;
-  for (int i = 1; i < argc; ++i) {
-    const std::string arg = argv[i];
-    if (!arg.starts_with("--") || arg.size() == 2) {
-      if (arg.starts_with("-")) return Status::InvalidArgument(arg + ": unknown flag (" + kSeeHelp + ")");
-      return Status::InvalidArgument("unexpected argument " + tomlString(arg) + ": semmapd takes only flags (" +
-                                     kSeeHelp + ")");
-    }
-    const std::size_t equals = arg.find('=');
-    const std::string name = arg.substr(2, equals == std::string::npos ? std::string::npos : equals - 2);
-    const std::string flag = "--" + name;
+  for (const flags::ParsedFlag& f : parsed->flags) {
+    const std::string name = f.flag.substr(2);
     if (name == "print-config") {
-      if (equals != std::string::npos) return Status::InvalidArgument(flag + ": takes no value");
       out.print_config = true;
-      continue;
-    }
-    if (name == kLabelsTable || name.starts_with(std::string(kLabelsTable) + ".")) {
-      return Status::InvalidArgument(flag + ": the label policy is set in the config file only ([labels]; " + kSeeHelp +
-                                     ")");
-    }
-    if (name == kTokensTable || name.starts_with(std::string(kTokensTable) + ".")) {
-      return Status::InvalidArgument(flag + ": tokens are set in the config file only ([auth.tokens], so that they do "
-                                            "not show in the process list; " + kSeeHelp + ")");
-    }
-    const std::optional<std::string> target = shortFlagTarget(name);
-    if (name != "config" && !target && !isParamName(name)) {
-      if (const auto removed = removedKeyHint(name)) return Status::InvalidArgument(flag + ": " + *removed);
-      const auto meant = closestName(name);
-      return Status::InvalidArgument(flag + ": unknown flag (" + (meant ? "did you mean --" + *meant + "? " : "") +
-                                     kSeeHelp + ")");
-    }
-    std::string value;
-    if (equals != std::string::npos) {
-      value = arg.substr(equals + 1);
-    } else if (i + 1 < argc) {
-      value = argv[++i];
-    } else {
-      return Status::InvalidArgument(flag + ": missing value (" + flag + "=VALUE or " + flag + " VALUE)");
-    }
-    if (name == "config") {
+    } else if (name == "config") {
       if (config_path) return Status::InvalidArgument("--config: given more than once; merge the files into one");
-      config_path = std::move(value);
+      config_path = f.value;
     } else {
-      settings.push_back({flag, target.value_or(name), std::move(value)});
+      settings.push_back({f.flag, shortFlagTarget(name).value_or(name), f.value});
     }
   }
-
-  if (config_path) {
-    auto text = readFile(*config_path);
-    if (!text.ok()) return text.status();
-    SEMMAP_RETURN_IF_ERROR(applyToml(*text, *config_path, out.config));
-  }
-  std::stable_sort(settings.begin(), settings.end(),
-                   [](const FlagSetting& a, const FlagSetting& b) { return appliedBefore(a.name, b.name); });
-  for (const FlagSetting& s : settings) {
-    const SetOutcome outcome = setParam(out.config, s.name, std::string_view(s.value));
-    if (outcome.problem) return Status::InvalidArgument(s.flag + ": " + *outcome.problem);
-  }
+  SEMMAP_RETURN_IF_ERROR(applySources(config_path, std::move(settings), out.config));
   SEMMAP_RETURN_IF_ERROR(out.config.validate());
   return out;
 }

@@ -3,6 +3,8 @@
 #include <cmath>
 #include <iostream>
 
+#include "flags.h"
+
 namespace semmap::tools {
 
 std::string Args::get(const std::string& name, const std::string& fallback) const {
@@ -12,31 +14,16 @@ std::string Args::get(const std::string& name, const std::string& fallback) cons
 
 StatusOr<Args> parseArgs(int argc, char** argv, int first, const std::set<std::string>& valued,
                          const std::set<std::string>& known_flags) {
+  const flags::FlagSpec spec{{valued.begin(), valued.end()}, {known_flags.begin(), known_flags.end()}};
+  auto parsed = flags::parseFlags(argc, argv, first, spec, {"see semmapctl --help", nullptr});
+  if (!parsed.ok()) return parsed.status();
   Args a;
-  for (int i = first; i < argc; ++i) {
-    std::string arg = argv[i];
-    const bool is_option = arg.size() > 1 && arg[0] == '-' && !(arg[1] >= '0' && arg[1] <= '9') && arg[1] != '.';
-    if (!is_option) {
-      a.positional.push_back(arg);
-      continue;
-    }
-    std::string value;
-    bool inline_value = false;
-    if (const auto eq = arg.find('='); eq != std::string::npos) {
-      value = arg.substr(eq + 1);
-      arg = arg.substr(0, eq);
-      inline_value = true;
-    }
-    if (valued.count(arg)) {
-      if (!inline_value) {
-        if (i + 1 >= argc) return Status::InvalidArgument(arg + " needs a value");
-        value = argv[++i];
-      }
-      a.options[arg] = value;
-    } else if (known_flags.count(arg) && !inline_value) {
-      a.flags.insert(arg);
+  a.positional = std::move(parsed->positional);
+  for (flags::ParsedFlag& f : parsed->flags) {
+    if (valued.count(f.flag)) {
+      a.options[f.flag] = std::move(f.value);
     } else {
-      return Status::InvalidArgument("unknown option " + arg);
+      a.flags.insert(f.flag);
     }
   }
   return a;

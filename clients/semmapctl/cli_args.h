@@ -20,7 +20,8 @@ struct Args {
 };
 
 // `valued` lists the options that take a value (`--name value` or
-// `--name=value`); anything else starting with "-" must be a known flag.
+// `--name=value`); anything else starting with "-" must be a known flag
+// (Boost.Program_options, with semmapd's messages: server/flags.h).
 StatusOr<Args> parseArgs(int argc, char** argv, int first, const std::set<std::string>& valued,
                          const std::set<std::string>& known_flags);
 

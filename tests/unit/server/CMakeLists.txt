@@ -1,6 +1,8 @@
-add_executable(semmap_test_config test_config.cpp)
-target_link_libraries(semmap_test_config PRIVATE semmap_server_config GTest::gtest_main GTest::gmock semmap_warnings)
-gtest_discover_tests(semmap_test_config DISCOVERY_TIMEOUT 60)
+foreach(name config flags)
+  add_executable(semmap_test_${name} test_${name}.cpp)
+  target_link_libraries(semmap_test_${name} PRIVATE semmap_server_config GTest::gtest_main GTest::gmock semmap_warnings)
+  gtest_discover_tests(semmap_test_${name} DISCOVERY_TIMEOUT 60)
+endforeach()
 
 foreach(name event_log live_map auth http_routes)
   add_executable(semmap_test_${name} test_${name}.cpp)
