@@ -488,108 +488,140 @@ Cloud voxelCentroids(std::span<const Eigen::Vector3f> points, double leaf_m) {
   return voxels.centroids();
 }
 
-std::vector<std::vector<int>> euclideanClusters(std::span<const Eigen::Vector3f> points, std::span<const int> ids,
-                                                double tolerance_m, int min_points, int max_points) {
-  std::vector<std::vector<int>> out;
-  if (ids.empty()) return out;
-  // Cells of edge = tolerance: every neighbour of a point is in its own or
-  // one of the 26 adjacent cells.
-  const CellIndex index(points, ids, static_cast<float>(tolerance_m));
-  // kd-tree radius search (FLANN) counts neighbours strictly inside the radius.
-  const float tolerance2 = static_cast<float>(tolerance_m * tolerance_m);
-  std::vector<std::uint32_t> parent(index.memberCount());
-  std::iota(parent.begin(), parent.end(), 0u);
-  auto root = [&](std::uint32_t i) {
-    while (parent[i] != i) i = parent[i] = parent[parent[i]];
+namespace {
+
+// Components of the "nearer than the tolerance" graph over a CellIndex of
+// edge = tolerance (every neighbour of a point is in its own or one of the
+// 26 adjacent cells), as a union-find over index positions.
+class ComponentLinker {
+ public:
+  ComponentLinker(const CellIndex& index, double tolerance_m)
+      // kd-tree radius search (FLANN) counts neighbours strictly inside the radius.
+      : index_(index),
+        tolerance2_(static_cast<float>(tolerance_m * tolerance_m)),
+        parent_(index.memberCount()),
+        whole_(index.cellCount(), 0) {
+    std::iota(parent_.begin(), parent_.end(), 0u);
+  }
+
+  // First every cell's own links, so that the second pass finds most cells
+  // whole (a cell of edge = tolerance on a surface usually is): two whole
+  // cells then need one root comparison, and a link only when they are
+  // still apart.
+  void linkAll() {
+    for (std::size_t s = 0; s < index_.cellCount(); ++s) linkPairs(s, s);
+    for (std::size_t s = 0; s < index_.cellCount(); ++s) {
+      const Cell& c = index_.cell(s);
+      for (const ForwardRun& run : kForwardRuns) {
+        const auto [run_begin, run_end] = index_.rowSlots(offset(c, run.dx, run.dy, run.dz), run.cells);
+        for (std::uint32_t t = run_begin; t < run_end; ++t) linkCells(s, t);
+      }
+    }
+  }
+
+  std::uint32_t root(std::uint32_t i) {
+    while (parent_[i] != i) i = parent_[i] = parent_[parent_[i]];
     return i;
-  };
-  auto join = [&](std::uint32_t a, std::uint32_t b) {
+  }
+
+ private:
+  bool near(std::uint32_t a, std::uint32_t b) const {
+    return (index_.pointAt(a) - index_.pointAt(b)).squaredNorm() < tolerance2_;
+  }
+  void join(std::uint32_t a, std::uint32_t b) {
     a = root(a);
     b = root(b);
-    if (a != b) parent[std::max(a, b)] = std::min(a, b);
-  };
-  auto near = [&](std::uint32_t a, std::uint32_t b) {
-    return (index.pointAt(a) - index.pointAt(b)).squaredNorm() < tolerance2;
-  };
+    if (a != b) parent_[std::max(a, b)] = std::min(a, b);
+  }
+
+  // Only links between different components change the result: a cell that
+  // is one component needs one link per component of the other.
+  void linkCells(std::size_t s, std::size_t t) {
+    const bool s_whole = isWhole(s), t_whole = isWhole(t);
+    if (s_whole && t_whole && root(index_.begin(s)) == root(index_.begin(t))) return;  // one component already
+    if (s_whole) {
+      linkToWhole(s, t);
+    } else if (t_whole) {
+      linkToWhole(t, s);
+    } else {
+      linkPairs(s, t);
+    }
+  }
+
+  // Every near pair of a point of cell s and one of cell t (each pair once when s == t).
+  void linkPairs(std::size_t s, std::size_t t) {
+    for (std::uint32_t a = index_.begin(s); a < index_.end(s); ++a) {
+      for (std::uint32_t b = s == t ? a + 1 : index_.begin(t); b < index_.end(t); ++b) {
+        if (near(a, b)) join(a, b);
+      }
+    }
+  }
+
   // Whether all of a cell's points are in one component (so far): then a
   // neighbouring cell needs only its first link to it, and none once it is
   // in that component too. Components only ever merge, so a true stays true.
-  std::vector<std::uint8_t> whole(index.cellCount(), 0);
-  auto isWhole = [&](std::size_t cell) {
-    if (whole[cell]) return true;
-    const std::uint32_t r = root(index.begin(cell));
-    for (std::uint32_t a = index.begin(cell) + 1; a < index.end(cell); ++a) {
+  bool isWhole(std::size_t cell) {
+    if (whole_[cell]) return true;
+    const std::uint32_t r = root(index_.begin(cell));
+    for (std::uint32_t a = index_.begin(cell) + 1; a < index_.end(cell); ++a) {
       if (root(a) != r) return false;
     }
-    whole[cell] = 1;
+    whole_[cell] = 1;
     return true;
-  };
+  }
+
   // Links every point of `other` to the component of the whole cell `cell`
-  // if any point of it is near: the first near point settles it.
-  // (The cell's root is looked up once and kept through its joins.)
-  auto linkToWhole = [&](std::size_t cell, std::size_t other) {
-    std::uint32_t cell_root = root(index.begin(cell));
-    for (std::uint32_t b = index.begin(other); b < index.end(other); ++b) {
+  // if any point of it is near: the first near point settles it. (The
+  // cell's root is looked up once and kept through its joins.)
+  void linkToWhole(std::size_t cell, std::size_t other) {
+    std::uint32_t cell_root = root(index_.begin(cell));
+    for (std::uint32_t b = index_.begin(other); b < index_.end(other); ++b) {
       const std::uint32_t b_root = root(b);
       if (b_root == cell_root) continue;
-      for (std::uint32_t a = index.begin(cell); a < index.end(cell); ++a) {
+      for (std::uint32_t a = index_.begin(cell); a < index_.end(cell); ++a) {
         if (near(a, b)) {
-          parent[std::max(b_root, cell_root)] = std::min(b_root, cell_root);
+          parent_[std::max(b_root, cell_root)] = std::min(b_root, cell_root);
           cell_root = std::min(b_root, cell_root);
           break;
         }
       }
     }
-  };
-  // First every cell's own links, so that the second pass finds most cells
-  // whole (a cell of edge = tolerance on a surface usually is): two whole
-  // cells then need one root comparison, and a link only when they are
-  // still apart.
-  for (std::size_t s = 0; s < index.cellCount(); ++s) {
-    for (std::uint32_t a = index.begin(s); a < index.end(s); ++a) {
-      for (std::uint32_t b = a + 1; b < index.end(s); ++b) {
-        if (near(a, b)) join(a, b);
-      }
-    }
   }
-  for (std::size_t s = 0; s < index.cellCount(); ++s) {
-    const std::uint32_t b0 = index.begin(s), e0 = index.end(s);
-    const Cell& c = index.cell(s);
-    for (const ForwardRun& run : kForwardRuns) {
-      const auto [run_begin, run_end] = index.rowSlots(offset(c, run.dx, run.dy, run.dz), run.cells);
-      for (std::uint32_t t = run_begin; t < run_end; ++t) {
-        // Only links between different components change the result: a cell
-        // that is one component needs one link per component of the other.
-        const bool s_whole = isWhole(s), t_whole = isWhole(t);
-        if (s_whole && t_whole && root(b0) == root(index.begin(t))) continue;  // one component already
-        if (s_whole) {
-          linkToWhole(s, t);
-        } else if (t_whole) {
-          linkToWhole(t, s);
-        } else {
-          for (std::uint32_t a = b0; a < e0; ++a) {
-            for (std::uint32_t b = index.begin(t); b < index.end(t); ++b) {
-              if (near(a, b)) join(a, b);
-            }
-          }
-        }
-      }
-    }
-  }
-  // Group by root in the order of `ids`: ascending ids (as callers pass
-  // them) make ascending groups without sorting each.
-  std::vector<int> group_of(parent.size(), -1);
+
+  const CellIndex& index_;
+  const float tolerance2_;
+  std::vector<std::uint32_t> parent_;
+  std::vector<std::uint8_t> whole_;
+};
+
+// The components as groups of ids, in the order of `ids`: ascending ids (as
+// callers pass them) make ascending groups without sorting each.
+std::vector<std::vector<int>> groupsByComponent(const CellIndex& index, ComponentLinker& components,
+                                                std::span<const int> ids) {
+  std::vector<int> group_of(index.memberCount(), -1);
   std::vector<std::vector<int>> groups;
   for (std::size_t n = 0; n < ids.size(); ++n) {
-    const std::uint32_t r = root(index.positionOf(n));
+    const std::uint32_t r = components.root(index.positionOf(n));
     if (group_of[r] < 0) {
       group_of[r] = static_cast<int>(groups.size());
       groups.emplace_back();
     }
     groups[static_cast<std::size_t>(group_of[r])].push_back(ids[n]);
   }
+  return groups;
+}
+
+}  // namespace
+
+std::vector<std::vector<int>> euclideanClusters(std::span<const Eigen::Vector3f> points, std::span<const int> ids,
+                                                double tolerance_m, int min_points, int max_points) {
+  std::vector<std::vector<int>> out;
+  if (ids.empty()) return out;
+  const CellIndex index(points, ids, static_cast<float>(tolerance_m));
+  ComponentLinker components(index, tolerance_m);
+  components.linkAll();
   const bool ascending = std::is_sorted(ids.begin(), ids.end());
-  for (auto& g : groups) {
+  for (auto& g : groupsByComponent(index, components, ids)) {
     const int size = static_cast<int>(g.size());
     if (size < min_points || size > max_points) continue;
     if (!ascending) std::sort(g.begin(), g.end());
@@ -602,62 +634,125 @@ std::vector<std::vector<int>> euclideanClusters(std::span<const Eigen::Vector3f>
   return out;
 }
 
-std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> points, std::span<const int> query_ids,
-                                          int k, double typical_kth_distance_m) {
-  std::vector<float> out(query_ids.size(), 0.0f);
-  if (query_ids.empty() || static_cast<int>(points.size()) <= k) return out;
-  std::vector<int> all(points.size());
-  std::iota(all.begin(), all.end(), 0);
-  // Cells of half the typical k-th neighbour distance and blocks of 5^3
-  // cells around a query's cell: the block reaches at least that distance
-  // in every direction (so it usually settles at once) while holding far
-  // fewer points than 3^3 cells of the full distance would.
-  constexpr int kBaseRadius = 2;
-  const CellIndex index(points, all, static_cast<float>(typical_kth_distance_m / kBaseRadius));
-  const double cell = index.cellSize();
-  // The query's position in `out` by point id (-1: not a query).
-  std::vector<int> query_of(points.size(), -1);
-  for (std::size_t q = 0; q < query_ids.size(); ++q) query_of[static_cast<std::size_t>(query_ids[q])] = static_cast<int>(q);
-  const int span_cells =
-      std::max({index.maxCell().x - index.minCell().x, index.maxCell().y - index.minCell().y,
-                index.maxCell().z - index.minCell().z});
+namespace {
+
+// The k nearest others of query points among all points of a CellIndex
+// whose cells are half the typical k-th neighbour distance: the block of
+// (2 kBaseRadius + 1)^3 cells around a query's cell reaches at least that
+// distance in every direction (so it usually settles at once) while holding
+// far fewer points than 3^3 cells of the full distance would.
+class NeighbourSearch {
+ public:
+  static constexpr int kBaseRadius = 2;
+
+  NeighbourSearch(const CellIndex& index, int k, double typical_kth_distance_m)
+      : index_(index),
+        cell_(index.cellSize()),
+        k_(k),
+        want_(static_cast<std::size_t>(k) + 1),
+        nearest_(want_),
+        guess2_(static_cast<float>(typical_kth_distance_m * typical_kth_distance_m)),
+        span_cells_(std::max({index.maxCell().x - index.minCell().x, index.maxCell().y - index.minCell().y,
+                              index.maxCell().z - index.minCell().z})) {}
+
+  // The base block is shared by every query of a cell: its rows' ranges of
+  // positions are found once per cell (at most (2 r + 1)^2 rows), and each
+  // query reads the rows' coordinates in place.
+  void startCell(std::size_t s) {
+    cell_of_rows_ = index_.cell(s);
+    row_count_ = 0;
+    for (int dz = -kBaseRadius; dz <= kBaseRadius; ++dz) {
+      for (int dy = -kBaseRadius; dy <= kBaseRadius; ++dy) {
+        const auto row = index_.rowPositions(offset(cell_of_rows_, -kBaseRadius, dy, dz), 2 * kBaseRadius + 1);
+        if (row.first < row.second) rows_[row_count_++] = row;
+      }
+    }
+  }
+
+  // The mean distance from the point at position a of the started cell to its k nearest others.
+  float meanDistance(std::uint32_t a) {
+    const Eigen::Vector3f p = index_.pointAt(a);
+    nearest_.start(guess2_);
+    for (std::size_t i = 0; i < row_count_; ++i) {
+      const auto [row_begin, row_end] = rows_[i];
+      nearest_.append(p, index_.xs() + row_begin, index_.ys() + row_begin, index_.zs() + row_begin,
+                      row_end - row_begin);
+    }
+    nearest_.count();
+    widenUntilSettled(p, cell_of_rows_);
+    return static_cast<float>(nearest_.sumOfNearestDistances() / k_);
+  }
+
+ private:
+  static constexpr double kInfinity = std::numeric_limits<double>::infinity();
+
+  // Sometimes (sparse surroundings, a point near its block's side) the block
+  // is too small: widen it shell by shell until the result is exact. Far
+  // from everything (an outlier, a hint far too small), a block of more
+  // cells than there are points costs more than taking every point: then all
+  // are candidates, as if the block covered all.
+  void widenUntilSettled(const Eigen::Vector3f& p, const Cell& c) {
+    for (int r = kBaseRadius; !settled(p, c, r);) {
+      const std::int64_t next_block_cells = std::int64_t{2 * r + 3} * (2 * r + 3) * (2 * r + 3);
+      if (next_block_cells <= static_cast<std::int64_t>(index_.memberCount())) {
+        // The candidates' (k+1)-th nearest bounds the true one: when that
+        // bound lies inside the next block, the cells of the next shell
+        // farther than it hold none of the k + 1 nearest, and the block with
+        // the shell's other cells gives the exact result. (A tenth of the
+        // queries widen once; most need only the shell's cells on the side of
+        // the block p is near. The margin covers the rounding of a point's cell.)
+        const double bound = nearest_.size() >= want_ ? std::sqrt(static_cast<double>(guess2_)) : kInfinity;
+        if (bound <= clearance(p, c, r + 1)) {
+          addShell(p, c, ++r, bound + 1e-3 * cell_ + 1e-6 * (1.0 + p.cwiseAbs().maxCoeff()));
+          guess2_ = nearest_.rank();
+          return;
+        }
+        addShell(p, c, ++r, kInfinity);
+        continue;
+      }
+      nearest_.start(guess2_);
+      nearest_.append(p, index_.xs(), index_.ys(), index_.zs(), index_.memberCount());
+      nearest_.count();
+      r = std::max(r, span_cells_) + 1;
+    }
+  }
+
   // How far p is from the outside of the (2r+1)^3 block of cells around its
   // cell c: no point outside the block is nearer than that.
-  auto clearance = [&](const Eigen::Vector3f& p, const Cell& c, int r) {
-    const Eigen::Vector3d lo = Eigen::Vector3d(c.x - r, c.y - r, c.z - r) * cell;
-    const Eigen::Vector3d hi = Eigen::Vector3d(c.x + r + 1, c.y + r + 1, c.z + r + 1) * cell;
+  double clearance(const Eigen::Vector3f& p, const Cell& c, int r) const {
+    const Eigen::Vector3d lo = Eigen::Vector3d(c.x - r, c.y - r, c.z - r) * cell_;
+    const Eigen::Vector3d hi = Eigen::Vector3d(c.x + r + 1, c.y + r + 1, c.z + r + 1) * cell_;
     const Eigen::Vector3d q = p.cast<double>();
     return std::min((q - lo).minCoeff(), (hi - q).minCoeff());
-  };
-  // The k + 1 nearest include the query itself (distance 0), which PCL
-  // drops as its first result: their sum is that of the k others.
-  const std::size_t want = static_cast<std::size_t>(k) + 1;
-  constexpr double kInfinity = std::numeric_limits<double>::infinity();
-  NearestSelector nearest(want);
-  float guess2 = static_cast<float>(typical_kth_distance_m * typical_kth_distance_m);
-  // Whether the k + 1 nearest candidates are the k + 1 nearest of all
-  // points: the (k+1)-th is no farther than the block's clearance, or the
-  // block covers every occupied cell.
-  auto settled = [&](const Eigen::Vector3f& p, const Cell& c, int r) {
-    if (nearest.size() < want) return r > span_cells;
-    guess2 = nearest.rank();
-    return r > span_cells || std::sqrt(static_cast<double>(guess2)) <= clearance(p, c, r);
-  };
-  // Adds the points of the cells at Chebyshev distance exactly r from c
-  // (the shell that widens the block from radius r - 1 to r) that can lie
-  // within `reach` of p (every cell of it for an infinite reach).
-  auto addShell = [&](const Eigen::Vector3f& p, const Cell& c, int r, double reach) {
-    // The squared distance from v to cell i along an axis.
-    auto gap2 = [&](float v, std::int32_t i) {
-      const double low = i * cell;
-      const double g = std::max({0.0, low - v, v - (low + cell)});
-      return g * g;
-    };
+  }
+
+  // Whether the k + 1 nearest candidates (the query itself, at distance 0,
+  // among them: PCL drops it as its first result) are the k + 1 nearest of
+  // all points: the (k+1)-th is no farther than the block's clearance, or
+  // the block covers every occupied cell.
+  bool settled(const Eigen::Vector3f& p, const Cell& c, int r) {
+    if (nearest_.size() < want_) return r > span_cells_;
+    guess2_ = nearest_.rank();
+    return r > span_cells_ || std::sqrt(static_cast<double>(guess2_)) <= clearance(p, c, r);
+  }
+
+  // The squared distance from v to cell i along an axis.
+  double gap2(float v, std::int32_t i) const {
+    const double low = i * cell_;
+    const double g = std::max({0.0, low - v, v - (low + cell_)});
+    return g * g;
+  }
+
+  void addRow(const Eigen::Vector3f& p, const Cell& first, int cells) {
+    const auto [row_begin, row_end] = index_.rowPositions(first, cells);
+    nearest_.append(p, index_.xs() + row_begin, index_.ys() + row_begin, index_.zs() + row_begin, row_end - row_begin);
+  }
+
+  // Adds the points of the cells at Chebyshev distance exactly r from c (the
+  // shell that widens the block from radius r - 1 to r) that can lie within
+  // `reach` of p (every cell of it for an infinite reach).
+  void addShell(const Eigen::Vector3f& p, const Cell& c, int r, double reach) {
     const double reach2 = reach * reach;
-    auto addRow = [&](const Cell& first, int cells) {
-      const auto [row_begin, row_end] = index.rowPositions(first, cells);
-      nearest.append(p, index.xs() + row_begin, index.ys() + row_begin, index.zs() + row_begin, row_end - row_begin);
-    };
     for (int dz = -r; dz <= r; ++dz) {
       const double gap_z2 = gap2(p.z(), c.z + dz);
       for (int dy = -r; dy <= r; ++dy) {
@@ -667,73 +762,52 @@ std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> point
           int first = -r, last = r;
           while (first <= last && gap2(p.x(), c.x + first) > left2) ++first;
           while (last >= first && gap2(p.x(), c.x + last) > left2) --last;
-          if (first <= last) addRow(offset(c, first, dy, dz), last - first + 1);
+          if (first <= last) addRow(p, offset(c, first, dy, dz), last - first + 1);
         } else {  // inside: the row's two ends
-          if (gap2(p.x(), c.x - r) <= left2) addRow(offset(c, -r, dy, dz), 1);
-          if (gap2(p.x(), c.x + r) <= left2) addRow(offset(c, r, dy, dz), 1);
+          if (gap2(p.x(), c.x - r) <= left2) addRow(p, offset(c, -r, dy, dz), 1);
+          if (gap2(p.x(), c.x + r) <= left2) addRow(p, offset(c, r, dy, dz), 1);
         }
       }
     }
-    nearest.count();
-  };
+    nearest_.count();
+  }
 
-  // The base block is shared by every query of a cell: its rows' ranges of
-  // positions are found once per cell (at most (2 r + 1)^2 rows), and each
-  // query reads the rows' coordinates in place.
-  constexpr int kBaseRows = (2 * kBaseRadius + 1) * (2 * kBaseRadius + 1);
-  std::array<std::pair<std::uint32_t, std::uint32_t>, kBaseRows> rows;
+  static constexpr int kBaseRows = (2 * kBaseRadius + 1) * (2 * kBaseRadius + 1);
+
+  const CellIndex& index_;
+  const double cell_;
+  const int k_;
+  const std::size_t want_;
+  NearestSelector nearest_;
+  float guess2_;  // the previous query's (k+1)-th squared distance: where the next one's is expected
+  const int span_cells_;
+  Cell cell_of_rows_{};
+  std::array<std::pair<std::uint32_t, std::uint32_t>, kBaseRows> rows_{};
+  std::size_t row_count_ = 0;
+};
+
+}  // namespace
+
+std::vector<float> meanNeighbourDistances(std::span<const Eigen::Vector3f> points, std::span<const int> query_ids,
+                                          int k, double typical_kth_distance_m) {
+  std::vector<float> out(query_ids.size(), 0.0f);
+  if (query_ids.empty() || static_cast<int>(points.size()) <= k) return out;
+  std::vector<int> all(points.size());
+  std::iota(all.begin(), all.end(), 0);
+  const CellIndex index(points, all, static_cast<float>(typical_kth_distance_m / NeighbourSearch::kBaseRadius));
+  // The query's position in `out` by point id (-1: not a query).
+  std::vector<int> query_of(points.size(), -1);
+  for (std::size_t q = 0; q < query_ids.size(); ++q)
+    query_of[static_cast<std::size_t>(query_ids[q])] = static_cast<int>(q);
+  NeighbourSearch search(index, k, typical_kth_distance_m);
   for (std::size_t s = 0; s < index.cellCount(); ++s) {
     bool has_query = false;
     for (std::uint32_t a = index.begin(s); a < index.end(s) && !has_query; ++a) has_query = query_of[index.idAt(a)] >= 0;
     if (!has_query) continue;
-    const Cell& c = index.cell(s);
-    std::size_t row_count = 0;
-    for (int dz = -kBaseRadius; dz <= kBaseRadius; ++dz) {
-      for (int dy = -kBaseRadius; dy <= kBaseRadius; ++dy) {
-        const auto row = index.rowPositions(offset(c, -kBaseRadius, dy, dz), 2 * kBaseRadius + 1);
-        if (row.first < row.second) rows[row_count++] = row;
-      }
-    }
+    search.startCell(s);
     for (std::uint32_t a = index.begin(s); a < index.end(s); ++a) {
       const int q = query_of[index.idAt(a)];
-      if (q < 0) continue;
-      const Eigen::Vector3f p = index.pointAt(a);
-      nearest.start(guess2);
-      for (std::size_t i = 0; i < row_count; ++i) {
-        const auto [row_begin, row_end] = rows[i];
-        nearest.append(p, index.xs() + row_begin, index.ys() + row_begin, index.zs() + row_begin, row_end - row_begin);
-      }
-      nearest.count();
-      // Sometimes (sparse surroundings, a point near its block's side) the
-      // block is too small: widen it shell by shell until the result is
-      // exact. Far from everything (an outlier, a hint far too small), a
-      // block of more cells than there are points costs more than taking
-      // every point: then all are candidates, as if the block covered all.
-      for (int r = kBaseRadius; !settled(p, c, r);) {
-        const std::int64_t next_block_cells = std::int64_t{2 * r + 3} * (2 * r + 3) * (2 * r + 3);
-        if (next_block_cells <= static_cast<std::int64_t>(points.size())) {
-          // The candidates' (k+1)-th nearest bounds the true one: when that
-          // bound lies inside the next block, the cells of the next shell
-          // farther than it hold none of the k + 1 nearest, and the block
-          // with the shell's other cells gives the exact result. (A tenth of
-          // the queries widen once; most need only the shell's cells on the
-          // side of the block p is near. The margin covers the rounding of a
-          // point's cell.)
-          const double bound = nearest.size() >= want ? std::sqrt(static_cast<double>(guess2)) : kInfinity;
-          if (bound <= clearance(p, c, r + 1)) {
-            addShell(p, c, ++r, bound + 1e-3 * cell + 1e-6 * (1.0 + p.cwiseAbs().maxCoeff()));
-            guess2 = nearest.rank();
-            break;
-          }
-          addShell(p, c, ++r, kInfinity);
-          continue;
-        }
-        nearest.start(guess2);
-        nearest.append(p, index.xs(), index.ys(), index.zs(), index.memberCount());
-        nearest.count();
-        r = std::max(r, span_cells) + 1;
-      }
-      out[static_cast<std::size_t>(q)] = static_cast<float>(nearest.sumOfNearestDistances() / k);
+      if (q >= 0) out[static_cast<std::size_t>(q)] = search.meanDistance(a);
     }
   }
   return out;
