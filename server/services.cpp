@@ -49,8 +49,9 @@ std::string credentialsOf(const grpc::CallbackServerContext* call) {
 // finishes when the client half-closes (or shutdown stops reading) and every
 // submitted frame has been answered.
 //
-// Locking: mutex_ guards the state below it; gRPC's Start* calls are made
-// after unlocking, since their reactions may run on any thread.
+// Locking: mutex_ guards the state marked so (the compiler checks it). gRPC's
+// Start* and Finish calls are made after unlocking, since their reactions
+// may run on any thread: code under the lock decides a Step, act() takes it.
 class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grpc::ByteBuffer> {
  public:
   // Frames read but not yet answered on the wire (in their map, or replies
@@ -67,10 +68,14 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
       return;
     }
     if (Status allowed = context_.auth.check(credentialsOf(call), Role::kIngest, "Ingest"); !allowed.ok()) {
-      std::unique_lock lock(mutex_);
-      reading_done_ = true;
-      refusal_ = toGrpc(allowed);
-      finishIfDone(lock);
+      Step step;
+      {
+        MutexLock lock(mutex_);
+        reading_done_ = true;
+        refusal_ = toGrpc(allowed);
+        step = finishStep();
+      }
+      act(step);
       return;
     }
     readNext();
@@ -78,9 +83,13 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
 
   void OnReadDone(bool ok) override {
     if (!ok) {
-      std::unique_lock lock(mutex_);
-      reading_done_ = true;
-      finishIfDone(lock);
+      Step step;
+      {
+        MutexLock lock(mutex_);
+        reading_done_ = true;
+        step = finishStep();
+      }
+      act(step);
       return;
     }
     ++messages_read_;
@@ -88,7 +97,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
       return answerAndReadNext(v1::IngestReply(), parsed);  // gRPC delimits messages: the next one is intact
     }
     {
-      std::lock_guard lock(mutex_);
+      MutexLock lock(mutex_);
       if (reading_done_) return;  // stopped while this frame was on its way: never acknowledged
     }
     submit(Clock::now());
@@ -96,18 +105,20 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
 
   void OnWriteDone(bool ok) override {
     bool resume = false;
+    Step step;
     {
-      std::unique_lock lock(mutex_);
+      MutexLock lock(mutex_);
       replies_.pop_front();
       writing_ = false;
       if (!ok) broken_ = true;  // the client is gone: answers are dropped
       // A broken stream reads on too: the read fails and ends the stream.
-      if (read_paused_ && (broken_ || unansweredLocked() < kMaxUnsentReplies)) {
+      if (read_paused_ && (broken_ || unanswered() < kMaxUnsentReplies)) {
         read_paused_ = false;
         resume = true;
       }
-      writeNext(lock);
+      step = nextStep();
     }
+    act(step);
     if (resume) readNext();
   }
 
@@ -118,7 +129,18 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
   }
 
  private:
-  void submit(Clock::time_point started) {
+  // What to do once the lock is let go: write reply_bytes_, or finish.
+  struct Step {
+    bool write = false;
+    std::optional<grpc::Status> finish;
+  };
+
+  void act(const Step& step) SEMMAP_EXCLUDES(mutex_) {
+    if (step.write) StartWrite(&reply_bytes_);
+    if (step.finish) Finish(*step.finish);
+  }
+
+  void submit(Clock::time_point started) SEMMAP_EXCLUDES(mutex_) {
     const v1::Frame& wire = request_.frame();
     v1::IngestReply reply;
     reply.set_sequence(wire.sequence());
@@ -144,7 +166,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
 
     // The lock is held across submit() so that the map's callbacks, which
     // take it too, cannot run before the admission is recorded.
-    std::unique_lock lock(mutex_);
+    MutexLock lock(mutex_);
     const std::uint64_t token = ++next_token_;
     ++in_flight_;
     job.done = [this, reply, decode_ms, token](FrameOutcome outcome) mutable {
@@ -191,68 +213,79 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
     reply.mutable_status()->set_message(status.message());
   }
 
-  void answerAndReadNext(v1::IngestReply reply, const Status& status) {
+  void answerAndReadNext(v1::IngestReply reply, const Status& status) SEMMAP_EXCLUDES(mutex_) {
     setStatus(reply, status);
     spdlog::debug("robot={} seq={} refused: {}", reply.robot_id(), reply.sequence(), status.toString());
+    Step step;
     {
-      std::unique_lock lock(mutex_);
+      MutexLock lock(mutex_);
       replies_.push_back(std::move(reply));
-      writeNext(lock);
+      step = nextStep();
     }
+    act(step);
     readNext();
   }
 
-  void readNext() {
+  void readNext() SEMMAP_EXCLUDES(mutex_) {
     {
-      std::lock_guard lock(mutex_);
+      MutexLock lock(mutex_);
       if (reading_done_) return;
       // OnWriteDone reads on; a broken stream writes nothing more, so it reads
       // on now (the read fails and ends the stream).
-      if (!broken_ && unansweredLocked() >= kMaxUnsentReplies) {
+      if (!broken_ && unanswered() >= kMaxUnsentReplies) {
         read_paused_ = true;
         return;
       }
       ++starting_reads_;
     }
     StartRead(&message_);
-    std::unique_lock lock(mutex_);
-    --starting_reads_;
-    finishIfDone(lock);  // a stop() meanwhile left the finishing to this
+    Step step;
+    {
+      MutexLock lock(mutex_);
+      --starting_reads_;
+      step = finishStep();  // a stop() meanwhile left the finishing to this
+    }
+    act(step);
   }
 
-  std::size_t unansweredLocked() const { return static_cast<std::size_t>(in_flight_) + replies_.size(); }
+  std::size_t unanswered() const SEMMAP_REQUIRES(mutex_) {
+    return static_cast<std::size_t>(in_flight_) + replies_.size();
+  }
 
   // The parked frame `token` is in its map's queue (or was refused): the
   // stream may read again.
-  void resumeAfter(std::uint64_t token) {
+  void resumeAfter(std::uint64_t token) SEMMAP_EXCLUDES(mutex_) {
     {
-      std::lock_guard lock(mutex_);
+      MutexLock lock(mutex_);
       if (parked_token_ != token) return;
       parked_token_ = 0;
     }
     readNext();
   }
 
-  void frameDone(v1::IngestReply reply, std::uint64_t token) {
+  void frameDone(v1::IngestReply reply, std::uint64_t token) SEMMAP_EXCLUDES(mutex_) {
     bool resume = false;
+    Step step;
     {
-      std::unique_lock lock(mutex_);
+      MutexLock lock(mutex_);
       --in_flight_;
       if (parked_token_ == token) {  // refused while parked
         parked_token_ = 0;
         resume = true;
       }
       replies_.push_back(std::move(reply));
-      writeNext(lock);
+      step = nextStep();
     }
+    act(step);
     if (resume) readNext();
   }
 
-  // Starts the next write if none is outstanding; finishes when all is done.
-  void writeNext(std::unique_lock<std::mutex>& lock) {
-    if (writing_ || finished_) return;
+  // The next reply's write if none is outstanding; with nothing left to
+  // write, the finish once all is done.
+  Step nextStep() SEMMAP_REQUIRES(mutex_) {
+    if (writing_ || finished_) return {};
     while (broken_ && !replies_.empty()) replies_.pop_front();
-    if (replies_.empty()) return finishIfDone(lock);
+    if (replies_.empty()) return finishStep();
     writing_ = true;
     bool own_buffer = false;
     reply_bytes_.Clear();  // the last write is done with it
@@ -260,32 +293,33 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
     if (!grpc::SerializationTraits<v1::IngestReply>::Serialize(replies_.front(), &reply_bytes_, &own_buffer).ok()) {
       spdlog::error("an IngestReply could not be serialized");
     }
-    lock.unlock();
-    StartWrite(&reply_bytes_);
+    return {.write = true, .finish = std::nullopt};
   }
 
-  void finishIfDone(std::unique_lock<std::mutex>& lock) {
+  Step finishStep() SEMMAP_REQUIRES(mutex_) {
     if (finished_ || !reading_done_ || in_flight_ > 0 || writing_ || starting_reads_ > 0 ||
         (!replies_.empty() && !broken_)) {
-      return;
+      return {};
     }
     finished_ = true;
-    const grpc::Status status = refusal_                ? *refusal_
-                                : stopped_              ? toGrpc(kShuttingDown)
-                                : call_->IsCancelled() ? grpc::Status::CANCELLED
-                                                       : grpc::Status::OK;
-    lock.unlock();
-    Finish(status);
+    return {.finish = refusal_               ? *refusal_
+                      : stopped_             ? toGrpc(kShuttingDown)
+                      : call_->IsCancelled() ? grpc::Status::CANCELLED
+                                             : grpc::Status::OK};
   }
 
   // Shutdown: read no more frames; finish once the frames in flight are
   // answered. A read that is outstanding ends when the call finishes.
-  void stop() {
-    std::unique_lock lock(mutex_);
-    if (reading_done_) return;
-    reading_done_ = true;
-    stopped_ = true;
-    finishIfDone(lock);
+  void stop() SEMMAP_EXCLUDES(mutex_) {
+    Step step;
+    {
+      MutexLock lock(mutex_);
+      if (reading_done_) return;
+      reading_done_ = true;
+      stopped_ = true;
+      step = finishStep();
+    }
+    act(step);
   }
 
   ServiceContext context_;
@@ -294,28 +328,28 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
   grpc::ByteBuffer message_;     // touched between StartRead and its OnReadDone only
   v1::IngestRequest request_;    // message_ parsed, the same
   std::uint64_t messages_read_ = 0;
-  grpc::ByteBuffer reply_bytes_;  // the reply being written
-  std::optional<grpc::Status> refusal_;  // the stream was not allowed
+  grpc::ByteBuffer reply_bytes_;  // the reply being written: filled under the lock while no write is outstanding
 
-  std::mutex mutex_;
-  std::deque<v1::IngestReply> replies_;
-  bool writing_ = false;
-  bool read_paused_ = false;  // too many replies unsent: no read is outstanding
+  Mutex mutex_;
+  std::optional<grpc::Status> refusal_ SEMMAP_GUARDED_BY(mutex_);  // the stream was not allowed
+  std::deque<v1::IngestReply> replies_ SEMMAP_GUARDED_BY(mutex_);
+  bool writing_ SEMMAP_GUARDED_BY(mutex_) = false;
+  bool read_paused_ SEMMAP_GUARDED_BY(mutex_) = false;  // too many replies unsent: no read is outstanding
   // readNext() calls between their check and StartRead's return: the call
   // must not finish (OnDone deletes the reactor) under a StartRead.
-  int starting_reads_ = 0;
-  bool reading_done_ = false;
-  bool stopped_ = false;
-  bool broken_ = false;
-  bool finished_ = false;
-  int in_flight_ = 0;
-  std::uint64_t next_token_ = 0;
-  std::uint64_t parked_token_ = 0;
+  int starting_reads_ SEMMAP_GUARDED_BY(mutex_) = 0;
+  bool reading_done_ SEMMAP_GUARDED_BY(mutex_) = false;
+  bool stopped_ SEMMAP_GUARDED_BY(mutex_) = false;
+  bool broken_ SEMMAP_GUARDED_BY(mutex_) = false;
+  bool finished_ SEMMAP_GUARDED_BY(mutex_) = false;
+  int in_flight_ SEMMAP_GUARDED_BY(mutex_) = 0;
+  std::uint64_t next_token_ SEMMAP_GUARDED_BY(mutex_) = 0;
+  std::uint64_t parked_token_ SEMMAP_GUARDED_BY(mutex_) = 0;
 };
 
 // One Watch stream: pulls events from the map's log after the last version
 // it sent, filters them and writes them one at a time; the log wakes it when
-// new events arrive.
+// new events arrive. Locking as IngestReactor's.
 class WatchReactor final : public grpc::ServerWriteReactor<v1::ChangeEvent> {
  public:
   static constexpr std::size_t kReadBatchEvents = 256;
@@ -338,23 +372,18 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::ChangeEvent> {
   }
 
   void OnWriteDone(bool ok) override {
+    std::optional<grpc::Status> finish;
     {
-      std::unique_lock lock(mutex_);
+      MutexLock lock(mutex_);
       pending_.pop_front();
       writing_ = false;
-      if (!ok) {
-        finishLocked(lock, grpc::Status::CANCELLED);
-        return;
-      }
+      if (!ok) finish = finishing(grpc::Status::CANCELLED);
     }
-    pump();
+    if (ok) return pump();
+    if (finish) Finish(*finish);
   }
 
-  void OnCancel() override {
-    std::unique_lock lock(mutex_);
-    finish_status_ = grpc::Status::CANCELLED;
-    if (!writing_) finishLocked(lock, grpc::Status::CANCELLED);
-  }
+  void OnCancel() override { finishUnlessWriting(grpc::Status::CANCELLED); }
 
   void OnDone() override {
     waker_->disarm();
@@ -366,20 +395,44 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::ChangeEvent> {
   }
 
  private:
-  void stop() {
-    std::unique_lock lock(mutex_);
-    finish_status_ = toGrpc(kShuttingDown);
-    if (!writing_) finishLocked(lock, *finish_status_);
+  void stop() { finishUnlessWriting(toGrpc(kShuttingDown)); }
+
+  // Finishes with `status` now, or when the outstanding write is done.
+  void finishUnlessWriting(const grpc::Status& status) SEMMAP_EXCLUDES(mutex_) {
+    std::optional<grpc::Status> finish;
+    {
+      MutexLock lock(mutex_);
+      finish_status_ = status;
+      if (!writing_) finish = finishing(status);
+    }
+    if (finish) Finish(*finish);
   }
 
-  void pump() {
-    std::unique_lock lock(mutex_);
-    if (finished_ || writing_) return;
-    if (finish_status_) return finishLocked(lock, *finish_status_);
+  void pump() SEMMAP_EXCLUDES(mutex_) {
+    std::optional<grpc::Status> finish;
+    const v1::ChangeEvent* next = nullptr;
+    {
+      MutexLock lock(mutex_);
+      if (finished_ || writing_) return;
+      if (finish_status_) {
+        finish = finishing(*finish_status_);
+      } else if (StatusOr<const v1::ChangeEvent*> event = nextEvent(); !event.ok()) {
+        finish = finishing(toGrpc(event.status()));
+      } else {
+        next = *event;
+      }
+    }
+    if (finish) return Finish(*finish);
+    if (next) StartWrite(next);
+  }
+
+  // The next event to write, marked as being written; nullptr when the log
+  // has none yet (it wakes the stream on the next append).
+  StatusOr<const v1::ChangeEvent*> nextEvent() SEMMAP_REQUIRES(mutex_) {
     while (pending_.empty()) {
       StatusOr<std::vector<ChangeEvent>> events = map_->events().readAfter(next_after_, kReadBatchEvents);
-      if (!events.ok()) return finishLocked(lock, toGrpc(events.status()));
-      if (events->empty()) return;  // woken again on the next append
+      if (!events.ok()) return events.status();
+      if (events->empty()) return static_cast<const v1::ChangeEvent*>(nullptr);
       for (const ChangeEvent& e : *events) {
         next_after_ = e.map_version;
         v1::ChangeEvent message;
@@ -387,16 +440,14 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::ChangeEvent> {
       }
     }
     writing_ = true;
-    const v1::ChangeEvent* next = &pending_.front();
-    lock.unlock();
-    StartWrite(next);
+    return &pending_.front();
   }
 
-  void finishLocked(std::unique_lock<std::mutex>& lock, const grpc::Status& status) {
-    if (finished_) return;
+  // `status` the first time the stream is to finish, nullopt after.
+  std::optional<grpc::Status> finishing(const grpc::Status& status) SEMMAP_REQUIRES(mutex_) {
+    if (finished_) return std::nullopt;
     finished_ = true;
-    lock.unlock();
-    Finish(status);
+    return status;
   }
 
   ServiceContext context_;
@@ -404,12 +455,12 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::ChangeEvent> {
   const ObjectFilter filter_;
   std::shared_ptr<Waker> waker_, stopper_;
 
-  std::mutex mutex_;
-  std::deque<v1::ChangeEvent> pending_;
-  std::uint64_t next_after_ = 0;
-  bool writing_ = false;
-  bool finished_ = false;
-  std::optional<grpc::Status> finish_status_;
+  Mutex mutex_;
+  std::deque<v1::ChangeEvent> pending_ SEMMAP_GUARDED_BY(mutex_);
+  std::uint64_t next_after_ SEMMAP_GUARDED_BY(mutex_) = 0;
+  bool writing_ SEMMAP_GUARDED_BY(mutex_) = false;
+  bool finished_ SEMMAP_GUARDED_BY(mutex_) = false;
+  std::optional<grpc::Status> finish_status_ SEMMAP_GUARDED_BY(mutex_);
 };
 
 // Streams a backup of the database: SQLite's backup API writes a consistent
