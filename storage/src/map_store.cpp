@@ -124,7 +124,8 @@ constexpr const char* kObjectColumnsButCloud =
     "obb_yaw_rad, centroid_2d_x, centroid_2d_y, centroid_3d_x, centroid_3d_y, centroid_3d_z, z_min_m, z_max_m, "
     "point_count";
 
-constexpr const char* kBeliefColumns = ", existence_log_odds, confirmed, seen_apart";  // schema 4 and later
+// NULL in rows stored before schema 4.
+constexpr const char* kBeliefColumns = ", existence_log_odds, confirmed, seen_apart";
 
 std::int64_t asInt(std::uint64_t v) { return static_cast<std::int64_t>(v); }
 
@@ -167,17 +168,8 @@ struct MapStore::State {
   std::optional<Statement> upsert_object SEMMAP_GUARDED_BY(mutex), delete_object SEMMAP_GUARDED_BY(mutex),
       insert_change SEMMAP_GUARDED_BY(mutex), update_counters SEMMAP_GUARDED_BY(mutex),
       trim_changes SEMMAP_GUARDED_BY(mutex), upsert_robot SEMMAP_GUARDED_BY(mutex);
-  // Schema 3 and later: clouds in their own table (upsert_cloud,
-  // delete_cloud); before, the objects table's last column.
-  std::optional<Statement> upsert_cloud SEMMAP_GUARDED_BY(mutex), delete_cloud SEMMAP_GUARDED_BY(mutex);
-  std::optional<Statement> update_walls SEMMAP_GUARDED_BY(mutex);  // schema 6 and later: maps.walls
-  // Set once by prepareStatements(), before the store is shared.
-  bool clouds_apart = false;  // schema 3 and later: clouds in object_clouds
-  bool has_belief = false;    // schema 4 and later: the objects' existence filter state and seen_apart
-  bool has_confirms = false;  // schema 5 and later: changes.confirms
-  bool has_walls = false;     // schema 6 and later
-  bool has_robots = false;    // schema 2 and later
-  const char* cloud_table() const { return clouds_apart ? "object_clouds" : "objects"; }
+  std::optional<Statement> upsert_cloud SEMMAP_GUARDED_BY(mutex), delete_cloud SEMMAP_GUARDED_BY(mutex),
+      update_walls SEMMAP_GUARDED_BY(mutex);
   std::map<std::string, int> commits_since_trim SEMMAP_GUARDED_BY(mutex);  // per map
 
   // The writers of a commit, a table each; the caller holds the transaction.
@@ -188,7 +180,7 @@ struct MapStore::State {
   Status writeCounters(const std::string& map, const MapCounters& k) SEMMAP_REQUIRES(mutex);
   // Every kTrimEveryCommits commits that logged changes.
   Status trimChangeLog(const std::string& map) SEMMAP_REQUIRES(mutex);
-  Status prepareStatements(int schema) SEMMAP_REQUIRES(mutex);
+  Status prepareStatements() SEMMAP_REQUIRES(mutex);
 };
 
 // Trimming scans the retained entries, so it runs every this many commits:
@@ -228,9 +220,8 @@ StatusOr<Database> openDatabase(const std::string& path, const StoreOptions& opt
   return db;
 }
 
-// Brings the schema of `db` up to options.migrate_to (at most
-// kSchemaVersion) in one transaction; returns the schema it then has.
-StatusOr<int> migrate(Database& db, const std::string& path, const StoreOptions& options) {
+// Brings the schema of `db` up to kSchemaVersion in one transaction.
+Status migrate(Database& db, const std::string& path) {
   SEMMAP_RETURN_IF_ERROR(db.exec("CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL)"));
   int version = 0;
   {
@@ -243,51 +234,37 @@ StatusOr<int> migrate(Database& db, const std::string& path, const StoreOptions&
                                       ", written by a newer semmap (this one reads up to " +
                                       std::to_string(kSchemaVersion) + "); upgrade semmapd or use another --db");
   }
-  const int target = std::clamp(options.migrate_to, 1, kSchemaVersion);
-  if (version < target) {
-    SEMMAP_ASSIGN_OR_RETURN(Database::Transaction migration, db.begin());
-    for (int v = version; v < target; ++v) {
-      Status s = db.exec(kMigrations[v]);
-      if (s.ok() && v + 1 == kConfirmsSchema) s = markConfirmingChanges(db);
-      if (!s.ok()) return s.withContext("migrating " + path + " to schema version " + std::to_string(v + 1));
-    }
-    SEMMAP_RETURN_IF_ERROR(db.exec("DELETE FROM schema_version"));
-    SEMMAP_ASSIGN_OR_RETURN(Statement set_version, db.prepare("INSERT INTO schema_version (version) VALUES (?1)"));
-    SEMMAP_RETURN_IF_ERROR(set_version.bind(1, std::int64_t{target}).run());
-    SEMMAP_RETURN_IF_ERROR(migration.commit());
+  if (version == kSchemaVersion) return Status::Ok();
+  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction migration, db.begin());
+  for (int v = version; v < kSchemaVersion; ++v) {
+    Status s = db.exec(kMigrations[v]);
+    if (s.ok() && v + 1 == kConfirmsSchema) s = markConfirmingChanges(db);
+    if (!s.ok()) return s.withContext("migrating " + path + " to schema version " + std::to_string(v + 1));
   }
-  return std::max(version, target);
+  SEMMAP_RETURN_IF_ERROR(db.exec("DELETE FROM schema_version"));
+  SEMMAP_ASSIGN_OR_RETURN(Statement set_version, db.prepare("INSERT INTO schema_version (version) VALUES (?1)"));
+  SEMMAP_RETURN_IF_ERROR(set_version.bind(1, std::int64_t{kSchemaVersion}).run());
+  return migration.commit();
 }
 
 }  // namespace
 
-// Every write goes through statements prepared here, once, for the file's schema.
-Status MapStore::State::prepareStatements(int schema) {
+// Every write goes through statements prepared here, once.
+Status MapStore::State::prepareStatements() {
   Database& d = db;
-  has_robots = schema >= 2;
-  clouds_apart = schema >= 3;
-  has_belief = schema >= 4;
-  has_confirms = schema >= 5;
-  has_walls = schema >= 6;
   SEMMAP_ASSIGN_OR_RETURN(
       upsert_object,
-      d.prepare(std::string("INSERT OR REPLACE INTO objects (map, ") + kObjectColumnsButCloud +
-                (clouds_apart ? "" : ", cloud") + (has_belief ? kBeliefColumns : "") +
+      d.prepare(std::string("INSERT OR REPLACE INTO objects (map, ") + kObjectColumnsButCloud + kBeliefColumns +
                 ") VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, "
-                "?20, ?21, ?22, ?23, ?24, ?25, ?26" +
-                (clouds_apart ? "" : ", ?27") + (has_belief ? ", ?27, ?28, ?29)" : ")")));
+                "?20, ?21, ?22, ?23, ?24, ?25, ?26, ?27, ?28, ?29)"));
   SEMMAP_ASSIGN_OR_RETURN(delete_object, d.prepare("DELETE FROM objects WHERE map = ?1 AND id = ?2"));
-  if (clouds_apart) {
-    SEMMAP_ASSIGN_OR_RETURN(upsert_cloud,
-                            d.prepare("INSERT OR REPLACE INTO object_clouds (map, id, cloud) VALUES (?1, ?2, ?3)"));
-    SEMMAP_ASSIGN_OR_RETURN(delete_cloud, d.prepare("DELETE FROM object_clouds WHERE map = ?1 AND id = ?2"));
-  }
+  SEMMAP_ASSIGN_OR_RETURN(upsert_cloud,
+                          d.prepare("INSERT OR REPLACE INTO object_clouds (map, id, cloud) VALUES (?1, ?2, ?3)"));
+  SEMMAP_ASSIGN_OR_RETURN(delete_cloud, d.prepare("DELETE FROM object_clouds WHERE map = ?1 AND id = ?2"));
   SEMMAP_ASSIGN_OR_RETURN(
       insert_change,
-      d.prepare(std::string("INSERT INTO changes (map, map_version, kind, object_id, object_version, robot_id, "
-                            "timestamp_s, recorded_unix_s, object") +
-                (has_confirms ? ", confirms) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)"
-                              : ") VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9)")));
+      d.prepare("INSERT INTO changes (map, map_version, kind, object_id, object_version, robot_id, timestamp_s, "
+                "recorded_unix_s, object, confirms) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10)"));
   SEMMAP_ASSIGN_OR_RETURN(
       update_counters,
       d.prepare("UPDATE maps SET map_version = ?2, frames_applied = ?3, frames_rejected = ?4, next_object_id = ?5, "
@@ -298,39 +275,32 @@ Status MapStore::State::prepareStatements(int schema) {
       trim_changes,
       d.prepare("DELETE FROM changes WHERE map = ?1 AND map_version <= (SELECT map_version FROM changes WHERE map = "
                 "?1 ORDER BY map_version DESC, seq DESC LIMIT 1 OFFSET ?2)"));
-  if (schema >= 6) {
-    SEMMAP_ASSIGN_OR_RETURN(update_walls, d.prepare("UPDATE maps SET walls = ?2 WHERE name = ?1"));
-  }
-  if (schema >= 2) {
-    SEMMAP_ASSIGN_OR_RETURN(
-        upsert_robot, d.prepare("INSERT OR REPLACE INTO robots (map, robot_id, frames_applied, frames_rejected, "
-                                "last_frame_timestamp_s, last_frame_unix_s, last_t_map_camera, horizontal_fov_rad) "
-                                "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)"));
-  }
+  SEMMAP_ASSIGN_OR_RETURN(update_walls, d.prepare("UPDATE maps SET walls = ?2 WHERE name = ?1"));
+  SEMMAP_ASSIGN_OR_RETURN(upsert_robot,
+                          d.prepare("INSERT OR REPLACE INTO robots (map, robot_id, frames_applied, frames_rejected, "
+                                    "last_frame_timestamp_s, last_frame_unix_s, last_t_map_camera, horizontal_fov_rad) "
+                                    "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)"));
   return Status::Ok();
 }
 
 StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, const StoreOptions& options) {
   SEMMAP_ASSIGN_OR_RETURN(Database db, openDatabase(path, options));
-  SEMMAP_ASSIGN_OR_RETURN(const int schema, migrate(db, path, options));
+  SEMMAP_RETURN_IF_ERROR(migrate(db, path));
   auto state = std::make_unique<State>(std::move(db), options);
   {
     MutexLock lock(state->mutex);  // no other thread has the store yet; for the analysis
-    SEMMAP_RETURN_IF_ERROR(state->prepareStatements(schema));
+    SEMMAP_RETURN_IF_ERROR(state->prepareStatements());
   }
   return std::unique_ptr<MapStore>(new MapStore(std::move(state)));
 }
 
 namespace {
 
-// Binds ?1 to ?26 (and ?27 to ?29 with_belief): the map and the object but
-// its cloud.
-void bindObject(Statement& s, const std::string& map, const MapObject& o, bool with_belief) {
-  if (with_belief) {
-    s.bind(27, o.belief.logOdds())
-        .bind(28, std::int64_t{o.belief.confirmed() ? 1 : 0})
-        .bindBlob(29, codec::encodeIds(o.seen_apart));
-  }
+// Binds ?1 to ?29: the map and the object but its cloud.
+void bindObject(Statement& s, const std::string& map, const MapObject& o) {
+  s.bind(27, o.belief.logOdds())
+      .bind(28, std::int64_t{o.belief.confirmed() ? 1 : 0})
+      .bindBlob(29, codec::encodeIds(o.seen_apart));
   const ObjectShapes& sh = o.shapes;
   s.bind(1, map)
       .bind(2, asInt(o.id.value))
@@ -360,8 +330,8 @@ void bindObject(Statement& s, const std::string& map, const MapObject& o, bool w
       .bind(26, asInt(sh.point_count));
 }
 
-// Columns kObjectColumnsButCloud (and kBeliefColumns with_belief).
-StatusOr<MapObject> readObject(const Statement& s, bool with_belief) {
+// Columns kObjectColumnsButCloud and kBeliefColumns.
+StatusOr<MapObject> readObject(const Statement& s) {
   MapObject o;
   o.id = ObjectId{static_cast<std::uint64_t>(s.columnInt(0))};
   o.label = s.columnText(1);
@@ -385,10 +355,9 @@ StatusOr<MapObject> readObject(const Statement& s, bool with_belief) {
   sh.z_min_m = s.columnDouble(22);
   sh.z_max_m = s.columnDouble(23);
   sh.point_count = static_cast<std::size_t>(s.columnInt(24));
-  o.belief = with_belief && !s.columnIsNull(25)
-                 ? ExistenceBelief(s.columnDouble(25), s.columnInt(26) != 0)
-                 : codec::beliefBeforeTheFilter(o.likelihood);
-  if (with_belief && !s.columnIsNull(27)) {
+  o.belief = !s.columnIsNull(25) ? ExistenceBelief(s.columnDouble(25), s.columnInt(26) != 0)
+                                 : codec::beliefBeforeTheFilter(o.likelihood);
+  if (!s.columnIsNull(27)) {
     SEMMAP_ASSIGN_OR_RETURN(o.seen_apart, codec::decodeIds(s.columnBlob(27)));
   }
   return o;
@@ -424,11 +393,8 @@ StatusOr<StoredChange> readChange(const Statement& s) {
   return c;
 }
 
-// Before schema 5 no change was marked as confirming its object.
-std::string changeColumns(bool has_confirms) {
-  return std::string("map_version, kind, object_id, object_version, robot_id, timestamp_s, recorded_unix_s, object") +
-         (has_confirms ? ", confirms" : ", 0");
-}
+constexpr const char* kChangeColumns =
+    "map_version, kind, object_id, object_version, robot_id, timestamp_s, recorded_unix_s, object, confirms";
 
 StatusOr<std::vector<StoredChange>> readChanges(Statement& s) {
   std::vector<StoredChange> out;
@@ -444,12 +410,11 @@ StatusOr<std::vector<StoredChange>> readChanges(Statement& s) {
 // inside loadMap's read transaction.
 
 // The map's row: parameters, counters and remembered walls.
-Status readMapRow(Database& db, const std::string& name, const std::string& path, bool has_walls, StoredMap& map) {
-  SEMMAP_ASSIGN_OR_RETURN(
-      Statement s,
-      db.prepare(std::string("SELECT parameters, created_unix_s, map_version, frames_applied, "
-                             "frames_rejected, next_object_id, last_frame_timestamp_s, last_update_unix_s") +
-                 (has_walls ? ", walls" : ", NULL") + " FROM maps WHERE name = ?1"));
+Status readMapRow(Database& db, const std::string& name, const std::string& path, StoredMap& map) {
+  SEMMAP_ASSIGN_OR_RETURN(Statement s,
+                          db.prepare("SELECT parameters, created_unix_s, map_version, frames_applied, frames_rejected, "
+                                     "next_object_id, last_frame_timestamp_s, last_update_unix_s, walls FROM maps "
+                                     "WHERE name = ?1"));
   s.bind(1, name);
   SEMMAP_ASSIGN_OR_RETURN(const bool found, s.step());
   if (!found) return Status::NotFound("map '" + name + "' is not in " + path);
@@ -477,17 +442,15 @@ Status readMapRow(Database& db, const std::string& name, const std::string& path
 // The map's objects without their clouds, in ascending id, each below the
 // map's next object id.
 StatusOr<std::vector<std::shared_ptr<MapObject>>> readObjects(Database& db, const std::string& name,
-                                                              const std::string& path, bool has_belief,
-                                                              std::uint64_t next_object_id) {
-  SEMMAP_ASSIGN_OR_RETURN(
-      Statement s, db.prepare(std::string("SELECT ") + kObjectColumnsButCloud + (has_belief ? kBeliefColumns : "") +
-                              " FROM objects WHERE map = ?1 ORDER BY id"));
+                                                              const std::string& path, std::uint64_t next_object_id) {
+  SEMMAP_ASSIGN_OR_RETURN(Statement s, db.prepare(std::string("SELECT ") + kObjectColumnsButCloud + kBeliefColumns +
+                                                  " FROM objects WHERE map = ?1 ORDER BY id"));
   s.bind(1, name);
   std::vector<std::shared_ptr<MapObject>> objects;
   for (;;) {
     SEMMAP_ASSIGN_OR_RETURN(const bool row, s.step());
     if (!row) return objects;
-    StatusOr<MapObject> o = readObject(s, has_belief);
+    StatusOr<MapObject> o = readObject(s);
     if (!o.ok()) return o.status().withContext("map '" + name + "' in " + path);
     if (o->id.value == 0 || o->id.value >= next_object_id) {
       return Status::DataLoss("map '" + name + "' in " + path + ": object " + std::to_string(o->id.value) +
@@ -499,10 +462,9 @@ StatusOr<std::vector<std::shared_ptr<MapObject>>> readObjects(Database& db, cons
 
 // Gives every object (ascending id) its stored cloud: both in ascending id,
 // one pass matches them.
-Status readClouds(Database& db, const std::string& name, const std::string& path, const char* cloud_table,
+Status readClouds(Database& db, const std::string& name, const std::string& path,
                   std::vector<std::shared_ptr<MapObject>>& objects) {
-  SEMMAP_ASSIGN_OR_RETURN(
-      Statement s, db.prepare(std::string("SELECT id, cloud FROM ") + cloud_table + " WHERE map = ?1 ORDER BY id"));
+  SEMMAP_ASSIGN_OR_RETURN(Statement s, db.prepare("SELECT id, cloud FROM object_clouds WHERE map = ?1 ORDER BY id"));
   s.bind(1, name);
   auto next = objects.begin();
   auto noCloud = [&] {
@@ -552,10 +514,10 @@ StatusOr<std::map<std::string, RobotCounters>> readRobots(Database& db, const st
 // The newest max_changes entries of the map's change log, whole versions,
 // oldest first.
 StatusOr<std::vector<StoredChange>> readChangeLog(Database& db, const std::string& name, const std::string& path,
-                                                  bool has_confirms, std::size_t max_changes) {
+                                                  std::size_t max_changes) {
   SEMMAP_ASSIGN_OR_RETURN(
       Statement s,
-      db.prepare("SELECT " + changeColumns(has_confirms) +
+      db.prepare(std::string("SELECT ") + kChangeColumns +
                  " FROM changes WHERE map = ?1 AND map_version > COALESCE((SELECT map_version FROM changes WHERE "
                  "map = ?1 ORDER BY map_version DESC, seq DESC LIMIT 1 OFFSET ?2), 0) ORDER BY map_version, seq"));
   s.bind(1, name).bind(2, asInt(max_changes));
@@ -572,12 +534,10 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
   // The map's row, objects, robots and change log as one state of the file.
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction read, db.beginRead());
   StoredMap map;
-  SEMMAP_RETURN_IF_ERROR(readMapRow(db, name, path(), state_->has_walls, map));
+  SEMMAP_RETURN_IF_ERROR(readMapRow(db, name, path(), map));
   SEMMAP_ASSIGN_OR_RETURN(std::vector<std::shared_ptr<MapObject>> objects_read,
-                          readObjects(db, name, path(), state_->has_belief, map.counters.next_object_id));
-  if (clouds == CloudLoading::kWithObjects) {
-    SEMMAP_RETURN_IF_ERROR(readClouds(db, name, path(), state_->cloud_table(), objects_read));
-  }
+                          readObjects(db, name, path(), map.counters.next_object_id));
+  if (clouds == CloudLoading::kWithObjects) SEMMAP_RETURN_IF_ERROR(readClouds(db, name, path(), objects_read));
   std::vector<std::shared_ptr<const MapObject>> objects(std::make_move_iterator(objects_read.begin()),
                                                        std::make_move_iterator(objects_read.end()));
   // Ids are the table's primary key per map, read in ascending order.
@@ -585,10 +545,8 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
   if (!restored) return Status::DataLoss("map '" + name + "' in " + path() + " has objects with repeated ids");
   map.objects = std::move(*restored);
   map.clouds_deferred = clouds == CloudLoading::kLater;
-  if (state_->has_robots) {
-    SEMMAP_ASSIGN_OR_RETURN(map.robots, readRobots(db, name, path()));
-  }
-  SEMMAP_ASSIGN_OR_RETURN(map.changes, readChangeLog(db, name, path(), state_->has_confirms, max_changes));
+  SEMMAP_ASSIGN_OR_RETURN(map.robots, readRobots(db, name, path()));
+  SEMMAP_ASSIGN_OR_RETURN(map.changes, readChangeLog(db, name, path(), max_changes));
   return map;
 }
 
@@ -628,26 +586,14 @@ StatusOr<std::vector<StoredMap>> MapStore::loadAll(std::size_t max_changes, Clou
   return maps;
 }
 
-Status MapStore::loadClouds(const std::string& name, std::size_t batch_objects,
-                            const std::function<bool(CloudBatch&)>& take) {
-  ObjectId after{0};
-  for (;;) {
-    SEMMAP_ASSIGN_OR_RETURN(CloudBatch batch, loadCloudBatch(name, after, batch_objects));
-    if (batch.empty()) return Status::Ok();
-    after = batch.back().first;
-    const bool last = batch.size() < batch_objects;
-    if (!take(batch) || last) return Status::Ok();
-  }
-}
-
 StatusOr<MapStore::CloudBatch> MapStore::loadCloudBatch(const std::string& name, ObjectId after,
                                                         std::size_t batch_objects) {
-  if (batch_objects == 0) return Status::InvalidArgument("loadClouds: batch_objects must be at least 1");
+  if (batch_objects == 0) return Status::InvalidArgument("loadCloudBatch: batch_objects must be at least 1");
   CloudBatch batch;
   MutexLock lock(state_->mutex);
-  SEMMAP_ASSIGN_OR_RETURN(Statement read,
-                          state_->db.prepare(std::string("SELECT id, cloud FROM ") + state_->cloud_table() +
-                                             " WHERE map = ?1 AND id > ?2 ORDER BY id LIMIT ?3"));
+  SEMMAP_ASSIGN_OR_RETURN(
+      Statement read,
+      state_->db.prepare("SELECT id, cloud FROM object_clouds WHERE map = ?1 AND id > ?2 ORDER BY id LIMIT ?3"));
   read.bind(1, name).bind(2, asInt(after.value)).bind(3, asInt(batch_objects));
   for (;;) {
     SEMMAP_ASSIGN_OR_RETURN(const bool row, read.step());
@@ -661,8 +607,8 @@ StatusOr<MapStore::CloudBatch> MapStore::loadCloudsOf(const std::string& name, c
   CloudBatch found;
   MutexLock lock(state_->mutex);
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.beginRead());
-  SEMMAP_ASSIGN_OR_RETURN(Statement read, state_->db.prepare(std::string("SELECT id, cloud FROM ") +
-                                                             state_->cloud_table() + " WHERE map = ?1 AND id = ?2"));
+  SEMMAP_ASSIGN_OR_RETURN(Statement read,
+                          state_->db.prepare("SELECT id, cloud FROM object_clouds WHERE map = ?1 AND id = ?2"));
   for (ObjectId id : ids) {
     read.reset();
     read.bind(1, name).bind(2, asInt(id.value));
@@ -677,9 +623,8 @@ StatusOr<MapStore::CloudBatch> MapStore::loadCloudsOf(const std::string& name, c
 StatusOr<std::optional<MapStore::VersionedCloud>> MapStore::loadCloudOf(const std::string& name, ObjectId id) {
   MutexLock lock(state_->mutex);
   SEMMAP_ASSIGN_OR_RETURN(Statement read,
-                          state_->db.prepare(std::string("SELECT o.id, c.cloud, o.version FROM objects o JOIN ") +
-                                             state_->cloud_table() +
-                                             " c ON c.map = o.map AND c.id = o.id WHERE o.map = ?1 AND o.id = ?2"));
+                          state_->db.prepare("SELECT o.id, c.cloud, o.version FROM objects o JOIN object_clouds c ON "
+                                             "c.map = o.map AND c.id = o.id WHERE o.map = ?1 AND o.id = ?2"));
   read.bind(1, name).bind(2, asInt(id.value));
   SEMMAP_ASSIGN_OR_RETURN(const bool row, read.step());
   if (!row) return std::optional<VersionedCloud>();
@@ -700,11 +645,9 @@ Status MapStore::createMap(const std::string& name, const std::string& parameter
 Status MapStore::deleteMap(const std::string& name) {
   MutexLock lock(state_->mutex);
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
-  std::vector<const char*> statements = {"DELETE FROM changes WHERE map = ?1", "DELETE FROM objects WHERE map = ?1"};
-  if (state_->clouds_apart) statements.push_back("DELETE FROM object_clouds WHERE map = ?1");
-  if (state_->has_robots) statements.push_back("DELETE FROM robots WHERE map = ?1");
-  statements.push_back("DELETE FROM maps WHERE name = ?1");
-  for (const char* sql : statements) {
+  for (const char* sql : {"DELETE FROM changes WHERE map = ?1", "DELETE FROM objects WHERE map = ?1",
+                          "DELETE FROM object_clouds WHERE map = ?1", "DELETE FROM robots WHERE map = ?1",
+                          "DELETE FROM maps WHERE name = ?1"}) {
     SEMMAP_ASSIGN_OR_RETURN(Statement s, state_->db.prepare(sql));
     SEMMAP_RETURN_IF_ERROR(s.bind(1, name).run());
   }
@@ -714,23 +657,17 @@ Status MapStore::deleteMap(const std::string& name) {
 Status MapStore::State::writeObjects(const std::string& map, const MapCommit& commit) {
   for (const MapObject* o : commit.upserts) {
     upsert_object->reset();
-    bindObject(*upsert_object, map, *o, has_belief);
-    if (upsert_cloud) {
-      SEMMAP_RETURN_IF_ERROR(upsert_object->run());
-      upsert_cloud->reset();
-      SEMMAP_RETURN_IF_ERROR(
-          upsert_cloud->bind(1, map).bind(2, asInt(o->id.value)).bindBlob(3, codec::encodeCloud(o->cloud)).run());
-    } else {
-      SEMMAP_RETURN_IF_ERROR(upsert_object->bindBlob(27, codec::encodeCloud(o->cloud)).run());
-    }
+    bindObject(*upsert_object, map, *o);
+    SEMMAP_RETURN_IF_ERROR(upsert_object->run());
+    upsert_cloud->reset();
+    SEMMAP_RETURN_IF_ERROR(
+        upsert_cloud->bind(1, map).bind(2, asInt(o->id.value)).bindBlob(3, codec::encodeCloud(o->cloud)).run());
   }
   for (ObjectId id : commit.removed) {
     delete_object->reset();
     SEMMAP_RETURN_IF_ERROR(delete_object->bind(1, map).bind(2, asInt(id.value)).run());
-    if (delete_cloud) {
-      delete_cloud->reset();
-      SEMMAP_RETURN_IF_ERROR(delete_cloud->bind(1, map).bind(2, asInt(id.value)).run());
-    }
+    delete_cloud->reset();
+    SEMMAP_RETURN_IF_ERROR(delete_cloud->bind(1, map).bind(2, asInt(id.value)).run());
   }
   return Status::Ok();
 }
@@ -752,7 +689,7 @@ Status MapStore::State::writeChanges(const std::string& map, const std::vector<S
     } else {
       s.bindNull(9);
     }
-    if (has_confirms) s.bind(10, std::int64_t{c.confirms ? 1 : 0});
+    s.bind(10, std::int64_t{c.confirms ? 1 : 0});
     SEMMAP_RETURN_IF_ERROR(s.run());
   }
   return Status::Ok();
@@ -766,9 +703,6 @@ Status MapStore::State::trimChangeLog(const std::string& map) {
 }
 
 Status MapStore::State::writeRobots(const std::string& map, const std::map<std::string, RobotCounters>& robots) {
-  if (!robots.empty() && !upsert_robot) {
-    return Status::FailedPrecondition(db.path() + " is at an older schema without per-robot counters");
-  }
   for (const auto& [robot, r] : robots) {
     Statement& upsert = *upsert_robot;
     upsert.reset();
@@ -790,7 +724,6 @@ Status MapStore::State::writeRobots(const std::string& map, const std::map<std::
 }
 
 Status MapStore::State::writeWalls(const std::string& map, const std::vector<RememberedWall>& walls) {
-  if (!update_walls) return Status::FailedPrecondition(db.path() + " is at an older schema without remembered walls");
   update_walls->reset();
   return update_walls->bind(1, map).bindBlob(2, codec::encodeWalls(walls)).run();
 }
@@ -822,24 +755,9 @@ Status MapStore::commit(const std::string& map, const MapCommit& commit) {
   return t.commit();
 }
 
-StatusOr<std::vector<StoredChange>> MapStore::changesAfter(const std::string& map, std::uint64_t after_version,
-                                                           std::size_t limit) {
-  MutexLock lock(state_->mutex);
-  SEMMAP_ASSIGN_OR_RETURN(Statement s, state_->db.prepare("SELECT " + changeColumns(state_->has_confirms) +
-                                                          " FROM changes WHERE map = ?1 AND map_version > ?2 "
-                                                          "ORDER BY map_version, seq LIMIT ?3"));
-  s.bind(1, map).bind(2, asInt(after_version)).bind(3, limit ? asInt(limit) : std::int64_t{-1});
-  return readChanges(s);
-}
-
 Status MapStore::backupTo(const std::string& path) {
   MutexLock lock(state_->mutex);
   return state_->db.backupTo(path);
-}
-
-StatusOr<std::string> MapStore::integrityCheck() {
-  MutexLock lock(state_->mutex);
-  return state_->db.integrityCheck();
 }
 
 }  // namespace semmap::storage

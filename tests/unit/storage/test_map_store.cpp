@@ -25,6 +25,21 @@ std::string tempPath(const std::string& name) {
   return p.string();
 }
 
+// SQLite's own check of the file at `path`: "ok" or its list of problems.
+std::string integrityOf(const std::string& path) {
+  auto db = Database::open(path, Database::Mode::kReadOnly);
+  if (!db.ok()) return db.status().toString();
+  auto check = db->integrityCheck();
+  return check.ok() ? *check : check.status().toString();
+}
+
+// A copy, at a fresh temporary path, of a database in tests/unit/storage/fixtures.
+std::string fixtureCopy(const std::string& name) {
+  const std::string path = tempPath(name);
+  fs::copy_file(fs::path(SEMMAP_STORAGE_FIXTURES) / name, path);
+  return path;
+}
+
 MapObject sampleObject(std::uint64_t id, const std::string& label) {
   MapObject o;
   o.id = ObjectId{id};
@@ -139,7 +154,7 @@ TEST(MapStore, AnObjectsFullStateSurvivesAReopenExactly) {
   EXPECT_EQ(m.changes[1].map_version, 2u);
   ASSERT_TRUE(m.changes[1].object.has_value());
   expectSameObject(*m.changes[1].object, mug, /*with_cloud=*/false);
-  EXPECT_EQ((*store)->integrityCheck().value(), "ok");
+  EXPECT_EQ(integrityOf(path), "ok");
 }
 
 TEST(MapStore, PerRobotCountersSurviveAReopen) {
@@ -224,29 +239,14 @@ TEST(MapStore, AMapsRememberedWallsSurviveAReopenExactly) {
   EXPECT_THAT(damaged.status().message(), HasSubstr("damaged walls blob"));
 }
 
-// A file written by the first release (schema 1) is upgraded in place at
-// open: its maps, objects and change log are kept, and it takes the new
-// per-robot counters from then on.
+// A file written by the first release (schema 1: fixtures/README.md) is
+// upgraded in place at open: its maps, objects and change log are kept, and
+// it takes the new per-robot counters from then on.
 TEST(MapStore, AnOlderSchemaIsMigratedWithItsDataIntact) {
-  const std::string path = tempPath("v1.db");
+  const std::string path = fixtureCopy("schema1.db");
   const MapObject chair = sampleObject(3, "Chair");
   {
-    StoreOptions v1;
-    v1.migrate_to = 1;
-    auto store = MapStore::open(path, v1);
-    ASSERT_TRUE(store.ok()) << store.status();
-    ASSERT_TRUE((*store)->createMap("kitchen", "# parameters", 1.7e9).ok());
-    MapCommit commit;
-    commit.counters = {1, 2, 0, 4, 2.0, 1.7e9 + 5};
-    commit.upserts = {&chair};
-    commit.changes = {change(StoredChange::Kind::kCreated, 1, chair)};
-    ASSERT_TRUE((*store)->commit("kitchen", commit).ok());
-    commit.robots = {{"robot-a", {2, 0, 2.0, 1.7e9 + 5}}};
-    EXPECT_EQ((*store)->commit("kitchen", commit).code(), StatusCode::kFailedPrecondition)
-        << "schema 1 has nowhere to keep robot counters";
-  }
-  {
-    auto db = Database::open(path);
+    auto db = Database::open(path, Database::Mode::kReadOnly);
     ASSERT_TRUE(db.ok());
     auto version = db->prepare("SELECT version FROM schema_version");
     ASSERT_TRUE(version.ok() && version->step().value());
@@ -282,32 +282,15 @@ TEST(MapStore, AnOlderSchemaIsMigratedWithItsDataIntact) {
   EXPECT_EQ(reloaded->robots.size(), 1u);
   ASSERT_EQ(reloaded->changes.size(), 2u);
   EXPECT_TRUE(reloaded->changes.back().confirms) << "the migrated file keeps which change confirmed its object";
-  EXPECT_EQ((*store)->integrityCheck().value(), "ok");
+  EXPECT_EQ(integrityOf(path), "ok");
 }
 
 // Before schema 5 the log did not say which change confirmed an object: the
 // migration marks each object's first creation or update logged confirmed.
 TEST(MapStore, MigratingMarksTheChangeThatConfirmedEachObject) {
-  const std::string path = tempPath("v4.db");
-  {
-    StoreOptions v4;
-    v4.migrate_to = 4;
-    auto store = MapStore::open(path, v4);
-    ASSERT_TRUE(store.ok()) << store.status();
-    ASSERT_TRUE((*store)->createMap("kitchen", "", 1.7e9).ok());
-    MapObject mug = sampleObject(1, "Mug"), ghost = sampleObject(2, "Chair");
-    MapCommit commit;
-    commit.counters = {4, 4, 0, 3, 2.0, 1.7e9 + 5};
-    mug.belief = ExistenceBelief(-1.0, false);
-    ghost.belief = ExistenceBelief(-2.0, false);
-    commit.changes = {change(StoredChange::Kind::kCreated, 1, mug), change(StoredChange::Kind::kCreated, 1, ghost)};
-    mug.belief = ExistenceBelief(3.0, true);
-    commit.changes.push_back(change(StoredChange::Kind::kUpdated, 2, mug));
-    commit.changes.push_back(change(StoredChange::Kind::kUpdated, 3, mug));
-    commit.changes.push_back(change(StoredChange::Kind::kRemoved, 4, ghost));
-    commit.changes.push_back(change(StoredChange::Kind::kRemoved, 4, mug));
-    ASSERT_TRUE((*store)->commit("kitchen", commit).ok());
-  }
+  // Schema 4 (fixtures/README.md): a mug created tentative, updated to
+  // confirmed, updated again, removed; a ghost created and removed.
+  const std::string path = fixtureCopy("schema4.db");
   auto store = MapStore::open(path);
   ASSERT_TRUE(store.ok()) << store.status();
   auto m = (*store)->loadMap("kitchen", 100);
@@ -342,9 +325,7 @@ TEST(MapStore, CommitsReplaceAndRemoveObjectsAndTheLogIsBounded) {
   EXPECT_GE(loaded->changes.size(), 10u);
   EXPECT_LT(loaded->changes.size(), 10u + 64u + 1u);
   EXPECT_EQ(loaded->changes.back().map_version, 200u);
-  auto after = (*store)->changesAfter("m", 195, 0);
-  ASSERT_TRUE(after.ok());
-  EXPECT_EQ(after->size(), 5u);
+  EXPECT_EQ((*store)->loadMap("m", 5)->changes.front().map_version, 196u) << "the newest 5";
   EXPECT_EQ((*store)->loadMap("m", 3)->changes.size(), 3u) << "the newest 3";
 
   MapCommit removal;
@@ -503,14 +484,14 @@ TEST(MapStore, ObjectsLoadWithoutCloudsAndTheCloudsFollowInBatchesInIdOrder) {
 
   std::vector<std::size_t> batch_sizes;
   std::vector<MapStore::CloudBatch::value_type> clouds;
-  ASSERT_TRUE((*store)
-                  ->loadClouds("kitchen", 3,
-                               [&](MapStore::CloudBatch& batch) {
-                                 batch_sizes.push_back(batch.size());
-                                 for (auto& entry : batch) clouds.push_back(std::move(entry));
-                                 return true;
-                               })
-                  .ok());
+  for (ObjectId after{0};;) {
+    auto batch = (*store)->loadCloudBatch("kitchen", after, 3);
+    ASSERT_TRUE(batch.ok()) << batch.status();
+    if (batch->empty()) break;
+    batch_sizes.push_back(batch->size());
+    after = batch->back().first;
+    for (auto& entry : *batch) clouds.push_back(std::move(entry));
+  }
   EXPECT_EQ(batch_sizes, (std::vector<std::size_t>{3, 3, 1}));
   ASSERT_EQ(clouds.size(), stored.size());
   for (std::size_t i = 0; i < stored.size(); ++i) {
@@ -519,15 +500,6 @@ TEST(MapStore, ObjectsLoadWithoutCloudsAndTheCloudsFollowInBatchesInIdOrder) {
     EXPECT_EQ(clouds[i].second.observations, stored[i].cloud.observations);
     EXPECT_EQ(clouds[i].second.contradictions, stored[i].cloud.contradictions);
   }
-
-  int batches = 0;
-  ASSERT_TRUE((*store)->loadClouds("kitchen", 2, [&](MapStore::CloudBatch&) { return ++batches < 2; }).ok());
-  EXPECT_EQ(batches, 2) << "false stops the read";
-  batches = 0;
-  ASSERT_TRUE((*store)->loadClouds("kitchen", 7, [&](MapStore::CloudBatch&) { return ++batches > 0; }).ok());
-  EXPECT_EQ(batches, 1) << "a full last batch needs no empty read after it to know it is the last";
-  EXPECT_EQ((*store)->loadClouds("kitchen", 0, [](MapStore::CloudBatch&) { return true; }).code(),
-            StatusCode::kInvalidArgument);
 }
 
 TEST(MapStore, CloudsAreReadByIdAndInBatchesResumedAfterAnId) {
@@ -581,10 +553,14 @@ TEST(MapStore, ADamagedCloudFoundLaterIsDataLossNamingItsObject) {
   ASSERT_TRUE(store.ok());
   ASSERT_TRUE((*store)->loadMap("m", 0, CloudLoading::kLater).ok()) << "the objects themselves are intact";
   std::size_t taken = 0;
-  const Status loaded = (*store)->loadClouds("m", 1, [&](MapStore::CloudBatch& b) {
-    taken += b.size();
-    return true;
-  });
+  Status loaded = Status::Ok();
+  for (ObjectId after{0}; loaded.ok();) {
+    auto batch = (*store)->loadCloudBatch("m", after, 1);
+    loaded = batch.status();
+    if (!batch.ok() || batch->empty()) break;
+    taken += batch->size();
+    after = batch->back().first;
+  }
   EXPECT_EQ(loaded.code(), StatusCode::kDataLoss);
   EXPECT_THAT(loaded.message(), HasSubstr("object 5"));
   EXPECT_THAT(loaded.message(), HasSubstr("damaged point cloud blob"));

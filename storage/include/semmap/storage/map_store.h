@@ -11,7 +11,6 @@
 #pragma once
 
 #include <cstdint>
-#include <functional>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -32,8 +31,6 @@ inline constexpr int kSchemaVersion = 6;
 struct StoreOptions {
   static constexpr std::size_t kDefaultChangeLogRetention = 100'000;  // events kept per map
   std::size_t change_log_retention = kDefaultChangeLogRetention;
-  // Migrate a new or older file only this far: for tests of the upgrade path.
-  int migrate_to = kSchemaVersion;
   // The SQLite VFS to open the file with; empty = the default. Tests give
   // their fault-injecting one (tests/support/fault_vfs.h).
   std::string vfs;
@@ -122,19 +119,13 @@ class MapStore {
   StatusOr<StoredMap> loadMap(const std::string& name, std::size_t max_changes,
                               CloudLoading clouds = CloudLoading::kWithObjects);
 
-  // The stored clouds of map `name`'s objects, ascending id, in batches of
-  // `batch_objects`, each read as one state of the file with the store's
-  // lock released between batches (other maps commit meanwhile). The map's
-  // own objects must not change until the last batch, which holds when the
-  // one writer of the map is the caller. `take` gets every batch (it may
-  // move the clouds out); returning false stops the read. A damaged cloud is
-  // DATA_LOSS naming the object.
   using CloudBatch = std::vector<std::pair<ObjectId, EvidenceCloud>>;
-  Status loadClouds(const std::string& name, std::size_t batch_objects, const std::function<bool(CloudBatch&)>& take);
-  // One such batch: the stored clouds of the first `batch_objects` objects
-  // of map `name` with ids above `after` (fewer: the last batch), ascending
-  // id, read as one state of the file. A writer that changes the map between
-  // batches gets each object as stored when its batch is read.
+  // The stored clouds of the first `batch_objects` objects of map `name`
+  // with ids above `after` (fewer: the last batch), ascending id, read as one
+  // state of the file; the store's lock is free between batches (other maps
+  // commit meanwhile). A writer that changes the map between batches gets
+  // each object as stored when its batch is read. A damaged cloud is
+  // DATA_LOSS naming the object.
   StatusOr<CloudBatch> loadCloudBatch(const std::string& name, ObjectId after, std::size_t batch_objects);
   // The stored clouds of the objects `ids` of map `name` (an id without one
   // is left out), read as one state of the file.
@@ -153,15 +144,8 @@ class MapStore {
   // retention. On error nothing of it is stored.
   Status commit(const std::string& map, const MapCommit& commit);
 
-  // Log entries with map_version > after_version, oldest first, at most
-  // `limit` (0 = all).
-  StatusOr<std::vector<StoredChange>> changesAfter(const std::string& map, std::uint64_t after_version,
-                                                   std::size_t limit);
-
   // A consistent copy of the whole database at `path` (online backup API).
   Status backupTo(const std::string& path);
-  // "ok" or SQLite's list of problems.
-  StatusOr<std::string> integrityCheck();
 
  private:
   struct State;
