@@ -138,6 +138,7 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
     if (store) SEMMAP_RETURN_IF_ERROR(store->createMap(name, options.parameters, unixNowS()));
   }
   std::shared_ptr<LiveMap> map(new LiveMap(std::move(name), config, options, std::move(store), std::move(*mapper)));
+  map->writer_.assume();  // its thread starts below
   stats.object_count = map->mapper_.objects().size();
   stats.view_range_m = config.preprocess.max_range_m;
   {
@@ -153,7 +154,7 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
     map->snapshot_ = firstSnapshot(map->name_, map->mapper_, clouds_deferred);
   }
   map->events_.restore(std::move(history), map->mapper_.mapVersion());
-  map->writer_ = std::thread([raw = map.get(), clouds_deferred] { raw->writerLoop(clouds_deferred); });
+  map->writer_thread_ = std::thread([raw = map.get(), clouds_deferred] { raw->writerLoop(clouds_deferred); });
   return map;
 }
 
@@ -296,6 +297,7 @@ MapStats LiveMap::stats() const {
 }
 
 void LiveMap::writerLoop(bool read_clouds_first) {
+  writer_.assume();
   std::optional<CloudReading> reading;
   if (read_clouds_first) reading.emplace(CloudReading{Clock::now()});
   bool clouds_turn = false;  // a batch of frames was applied: a batch of clouds comes next
@@ -482,7 +484,10 @@ StatusOr<FrameResult> LiveMap::applyFrame(const Frame& frame, const Status& refu
                                      "are not taken");
   }
   if (!prepared.ok()) return prepared.status();
-  return guarded(name_, frame, [&] { return mapper_.apply(frame, std::move(*prepared)); });
+  return guarded(name_, frame, [&] {
+    writer_.assume();  // called right here
+    return mapper_.apply(frame, std::move(*prepared));
+  });
 }
 
 void LiveMap::countForRobot(const Frame& frame, bool applied, double now, BatchChanges& changes) {
@@ -619,11 +624,12 @@ std::vector<StatusOr<PreparedFrame>> LiveMap::prepareFrames(const std::vector<Qu
   std::vector<StatusOr<PreparedFrame>> prepared(batch.size(), Status::Internal("not prepared"));
   if (batch.empty()) return prepared;
   std::atomic<std::size_t> next{0};
+  const Mapper& mapper = mapperForHelpers();
   auto work = [&] {
     for (std::size_t i; (i = next++) < batch.size();) {
       const Frame& frame = batch[i].job.frame;
       if (!batch[i].job.refused.ok()) continue;
-      prepared[i] = guarded(name_, frame, [&] { return mapper_.prepare(frame); });
+      prepared[i] = guarded(name_, frame, [&] { return mapper.prepare(frame); });
     }
   };
   // This thread and helpers, each taking the next frame.
@@ -694,7 +700,7 @@ void LiveMap::close(Status reason, bool drain) {
   }
   for (auto& f : now_queued) f();
   for (Parked& p : refused) p.job.done(FrameOutcome{reason, {}, 0.0, 0.0, false});
-  if (writer_.joinable()) writer_.join();
+  if (writer_thread_.joinable()) writer_thread_.join();
   events_.close(std::move(reason));
 }
 

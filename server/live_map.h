@@ -185,32 +185,36 @@ class LiveMap {
   // follow. After the last (or when `closing`), publishes a snapshot that
   // has them all; if reading fails, one missed, or the map closes first,
   // the map takes no frames and serves no clouds (broken_).
-  bool readStoredClouds(CloudReading& reading, bool closing);
+  bool readStoredClouds(CloudReading& reading, bool closing) SEMMAP_REQUIRES(writer_);
   // `clouds_settled`: the stored clouds are read (or will not be).
   void publish(std::shared_ptr<MapSnapshot> snapshot, bool clouds_settled);
   // Prepares, applies, commits (or rolls back) and publishes a batch, then
   // answers its frames.
-  void applyBatch(std::vector<Queued>& batch);
+  void applyBatch(std::vector<Queued>& batch) SEMMAP_REQUIRES(writer_);
   struct BatchChanges;
   // One frame of a batch: refused as it came, by the robot limit or by its
   // preparation, or applied by the mapper.
-  StatusOr<FrameResult> applyFrame(const Frame& frame, const Status& refused, StatusOr<PreparedFrame>& prepared);
+  StatusOr<FrameResult> applyFrame(const Frame& frame, const Status& refused, StatusOr<PreparedFrame>& prepared)
+      SEMMAP_REQUIRES(writer_);
   // The frame's robot counts it, applied or refused, unless it keeps no entry.
-  void countForRobot(const Frame& frame, bool applied, double now, BatchChanges& changes);
+  void countForRobot(const Frame& frame, bool applied, double now, BatchChanges& changes) SEMMAP_REQUIRES(writer_);
   // Stores what the batch changed; its duration in commit_ms.
-  Status commitBatch(const BatchChanges& changes, double now, double& commit_ms);
+  Status commitBatch(const BatchChanges& changes, double now, double& commit_ms) SEMMAP_REQUIRES(writer_);
   // Serves the batch: a snapshot if objects changed, the stats, the events.
-  void publishBatch(BatchChanges& changes, const MapSnapshot& before, double now);
+  void publishBatch(BatchChanges& changes, const MapSnapshot& before, double now) SEMMAP_REQUIRES(writer_);
   // Mapper::prepare of every frame of `batch` not refused already, on up to
   // options_.prepare_threads threads.
-  std::vector<StatusOr<PreparedFrame>> prepareFrames(const std::vector<Queued>& batch) const;
+  std::vector<StatusOr<PreparedFrame>> prepareFrames(const std::vector<Queued>& batch) const SEMMAP_REQUIRES(writer_);
+  // Mapper::prepare is const and thread-safe: prepareFrames' helpers share
+  // the mapper while the writer waits for them.
+  const Mapper& mapperForHelpers() const SEMMAP_REQUIRES(writer_) { return mapper_; }
   // Whether frames from `robot` get no counter entry: one robot too many,
   // or an id too long to keep (validation refuses it), so that what clients
   // send cannot grow the table without bound.
-  bool robotLimitReachedBy(const std::string& robot) const;
-  bool keepsNoEntryFor(const std::string& robot) const;
+  bool robotLimitReachedBy(const std::string& robot) const SEMMAP_REQUIRES(writer_);
+  bool keepsNoEntryFor(const std::string& robot) const SEMMAP_REQUIRES(writer_);
   // After a failed commit: the mapper goes back to what the database holds.
-  Status rollBackToStored();
+  Status rollBackToStored() SEMMAP_REQUIRES(writer_);
   // The counts before a batch (which the store may lag behind), to go back
   // to when its commit fails.
   struct RefusalCounts {
@@ -222,17 +226,20 @@ class LiveMap {
   // (a batch of several), or refused and counted (one frame, or a map that
   // could not be read back).
   void commitFailed(std::vector<Queued>& batch, const std::vector<FrameOutcome>& outcomes, const Status& committed,
-                    double commit_ms, RefusalCounts counted);
+                    double commit_ms, RefusalCounts counted) SEMMAP_REQUIRES(writer_);
 
   const std::string name_;
   const MapperConfig config_;
   const LiveMapOptions options_;
   const std::shared_ptr<storage::MapStore> store_;  // null: memory only
-  Mapper mapper_;  // touched by the writer thread only
-  std::uint64_t frames_rejected_ = 0;  // writer thread only
-  std::map<std::string, storage::RobotCounters> robots_;  // writer thread only
-  std::set<std::string> unstored_robots_;                 // writer thread only: refusals not in the store yet
-  Status broken_;  // writer thread only: set when the database can no longer be trusted
+  // The writer thread's role: what only it touches (create() acts for it
+  // before it starts).
+  ThreadRole writer_;
+  Mapper mapper_ SEMMAP_GUARDED_BY(writer_);
+  std::uint64_t frames_rejected_ SEMMAP_GUARDED_BY(writer_) = 0;
+  std::map<std::string, storage::RobotCounters> robots_ SEMMAP_GUARDED_BY(writer_);
+  std::set<std::string> unstored_robots_ SEMMAP_GUARDED_BY(writer_);  // refusals not in the store yet
+  Status broken_ SEMMAP_GUARDED_BY(writer_);                          // set when the database can no longer be trusted
   EventLog events_;
 
   mutable Mutex queue_mutex_;
@@ -255,7 +262,7 @@ class LiveMap {
   MapStats stats_ SEMMAP_GUARDED_BY(stats_mutex_);
 
   Mutex close_mutex_;  // serializes close()
-  std::thread writer_;
+  std::thread writer_thread_;
 };
 
 }  // namespace semmap::server

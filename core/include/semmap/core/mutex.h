@@ -67,4 +67,13 @@ class SEMMAP_SCOPED_CAPABILITY MutexLock {
   std::unique_lock<std::mutex> lock_;
 };
 
+// A capability that no lock backs: the role of one thread, such as a map's
+// writer. Members SEMMAP_GUARDED_BY(role) may be touched only by functions
+// that SEMMAP_REQUIRES(role); the thread's entry point (or code that runs
+// before the thread exists) takes the role with assume().
+class SEMMAP_CAPABILITY("role") ThreadRole {
+ public:
+  void assume() const SEMMAP_ASSERT_CAPABILITY(this) {}
+};
+
 }  // namespace semmap
