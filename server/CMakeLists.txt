@@ -25,6 +25,7 @@ find_package(OpenSSL REQUIRED)  # TLS of the HTTP API (Boost.Asio's ssl) and che
 add_library(semmap_server
   event_log.cpp
   live_map.cpp
+  prepare_pool.cpp
   map_registry.cpp
   convert.cpp
   auth.cpp

@@ -2,13 +2,11 @@
 
 #include <spdlog/spdlog.h>
 
-#include <atomic>
 #include <cmath>
 #include <map>
 #include <optional>
 #include <set>
 #include <string_view>
-#include <system_error>
 #include <thread>
 
 namespace semmap::server {
@@ -613,47 +611,20 @@ void LiveMap::commitFailed(std::vector<Queued>& batch, const std::vector<FrameOu
 
 namespace {
 
-// Threads of every map preparing frames now. A writer adds helpers only up
-// to prepare_threads of them in all, so that when several maps keep every
-// core busy nobody adds threads that would only take turns with them.
-std::atomic<std::size_t> preparing_threads{0};
-
 }  // namespace
 
 std::vector<StatusOr<PreparedFrame>> LiveMap::prepareFrames(const std::vector<Queued>& batch) const {
   std::vector<StatusOr<PreparedFrame>> prepared(batch.size(), Status::Internal("not prepared"));
-  if (batch.empty()) return prepared;
-  std::atomic<std::size_t> next{0};
   const Mapper& mapper = mapperForHelpers();
-  auto work = [&] {
-    for (std::size_t i; (i = next++) < batch.size();) {
-      const Frame& frame = batch[i].job.frame;
-      if (!batch[i].job.refused.ok()) continue;
-      prepared[i] = guarded(name_, frame, [&] { return mapper.prepare(frame); });
-    }
+  const auto prepare = [&](std::size_t i) {
+    const Frame& frame = batch[i].job.frame;
+    if (batch[i].job.refused.ok()) prepared[i] = guarded(name_, frame, [&] { return mapper.prepare(frame); });
   };
-  // This thread and helpers, each taking the next frame.
-  const std::size_t busy = ++preparing_threads;  // with this one
-  const std::size_t free = options_.prepare_threads > busy ? options_.prepare_threads - busy : 0;
-  const std::size_t helper_count = std::min(free, batch.size() - 1);
-  preparing_threads += helper_count;
-  std::vector<std::thread> helpers;
-  for (std::size_t t = 0; t < helper_count; ++t) {
-    try {
-      helpers.emplace_back([&] {
-        work();
-        --preparing_threads;
-      });
-    } catch (const std::system_error& e) {  // no thread to be had: fewer helpers, the frames still get done
-      spdlog::warn("map={}: could not start a thread to prepare frames ({}); going on with {}", name_, e.what(),
-                   helpers.size());
-      preparing_threads -= helper_count - t;
-      break;
-    }
+  if (options_.prepare_pool) {
+    options_.prepare_pool->forEach(batch.size(), prepare, "map=" + name_);
+  } else {
+    for (std::size_t i = 0; i < batch.size(); ++i) prepare(i);
   }
-  work();
-  --preparing_threads;
-  for (std::thread& t : helpers) t.join();
   return prepared;
 }
 

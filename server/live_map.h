@@ -27,6 +27,7 @@
 #include <thread>
 
 #include "event_log.h"
+#include "prepare_pool.h"
 #include "semmap/core/mapper.h"
 #include "semmap/core/mutex.h"
 #include "semmap/storage/map_store.h"
@@ -50,12 +51,10 @@ struct LiveMapOptions {
   // more is RESOURCE_EXHAUSTED, so that made-up robot ids cannot grow the
   // map's tables without bound.
   std::size_t max_robots = 1024;
-  // Threads, of all maps together, that prepare the frames of batches
-  // (Mapper::prepare: all but the map update, which then runs frame after
-  // frame in order): a map's writer adds helpers for a batch while fewer
-  // are preparing, so one map taking several robots' frames uses the cores
-  // that other maps leave idle.
-  std::size_t prepare_threads = 1;
+  // Where the frames of a batch are prepared in parallel (Mapper::prepare;
+  // the map update then runs frame after frame, in order), shared by the
+  // maps of a registry; null: on the writer thread alone.
+  std::shared_ptr<PreparePool> prepare_pool;
 };
 
 // The state queries read: a consistent copy, never half a frame. Publishing
@@ -202,8 +201,8 @@ class LiveMap {
   Status commitBatch(const BatchChanges& changes, double now, double& commit_ms) SEMMAP_REQUIRES(writer_);
   // Serves the batch: a snapshot if objects changed, the stats, the events.
   void publishBatch(BatchChanges& changes, const MapSnapshot& before, double now) SEMMAP_REQUIRES(writer_);
-  // Mapper::prepare of every frame of `batch` not refused already, on up to
-  // options_.prepare_threads threads.
+  // Mapper::prepare of every frame of `batch` not refused already, on the
+  // prepare pool.
   std::vector<StatusOr<PreparedFrame>> prepareFrames(const std::vector<Queued>& batch) const SEMMAP_REQUIRES(writer_);
   // Mapper::prepare is const and thread-safe: prepareFrames' helpers share
   // the mapper while the writer waits for them.

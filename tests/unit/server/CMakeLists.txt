@@ -4,7 +4,7 @@ foreach(name config flags)
   gtest_discover_tests(semmap_test_${name} DISCOVERY_TIMEOUT 60)
 endforeach()
 
-foreach(name event_log live_map auth http_routes)
+foreach(name event_log live_map auth http_routes prepare_pool)
   add_executable(semmap_test_${name} test_${name}.cpp)
   target_link_libraries(semmap_test_${name} PRIVATE semmap_server semmap_test_support semmap_test_fault_vfs GTest::gtest_main GTest::gmock
                                                     semmap_warnings)

@@ -233,7 +233,7 @@ TEST(LiveMap, DropOldestPolicyAnswersTheOldestWaitingFrameAndQueuesTheNew) {
 
 TEST(LiveMap, FramesOfABatchArePreparedInParallelAndAppliedInOrderAsOneAtATime) {
   LiveMapOptions options{16, 1000};
-  options.prepare_threads = 3;
+  options.prepare_pool = std::make_shared<PreparePool>(3);
   const std::shared_ptr<LiveMap> map = makeMap(options);
   ASSERT_TRUE(map);
   std::vector<Frame> frames;
