@@ -233,6 +233,25 @@ void LiveMap::publish(std::shared_ptr<MapSnapshot> snapshot, bool clouds_settled
   snapshot_published_.notify_all();
 }
 
+struct LiveMap::CloudReading {
+  std::chrono::steady_clock::time_point started;
+  ObjectId after{0};  // the last object of the batches read
+  std::size_t objects = 0, points = 0;
+};
+
+struct LiveMap::TakenBatch {
+  std::vector<Queued> frames;
+  std::vector<std::function<void()>> now_queued;  // parked frames moved into the freed slots: their streams read on
+  std::optional<Status> refusal;                  // closing without draining: the frames' answer
+  bool drained = false;                           // closing, and nothing is left: the writer ends
+};
+
+struct LiveMap::RefusalCounts {
+  std::uint64_t frames_rejected = 0;
+  // The robots the batch counted, as they were (nullopt: no entry yet).
+  std::map<std::string, std::optional<storage::RobotCounters>> robots;
+};
+
 bool LiveMap::readStoredClouds(CloudReading& reading, bool closing) {
   Status failed;
   if (!closing) {

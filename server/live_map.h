@@ -167,19 +167,10 @@ class LiveMap {
   // Answers frames that kDropOldest pushed out.
   void answerDropped(std::vector<Queued>& dropped);
   // The next queued frames (at most commit_batch_frames), as one batch.
-  struct TakenBatch {
-    std::vector<Queued> frames;
-    std::vector<std::function<void()>> now_queued;  // parked frames moved into the freed slots: their streams read on
-    std::optional<Status> refusal;                  // closing without draining: the frames' answer
-    bool drained = false;                           // closing, and nothing is left: the writer ends
-  };
+  struct TakenBatch;
   TakenBatch takeBatch();
   // How far a map reloaded without its clouds has read them.
-  struct CloudReading {
-    std::chrono::steady_clock::time_point started;
-    ObjectId after{0};  // the last object of the batches read
-    std::size_t objects = 0, points = 0;
-  };
+  struct CloudReading;
   // Reads the next batch of stored clouds into the mapper; true if more
   // follow. After the last (or when `closing`), publishes a snapshot that
   // has them all; if reading fails, one missed, or the map closes first,
@@ -216,11 +207,7 @@ class LiveMap {
   Status rollBackToStored() SEMMAP_REQUIRES(writer_);
   // The counts before a batch (which the store may lag behind), to go back
   // to when its commit fails.
-  struct RefusalCounts {
-    std::uint64_t frames_rejected = 0;
-    // The robots the batch counted, as they were (nullopt: no entry yet).
-    std::map<std::string, std::optional<storage::RobotCounters>> robots;
-  };
+  struct RefusalCounts;
   // A batch whose commit failed: rolled back, then each frame again alone
   // (a batch of several), or refused and counted (one frame, or a map that
   // could not be read back).
