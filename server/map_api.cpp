@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <limits>
+#include <optional>
 
 #include "semmap/storage/geojson.h"
 
@@ -96,6 +97,35 @@ Status MapApi::on(const v1::OnRequest& request, v1::PairsResponse* response) con
   return v.encodePairs(pairs, response);
 }
 
+namespace {
+
+// The events up to map version `version` that pass `filter`, in pages that
+// end at a version boundary once the filter's limit is reached.
+void pageOfChanges(const std::vector<ChangeEvent>& events, std::uint64_t version, const ObjectFilter& filter,
+                   const LabelPolicy& labels, v1::ListChangesResponse* response) {
+  response->set_map_version(version);
+  response->set_resume_after_map_version(version);
+  std::optional<std::uint64_t> last_version;  // set once the limit is reached: the page's last version
+  for (const ChangeEvent& e : events) {
+    if (e.map_version > version) break;  // appended after this answer began
+    if (last_version && e.map_version > *last_version) {
+      v1::ChangeEvent next;
+      if (!streamedChangeToProto(e, filter, labels, &next)) continue;
+      response->set_truncated(true);  // a further event passes the filter: the next page has it
+      response->set_resume_after_map_version(*last_version);
+      return;
+    }
+    v1::ChangeEvent message;
+    if (!streamedChangeToProto(e, filter, labels, &message)) continue;
+    *response->add_events() = std::move(message);
+    if (filter.limit && !last_version && static_cast<std::size_t>(response->events_size()) >= filter.limit) {
+      last_version = e.map_version;
+    }
+  }
+}
+
+}  // namespace
+
 Status MapApi::listChanges(const v1::ListChangesRequest& request, v1::ListChangesResponse* response) const {
   SEMMAP_ASSIGN_OR_RETURN(const View v, view(request.map(), {}));
   SEMMAP_ASSIGN_OR_RETURN(const ObjectFilter filter, filterFromProto(request.filter(), "filter", config_.query_limits));
@@ -115,14 +145,7 @@ Status MapApi::listChanges(const v1::ListChangesRequest& request, v1::ListChange
     case v1::ListChangesRequest::SINCE_NOT_SET:
       return Status::InvalidArgument("set after_map_version or after_unix_s");
   }
-  for (const ChangeEvent& e : events) {
-    if (e.map_version > version) break;  // appended after this answer began
-    v1::ChangeEvent message;
-    if (!streamedChangeToProto(e, filter, v.labels(), &message)) continue;
-    *response->add_events() = std::move(message);
-    if (filter.limit && static_cast<std::size_t>(response->events_size()) >= filter.limit) break;
-  }
-  response->set_map_version(version);
+  pageOfChanges(events, version, filter, v.labels(), response);
   return Status::Ok();
 }
 

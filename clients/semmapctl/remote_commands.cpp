@@ -415,6 +415,10 @@ int runChanges(int argc, char** argv) {
     std::printf("%d change%s; map version %llu\n", changes->events_size(), changes->events_size() == 1 ? "" : "s",
                 static_cast<unsigned long long>(changes->map_version()));
   }
+  if (changes->truncated()) {  // on stderr too with --json, whose stdout is the events
+    std::fprintf(json ? stderr : stdout, "more changes follow: --after-version %llu\n",
+                 static_cast<unsigned long long>(changes->resume_after_map_version()));
+  }
   return 0;
 }
 

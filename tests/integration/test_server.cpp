@@ -888,9 +888,32 @@ TEST_F(Server, ListChangesAnswersWhatChangedSinceAVersionOrATime) {
   ASSERT_TRUE(mug_changes.ok());
   ASSERT_GT(mug_changes->events_size(), 0);
   for (const v1::ChangeEvent& e : mug_changes->events()) EXPECT_EQ(e.object().label(), "Mug");
+  // Pages end at a map version's last event, and resume where the last one ended.
   v1::ObjectFilter two;
   two.set_limit(2);
-  EXPECT_EQ(client_->changesAfterVersion(0, two)->events_size(), 2);
+  auto everything = client_->changesAfterVersion(0);
+  ASSERT_TRUE(everything.ok());
+  EXPECT_FALSE(everything->truncated());
+  EXPECT_EQ(everything->resume_after_map_version(), everything->map_version());
+  std::vector<std::string> paged;
+  int pages = 0;
+  for (std::uint64_t after = 0;;) {
+    ++pages;
+    auto page = client_->changesAfterVersion(after, two);
+    ASSERT_TRUE(page.ok()) << page.status();
+    ASSERT_GE(page->events_size(), page->truncated() ? 2 : 0);
+    for (const v1::ChangeEvent& e : page->events()) {
+      EXPECT_LE(e.map_version(), page->resume_after_map_version()) << "a version is never split";
+      paged.push_back(e.SerializeAsString());
+    }
+    if (!page->truncated()) break;
+    ASSERT_GT(page->resume_after_map_version(), after);
+    after = page->resume_after_map_version();
+  }
+  std::vector<std::string> unpaged;
+  for (const v1::ChangeEvent& e : everything->events()) unpaged.push_back(e.SerializeAsString());
+  EXPECT_EQ(paged, unpaged) << "paging with a small limit gives exactly the unpaged events";
+  EXPECT_GT(pages, 1);
 
   EXPECT_EQ(client::Client(clientOptions("nowhere")).changesAfterVersion(0).status().code(), StatusCode::kNotFound);
   EXPECT_EQ(client_->changesAfterTime(std::nan("")).status().code(), StatusCode::kInvalidArgument);

@@ -97,7 +97,9 @@ def test_a_watcher_sees_what_another_robots_frames_create(server, sample):
         # The change log holds the same events.
         log = client.changes(after_version=start, include_tentative=True)
         assert list(log) == events and log.map_version == info.map_version
-        assert list(client.changes(after_version=start, limit=2, include_tentative=True)) == events[:2]
+        page = client.changes(after_version=start, limit=2, include_tentative=True)
+        whole_versions = [e for e in events if e.map_version <= events[1].map_version]
+        assert list(page) == whole_versions, "a page ends after the version of its limit's last event"
         assert list(client.changes(after_version=start, label="chair", include_tentative=True)) == chair_events
 
 
@@ -121,6 +123,23 @@ def test_the_confirmed_maps_events_build_what_objects_returns(sample_client):
     assert any(e.confirms and e.kind == semmap.ChangeKind.UPDATED for e in every), "an update confirmed an object"
     with sample_client.watch(after_version=0) as watch:
         assert list(itertools.islice(watch, len(confirmed))) == confirmed
+
+
+def test_paging_through_changes_gives_exactly_the_unpaged_events(sample_client):
+    unpaged = sample_client.changes(after_version=0, include_tentative=True)
+    assert not unpaged.truncated and unpaged.resume_after_version == unpaged.map_version
+    paged, after, pages = [], 0, 0
+    while True:
+        page = sample_client.changes(after_version=after, limit=3, include_tentative=True)
+        paged.extend(page)
+        pages += 1
+        if not page.truncated:
+            break
+        assert page.resume_after_version > after
+        assert all(e.map_version <= page.resume_after_version for e in page)
+        after = page.resume_after_version
+    assert paged == list(unpaged)
+    assert pages > 1
 
 
 def test_changes_after_a_time(server, sample):

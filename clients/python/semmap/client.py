@@ -409,7 +409,10 @@ class Client:
     ) -> ChangeLog:
         """What changed since a map version or a time (exactly one of them):
         the logged events in map-version order, filtered like :meth:`watch`,
-        at most ``limit`` (0 = all), and the map's version when answered.
+        and the map's version when answered. ``limit`` (0 = all) ends the page
+        after the map version in which it is reached (a version is never
+        split): :attr:`ChangeLog.truncated` then says that more follow, from
+        :attr:`ChangeLog.resume_after_version`.
 
         ``after_time`` is the server's wall clock (Unix seconds or an aware
         ``datetime``), compared with :attr:`ChangeEvent.recorded_unix_s`.
@@ -436,7 +439,12 @@ class Client:
         else:
             request.after_unix_s = float(after_time)  # type: ignore[arg-type]
         reply = self._unary(self._query.ListChanges, request)
-        return ChangeLog(tuple(_convert.event_from_proto(e) for e in reply.events), reply.map_version)
+        return ChangeLog(
+            tuple(_convert.event_from_proto(e) for e in reply.events),
+            reply.map_version,
+            reply.truncated,
+            reply.resume_after_map_version,
+        )
 
     # --- ingest ---
 

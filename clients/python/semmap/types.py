@@ -372,10 +372,16 @@ class ChangeEvent:
 @dataclass(frozen=True)
 class ChangeLog:
     """The answer of :meth:`semmap.Client.changes`: events in map-version
-    order and the map's version when answered (iterable like a list)."""
+    order and the map's version when answered (iterable like a list).
+
+    ``truncated``: the page ended at the limit and more events follow; the
+    next page is ``changes(after_version=resume_after_version, ...)``. A map
+    version's events are never split between pages."""
 
     events: Tuple[ChangeEvent, ...]
     map_version: int
+    truncated: bool = False
+    resume_after_version: int = 0
 
     def __iter__(self) -> Iterator[ChangeEvent]:
         return iter(self.events)
