@@ -281,6 +281,20 @@ StatusOr<ObjectFilter> filterFromProto(const v1::ObjectFilter& f, const std::str
       case v1::Region::SHAPE_NOT_SET:
         return Status::InvalidArgument(what + " filter: region is set but has no box, polygon or circle");
     }
+    switch (r.test()) {
+      case v1::Region::CENTROID:
+        out.region_test = RegionTest::kCentroid;
+        break;
+      case v1::Region::INTERSECTS:
+        out.region_test = RegionTest::kIntersects;
+        break;
+      case v1::Region::WITHIN:
+        out.region_test = RegionTest::kWithin;
+        break;
+      default:
+        return Status::InvalidArgument(what + " filter: region test " + std::to_string(r.test()) +
+                                       " is unknown (CENTROID, INTERSECTS or WITHIN)");
+    }
   }
   Status valid = out.validate();
   if (!valid.ok()) return Status::InvalidArgument(what + " " + valid.message());

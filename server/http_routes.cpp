@@ -166,31 +166,22 @@ class Params {
   const std::set<std::string> allowed_;
 };
 
-const std::set<std::string> kFilterParams = {"label", "id",     "min_likelihood", "seen_by",          "limit",
-                                             "box",   "circle", "polygon",        "include_tentative"};
+const std::set<std::string> kFilterParams = {"label", "id",     "min_likelihood", "seen_by",           "limit",
+                                             "box",   "circle", "polygon",        "include_tentative", "region_test"};
 
 std::set<std::string> withFilter(std::set<std::string> extra) {
   extra.insert(kFilterParams.begin(), kFilterParams.end());
   return extra;
 }
 
-Status fillFilter(const Params& p, v1::ObjectFilter* filter) {
-  for (const std::string& label : p.list("label")) filter->add_labels(label);
-  for (const std::string& id : p.list("id")) {
-    SEMMAP_ASSIGN_OR_RETURN(const std::uint64_t value, parseCount(id, "id"));
-    filter->add_ids(value);
-  }
-  SEMMAP_ASSIGN_OR_RETURN(const std::optional<double> min_likelihood, p.number("min_likelihood"));
-  if (min_likelihood) filter->set_min_likelihood(*min_likelihood);
-  SEMMAP_ASSIGN_OR_RETURN(const std::optional<std::string> seen_by, p.single("seen_by"));
-  if (seen_by) filter->set_seen_by(*seen_by);
-  SEMMAP_ASSIGN_OR_RETURN(const std::optional<bool> tentative, p.boolean("include_tentative"));
-  if (tentative) filter->set_include_tentative(*tentative);
-  SEMMAP_ASSIGN_OR_RETURN(const std::optional<std::uint64_t> limit, p.count("limit"));
-  if (limit) {
-    if (*limit > std::numeric_limits<std::uint32_t>::max()) return Status::InvalidArgument("limit: too large");
-    filter->set_limit(static_cast<std::uint32_t>(*limit));
-  }
+std::string upperCase(std::string_view text) {
+  std::string upper;
+  for (char c : text) upper += static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
+  return upper;
+}
+
+// box=, circle= or polygon= (at most one), and region_test= with it.
+Status fillRegion(const Params& p, v1::ObjectFilter* filter) {
   const int regions = int{p.has("box")} + int{p.has("circle")} + int{p.has("polygon")};
   if (regions > 1) return Status::InvalidArgument("give at most one region: box, circle or polygon");
   if (p.has("box")) {
@@ -230,15 +221,42 @@ Status fillFilter(const Params& p, v1::ObjectFilter* filter) {
       vertex->set_y(v[i + 1]);
     }
   }
+  SEMMAP_ASSIGN_OR_RETURN(const std::optional<std::string> test, p.single("region_test"));
+  if (!test) return Status::Ok();
+  if (regions == 0) return Status::InvalidArgument("region_test: give a region too (box, circle or polygon)");
+  v1::Region::Test value;
+  if (!v1::Region::Test_Parse(upperCase(*test), &value)) {
+    return Status::InvalidArgument("region_test: expected centroid, intersects or within, got \"" + *test + "\"");
+  }
+  filter->mutable_region()->set_test(value);
   return Status::Ok();
+}
+
+Status fillFilter(const Params& p, v1::ObjectFilter* filter) {
+  for (const std::string& label : p.list("label")) filter->add_labels(label);
+  for (const std::string& id : p.list("id")) {
+    SEMMAP_ASSIGN_OR_RETURN(const std::uint64_t value, parseCount(id, "id"));
+    filter->add_ids(value);
+  }
+  SEMMAP_ASSIGN_OR_RETURN(const std::optional<double> min_likelihood, p.number("min_likelihood"));
+  if (min_likelihood) filter->set_min_likelihood(*min_likelihood);
+  SEMMAP_ASSIGN_OR_RETURN(const std::optional<std::string> seen_by, p.single("seen_by"));
+  if (seen_by) filter->set_seen_by(*seen_by);
+  SEMMAP_ASSIGN_OR_RETURN(const std::optional<bool> tentative, p.boolean("include_tentative"));
+  if (tentative) filter->set_include_tentative(*tentative);
+  SEMMAP_ASSIGN_OR_RETURN(const std::optional<std::uint64_t> limit, p.count("limit"));
+  if (limit) {
+    if (*limit > std::numeric_limits<std::uint32_t>::max()) return Status::InvalidArgument("limit: too large");
+    filter->set_limit(static_cast<std::uint32_t>(*limit));
+  }
+  return fillRegion(p, filter);
 }
 
 Status fillRepresentations(const Params& p, google::protobuf::RepeatedField<int>* out) {
   for (const std::string& name : p.list("representations")) {
-    std::string upper = "REPRESENTATION_";
-    for (char c : name) upper += static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
     v1::Representation value;
-    if (!v1::Representation_Parse(upper, &value) || value == v1::REPRESENTATION_UNSPECIFIED) {
+    if (!v1::Representation_Parse("REPRESENTATION_" + upperCase(name), &value) ||
+        value == v1::REPRESENTATION_UNSPECIFIED) {
       return Status::InvalidArgument("representations: unknown \"" + name +
                                      "\" (polygon, obb, centroids, z_range, likelihood, point_cloud)");
     }

@@ -225,6 +225,11 @@ bool polygonContains(const Polygon2& polygon, const Point2& p) {
   return bg::covered_by(p, toBg(polygon));
 }
 
+bool polygonCoveredBy(const Polygon2& inner, const Polygon2& outer) {
+  if (inner.size() < 3 || outer.size() < 3) return false;
+  return bg::covered_by(toBg(inner), toBg(outer));
+}
+
 double hausdorffDistance(const Polygon2& a, const Polygon2& b, double max_segment_m) {
   if (a.empty() || b.empty()) return std::numeric_limits<double>::infinity();
   const geo::Linestring la = closedBoundary(a, max_segment_m), lb = closedBoundary(b, max_segment_m);

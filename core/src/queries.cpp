@@ -21,6 +21,31 @@ bool inRegion(const Point2& p, const Region& region) {
   return std::hypot(p.x - c.center.x, p.y - c.center.y) <= c.radius_m;
 }
 
+Polygon2 boxPolygon(const Box2& b) { return {b.min, {b.max.x, b.min.y}, b.max, {b.min.x, b.max.y}}; }
+
+// Whether a footprint (at least 3 vertices) touches or overlaps the region.
+bool intersectsRegion(const Polygon2& footprint, const Region& region) {
+  if (const auto* box = std::get_if<Box2>(&region)) return polygonsIntersect(footprint, boxPolygon(*box));
+  if (const auto* polygon = std::get_if<Polygon2>(&region)) return polygonsIntersect(footprint, *polygon);
+  const auto& c = std::get<CircleRegion>(region);
+  return pointPolygonDistance(c.center, footprint) <= c.radius_m;
+}
+
+// Whether all of a footprint (at least 3 vertices) is in the region: a disc
+// is convex, so it holds a polygon when it holds its vertices.
+bool withinRegion(const Polygon2& footprint, const Region& region) {
+  if (const auto* polygon = std::get_if<Polygon2>(&region)) return polygonCoveredBy(footprint, *polygon);
+  return std::all_of(footprint.begin(), footprint.end(), [&](const Point2& p) { return inRegion(p, region); });
+}
+
+// A footprint of fewer than 3 vertices (an object of one or two voxels)
+// is tested by its centroid whatever the test.
+bool inRegion(const MapObject& o, const Region& region, RegionTest test) {
+  const Polygon2& footprint = o.shapes.footprint;
+  if (test == RegionTest::kCentroid || footprint.size() < 3) return inRegion(o.shapes.centroid_2d, region);
+  return test == RegionTest::kIntersects ? intersectsRegion(footprint, region) : withinRegion(footprint, region);
+}
+
 // The axis-aligned box around a (valid) region.
 Box2 boundsOf(const Region& region) {
   if (const auto* box = std::get_if<Box2>(&region)) return *box;
@@ -77,7 +102,7 @@ class Matcher {
         std::none_of(terms_.begin(), terms_.end(), [&](const LabelQuery& q) { return q.matches(o.label); })) {
       return false;
     }
-    return !filter_.region || inRegion(o.shapes.centroid_2d, *filter_.region);
+    return !filter_.region || inRegion(o, *filter_.region, filter_.region_test);
   }
 
   // False when no object with a label of this fingerprint can match.
@@ -94,8 +119,8 @@ class Matcher {
   }
 
   // Ascending ids of the objects the filter can match, narrowed with the
-  // ids or the R-tree (a region tests the footprint's centroid, which the
-  // index box of every object holds); nullopt when every object has to be
+  // ids or the R-tree (an object in a region, by any test, has a footprint
+  // envelope that meets the region's bounds); nullopt when every object has to be
   // tested. Candidates still need matches().
   std::optional<std::vector<ObjectId>> candidates(const ObjectMap& map) const {
     if (!ids_.empty()) {

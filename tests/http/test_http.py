@@ -162,6 +162,12 @@ def test_objects_with_filters_equal_the_grpc_answer(http: Http, sample_map: str,
         "polygon=-2,-2,2,-2,2,2,-2,2": types_pb2.ObjectFilter(region=types_pb2.Region(polygon=types_pb2.Polygon(
             vertices=[types_pb2.Point2(x=-2, y=-2), types_pb2.Point2(x=2, y=-2), types_pb2.Point2(x=2, y=2),
                       types_pb2.Point2(x=-2, y=2)]))),
+        "box=-1,0,1,2&region_test=within": types_pb2.ObjectFilter(region=types_pb2.Region(
+            box=types_pb2.Box2(min=types_pb2.Point2(x=-1, y=0), max=types_pb2.Point2(x=1, y=2)),
+            test=types_pb2.Region.WITHIN)),
+        "circle=0,1,1.5&region_test=intersects": types_pb2.ObjectFilter(region=types_pb2.Region(
+            circle=types_pb2.Circle(center=types_pb2.Point2(x=0, y=1), radius_m=1.5),
+            test=types_pb2.Region.INTERSECTS)),
         f"id={first['id']}": types_pb2.ObjectFilter(ids=[int(first["id"])]),
     }
     for params, filter_ in cases.items():
@@ -182,6 +188,9 @@ def test_bad_object_queries_are_400_naming_the_problem(http: Http, sample_map: s
     assert "XMIN,YMIN,XMAX,YMAX" in error_of(http.get(f"{base}?box=1,2"), 400, "INVALID_ARGUMENT")
     assert "at most one region" in error_of(http.get(f"{base}?box=0,0,1,1&circle=0,0,1"), 400, "INVALID_ARGUMENT")
     assert "polygon" in error_of(http.get(f"{base}?polygon=0,0,1,1"), 400, "INVALID_ARGUMENT")
+    assert "centroid, intersects or within" in error_of(http.get(f"{base}?box=0,0,1,1&region_test=inside"), 400,
+                                                        "INVALID_ARGUMENT")
+    assert "give a region too" in error_of(http.get(f"{base}?region_test=within"), 400, "INVALID_ARGUMENT")
     assert "representations" in error_of(http.get(f"{base}?representations=hologram"), 400, "INVALID_ARGUMENT")
     assert "given 2 times" in error_of(http.get(f"{base}?limit=1&limit=2"), 400, "INVALID_ARGUMENT")
     assert "differs from the path" in error_of(

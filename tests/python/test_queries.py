@@ -73,6 +73,25 @@ def test_objects_in_a_region(sample_client):
     assert in_circle and len(in_circle) < len(everything)
 
 
+def test_a_region_tests_the_centroid_or_the_whole_footprint(sample_client):
+    everything = sample_client.objects()
+    (table,) = sample_client.objects(label="table", min_likelihood=0.5)
+    x, y = table.centroid_2d
+    box = semmap.Box((x - 0.5, y - 0.3), (x + 0.5, y + 0.3))
+
+    def inside(p):
+        return x - 0.5 <= p.x <= x + 0.5 and y - 0.3 <= p.y <= y + 0.3
+
+    within = {o.id for o in sample_client.objects(region=box, region_test="within")}
+    assert within == {o.id for o in everything if all(inside(p) for p in o.footprint)}
+    touching = {o.id for o in sample_client.objects(region=box, region_test="intersects")}
+    by_centroid = {o.id for o in sample_client.objects(region=box)}
+    assert within <= by_centroid <= touching
+    assert table.id in touching and table.id not in within, "the table reaches beyond the box"
+    with pytest.raises(semmap.InvalidArgument, match="region_test"):
+        sample_client.objects(region=box, region_test="inside")
+
+
 def test_objects_seen_by_a_robot(sample_client):
     assert len(sample_client.objects(seen_by="replay")) == len(sample_client.objects())
     assert sample_client.objects(seen_by="nobody") == []

@@ -115,6 +115,11 @@ def filter_to_proto(f: Filter) -> types_pb2.ObjectFilter:
     out.include_tentative = bool(f.include_tentative)
     if f.region is not None:
         region_to_proto(f.region, out.region)
+        tests = {"centroid": types_pb2.Region.CENTROID, "intersects": types_pb2.Region.INTERSECTS,
+                 "within": types_pb2.Region.WITHIN}
+        if f.region_test not in tests:
+            raise InvalidArgument(f"region_test must be one of {', '.join(tests)}, got {f.region_test!r}")
+        out.region.test = tests[f.region_test]
     if not isinstance(f.limit, int) or f.limit < 0:
         raise InvalidArgument(f"limit must be an integer >= 0, got {f.limit!r}")
     out.limit = f.limit

@@ -203,6 +203,7 @@ class Client:
         ids: Iterable[int] = (),
         min_likelihood: float = 0.0,
         region: Optional[Region] = None,
+        region_test: str = "centroid",
         limit: int = 0,
         seen_by: Optional[str] = None,
         representations: Representations = None,
@@ -213,7 +214,10 @@ class Client:
 
         ``label``: a query term or several (synonyms apply, any may match);
         ``region``: a :class:`Box`, :class:`Circle` or :class:`Polygon` that
-        the footprint centroid must lie in; ``seen_by``: a robot id;
+        the footprint's centroid must lie in (``region_test="centroid"``), or
+        the footprint must touch (``"intersects"``) or lie in entirely
+        (``"within"``: "objects inside the table's footprint");
+        ``seen_by``: a robot id;
         ``limit`` 0 = all. ``representations`` picks the object parts sent
         (default: all but the point cloud). ``include_tentative``: also
         objects not yet confirmed (default: confirmed only).
@@ -226,6 +230,7 @@ class Client:
             limit=limit,
             seen_by=seen_by,
             include_tentative=include_tentative,
+            region_test=region_test,
         )
         request = query_pb2.ListObjectsRequest(
             map=self._map(map),

@@ -147,7 +147,7 @@ class Circle:
 
 
 Region = Union[Box, Polygon, Circle]
-"""An object is in a region when its footprint's area centroid is."""
+"""A query region; :attr:`Filter.region_test` says how a footprint must lie in it."""
 
 
 @dataclass
@@ -170,6 +170,10 @@ class Filter:
     # Also objects the existence filter has not confirmed yet (mostly ghosts
     # of a wrong box); off: confirmed objects only.
     include_tentative: bool = False
+    # How a footprint must lie in ``region``: "centroid" (its area centroid
+    # is in it), "intersects" (it touches or overlaps it) or "within" (all of
+    # it is in it).
+    region_test: str = "centroid"
 
 
 Selector = Union[None, str, int, "Object", Sequence[str], Sequence[int], Filter]

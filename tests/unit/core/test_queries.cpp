@@ -101,6 +101,36 @@ TEST_F(KitchenMap, RegionBoxPolygonAndCircleTestTheFootprintCentroid) {
   EXPECT_EQ(find(f), (std::vector<std::uint64_t>{7}));
 }
 
+TEST_F(KitchenMap, ARegionTestsTheCentroidOrTheWholeFootprintAsAsked) {
+  ObjectFilter f;
+  // The table's x ends at 1.6, the coffeemaker's at 1.5: only the mug at x 2 is inside.
+  f.region = Box2{{1.55, 0.0}, {2.5, 2.0}};
+  EXPECT_EQ(find(f), (std::vector<std::uint64_t>{7})) << "the table's centroid (1, 1) is outside";
+  f.region_test = RegionTest::kIntersects;
+  EXPECT_EQ(find(f), (std::vector<std::uint64_t>{3, 7})) << "the table's footprint reaches in";
+  f.region_test = RegionTest::kWithin;
+  EXPECT_EQ(find(f), (std::vector<std::uint64_t>{7}));
+
+  // The hovering mug's centroid is 0.28 m from (1, 1), its far corner 0.35 m.
+  f.region = CircleRegion{{1.0, 1.0}, 0.3};
+  f.region_test = RegionTest::kCentroid;
+  EXPECT_EQ(find(f), (std::vector<std::uint64_t>{3, 8}));
+  f.region_test = RegionTest::kIntersects;
+  EXPECT_EQ(find(f), (std::vector<std::uint64_t>{3, 8}));
+  f.region_test = RegionTest::kWithin;
+  EXPECT_TRUE(find(f).empty());
+
+  // "Objects inside the table's footprint": what stands on it (or hovers
+  // above it), and the table itself; not the mug on the floor beside it.
+  f.region = map_.find(ObjectId{3})->shapes.footprint;
+  EXPECT_EQ(find(f), (std::vector<std::uint64_t>{1, 3, 4, 8}));
+  f.region = Box2{{0.3, 0.5}, {2.0, 1.5}};  // the table and, half in, the mug at (2, 1.2)
+  f.region_test = RegionTest::kIntersects;
+  EXPECT_EQ(find(f), (std::vector<std::uint64_t>{1, 3, 4, 7, 8}));
+  f.region_test = RegionTest::kWithin;
+  EXPECT_EQ(find(f), (std::vector<std::uint64_t>{1, 3, 4, 8}));
+}
+
 TEST_F(KitchenMap, FiltersCombineAndLimitCapsInIdOrder) {
   ObjectFilter f = withLabels({"cup"});
   f.min_likelihood = 0.6;

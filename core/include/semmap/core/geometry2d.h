@@ -42,6 +42,7 @@ double intersectionArea(const Polygon2& a, const Polygon2& b);
 double intersectionOverUnion(const Polygon2& a, const Polygon2& b);
 bool polygonsIntersect(const Polygon2& a, const Polygon2& b);
 bool polygonContains(const Polygon2& polygon, const Point2& p);  // boundary counts as inside
+bool polygonCoveredBy(const Polygon2& inner, const Polygon2& outer);  // no point of inner outside outer
 // Symmetric Hausdorff distance between the two boundaries, evaluated on the
 // boundaries densified to max_segment_m.
 double hausdorffDistance(const Polygon2& a, const Polygon2& b, double max_segment_m = 0.005);

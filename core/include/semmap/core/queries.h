@@ -20,8 +20,13 @@ struct CircleRegion {
   Point2 center;
   double radius_m = 0.0;
 };
-// An object is in a region when its footprint's area centroid is.
 using Region = std::variant<Box2, Polygon2, CircleRegion>;
+// How an object's footprint must lie in a region for the object to be in it.
+enum class RegionTest {
+  kCentroid,    // its area centroid is in the region
+  kIntersects,  // it touches or overlaps the region
+  kWithin,      // all of it is in the region (its boundary may touch the region's)
+};
 
 struct ObjectFilter {
   std::vector<std::string> labels;  // query terms (synonyms apply); empty = any label
@@ -32,6 +37,7 @@ struct ObjectFilter {
   // them ghosts of a wrong box) are left out unless asked for.
   bool include_tentative = false;
   std::optional<Region> region;
+  RegionTest region_test = RegionTest::kCentroid;
   std::size_t limit = 0;  // 0 = no limit
 
   Status validate() const;
