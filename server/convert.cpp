@@ -233,6 +233,44 @@ StatusOr<Frame> frameFromProto(const v1::Frame& f, const FrameLimits& limits) {
   return out;
 }
 
+namespace {
+
+// A filter's region and how footprints are tested against it.
+Status regionFromProto(const v1::Region& r, const std::string& what, ObjectFilter& out) {
+  switch (r.shape_case()) {
+    case v1::Region::kBox:
+      out.region = Box2{point(r.box().min()), point(r.box().max())};
+      break;
+    case v1::Region::kPolygon: {
+      Polygon2 polygon;
+      for (const v1::Point2& p : r.polygon().vertices()) polygon.push_back(point(p));
+      out.region = std::move(polygon);
+      break;
+    }
+    case v1::Region::kCircle:
+      out.region = CircleRegion{point(r.circle().center()), r.circle().radius_m()};
+      break;
+    case v1::Region::SHAPE_NOT_SET:
+      return Status::InvalidArgument(what + " filter: region is set but has no box, polygon or circle");
+  }
+  switch (r.test()) {
+    case v1::Region::CENTROID:
+      out.region_test = RegionTest::kCentroid;
+      return Status::Ok();
+    case v1::Region::INTERSECTS:
+      out.region_test = RegionTest::kIntersects;
+      return Status::Ok();
+    case v1::Region::WITHIN:
+      out.region_test = RegionTest::kWithin;
+      return Status::Ok();
+    default:
+      return Status::InvalidArgument(what + " filter: region test " + std::to_string(r.test()) +
+                                     " is unknown (CENTROID, INTERSECTS or WITHIN)");
+  }
+}
+
+}  // namespace
+
 StatusOr<ObjectFilter> filterFromProto(const v1::ObjectFilter& f, const std::string& what,
                                        const QueryLimits& limits) {
   const auto over = [&](const std::string& field, std::size_t count, std::size_t limit, const char* key) {
@@ -263,39 +301,7 @@ StatusOr<ObjectFilter> filterFromProto(const v1::ObjectFilter& f, const std::str
   out.limit = f.limit();
   out.seen_by = f.seen_by();
   out.include_tentative = f.include_tentative();
-  if (f.has_region()) {
-    const v1::Region& r = f.region();
-    switch (r.shape_case()) {
-      case v1::Region::kBox:
-        out.region = Box2{point(r.box().min()), point(r.box().max())};
-        break;
-      case v1::Region::kPolygon: {
-        Polygon2 polygon;
-        for (const v1::Point2& p : r.polygon().vertices()) polygon.push_back(point(p));
-        out.region = std::move(polygon);
-        break;
-      }
-      case v1::Region::kCircle:
-        out.region = CircleRegion{point(r.circle().center()), r.circle().radius_m()};
-        break;
-      case v1::Region::SHAPE_NOT_SET:
-        return Status::InvalidArgument(what + " filter: region is set but has no box, polygon or circle");
-    }
-    switch (r.test()) {
-      case v1::Region::CENTROID:
-        out.region_test = RegionTest::kCentroid;
-        break;
-      case v1::Region::INTERSECTS:
-        out.region_test = RegionTest::kIntersects;
-        break;
-      case v1::Region::WITHIN:
-        out.region_test = RegionTest::kWithin;
-        break;
-      default:
-        return Status::InvalidArgument(what + " filter: region test " + std::to_string(r.test()) +
-                                       " is unknown (CENTROID, INTERSECTS or WITHIN)");
-    }
-  }
+  if (f.has_region()) SEMMAP_RETURN_IF_ERROR(regionFromProto(f.region(), what, out));
   Status valid = out.validate();
   if (!valid.ok()) return Status::InvalidArgument(what + " " + valid.message());
   return out;
