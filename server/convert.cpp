@@ -344,6 +344,7 @@ void objectToProto(const MapObject& o, const Representations& what, const Eviden
   out->set_id(o.id.value);
   out->set_label(o.label);
   out->set_version(o.version);
+  out->set_last_changed_map_version(o.last_changed_map_version);
   for (const auto& [label, score] : o.label_scores) (*out->mutable_label_scores())[label] = score;
   out->set_point_count(static_cast<std::uint32_t>(o.shapes.point_count));
   out->set_total_observations(o.total_observations);

@@ -177,9 +177,16 @@ Box2 reachOf(const Frame& frame, double range_m, const Box2& points_box) {
 // created, touched or removed, and which were observed (hit).
 class Mapper::FrameUpdate {
  public:
+  // `map_version`: the map's version once this frame has changed it.
   FrameUpdate(ObjectMap& map, const MapperConfig& config, const WallMemory& walls, const Frame& frame,
-              const std::vector<Observation>& observations)
-      : map_(map), config_(config), walls_(walls), frame_(frame), depth_(frame), time_s_(frame.timestamp_s) {
+              const std::vector<Observation>& observations, std::uint64_t map_version)
+      : map_(map),
+        config_(config),
+        walls_(walls),
+        frame_(frame),
+        depth_(frame),
+        time_s_(frame.timestamp_s),
+        map_version_(map_version) {
     std::vector<bool> observed(frame.detections.size(), false);
     for (const Observation& obs : observations) observed[obs.detection_index] = true;
     for (std::size_t i = 0; i < observed.size(); ++i) {
@@ -214,6 +221,7 @@ class Mapper::FrameUpdate {
       o.shapes = std::move(shapes);
       o.belief = ExistenceBelief::born(config_.existence.forLabel(obs.label));
       o.version = 1;
+      o.last_changed_map_version = map_version_;
       o.first_seen_s = o.last_seen_s = time_s_;
       const ObjectId id = map_.insert(std::move(o));
       created_.insert(id);
@@ -490,6 +498,7 @@ class Mapper::FrameUpdate {
         split.belief = ExistenceBelief::born(lc);
         split.belief.update(true, lc);
         split.version = 1;
+        split.last_changed_map_version = map_version_;
         const ObjectId new_id = map_.insert(std::move(split));
         created_.insert(new_id);
       }
@@ -682,6 +691,7 @@ class Mapper::FrameUpdate {
 
   void replace(MapObject o) {
     const ObjectId id = o.id;
+    o.last_changed_map_version = map_version_;
     if (!created_.count(id)) {
       o.version += 1;
       if (!updated_.count(id)) updated_.insert(id);
@@ -707,6 +717,7 @@ class Mapper::FrameUpdate {
   const Frame& frame_;
   const DepthView depth_;
   double time_s_;
+  const std::uint64_t map_version_;  // after this frame, if it changes the map
   std::set<ObjectId> created_, updated_, hit_;
   std::map<ObjectId, std::uint64_t> removed_;
   std::vector<std::size_t> pointless_detections_;  // indices of detections without an observation
@@ -761,7 +772,7 @@ StatusOr<FrameResult> Mapper::apply(const Frame& frame, PreparedFrame prepared) 
     SEMMAP_RETURN_IF_ERROR(readAwaitedClouds(reachOf(frame, config_.preprocess.max_range_m, prepared.points_box)));
   }
   walls_.update(prepared.walls, frame, frames_applied_ + 1);
-  FrameUpdate update(map_, config_, walls_, frame, prepared.observations);
+  FrameUpdate update(map_, config_, walls_, frame, prepared.observations, map_version_ + 1);
   for (const Observation& obs : prepared.observations) update.associate(obs);
   update.associateFlatObjects();
   update.joinPieces();

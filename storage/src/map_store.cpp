@@ -112,6 +112,14 @@ ALTER TABLE changes ADD COLUMN confirms INTEGER NOT NULL DEFAULT 0;
     R"sql(
 ALTER TABLE maps ADD COLUMN walls BLOB;
 )sql",
+    // The map version of each object's last change; for objects stored
+    // before, that of its last logged creation or update (NULL when the log
+    // no longer holds one).
+    R"sql(
+ALTER TABLE objects ADD COLUMN last_changed_map_version INTEGER;
+UPDATE objects SET last_changed_map_version = (SELECT MAX(c.map_version) FROM changes c
+  WHERE c.map = objects.map AND c.object_id = objects.id AND c.kind IN (1, 2));
+)sql",
 };
 constexpr int kMigrationCount = static_cast<int>(std::size(kMigrations));
 constexpr int kConfirmsSchema = 5;  // the migration that adds changes.confirms
@@ -124,8 +132,8 @@ constexpr const char* kObjectColumnsButCloud =
     "obb_yaw_rad, centroid_2d_x, centroid_2d_y, centroid_3d_x, centroid_3d_y, centroid_3d_z, z_min_m, z_max_m, "
     "point_count";
 
-// NULL in rows stored before schema 4.
-constexpr const char* kBeliefColumns = ", existence_log_odds, confirmed, seen_apart";
+// NULL in rows stored before schema 4 (the belief) and 7 (the last change).
+constexpr const char* kBeliefColumns = ", existence_log_odds, confirmed, seen_apart, last_changed_map_version";
 
 std::int64_t asInt(std::uint64_t v) { return static_cast<std::int64_t>(v); }
 
@@ -256,7 +264,7 @@ Status MapStore::State::prepareStatements() {
       upsert_object,
       d.prepare(std::string("INSERT OR REPLACE INTO objects (map, ") + kObjectColumnsButCloud + kBeliefColumns +
                 ") VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, "
-                "?20, ?21, ?22, ?23, ?24, ?25, ?26, ?27, ?28, ?29)"));
+                "?20, ?21, ?22, ?23, ?24, ?25, ?26, ?27, ?28, ?29, ?30)"));
   SEMMAP_ASSIGN_OR_RETURN(delete_object, d.prepare("DELETE FROM objects WHERE map = ?1 AND id = ?2"));
   SEMMAP_ASSIGN_OR_RETURN(upsert_cloud,
                           d.prepare("INSERT OR REPLACE INTO object_clouds (map, id, cloud) VALUES (?1, ?2, ?3)"));
@@ -296,11 +304,12 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
 
 namespace {
 
-// Binds ?1 to ?29: the map and the object but its cloud.
+// Binds ?1 to ?30: the map and the object but its cloud.
 void bindObject(Statement& s, const std::string& map, const MapObject& o) {
   s.bind(27, o.belief.logOdds())
       .bind(28, std::int64_t{o.belief.confirmed() ? 1 : 0})
-      .bindBlob(29, codec::encodeIds(o.seen_apart));
+      .bindBlob(29, codec::encodeIds(o.seen_apart))
+      .bind(30, asInt(o.last_changed_map_version));
   const ObjectShapes& sh = o.shapes;
   s.bind(1, map)
       .bind(2, asInt(o.id.value))
@@ -360,6 +369,7 @@ StatusOr<MapObject> readObject(const Statement& s) {
   if (!s.columnIsNull(27)) {
     SEMMAP_ASSIGN_OR_RETURN(o.seen_apart, codec::decodeIds(s.columnBlob(27)));
   }
+  o.last_changed_map_version = static_cast<std::uint64_t>(s.columnIsNull(28) ? 0 : s.columnInt(28));
   return o;
 }
 

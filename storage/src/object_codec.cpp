@@ -276,6 +276,7 @@ Bytes encodeObjectWithoutCloud(const MapObject& o) {
   w.put(o.belief.logOdds());
   w.put<std::uint8_t>(o.belief.confirmed() ? 1 : 0);
   w.putBytes(encodeIds(o.seen_apart));
+  w.put(o.last_changed_map_version);
   return w.take();
 }
 
@@ -366,6 +367,7 @@ StatusOr<MapObject> decodeObjectWithoutCloud(std::span<const std::uint8_t> bytes
     std::uint8_t confirmed = 0;
     if (r.get(log_odds) && r.get(confirmed) && r.getBytes(apart)) o.belief = ExistenceBelief(log_odds, confirmed != 0);
   }
+  if (!r.atEnd()) r.get(o.last_changed_map_version);  // written since schema 7
   SEMMAP_RETURN_IF_ERROR(r.finish());
   if (!apart.empty()) {
     SEMMAP_ASSIGN_OR_RETURN(o.seen_apart, decodeIds(apart));

@@ -915,6 +915,21 @@ TEST_F(Server, ListChangesAnswersWhatChangedSinceAVersionOrATime) {
   EXPECT_EQ(paged, unpaged) << "paging with a small limit gives exactly the unpaged events";
   EXPECT_GT(pages, 1);
 
+  // Every object says the map version of its last change: its last creation
+  // or update in the log, not its own version counter.
+  v1::ObjectFilter tentative_too;
+  tentative_too.set_include_tentative(true);
+  auto logged = client_->changesAfterVersion(0, tentative_too);
+  ASSERT_TRUE(logged.ok());
+  std::map<std::uint64_t, std::uint64_t> last_change;
+  for (const v1::ChangeEvent& e : logged->events()) {
+    if (e.kind() != v1::ChangeEvent::REMOVED) last_change[e.object_id()] = e.map_version();
+  }
+  auto listed = client_->listObjects(tentative_too);
+  ASSERT_TRUE(listed.ok());
+  ASSERT_GT(listed->objects_size(), 0);
+  for (const v1::Object& o : listed->objects()) EXPECT_EQ(o.last_changed_map_version(), last_change.at(o.id()));
+
   EXPECT_EQ(client::Client(clientOptions("nowhere")).changesAfterVersion(0).status().code(), StatusCode::kNotFound);
   EXPECT_EQ(client_->changesAfterTime(std::nan("")).status().code(), StatusCode::kInvalidArgument);
 }

@@ -140,6 +140,9 @@ def test_paging_through_changes_gives_exactly_the_unpaged_events(sample_client):
         after = page.resume_after_version
     assert paged == list(unpaged)
     assert pages > 1
+    last_change = {e.object_id: e.map_version for e in unpaged if e.kind != semmap.ChangeKind.REMOVED}
+    for o in sample_client.objects(include_tentative=True):
+        assert o.last_changed_map_version == last_change[o.id], o
 
 
 def test_changes_after_a_time(server, sample):

@@ -185,6 +185,7 @@ def object_from_proto(o: types_pb2.Object) -> Object:
         id=o.id,
         label=o.label,
         version=o.version,
+        last_changed_map_version=o.last_changed_map_version,
         label_scores=dict(o.label_scores),
         point_count=o.point_count,
         total_observations=o.total_observations,

@@ -269,7 +269,7 @@ class Object:
 
     id: int  # unique within its map, never reused
     label: str
-    version: int  # bumped on every change of the object
+    version: int  # the object's own change counter, not a map version
     label_scores: Dict[str, float]  # accumulated detection scores per label
     point_count: int
     total_observations: int
@@ -279,6 +279,9 @@ class Object:
     seen_by: Tuple[RobotSighting, ...]  # ascending robot id
     confirmed: bool = True  # by the existence filter; tentative objects are listed only when asked for
     existence: float = 0.0  # the existence filter's probability (``likelihood`` is the paper's)
+    # The map version of the object's last change: ``watch(after_version=...)``
+    # or ``changes(after_version=...)`` from it sees what changes it next (0: unknown).
+    last_changed_map_version: int = 0
     footprint: Optional[Polygon] = None
     obb: Optional[OrientedBox] = None
     centroid_2d: Optional[Point2] = None

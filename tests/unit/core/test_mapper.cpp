@@ -283,6 +283,7 @@ TEST(Mapper, ObjectThatDisappearedIsDeletedAfterEnoughInViewMisses) {
       EXPECT_DOUBLE_EQ(o->likelihood, existenceLikelihood(kHits, miss));
       EXPECT_EQ(idsOf(r.changes.updated), std::vector<ObjectId>{id});
       EXPECT_TRUE(r.changes.removed.empty());
+      EXPECT_EQ(o->last_changed_map_version, r.map_version) << "the map version of its last change";
     } else {
       EXPECT_EQ(mapper.objects().find(id), nullptr) << "existence 0.08 < 0.1 after 10 misses";
       ASSERT_EQ(r.changes.removed.size(), 1u);

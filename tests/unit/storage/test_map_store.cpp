@@ -59,6 +59,7 @@ MapObject sampleObject(std::uint64_t id, const std::string& label) {
   o.likelihood = 0.6;
   o.merges_since_refinement = 2;
   o.version = 7;
+  o.last_changed_map_version = 41;
   o.total_observations = 3;
   o.first_seen_s = 1.5;
   o.last_seen_s = 9.25;
@@ -90,6 +91,7 @@ void expectSameObject(const MapObject& a, const MapObject& b, bool with_cloud = 
   EXPECT_EQ(a.likelihood, b.likelihood);
   EXPECT_EQ(a.merges_since_refinement, b.merges_since_refinement);
   EXPECT_EQ(a.version, b.version);
+  EXPECT_EQ(a.last_changed_map_version, b.last_changed_map_version);
   EXPECT_EQ(a.total_observations, b.total_observations);
   EXPECT_EQ(a.first_seen_s, b.first_seen_s);
   EXPECT_EQ(a.last_seen_s, b.last_seen_s);
@@ -267,6 +269,7 @@ TEST(MapStore, AnOlderSchemaIsMigratedWithItsDataIntact) {
   MapObject before_the_filter = chair;
   before_the_filter.belief = migrated.belief;
   before_the_filter.seen_apart.clear();
+  before_the_filter.last_changed_map_version = 1;  // from its logged creation: the map version 1
   expectSameObject(migrated, before_the_filter);
   ASSERT_EQ(m->changes.size(), 1u);
   EXPECT_FALSE(m->changes.front().confirms) << "its logged state is tentative: nothing confirmed it";

@@ -56,7 +56,11 @@ struct MapObject {
   // Ascending; ids of objects deleted since may remain.
   std::vector<ObjectId> seen_apart;
   int merges_since_refinement = 0;       // refinement re-clusters after K merges
-  std::uint64_t version = 0;             // bumped on every change
+  std::uint64_t version = 0;             // bumped on every change: the object's own counter
+  // The map version of the object's last change (created or updated): where
+  // a change stream resumes to see what changes it next. 0: unknown (it
+  // changed before a store migrated to schema 7 and its history was trimmed).
+  std::uint64_t last_changed_map_version = 0;
   std::uint64_t total_observations = 0;  // hits over the object's life
   double first_seen_s = 0.0;
   double last_seen_s = 0.0;

@@ -25,8 +25,9 @@ namespace semmap::storage {
 
 // 1: maps, objects, change log. 2: per-robot counters. 3: clouds in their
 // own table. 4: the objects' existence filter state. 5: which changes
-// confirmed their object. 6: the maps' remembered walls.
-inline constexpr int kSchemaVersion = 6;
+// confirmed their object. 6: the maps' remembered walls. 7: the map version
+// of each object's last change.
+inline constexpr int kSchemaVersion = 7;
 
 struct StoreOptions {
   static constexpr std::size_t kDefaultChangeLogRetention = 100'000;  // events kept per map
