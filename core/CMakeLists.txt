@@ -20,6 +20,7 @@ add_library(semmap_core
   src/wall_memory.cpp
   src/mapper.cpp
   src/queries.cpp
+  src/standing_query.cpp
 )
 add_library(semmap::core ALIAS semmap_core)
 target_include_directories(semmap_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

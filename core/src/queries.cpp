@@ -272,8 +272,7 @@ StatusOr<std::vector<ObjectPair>> nearPairs(const ObjectMap& map, const LabelPol
       if (!inner.matches(y)) continue;
       const MapObject& a = from_a ? x : y;
       const MapObject& b = from_a ? y : x;
-      const double d = polygonDistance(a.shapes.footprint, b.shapes.footprint);
-      if (d <= radius_m) out.push_back({a.id, b.id, d});
+      if (const std::optional<double> d = nearDistance(a, b, radius_m)) out.push_back({a.id, b.id, *d});
     }
     return true;
   });
@@ -303,21 +302,36 @@ StatusOr<std::vector<ObjectPair>> onPairs(const ObjectMap& map, const LabelPolic
   std::vector<ObjectPair> out;
   const std::function<bool(std::uint32_t)> support_labels = support_matcher.indexLabelFilter();
   a_matcher.forEachMatch(map, [&](const MapObject& a) {
-    const double a_area = polygonArea(a.shapes.footprint);
-    if (a_area <= 0.0) return true;
+    if (polygonArea(a.shapes.footprint) <= 0.0) return true;
     for (ObjectId bid : map.envelopeIntersects(grownBounds(a.shapes.footprint, 0.0), support_labels)) {
       if (bid == a.id) continue;
       const MapObject& b = *map.find(bid);
       if (!support_matcher.matches(b)) continue;
-      const double gap = std::abs(a.shapes.z_min_m - b.shapes.z_max_m);
-      if (gap > config.max_gap_m) continue;
-      if (intersectionArea(a.shapes.footprint, b.shapes.footprint) / a_area < config.min_footprint_inside) continue;
-      out.push_back({a.id, bid, gap});
+      const std::optional<double> gap = onGap(a, b, config);
+      if (!gap) continue;
+      out.push_back({a.id, bid, *gap});
       if (a_filter.limit && out.size() >= a_filter.limit) return false;
     }
     return true;
   });
   return out;
+}
+
+std::optional<double> nearDistance(const MapObject& a, const MapObject& b, double radius_m) {
+  if (a.shapes.footprint.empty() || b.shapes.footprint.empty()) return std::nullopt;
+  const double d = polygonDistance(a.shapes.footprint, b.shapes.footprint);
+  return d <= radius_m ? std::optional<double>(d) : std::nullopt;
+}
+
+std::optional<double> onGap(const MapObject& a, const MapObject& b, const OnConfig& config) {
+  const double a_area = polygonArea(a.shapes.footprint);
+  if (a_area <= 0.0) return std::nullopt;
+  const double gap = std::abs(a.shapes.z_min_m - b.shapes.z_max_m);
+  if (gap > config.max_gap_m) return std::nullopt;
+  if (intersectionArea(a.shapes.footprint, b.shapes.footprint) / a_area < config.min_footprint_inside) {
+    return std::nullopt;
+  }
+  return gap;
 }
 
 }  // namespace semmap

@@ -81,4 +81,10 @@ struct OnConfig {
 StatusOr<std::vector<ObjectPair>> onPairs(const ObjectMap& map, const LabelPolicy& labels, const ObjectFilter& a_filter,
                                           const ObjectFilter& support_filter, const OnConfig& config = {});
 
+// The two relations for one pair, as nearPairs and onPairs test them (a != b
+// is the caller's): the footprint distance if it is <= radius_m, and the
+// vertical gap if a is on b.
+std::optional<double> nearDistance(const MapObject& a, const MapObject& b, double radius_m);
+std::optional<double> onGap(const MapObject& a, const MapObject& b, const OnConfig& config);
+
 }  // namespace semmap
