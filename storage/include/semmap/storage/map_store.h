@@ -76,7 +76,7 @@ struct RobotCounters {
 // What loadAll and loadMap read of each object.
 enum class CloudLoading {
   kWithObjects,  // every object with its cloud
-  kLater,        // the objects without their clouds, which loadClouds reads
+  kLater,        // the objects without their clouds, which loadCloudBatch reads
 };
 
 struct StoredMap {
