@@ -199,11 +199,6 @@ const MapObject* ObjectMap::find(ObjectId id) const {
   return it == objects_.end() || it->id != id ? nullptr : it->object.get();
 }
 
-std::shared_ptr<const MapObject> ObjectMap::shared(ObjectId id) const {
-  const auto it = locate(id);
-  return it == objects_.end() || it->id != id ? nullptr : it->object;
-}
-
 std::vector<ObjectId> ObjectMap::envelopeIntersects(const Box2& box,
                                                     const std::function<bool(std::uint32_t)>& label_may_match) const {
   std::vector<ObjectId> ids;

@@ -23,53 +23,58 @@ bool StandingQuery::pairHolds(const MapObject& a, const MapObject& b) const {
                                                : nearDistance(a, b, relation_.within_m).has_value();
 }
 
-std::set<StandingQuery::Key> StandingQuery::keysInvolving(ObjectId id) const {
-  std::set<Key> out;
-  const auto found = objects_.find(id);
-  if (found == objects_.end()) return out;
-  const MapObject& x = *found->second;
-  if (relation_.kind == Relation::Kind::kMatches) {
-    if (relation_.subject.matches(x, labels_)) out.insert({id, ObjectId{0}});
-    return out;
-  }
-  for (const auto& [other_id, other] : objects_) {
-    if (pairHolds(x, *other)) out.insert({id, other_id});
-    if (pairHolds(*other, x)) out.insert({other_id, id});
-  }
-  return out;
-}
-
 namespace {
 
 Transition transition(Transition::Kind kind, ObjectId a, ObjectId b) {
   return Transition{kind, a, b.value == 0 ? std::nullopt : std::optional<ObjectId>(b)};
 }
 
+// The box around a footprint grown by margin_m: every object within
+// margin_m of it has its envelope meet the box.
+Box2 reachOf(const Polygon2& footprint, double margin_m) {
+  Box2 b{footprint.front(), footprint.front()};
+  for (const Point2& p : footprint) {
+    b.min = {std::min(b.min.x, p.x), std::min(b.min.y, p.y)};
+    b.max = {std::max(b.max.x, p.x), std::max(b.max.y, p.y)};
+  }
+  return {{b.min.x - margin_m, b.min.y - margin_m}, {b.max.x + margin_m, b.max.y + margin_m}};
+}
+
 }  // namespace
 
-std::vector<Transition> StandingQuery::start(const ObjectMap& map) {
-  objects_.clear();
-  satisfied_.clear();
-  for (const auto& [id, object] : map.objects()) objects_.emplace(id, map.shared(id));
-  for (const auto& [id, object] : objects_) {
-    for (const Key& k : keysInvolving(id)) satisfied_.insert(k);
+void StandingQuery::keysInvolving(ObjectId id, const ObjectMap& map, std::set<Key>& out) const {
+  const MapObject* x = map.find(id);
+  if (!x) return;
+  if (relation_.kind == Relation::Kind::kMatches) {
+    if (relation_.subject.matches(*x, labels_)) out.insert({id, ObjectId{0}});
+    return;
   }
+  // Both relations need footprints that meet (within within_m): partners
+  // are among the objects the R-tree finds there.
+  if (x->shapes.footprint.empty()) return;
+  const double margin = relation_.kind == Relation::Kind::kNear ? relation_.within_m : 0.0;
+  for (ObjectId other_id : map.envelopeIntersects(reachOf(x->shapes.footprint, margin))) {
+    const MapObject& other = *map.find(other_id);
+    if (pairHolds(*x, other)) out.insert({id, other_id});
+    if (pairHolds(other, *x)) out.insert({other_id, id});
+  }
+}
+
+std::vector<Transition> StandingQuery::start(const ObjectMap& map) {
+  satisfied_.clear();
+  for (const auto& [id, object] : map.objects()) keysInvolving(id, map, satisfied_);
   std::vector<Transition> out;
   for (const Key& k : satisfied_) out.push_back(transition(Transition::Kind::kEnter, k.first, k.second));
   return out;
 }
 
-std::vector<Transition> StandingQuery::apply(ObjectId id, std::shared_ptr<const MapObject> after) {
-  std::set<Key> before;
+std::vector<Transition> StandingQuery::apply(const std::vector<ObjectId>& changed, const ObjectMap& map) {
+  const std::set<ObjectId> ids(changed.begin(), changed.end());
+  std::set<Key> before, now;
   for (const Key& k : satisfied_) {
-    if (k.first == id || k.second == id) before.insert(k);
+    if (ids.count(k.first) || ids.count(k.second)) before.insert(k);
   }
-  if (after) {
-    objects_[id] = std::move(after);
-  } else {
-    objects_.erase(id);
-  }
-  const std::set<Key> now = keysInvolving(id);
+  for (ObjectId id : ids) keysInvolving(id, map, now);
   std::vector<Transition> out;
   for (const Key& k : before) {
     if (now.count(k)) continue;
@@ -77,8 +82,7 @@ std::vector<Transition> StandingQuery::apply(ObjectId id, std::shared_ptr<const 
     out.push_back(transition(Transition::Kind::kExit, k.first, k.second));
   }
   for (const Key& k : now) {
-    if (!satisfied_.insert(k).second) continue;
-    out.push_back(transition(Transition::Kind::kEnter, k.first, k.second));
+    if (satisfied_.insert(k).second) out.push_back(transition(Transition::Kind::kEnter, k.first, k.second));
   }
   return out;
 }

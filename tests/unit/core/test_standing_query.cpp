@@ -54,15 +54,24 @@ class Followed {
   std::vector<Transition> change(MapObject o) {
     const ObjectId id = o.id;
     EXPECT_TRUE(map_.replace(std::move(o)));
-    return query_.apply(id, map_.shared(id));
+    return query_.apply({id}, map_);
   }
   std::vector<Transition> remove(ObjectId id) {
     EXPECT_TRUE(map_.erase(id));
-    return query_.apply(id, nullptr);
+    return query_.apply({id}, map_);
+  }
+  // One frame's changes together.
+  std::vector<Transition> changeAll(std::vector<MapObject> objects) {
+    std::vector<ObjectId> ids;
+    for (MapObject& o : objects) {
+      ids.push_back(o.id);
+      EXPECT_TRUE(map_.replace(std::move(o)));
+    }
+    return query_.apply(ids, map_);
   }
   std::vector<Transition> insert(MapObject o) {
     const ObjectId id = map_.insert(std::move(o));
-    return query_.apply(id, map_.shared(id));
+    return query_.apply({id}, map_);
   }
   const ObjectMap& map() const { return map_; }
   const MapObject& object(std::uint64_t id) const { return *map_.find(ObjectId{id}); }
@@ -119,6 +128,8 @@ TEST(StandingQuery, AMugLeavingTheTableExitsItsPairAndATableThatGoesTakesItsPair
   EXPECT_EQ(f.start(), (std::vector<Transition>{enter(2, 1), enter(3, 1)}));
   EXPECT_EQ(f.change(moved(f.object(2), 3.2, 3.0, 0.0)), (std::vector<Transition>{exit(2, 1)}));
   EXPECT_EQ(f.change(moved(f.object(4), 1.0, 0.8, kTableTopZ)), (std::vector<Transition>{enter(4, 1)}));
+  // One frame moves the table and the mug on it together: the pair holds before and after.
+  EXPECT_TRUE(f.changeAll({moved(f.object(1), 1.2, 1.0, 0.0), moved(f.object(3), 1.4, 1.2, kTableTopZ)}).empty());
   EXPECT_EQ(f.remove(ObjectId{1}), (std::vector<Transition>{exit(3, 1), exit(4, 1)}));
 }
 

@@ -164,9 +164,6 @@ class ObjectMap {
 
   // Valid until that object is replaced or erased in this map.
   const MapObject* find(ObjectId id) const;
-  // The same object, shared: valid for as long as it is held (objects are
-  // immutable once in a map). Null if there is no such object.
-  std::shared_ptr<const MapObject> shared(ObjectId id) const;
   std::size_t size() const { return objects_.size(); }
   bool empty() const { return objects_.empty(); }
   // All objects in ascending id order.

@@ -8,8 +8,6 @@
 #pragma once
 
 #include <cstdint>
-#include <map>
-#include <memory>
 #include <optional>
 #include <set>
 #include <utility>
@@ -54,23 +52,23 @@ class StandingQuery {
   // Starts from `map`: what satisfies the query now, as kEnter transitions
   // ascending by (a, b) (a subscription's initial INSIDE set).
   std::vector<Transition> start(const ObjectMap& map);
-  // Object `id` changed: `after` is its new state, null when it was
-  // removed. The transitions this causes: exits, then enters, each
-  // ascending by (a, b).
-  std::vector<Transition> apply(ObjectId id, std::shared_ptr<const MapObject> after);
+  // The objects `changed` (created, updated or removed) changed `map` into
+  // what it is now (a frame's change set). The transitions this causes:
+  // exits, then enters, each ascending by (a, b). Pairs are looked up in
+  // the map's R-tree: the cost grows with the changes, not the map.
+  std::vector<Transition> apply(const std::vector<ObjectId>& changed, const ObjectMap& map);
 
   const Relation& relation() const { return relation_; }
 
  private:
   using Key = std::pair<ObjectId, ObjectId>;  // (a, b); b = 0 for a single object
   StandingQuery(Relation relation, LabelPolicy labels) : relation_(std::move(relation)), labels_(std::move(labels)) {}
-  // The keys involving `id` that hold among objects_ now.
-  std::set<Key> keysInvolving(ObjectId id) const;
+  // The keys involving object `id` that hold in `map`.
+  void keysInvolving(ObjectId id, const ObjectMap& map, std::set<Key>& out) const;
   bool pairHolds(const MapObject& a, const MapObject& b) const;
 
   Relation relation_;
   LabelPolicy labels_;
-  std::map<ObjectId, std::shared_ptr<const MapObject>> objects_;  // the map as the changes left it
   std::set<Key> satisfied_;
 };
 
