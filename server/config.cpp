@@ -1084,7 +1084,7 @@ flags::FlagSpec semmapdFlags(int argc, const char* const* argv) {
     if (!arg.starts_with("--")) continue;
     const std::string flag(arg.substr(0, arg.find('=')));
     const std::string name = flag.substr(2);
-    if (splitPerClass(name) && isParamName(name) &&
+    if (splitPerClass(name) && isParamName(name) && name.find(',') == std::string::npos &&
         std::find(spec.valued.begin(), spec.valued.end(), flag) == spec.valued.end()) {
       spec.valued.push_back(flag);
     }
@@ -1105,6 +1105,10 @@ std::optional<std::string> semmapdUnknownFlag(const std::string& flag) {
            kSeeHelp + ")";
   }
   if (std::optional<std::string> removed = removedKeyHint(name)) return removed;
+  if (splitPerClass(name) && isParamName(name)) {  // a class name with a comma: no flag can carry it
+    return "a class name with a comma is set in the config file only ([" + std::string(kPerClassPrefix) + "\"...\"]; " +
+           kSeeHelp + ")";
+  }
   const std::optional<std::string> meant = closestName(name);
   return "unknown flag (" + (meant ? "did you mean --" + *meant + "? " : std::string()) + kSeeHelp + ")";
 }

@@ -57,6 +57,34 @@ Status missingValue(const std::string& flag) {
   return Status::InvalidArgument(flag + ": missing value (" + flag + "=VALUE or " + flag + " VALUE)");
 }
 
+bool isValued(const std::string& flag, const FlagSpec& spec) {
+  return std::find(spec.valued.begin(), spec.valued.end(), flag) != spec.valued.end();
+}
+
+// The arguments as Boost reads them. Boost refuses "--name=" (an empty
+// value: "--name" "" means the same) and takes "-k=3" for the value "=3"
+// ("-k" "3"); a switch given "=" takes no value.
+StatusOr<std::vector<std::string>> boostTokens(int argc, const char* const* argv, int first, const FlagSpec& spec) {
+  std::vector<std::string> tokens;
+  for (int i = first; i < argc; ++i) {
+    const std::string arg = argv[i];
+    const std::size_t eq = arg.find('=');
+    const std::string flag = arg.substr(0, eq);
+    const bool long_empty = arg.starts_with("--") && eq == arg.size() - 1;
+    const bool short_with_value = !arg.starts_with("--") && arg.size() >= 3 && eq == 2;
+    if (eq != std::string::npos && !isValued(flag, spec) && isDeclared(flag, spec)) {
+      return Status::InvalidArgument(flag + ": takes no value");
+    }
+    if ((long_empty || short_with_value) && isValued(flag, spec)) {
+      tokens.push_back(flag);
+      tokens.push_back(arg.substr(eq + 1));
+    } else {
+      tokens.push_back(arg);
+    }
+  }
+  return tokens;
+}
+
 Status syntaxError(const po::invalid_command_line_syntax& e, const ParseOptions& options) {
   const std::string flag = flagOf(e);
   if (e.kind() == po::invalid_syntax::missing_parameter) return missingValue(flag);
@@ -90,14 +118,7 @@ std::string underscored(std::string_view s) {
 StatusOr<ParsedArgs> parseFlags(int argc, const char* const* argv, int first, const FlagSpec& spec,
                                 const ParseOptions& options) {
   const po::options_description description = describe(spec);
-  // Boost refuses "--name=" for an empty value; "--name" "" means the same.
-  std::vector<std::string> tokens;
-  for (int i = first; i < argc; ++i) {
-    const std::string_view arg = argv[i];
-    const bool empty_value = arg.starts_with("--") && arg.find('=') == arg.size() - 1;
-    tokens.emplace_back(empty_value ? arg.substr(0, arg.size() - 1) : arg);
-    if (empty_value) tokens.emplace_back();
-  }
+  SEMMAP_ASSIGN_OR_RETURN(const std::vector<std::string> tokens, boostTokens(argc, argv, first, spec));
   po::parsed_options parsed(&description);
   try {
     parsed = po::command_line_parser(tokens).options(description).style(kStyle).run();

@@ -117,8 +117,10 @@ ALTER TABLE maps ADD COLUMN walls BLOB;
     // no longer holds one).
     R"sql(
 ALTER TABLE objects ADD COLUMN last_changed_map_version INTEGER;
-UPDATE objects SET last_changed_map_version = (SELECT MAX(c.map_version) FROM changes c
-  WHERE c.map = objects.map AND c.object_id = objects.id AND c.kind IN (1, 2));
+UPDATE objects SET last_changed_map_version = last.version
+  FROM (SELECT map, object_id, MAX(map_version) AS version FROM changes WHERE kind IN (1, 2)
+        GROUP BY map, object_id) AS last
+  WHERE last.map = objects.map AND last.object_id = objects.id;
 )sql",
 };
 constexpr int kMigrationCount = static_cast<int>(std::size(kMigrations));

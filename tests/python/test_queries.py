@@ -90,6 +90,8 @@ def test_a_region_tests_the_centroid_or_the_whole_footprint(sample_client):
     assert table.id in touching and table.id not in within, "the table reaches beyond the box"
     with pytest.raises(semmap.InvalidArgument, match="region_test"):
         sample_client.objects(region=box, region_test="inside")
+    with pytest.raises(semmap.InvalidArgument, match="region_test needs a region"):
+        sample_client.objects(region_test="within")
 
 
 def test_objects_seen_by_a_robot(sample_client):

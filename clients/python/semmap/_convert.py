@@ -113,6 +113,8 @@ def filter_to_proto(f: Filter) -> types_pb2.ObjectFilter:
     out.ids.extend(ids)
     out.min_likelihood = float(f.min_likelihood)
     out.include_tentative = bool(f.include_tentative)
+    if f.region is None and f.region_test != "centroid":
+        raise InvalidArgument("region_test needs a region (a semmap.Box, Circle or Polygon)")
     if f.region is not None:
         region_to_proto(f.region, out.region)
         tests = {"centroid": types_pb2.Region.CENTROID, "intersects": types_pb2.Region.INTERSECTS,

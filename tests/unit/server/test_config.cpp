@@ -385,6 +385,9 @@ TEST(ConfigErrors, UnknownKeysAndFlagsSuggestTheName) {
   EXPECT_THAT(parseError({"map.toml"}), HasSubstr("unexpected argument \"map.toml\""));
   EXPECT_THAT(parseError({"--grpc"}), HasSubstr("--grpc: missing value"));
   EXPECT_THAT(parseError({"--labels.support_classes=Table"}), HasSubstr("set in the config file only"));
+  EXPECT_THAT(parseError({"--print-config="}), HasSubstr("--print-config: takes no value"));
+  EXPECT_THAT(parseError({"--mapper.existence.per_class.a,b.window_size=30"}),
+              HasSubstr("a class name with a comma is set in the config file only"));
 }
 
 TEST(ConfigErrors, SyntaxErrorsGiveLineAndColumn) {

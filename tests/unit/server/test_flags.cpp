@@ -45,9 +45,10 @@ TEST(Flags, ValuesSwitchesAndPositionalsComeInCommandLineOrder) {
 }
 
 TEST(Flags, AValueMayBeNegativeOrEmpty) {
-  const auto p = parse({"--min-likelihood", "-0.5", "--save="});
+  const auto p = parse({"--min-likelihood", "-0.5", "--save=", "-k=3", "-k", "-4"});
   ASSERT_TRUE(p.ok()) << p.status().message();
-  EXPECT_THAT(flagsOf(*p), ElementsAre("--min-likelihood=-0.5", "--save="));
+  EXPECT_THAT(flagsOf(*p), ElementsAre("--min-likelihood=-0.5", "--save=", "-k=3", "-k=-4"));
+  EXPECT_TRUE(p->positional.empty());
 }
 
 TEST(Flags, AMistypedFlagIsRefusedWithTheFlagItProbablyMeant) {
@@ -62,6 +63,7 @@ TEST(Flags, AMissingValueOrAValueForASwitchIsRefused) {
   EXPECT_EQ(error({"--save"}), "--save: missing value (--save=VALUE or --save VALUE)");
   EXPECT_EQ(error({"--save", "--json"}), "--save: missing value (--save=VALUE or --save VALUE)");
   EXPECT_EQ(error({"--json=yes"}), "--json: takes no value");
+  EXPECT_EQ(error({"--json="}), "--json: takes no value") << "not a switch and an empty argument";
 }
 
 TEST(Flags, AHintReplacesTheUnknownFlagMessage) {

@@ -21,7 +21,8 @@ struct CircleRegion {
   double radius_m = 0.0;
 };
 using Region = std::variant<Box2, Polygon2, CircleRegion>;
-// How an object's footprint must lie in a region for the object to be in it.
+// How an object's footprint must lie in a region for the object to be in it
+// (a footprint of fewer than 3 vertices, without area, by its centroid always).
 enum class RegionTest {
   kCentroid,    // its area centroid is in the region
   kIntersects,  // it touches or overlaps the region
