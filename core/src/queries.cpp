@@ -10,6 +10,18 @@
 #include "semmap/core/geometry2d.h"
 
 namespace semmap {
+
+Box2 grownBounds(const Polygon2& footprint, double margin_m) {
+  Box2 b{footprint.front(), footprint.front()};
+  for (const Point2& p : footprint) {
+    b.min = {std::min(b.min.x, p.x), std::min(b.min.y, p.y)};
+    b.max = {std::max(b.max.x, p.x), std::max(b.max.y, p.y)};
+  }
+  b.min = {b.min.x - margin_m, b.min.y - margin_m};
+  b.max = {b.max.x + margin_m, b.max.y + margin_m};
+  return b;
+}
+
 namespace {
 
 bool inRegion(const Point2& p, const Region& region) {
@@ -49,31 +61,12 @@ bool inRegion(const MapObject& o, const Region& region, RegionTest test) {
 // The axis-aligned box around a (valid) region.
 Box2 boundsOf(const Region& region) {
   if (const auto* box = std::get_if<Box2>(&region)) return *box;
-  if (const auto* polygon = std::get_if<Polygon2>(&region)) {
-    Box2 b{polygon->front(), polygon->front()};
-    for (const Point2& p : *polygon) {
-      b.min = {std::min(b.min.x, p.x), std::min(b.min.y, p.y)};
-      b.max = {std::max(b.max.x, p.x), std::max(b.max.y, p.y)};
-    }
-    return b;
-  }
+  if (const auto* polygon = std::get_if<Polygon2>(&region)) return grownBounds(*polygon, 0.0);
   const auto& c = std::get<CircleRegion>(region);
   return {{c.center.x - c.radius_m, c.center.y - c.radius_m}, {c.center.x + c.radius_m, c.center.y + c.radius_m}};
 }
 
 bool finitePoint(const Point2& p) { return std::isfinite(p.x) && std::isfinite(p.y); }
-
-// Bounding box of a non-empty footprint grown by margin_m on every side.
-Box2 grownBounds(const Polygon2& footprint, double margin_m) {
-  Box2 b{footprint.front(), footprint.front()};
-  for (const Point2& p : footprint) {
-    b.min = {std::min(b.min.x, p.x), std::min(b.min.y, p.y)};
-    b.max = {std::max(b.max.x, p.x), std::max(b.max.y, p.y)};
-  }
-  b.min = {b.min.x - margin_m, b.min.y - margin_m};
-  b.max = {b.max.x + margin_m, b.max.y + margin_m};
-  return b;
-}
 
 // Sorted union of two ascending id lists.
 std::vector<ObjectId> unite(const std::vector<ObjectId>& a, const std::vector<ObjectId>& b) {

@@ -29,17 +29,6 @@ Transition transition(Transition::Kind kind, ObjectId a, ObjectId b) {
   return Transition{kind, a, b.value == 0 ? std::nullopt : std::optional<ObjectId>(b)};
 }
 
-// The box around a footprint grown by margin_m: every object within
-// margin_m of it has its envelope meet the box.
-Box2 reachOf(const Polygon2& footprint, double margin_m) {
-  Box2 b{footprint.front(), footprint.front()};
-  for (const Point2& p : footprint) {
-    b.min = {std::min(b.min.x, p.x), std::min(b.min.y, p.y)};
-    b.max = {std::max(b.max.x, p.x), std::max(b.max.y, p.y)};
-  }
-  return {{b.min.x - margin_m, b.min.y - margin_m}, {b.max.x + margin_m, b.max.y + margin_m}};
-}
-
 }  // namespace
 
 void StandingQuery::keysInvolving(ObjectId id, const ObjectMap& map, std::set<Key>& out) const {
@@ -53,7 +42,7 @@ void StandingQuery::keysInvolving(ObjectId id, const ObjectMap& map, std::set<Ke
   // are among the objects the R-tree finds there.
   if (x->shapes.footprint.empty()) return;
   const double margin = relation_.kind == Relation::Kind::kNear ? relation_.within_m : 0.0;
-  for (ObjectId other_id : map.envelopeIntersects(reachOf(x->shapes.footprint, margin))) {
+  for (ObjectId other_id : map.envelopeIntersects(grownBounds(x->shapes.footprint, margin))) {
     const MapObject& other = *map.find(other_id);
     if (pairHolds(*x, other)) out.insert({id, other_id});
     if (pairHolds(other, *x)) out.insert({other_id, id});

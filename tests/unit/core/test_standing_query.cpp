@@ -89,6 +89,16 @@ Relation inRegion(Region region, RegionTest test = RegionTest::kCentroid) {
   return r;
 }
 
+// "A Mug on a Table", tentative objects included.
+Relation mugsOnTables() {
+  Relation r;
+  r.kind = Relation::Kind::kOn;
+  r.subject.labels = {"Mug"};
+  r.reference.labels = {"Table"};
+  r.subject.include_tentative = r.reference.include_tentative = true;
+  return r;
+}
+
 TEST(StandingQuery, AnObjectLeavingAWatchedCircleExitsAndOneComingInEnters) {
   Followed f(inRegion(CircleRegion{{0.0, 0.0}, 1.0}));
   f.add(boxObject("Television", 0.5, 0.0, 0.6, 0.1, 0.9, 1.5));  // 1
@@ -115,12 +125,7 @@ TEST(StandingQuery, ARelabelledObjectExitsAQueryForItsOldLabel) {
 }
 
 TEST(StandingQuery, AMugLeavingTheTableExitsItsPairAndATableThatGoesTakesItsPairsAlong) {
-  Relation r;
-  r.kind = Relation::Kind::kOn;
-  r.subject.labels = {"Mug"};
-  r.reference.labels = {"Table"};
-  r.subject.include_tentative = r.reference.include_tentative = true;
-  Followed f(r);
+  Followed f(mugsOnTables());
   f.add(boxObject("Table", 1.0, 1.0, 1.2, 0.8, 0.0, kTableTopZ));  // 1
   f.add(boxObject("Mug", 0.6, 0.8, 0.1, 0.1, kTableTopZ, 0.85));   // 2
   f.add(boxObject("Mug", 1.2, 1.2, 0.1, 0.1, kTableTopZ, 0.85));   // 3
@@ -205,11 +210,7 @@ void followRandomChanges(const Relation& relation) {
 }
 
 TEST(StandingQuery, WhatItReportsSatisfiedIsAlwaysWhatTheQueriesAnswer) {
-  Relation on;
-  on.kind = Relation::Kind::kOn;
-  on.subject.labels = {"Mug"};
-  on.reference.labels = {"Table"};
-  on.subject.include_tentative = on.reference.include_tentative = true;
+  const Relation on = mugsOnTables();
   followRandomChanges(on);
 
   Relation near = on;

@@ -30,6 +30,17 @@ struct Concurrency {
     threads.insert(std::this_thread::get_id());
   }
   void leave() { --now; }
+
+  // `n` items through `pool`, each only recorded.
+  void recordEach(PreparePool& pool, std::size_t n) {
+    pool.forEach(
+        n,
+        [&](std::size_t) {
+          enter();
+          leave();
+        },
+        "test");
+  }
 };
 
 TEST(PreparePool, EveryItemRunsOnceAndTheCallerTakesPart) {
@@ -71,13 +82,7 @@ TEST(PreparePool, ACallerAddsNoHelperWhileOthersUseItsThreads) {
   while (started.load() < 2) std::this_thread::yield();
   // Writer B still prepares its frames, all on its own thread.
   Concurrency b;
-  pool.forEach(
-      5,
-      [&](std::size_t) {
-        b.enter();
-        b.leave();
-      },
-      "b");
+  b.recordEach(pool, 5);
   EXPECT_EQ(b.threads.size(), 1u);
   EXPECT_EQ(b.threads.count(std::this_thread::get_id()), 1u);
   release.set_value();
@@ -87,13 +92,7 @@ TEST(PreparePool, ACallerAddsNoHelperWhileOthersUseItsThreads) {
 TEST(PreparePool, WithOneThreadTheCallerDoesEverything) {
   PreparePool pool(1);
   Concurrency c;
-  pool.forEach(
-      8,
-      [&](std::size_t) {
-        c.enter();
-        c.leave();
-      },
-      "test");
+  c.recordEach(pool, 8);
   EXPECT_EQ(c.threads.size(), 1u);
   EXPECT_EQ(c.threads.count(std::this_thread::get_id()), 1u);
 }

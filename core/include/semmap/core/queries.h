@@ -88,4 +88,8 @@ StatusOr<std::vector<ObjectPair>> onPairs(const ObjectMap& map, const LabelPolic
 std::optional<double> nearDistance(const MapObject& a, const MapObject& b, double radius_m);
 std::optional<double> onGap(const MapObject& a, const MapObject& b, const OnConfig& config);
 
+// The xy box around a non-empty footprint, grown by margin_m on every side:
+// where the R-tree finds every object within margin_m of it.
+Box2 grownBounds(const Polygon2& footprint, double margin_m);
+
 }  // namespace semmap
