@@ -48,18 +48,19 @@ Status unknownFlag(const std::string& flag, const FlagSpec& spec, const ParseOpt
   return Status::InvalidArgument(flag + ": unknown flag (" + suggestion + options.see_help + ")");
 }
 
+bool contains(const std::vector<std::string>& flags, const std::string& flag) {
+  return std::find(flags.begin(), flags.end(), flag) != flags.end();
+}
+
 bool isDeclared(const std::string& flag, const FlagSpec& spec) {
-  return std::find(spec.valued.begin(), spec.valued.end(), flag) != spec.valued.end() ||
-         std::find(spec.switches.begin(), spec.switches.end(), flag) != spec.switches.end();
+  return contains(spec.valued, flag) || contains(spec.switches, flag);
 }
 
 Status missingValue(const std::string& flag) {
   return Status::InvalidArgument(flag + ": missing value (" + flag + "=VALUE or " + flag + " VALUE)");
 }
 
-bool isValued(const std::string& flag, const FlagSpec& spec) {
-  return std::find(spec.valued.begin(), spec.valued.end(), flag) != spec.valued.end();
-}
+Status takesNoValue(const std::string& flag) { return Status::InvalidArgument(flag + ": takes no value"); }
 
 // The arguments as Boost reads them. Boost refuses "--name=" (an empty
 // value: "--name" "" means the same) and takes "-k=3" for the value "=3"
@@ -72,10 +73,8 @@ StatusOr<std::vector<std::string>> boostTokens(int argc, const char* const* argv
     const std::string flag = arg.substr(0, eq);
     const bool long_empty = arg.starts_with("--") && eq == arg.size() - 1;
     const bool short_with_value = !arg.starts_with("--") && arg.size() >= 3 && eq == 2;
-    if (eq != std::string::npos && !isValued(flag, spec) && isDeclared(flag, spec)) {
-      return Status::InvalidArgument(flag + ": takes no value");
-    }
-    if ((long_empty || short_with_value) && isValued(flag, spec)) {
+    if (eq != std::string::npos && contains(spec.switches, flag)) return takesNoValue(flag);
+    if ((long_empty || short_with_value) && contains(spec.valued, flag)) {
       tokens.push_back(flag);
       tokens.push_back(arg.substr(eq + 1));
     } else {
@@ -88,7 +87,7 @@ StatusOr<std::vector<std::string>> boostTokens(int argc, const char* const* argv
 Status syntaxError(const po::invalid_command_line_syntax& e, const ParseOptions& options) {
   const std::string flag = flagOf(e);
   if (e.kind() == po::invalid_syntax::missing_parameter) return missingValue(flag);
-  if (e.kind() == po::invalid_syntax::extra_parameter) return Status::InvalidArgument(flag + ": takes no value");
+  if (e.kind() == po::invalid_syntax::extra_parameter) return takesNoValue(flag);
   return Status::InvalidArgument(std::string(e.what()) + " (" + options.see_help + ")");
 }
 

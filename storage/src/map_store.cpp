@@ -134,8 +134,9 @@ constexpr const char* kObjectColumnsButCloud =
     "obb_yaw_rad, centroid_2d_x, centroid_2d_y, centroid_3d_x, centroid_3d_y, centroid_3d_z, z_min_m, z_max_m, "
     "point_count";
 
-// NULL in rows stored before schema 4 (the belief) and 7 (the last change).
-constexpr const char* kBeliefColumns = ", existence_log_odds, confirmed, seen_apart, last_changed_map_version";
+// Columns NULL in rows stored before schema 4 (the belief, seen_apart) and 7
+// (the last change).
+constexpr const char* kNullableObjectColumns = ", existence_log_odds, confirmed, seen_apart, last_changed_map_version";
 
 std::int64_t asInt(std::uint64_t v) { return static_cast<std::int64_t>(v); }
 
@@ -264,7 +265,7 @@ Status MapStore::State::prepareStatements() {
   Database& d = db;
   SEMMAP_ASSIGN_OR_RETURN(
       upsert_object,
-      d.prepare(std::string("INSERT OR REPLACE INTO objects (map, ") + kObjectColumnsButCloud + kBeliefColumns +
+      d.prepare(std::string("INSERT OR REPLACE INTO objects (map, ") + kObjectColumnsButCloud + kNullableObjectColumns +
                 ") VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, "
                 "?20, ?21, ?22, ?23, ?24, ?25, ?26, ?27, ?28, ?29, ?30)"));
   SEMMAP_ASSIGN_OR_RETURN(delete_object, d.prepare("DELETE FROM objects WHERE map = ?1 AND id = ?2"));
@@ -341,7 +342,7 @@ void bindObject(Statement& s, const std::string& map, const MapObject& o) {
       .bind(26, asInt(sh.point_count));
 }
 
-// Columns kObjectColumnsButCloud and kBeliefColumns.
+// Columns kObjectColumnsButCloud and kNullableObjectColumns.
 StatusOr<MapObject> readObject(const Statement& s) {
   MapObject o;
   o.id = ObjectId{static_cast<std::uint64_t>(s.columnInt(0))};
@@ -455,8 +456,8 @@ Status readMapRow(Database& db, const std::string& name, const std::string& path
 // map's next object id.
 StatusOr<std::vector<std::shared_ptr<MapObject>>> readObjects(Database& db, const std::string& name,
                                                               const std::string& path, std::uint64_t next_object_id) {
-  SEMMAP_ASSIGN_OR_RETURN(Statement s, db.prepare(std::string("SELECT ") + kObjectColumnsButCloud + kBeliefColumns +
-                                                  " FROM objects WHERE map = ?1 ORDER BY id"));
+  SEMMAP_ASSIGN_OR_RETURN(Statement s, db.prepare(std::string("SELECT ") + kObjectColumnsButCloud +
+                                                  kNullableObjectColumns + " FROM objects WHERE map = ?1 ORDER BY id"));
   s.bind(1, name);
   std::vector<std::shared_ptr<MapObject>> objects;
   for (;;) {
