@@ -317,6 +317,8 @@ void visitServerParams(Config& c, Rows& param) {
         "a frame naming a map that does not exist creates it; false: NOT_FOUND (a typo cannot start a new map)");
   param("max_robots_per_map", c.max_robots_per_map,
         "most robots a map keeps counters for; a frame from one more is RESOURCE_EXHAUSTED");
+  param("max_subscriptions_per_map", c.max_subscriptions_per_map,
+        "most standing queries (subscriptions) a map keeps; each is evaluated after every frame");
 
   param.section("query_limits");
   param("max_labels", c.query_limits.max_labels, "most query terms (labels) in one filter");
@@ -1014,6 +1016,7 @@ Status ServerConfig::validate() const {
   SEMMAP_RETURN_IF_ERROR(checkPositive(sse_keepalive_s, "server.sse_keepalive_s"));
   SEMMAP_RETURN_IF_ERROR(checkNonZero(max_maps, "server.max_maps"));
   SEMMAP_RETURN_IF_ERROR(checkNonZero(max_robots_per_map, "server.max_robots_per_map"));
+  SEMMAP_RETURN_IF_ERROR(checkNonZero(max_subscriptions_per_map, "server.max_subscriptions_per_map"));
 
   const MapperConfig& m = mapper;
   SEMMAP_RETURN_IF_ERROR(atKey(m.limits.validate(), "mapper.limits"));

@@ -117,6 +117,8 @@ struct ServerConfig {
   static constexpr std::size_t kDefaultMaxMaps = 256;    // each map has a writer thread and a frame queue
   static constexpr bool kDefaultCreateMapsOnIngest = true;  // a frame's map is created on first use
   static constexpr std::size_t kDefaultMaxRobotsPerMap = 1024;  // robot counters kept (and stored) per map
+  // Each is evaluated after every frame: a bound on what clients can add to the writer's work.
+  static constexpr std::size_t kDefaultMaxSubscriptionsPerMap = 1000;
 
   std::string grpc_address = kDefaultGrpcAddress;
   std::string log_level = kDefaultLogLevel;
@@ -139,6 +141,7 @@ struct ServerConfig {
   std::size_t max_maps = kDefaultMaxMaps;
   bool create_maps_on_ingest = kDefaultCreateMapsOnIngest;
   std::size_t max_robots_per_map = kDefaultMaxRobotsPerMap;
+  std::size_t max_subscriptions_per_map = kDefaultMaxSubscriptionsPerMap;
 
   AuthConfig auth;
   TlsConfig tls;

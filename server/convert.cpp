@@ -448,6 +448,71 @@ void eventToProto(const ChangeEvent& e, v1::ChangeEvent* out) {
   out->set_confirms(e.confirms);
 }
 
+StatusOr<Relation> relationFromProto(const v1::StandingQuery& query, const QueryLimits& limits, const OnConfig& on) {
+  Relation r;
+  switch (query.relation()) {
+    case v1::StandingQuery::MATCHES:
+      r.kind = Relation::Kind::kMatches;
+      break;
+    case v1::StandingQuery::ON:
+      r.kind = Relation::Kind::kOn;
+      break;
+    case v1::StandingQuery::NEAR:
+      r.kind = Relation::Kind::kNear;
+      break;
+    default:
+      return Status::InvalidArgument("query.relation: give MATCHES, ON or NEAR");
+  }
+  SEMMAP_ASSIGN_OR_RETURN(r.subject, filterFromProto(query.subject(), "query.subject", limits));
+  if (r.kind == Relation::Kind::kMatches) {
+    if (query.has_reference() || query.within_m() != 0.0) {
+      return Status::InvalidArgument(
+          "query: MATCHES takes only a subject filter (reference and within_m are for "
+          "ON and NEAR)");
+    }
+  } else {
+    SEMMAP_ASSIGN_OR_RETURN(r.reference, filterFromProto(query.reference(), "query.reference", limits));
+  }
+  if (r.kind == Relation::Kind::kNear) {
+    if (!(std::isfinite(query.within_m()) && query.within_m() >= 0.0)) {
+      return Status::InvalidArgument("query.within_m: a finite distance >= 0 in metres");
+    }
+    r.within_m = query.within_m();
+  } else if (query.within_m() != 0.0) {
+    return Status::InvalidArgument("query.within_m is for NEAR only");
+  }
+  r.on = on;
+  return r;
+}
+
+void subscriptionToProto(const PublishedSubscription& s, std::uint64_t map_version, v1::Subscription* out) {
+  out->set_name(s.spec->name);
+  (void)out->mutable_query()->ParseFromString(s.spec->definition);  // encoded by the API from a valid message
+  out->set_created_map_version(s.spec->created_map_version);
+  out->set_created_unix_s(s.spec->created_unix_s);
+  out->set_match_count(static_cast<std::uint32_t>(s.matches->size()));
+  out->set_map_version(map_version);
+}
+
+void transitionToProto(const SubscriptionTransition& t, const std::string& subscription, v1::SubscriptionEvent* out) {
+  out->set_kind(t.kind == SubscriptionTransition::Kind::kEnter ? v1::SubscriptionEvent::ENTER
+                                                               : v1::SubscriptionEvent::EXIT);
+  out->set_map_version(t.map_version);
+  out->set_subscription(subscription);
+  const auto object = [](const std::shared_ptr<const MapObject>& state, ObjectId id, v1::Object* o) {
+    if (state) {
+      objectToProto(*state, Representations{}, EvidenceConfig{}, o);
+    } else {
+      o->set_id(id.value);
+    }
+  };
+  object(t.subject_state, t.subject, out->mutable_subject());
+  if (t.reference) object(t.reference_state, *t.reference, out->mutable_reference());
+  out->set_robot_id(t.robot_id);
+  out->set_timestamp_s(t.timestamp_s);
+  out->set_recorded_unix_s(t.recorded_unix_s);
+}
+
 // A removal whose last state is unknown is always sent: a client that never
 // saw the object ignores it.
 bool streamedChangeToProto(const ChangeEvent& event, const ObjectFilter& filter, const LabelPolicy& labels,

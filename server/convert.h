@@ -60,6 +60,12 @@ void eventToProto(const ChangeEvent& event, v1::ChangeEvent* out);
 // map: the change that confirms an object is sent as its creation.
 bool streamedChangeToProto(const ChangeEvent& event, const ObjectFilter& filter, const LabelPolicy& labels,
                            v1::ChangeEvent* out);
+// A standing query as the engine evaluates it: the filters checked as by
+// filterFromProto ("query.subject", ...), ON with the server's `on`.
+StatusOr<Relation> relationFromProto(const v1::StandingQuery& query, const QueryLimits& limits, const OnConfig& on);
+// `s` with its match count at `map_version`.
+void subscriptionToProto(const PublishedSubscription& s, std::uint64_t map_version, v1::Subscription* out);
+void transitionToProto(const SubscriptionTransition& t, const std::string& subscription, v1::SubscriptionEvent* out);
 void mapInfoToProto(const std::string& name, const MapStats& stats, v1::MapInfo* out);
 
 // Empty = the server's default map; otherwise the name is validated.

@@ -17,7 +17,8 @@ void Waker::disarm() {
 
 EventLog::EventLog(std::size_t capacity) : capacity_(capacity) {}
 
-void EventLog::append(std::uint64_t map_version, std::vector<ChangeEvent> events) {
+void EventLog::append(std::uint64_t map_version, std::vector<ChangeEvent> events,
+                      std::vector<SubscriptionTransition> transitions) {
   std::vector<std::shared_ptr<Waker>> to_wake;
   {
     MutexLock lock(mutex_);
@@ -26,13 +27,56 @@ void EventLog::append(std::uint64_t map_version, std::vector<ChangeEvent> events
       e.map_version = map_version;
       events_.push_back(std::move(e));
     }
-    // Evict whole frames so that a reader never sees half of one.
-    while (events_.size() > capacity_) {
-      const std::uint64_t oldest = events_.front().map_version;
-      if (oldest == map_version) break;  // never evict the frame just added
-      while (!events_.empty() && events_.front().map_version == oldest) events_.pop_front();
-      evicted_through_ = oldest;
+    for (SubscriptionTransition& t : transitions) {
+      t.map_version = map_version;
+      transitions_.push_back(std::move(t));
     }
+    evict(map_version);
+    to_wake = subscribers_;
+  }
+  for (const auto& w : to_wake) w->wake();
+}
+
+void EventLog::evict(std::uint64_t keep_version) {
+  // Whole frames, so that a reader never sees half of one; a frame's
+  // transitions go with its events.
+  while (events_.size() > capacity_) {
+    const std::uint64_t oldest = events_.front().map_version;
+    if (oldest == keep_version) break;
+    while (!events_.empty() && events_.front().map_version == oldest) events_.pop_front();
+    evicted_through_ = oldest;
+  }
+  while (!transitions_.empty() && transitions_.front().map_version <= evicted_through_) transitions_.pop_front();
+}
+
+StatusOr<std::vector<SubscriptionTransition>> EventLog::readTransitionsAfter(std::uint64_t id,
+                                                                             std::uint64_t after_version,
+                                                                             std::size_t max_events) const {
+  MutexLock lock(mutex_);
+  if (auto ended = ended_.find(id); ended != ended_.end()) {
+    return Status::NotFound("subscription '" + ended->second + "' was deleted");
+  }
+  if (after_version < evicted_through_) {
+    return Status::OutOfRange("the history of this map starts after map version " + std::to_string(evicted_through_) +
+                              "; subscribe again without after_map_version");
+  }
+  auto it = std::partition_point(transitions_.begin(), transitions_.end(),
+                                 [&](const SubscriptionTransition& t) { return t.map_version <= after_version; });
+  std::vector<SubscriptionTransition> out;
+  for (; it != transitions_.end(); ++it) {
+    if (it->subscription != id) continue;
+    if (!out.empty() && out.size() >= max_events && it->map_version != out.back().map_version) break;
+    out.push_back(*it);
+  }
+  if (out.empty() && is_closed_) return closed_;
+  return out;
+}
+
+void EventLog::endSubscription(std::uint64_t id, std::string name) {
+  std::vector<std::shared_ptr<Waker>> to_wake;
+  {
+    MutexLock lock(mutex_);
+    ended_[id] = std::move(name);
     to_wake = subscribers_;
   }
   for (const auto& w : to_wake) w->wake();
@@ -60,17 +104,14 @@ StatusOr<std::vector<ChangeEvent>> EventLog::readAfter(std::uint64_t after_versi
   return out;
 }
 
-void EventLog::restore(std::vector<ChangeEvent> events, std::uint64_t map_version) {
+void EventLog::restore(std::vector<ChangeEvent> events, std::vector<SubscriptionTransition> transitions,
+                       std::uint64_t map_version) {
   MutexLock lock(mutex_);
   events_.assign(std::make_move_iterator(events.begin()), std::make_move_iterator(events.end()));
+  transitions_.assign(std::make_move_iterator(transitions.begin()), std::make_move_iterator(transitions.end()));
   last_version_ = map_version;
   evicted_through_ = events_.empty() ? map_version : events_.front().map_version - 1;
-  while (events_.size() > capacity_) {  // the newest whole frames that fit
-    const std::uint64_t oldest = events_.front().map_version;
-    if (oldest == events_.back().map_version) break;
-    while (!events_.empty() && events_.front().map_version == oldest) events_.pop_front();
-    evicted_through_ = oldest;
-  }
+  evict(events_.empty() ? map_version : events_.back().map_version);  // the newest whole frames that fit
 }
 
 StatusOr<std::vector<ChangeEvent>> EventLog::readSince(double unix_s, std::size_t max_events) const {

@@ -10,8 +10,11 @@
 #include <cstdint>
 #include <deque>
 #include <functional>
+#include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -38,6 +41,22 @@ struct ChangeEvent {
   double recorded_unix_s = 0.0;  // server wall clock when it was committed
 };
 
+// An object (reference unset) or pair starting (kEnter) or ceasing (kExit)
+// to satisfy a subscription, at a frame's map version.
+struct SubscriptionTransition {
+  enum class Kind { kEnter, kExit };
+  Kind kind = Kind::kEnter;
+  std::uint64_t subscription = 0;  // its id within the map (names may be reused)
+  std::uint64_t map_version = 0;
+  ObjectId subject;
+  std::optional<ObjectId> reference;
+  // Their states at that version (a removal: the last), without clouds.
+  std::shared_ptr<const MapObject> subject_state, reference_state;
+  std::string robot_id;
+  double timestamp_s = 0.0;
+  double recorded_unix_s = 0.0;
+};
+
 // A callback that can be switched off: the owner disarms it before it goes
 // away, and a wake-up in progress finishes first.
 class Waker {
@@ -56,15 +75,29 @@ class EventLog {
   // Holds at least `capacity` events (whole frames are evicted).
   explicit EventLog(std::size_t capacity);
 
-  // Appends one frame's events (all with `map_version`, which must exceed
-  // every version before) and wakes every subscriber.
-  void append(std::uint64_t map_version, std::vector<ChangeEvent> events);
+  // Appends one frame's events and the subscription transitions they caused
+  // (all with `map_version`, which must exceed every version before) and
+  // wakes every subscriber.
+  void append(std::uint64_t map_version, std::vector<ChangeEvent> events,
+              std::vector<SubscriptionTransition> transitions = {});
 
   // Events of the versions after `after_version`, oldest first: whole frames,
   // at least one frame and about `max_events` when there are more. An empty
   // result means "nothing yet". OUT_OF_RANGE when events after that version
   // are no longer held, or when the version lies in the future.
   StatusOr<std::vector<ChangeEvent>> readAfter(std::uint64_t after_version, std::size_t max_events) const;
+
+  // Subscription `id`'s transitions of the versions after `after_version`,
+  // whole versions, about `max_events` when there are more; empty: nothing
+  // yet. A version the log has not reached yet is not an error here (the
+  // caller checked the client's version against a snapshot, which may be
+  // published a moment before its events). OUT_OF_RANGE when that history
+  // is gone; NOT_FOUND once the subscription is deleted; the close reason
+  // once closed and read to the end.
+  StatusOr<std::vector<SubscriptionTransition>> readTransitionsAfter(std::uint64_t id, std::uint64_t after_version,
+                                                                     std::size_t max_events) const;
+  // Subscription `id` was deleted: its readers end, woken now.
+  void endSubscription(std::uint64_t id, std::string name);
 
   std::uint64_t lastVersion() const;
   // Events held now (up to about the capacity: whole frames are evicted).
@@ -75,10 +108,12 @@ class EventLog {
   // events that old may already be gone.
   StatusOr<std::vector<ChangeEvent>> readSince(double unix_s, std::size_t max_events) const;
 
-  // A reloaded map: the events held in its database (ascending versions,
-  // whole frames) and its current version. Versions before the first event
-  // count as no longer held. Call before any append().
-  void restore(std::vector<ChangeEvent> events, std::uint64_t map_version);
+  // A reloaded map: the events and transitions held in its database
+  // (ascending versions, whole frames) and its current version. Versions
+  // before the first event count as no longer held. Call before any
+  // append().
+  void restore(std::vector<ChangeEvent> events, std::vector<SubscriptionTransition> transitions,
+               std::uint64_t map_version);
 
   void subscribe(std::shared_ptr<Waker> waker);
   void unsubscribe(const std::shared_ptr<Waker>& waker);
@@ -90,7 +125,11 @@ class EventLog {
  private:
   const std::size_t capacity_;
   mutable Mutex mutex_;
+  // Drops the oldest frames while more than the capacity is held.
+  void evict(std::uint64_t keep_version) SEMMAP_REQUIRES(mutex_);
   std::deque<ChangeEvent> events_ SEMMAP_GUARDED_BY(mutex_);  // ascending map_version
+  std::deque<SubscriptionTransition> transitions_ SEMMAP_GUARDED_BY(mutex_);  // ascending map_version
+  std::map<std::uint64_t, std::string> ended_ SEMMAP_GUARDED_BY(mutex_);      // deleted subscriptions' ids and names
   // Every event of this version and older is gone.
   std::uint64_t evicted_through_ SEMMAP_GUARDED_BY(mutex_) = 0;
   std::uint64_t last_version_ SEMMAP_GUARDED_BY(mutex_) = 0;

@@ -450,6 +450,27 @@ StatusOr<v1::WatchRequest> watchFromParams(const ParsedTarget& t, const std::str
   return request;
 }
 
+StatusOr<v1::SubscribeRequest> subscribeFromParams(const ParsedTarget& t, const std::string& map,
+                                                   const std::string& name, const std::string& last_event_id) {
+  const Params p(t, {"after_version", "inside"});
+  SEMMAP_RETURN_IF_ERROR(p.checkNames());
+  v1::SubscribeRequest request;
+  request.set_map(map);
+  request.set_name(name);
+  SEMMAP_ASSIGN_OR_RETURN(const std::optional<std::uint64_t> version, p.count("after_version"));
+  SEMMAP_ASSIGN_OR_RETURN(const std::optional<bool> inside, p.boolean("inside"));
+  // As for the change stream, a reconnecting EventSource's Last-Event-ID
+  // wins over the URL's after_version; a resumed stream sends no INSIDE.
+  if (!last_event_id.empty()) {
+    SEMMAP_ASSIGN_OR_RETURN(const std::uint64_t resumed, parseCount(last_event_id, "Last-Event-ID"));
+    request.set_after_map_version(resumed);
+  } else {
+    if (version) request.set_after_map_version(*version);
+    request.set_inside(inside.value_or(false));
+  }
+  return request;
+}
+
 std::string toJson(const google::protobuf::Message& message) {
   google::protobuf::util::JsonPrintOptions options;
   options.preserve_proto_field_names = true;
@@ -521,11 +542,12 @@ std::optional<HttpResponse> HttpRoutes::refuse(const HttpRequest& request, Role 
   return r;
 }
 
-// A request matched to a route, with its path's {map} and {id} segments.
+// A request matched to a route, with its path's {map}, {id} and {name}
+// segments.
 struct RouteMatch {
   const HttpRequest& request;
   const ParsedTarget& target;
-  std::string map, id;
+  std::string map, id, name;
   bool get() const { return request.method == "GET" || request.method == "HEAD"; }
 };
 
@@ -541,7 +563,7 @@ std::vector<std::string_view> pathSegments(std::string_view path) {
 }
 
 // Whether `path` has the segments of a pattern, where "{map}" and "{id}"
-// match any one segment (and are kept in `match`).
+// and "{name}" match any one segment (and are kept in `match`).
 bool matches(const std::vector<std::string_view>& want, const std::vector<std::string_view>& path, RouteMatch& match) {
   if (want.size() != path.size()) return false;
   for (std::size_t i = 0; i < want.size(); ++i) {
@@ -549,6 +571,8 @@ bool matches(const std::vector<std::string_view>& want, const std::vector<std::s
       match.map = std::string(path[i]);
     } else if (want[i] == "{id}") {
       match.id = std::string(path[i]);
+    } else if (want[i] == "{name}") {
+      match.name = std::string(path[i]);
     } else if (want[i] != path[i]) {
       return false;
     }
@@ -610,6 +634,12 @@ const std::vector<HttpRoutes::Route>& HttpRoutes::routes() {
         {"GET", "/v1/maps/{map}/on", Role::kRead, &HttpRoutes::on},
         {"POST", "/v1/maps/{map}/on", Role::kRead, &HttpRoutes::on},
         {"GET", "/v1/maps/{map}/changes", Role::kRead, &HttpRoutes::changes},
+        {"GET", "/v1/maps/{map}/subscriptions", Role::kRead, &HttpRoutes::listSubscriptions},
+        {"POST", "/v1/maps/{map}/subscriptions", Role::kRead, &HttpRoutes::createSubscription},
+        {"GET", "/v1/maps/{map}/subscriptions/{name}", Role::kRead, &HttpRoutes::getSubscription},
+        {"DELETE", "/v1/maps/{map}/subscriptions/{name}", Role::kRead, &HttpRoutes::deleteSubscription},
+        {"GET", "/v1/maps/{map}/subscriptions/{name}/events", Role::kRead, &HttpRoutes::subscriptionEvents,
+         "a subscription's event stream"},
         {"POST", "/v1/maps/{map}/changes", Role::kRead, &HttpRoutes::changes},
     };
     for (Route& r : all) r.segments = pathSegments(r.pattern);
@@ -626,7 +656,7 @@ HttpResult HttpRoutes::route(const HttpRequest& request, const ParsedTarget& tar
   const std::string_view method = request.method == "HEAD" ? std::string_view("GET") : request.method;
   std::string allow;  // the methods of the routes with this path
   for (const Route& r : routes()) {
-    RouteMatch match{request, target, {}, {}};
+    RouteMatch match{request, target, {}, {}, {}};
     if (api != r.pattern.starts_with("/v1/")) continue;
     if (api ? !matches(r.segments, segments, match) : r.pattern != target.path) continue;
     if (r.method != method) {
@@ -670,13 +700,113 @@ HttpResult HttpRoutes::healthz(const RouteMatch&) const {
 
 HttpResult HttpRoutes::metrics(const RouteMatch&) const { return metricsResponse(); }
 
+namespace {
+
+constexpr std::size_t kEventsPerWrite = 256;
+
+std::string sseEventName(const v1::ChangeEvent&) { return "change"; }
+
+// "inside", "enter", "exit", "synced": a browser listens to the ones it needs.
+std::string sseEventName(const v1::SubscriptionEvent& e) {
+  std::string name = v1::SubscriptionEvent::Kind_Name(e.kind());
+  std::transform(name.begin(), name.end(), name.begin(), [](unsigned char c) { return std::tolower(c); });
+  return name;
+}
+
+// `messages` as Server-Sent Events. The id goes on a version's last event
+// only, so that a client's Last-Event-ID names a version it has received
+// completely.
+template <class Message>
+std::string sseText(const std::vector<Message>& messages) {
+  std::string out;
+  for (std::size_t i = 0; i < messages.size(); ++i) {
+    out += "event: " + sseEventName(messages[i]) + "\n";
+    const bool last_of_version = i + 1 == messages.size() || messages[i + 1].map_version() != messages[i].map_version();
+    if (last_of_version) out += "id: " + std::to_string(messages[i].map_version()) + "\n";
+    out += "data: " + toJson(messages[i]) + "\n\n";
+  }
+  return out;
+}
+
+template <class Message>
+EventStreamRequest sseStream(EventFeed<Message> feed, std::string title) {
+  EventStreamRequest r{std::move(feed.map), std::move(title), feed.after_version, sseText(feed.first), {}};
+  r.read = [read = std::move(feed.read)](std::uint64_t& after, std::string& out) -> Status {
+    std::vector<Message> messages;
+    SEMMAP_RETURN_IF_ERROR(read(after, kEventsPerWrite, messages));
+    out += sseText(messages);
+    return Status::Ok();
+  };
+  return r;
+}
+
+}  // namespace
+
 // Event streams are the one answer that is not a response.
 HttpResult HttpRoutes::events(const RouteMatch& m) const {
   StatusOr<v1::WatchRequest> watch = watchFromParams(m.target, m.map, m.request.last_event_id);
   if (!watch.ok()) return errorResponse(watch.status());
   StatusOr<WatchStart> start = api_.watch(*watch);
   if (!start.ok()) return errorResponse(start.status());
-  return EventStreamRequest{std::move(*start)};
+  const std::string title =
+      "semmap change events of map '" + start->map->name() + "' after version " + std::to_string(start->after_version);
+  return sseStream(std::move(*start), title);
+}
+
+HttpResult HttpRoutes::subscriptionEvents(const RouteMatch& m) const {
+  StatusOr<v1::SubscribeRequest> subscribe = subscribeFromParams(m.target, m.map, m.name, m.request.last_event_id);
+  if (!subscribe.ok()) return errorResponse(subscribe.status());
+  StatusOr<SubscribeStart> start = api_.subscribe(*subscribe);
+  if (!start.ok()) return errorResponse(start.status());
+  const std::string title = "semmap subscription '" + m.name + "' of map '" + start->map->name() + "' after version " +
+                            std::to_string(start->after_version);
+  return sseStream(std::move(*start), title);
+}
+
+HttpResult HttpRoutes::listSubscriptions(const RouteMatch& m) const {
+  v1::ListSubscriptionsRequest request;
+  request.set_map(m.map);
+  v1::ListSubscriptionsResponse response;
+  return timed(metrics_, "ListSubscriptions", response, [&]() -> Status {
+    SEMMAP_RETURN_IF_ERROR(noParams(m));
+    return api_.listSubscriptions(request, &response);
+  });
+}
+
+HttpResult HttpRoutes::createSubscription(const RouteMatch& m) const {
+  v1::Subscription response;
+  return timed(
+      metrics_, "CreateSubscription", response,
+      [&]() -> Status {
+        SEMMAP_RETURN_IF_ERROR(noParams(m));
+        v1::CreateSubscriptionRequest request;
+        request.set_map(m.map);
+        SEMMAP_ASSIGN_OR_RETURN(*request.mutable_subscription(), fromJsonBody<v1::Subscription>(m.request));
+        return api_.createSubscription(request, &response);
+      },
+      201);
+}
+
+HttpResult HttpRoutes::getSubscription(const RouteMatch& m) const {
+  v1::GetSubscriptionRequest request;
+  request.set_map(m.map);
+  request.set_name(m.name);
+  v1::Subscription response;
+  return timed(metrics_, "GetSubscription", response, [&]() -> Status {
+    SEMMAP_RETURN_IF_ERROR(noParams(m));
+    return api_.getSubscription(request, &response);
+  });
+}
+
+HttpResult HttpRoutes::deleteSubscription(const RouteMatch& m) const {
+  v1::DeleteSubscriptionRequest request;
+  request.set_map(m.map);
+  request.set_name(m.name);
+  v1::DeleteSubscriptionResponse response;
+  return timed(metrics_, "DeleteSubscription", response, [&]() -> Status {
+    SEMMAP_RETURN_IF_ERROR(noParams(m));
+    return api_.deleteSubscription(request);
+  });
 }
 
 HttpResult HttpRoutes::listMaps(const RouteMatch& m) const {

@@ -35,9 +35,16 @@ struct HttpResponse {
   std::vector<std::pair<std::string, std::string>> headers;  // extra ones (Allow, Cache-Control)
 };
 
-// A Server-Sent Events stream to start instead of a response.
+// A Server-Sent Events stream to start instead of a response: the events
+// `first`, then those read from the map's log as they arrive.
 struct EventStreamRequest {
-  WatchStart start;
+  std::shared_ptr<LiveMap> map;  // its event log wakes the stream
+  std::string title;             // a comment in the stream's first lines
+  std::uint64_t after_version = 0;
+  std::string first;
+  // Appends the text of the events of the versions after `after`, as
+  // EventFeed::read does for messages.
+  std::function<Status(std::uint64_t& after, std::string& out)> read;
 };
 
 using HttpResult = std::variant<HttpResponse, EventStreamRequest>;
@@ -59,6 +66,9 @@ StatusOr<v1::NearestRequest> nearestFromParams(const ParsedTarget& t, const std:
 StatusOr<v1::NearRequest> nearFromParams(const ParsedTarget& t, const std::string& map);
 StatusOr<v1::OnRequest> onFromParams(const ParsedTarget& t, const std::string& map);
 StatusOr<v1::ListChangesRequest> changesFromParams(const ParsedTarget& t, const std::string& map);
+// The SSE form of Subscribe: after_version, inside; Last-Event-ID as for watchFromParams.
+StatusOr<v1::SubscribeRequest> subscribeFromParams(const ParsedTarget& t, const std::string& map,
+                                                   const std::string& name, const std::string& last_event_id);
 StatusOr<v1::WatchRequest> watchFromParams(const ParsedTarget& t, const std::string& map,
                                            const std::string& last_event_id);
 
@@ -117,6 +127,11 @@ class HttpRoutes {
   HttpResult near(const RouteMatch& m) const;
   HttpResult on(const RouteMatch& m) const;
   HttpResult changes(const RouteMatch& m) const;
+  HttpResult subscriptionEvents(const RouteMatch& m) const;
+  HttpResult listSubscriptions(const RouteMatch& m) const;
+  HttpResult createSubscription(const RouteMatch& m) const;
+  HttpResult getSubscription(const RouteMatch& m) const;
+  HttpResult deleteSubscription(const RouteMatch& m) const;
   // The error response when the request may not do `what` (needs `role`).
   std::optional<HttpResponse> refuse(const HttpRequest& request, Role role, std::string_view what) const;
   HttpResponse metricsResponse() const;

@@ -30,7 +30,6 @@ constexpr std::chrono::seconds kIdleTimeout{60};
 // A client that has not completed (or closed) its TLS handshake by then is dropped.
 constexpr std::chrono::seconds kTlsHandshakeTimeout{10};
 constexpr std::size_t kMaxHeaderBytes = 16 * 1024;
-constexpr std::size_t kEventsPerWrite = 256;
 
 const Status kShuttingDown = Status::Unavailable("semmapd is shutting down; reconnect when it is back");
 
@@ -45,13 +44,15 @@ struct Shared {
 template <typename Stream>  // beast::tcp_stream or TlsStream
 class EventStream : public std::enable_shared_from_this<EventStream<Stream>> {
  public:
-  EventStream(Stream stream, WatchStart start, Shared& shared)
+  EventStream(Stream stream, EventStreamRequest request, Shared& shared)
       : stream_(std::move(stream)),
         keepalive_(stream_.get_executor()),
         shared_(shared),
-        map_(std::move(start.map)),
-        filter_(std::move(start.filter)),
-        next_after_(start.after_version) {}
+        map_(std::move(request.map)),
+        read_(std::move(request.read)),
+        next_after_(request.after_version),
+        title_(std::move(request.title)),
+        first_(std::move(request.first)) {}
 
   void begin() {
     const std::weak_ptr<EventStream> weak = this->weak_from_this();
@@ -71,8 +72,8 @@ class EventStream : public std::enable_shared_from_this<EventStream<Stream>> {
     // reach the client at once.
     pending_ =
         "HTTP/1.1 200 OK\r\nContent-Type: text/event-stream\r\nCache-Control: no-cache\r\n"
-        "Connection: close\r\nX-Accel-Buffering: no\r\n\r\nretry: 1000\n: semmap change events of map '" +
-        map_->name() + "' after version " + std::to_string(next_after_) + "\n\n";
+        "Connection: close\r\nX-Accel-Buffering: no\r\n\r\nretry: 1000\n: " +
+        title_ + "\n\n" + first_;
     write();
     watchForHangUp();
     scheduleKeepalive();
@@ -112,24 +113,9 @@ class EventStream : public std::enable_shared_from_this<EventStream<Stream>> {
     if (stop_reason_) return end(*stop_reason_);
     std::string out;
     while (out.empty()) {
-      StatusOr<std::vector<ChangeEvent>> events = map_->events().readAfter(next_after_, kEventsPerWrite);
-      if (!events.ok()) return end(events.status());
-      if (events->empty()) return;  // woken again by the next append
-      std::vector<v1::ChangeEvent> passing;
-      for (const ChangeEvent& e : *events) {
-        v1::ChangeEvent message;
-        if (streamedChangeToProto(e, filter_, map_->config().labels, &message)) passing.push_back(std::move(message));
-      }
-      next_after_ = events->back().map_version;
-      for (std::size_t i = 0; i < passing.size(); ++i) {
-        out += "event: change\n";
-        // The id goes on a version's last event only, so that a client's
-        // Last-Event-ID names a version it has received completely.
-        const bool last_of_version =
-            i + 1 == passing.size() || passing[i + 1].map_version() != passing[i].map_version();
-        if (last_of_version) out += "id: " + std::to_string(passing[i].map_version()) + "\n";
-        out += "data: " + toJson(passing[i]) + "\n\n";
-      }
+      const std::uint64_t before = next_after_;
+      if (Status read = read_(next_after_, out); !read.ok()) return end(read);
+      if (out.empty() && next_after_ == before) return;  // woken again by the next append
     }
     pending_ = std::move(out);
     write();
@@ -174,8 +160,9 @@ class EventStream : public std::enable_shared_from_this<EventStream<Stream>> {
   net::steady_timer keepalive_;
   Shared& shared_;
   std::shared_ptr<LiveMap> map_;
-  const ObjectFilter filter_;
+  const decltype(EventStreamRequest::read) read_;
   std::uint64_t next_after_;
+  const std::string title_, first_;
   std::shared_ptr<Waker> waker_, stopper_;
   std::string pending_;
   std::array<char, 512> discard_{};
@@ -250,7 +237,7 @@ class Session : public std::enable_shared_from_this<Session<Stream>> {
     if (auto* events = std::get_if<EventStreamRequest>(&result)) {
       shared_.context.metrics.countHttpResponse(200);
       beast::get_lowest_layer(stream_).expires_never();
-      auto stream = std::make_shared<EventStream<Stream>>(std::move(stream_), std::move(events->start), shared_);
+      auto stream = std::make_shared<EventStream<Stream>>(std::move(stream_), std::move(*events), shared_);
       stream->begin();
       return;
     }

@@ -3,6 +3,7 @@
 #include <spdlog/spdlog.h>
 
 #include <cmath>
+#include <future>
 #include <map>
 #include <optional>
 #include <set>
@@ -76,6 +77,38 @@ ChangeEvent fromStored(storage::StoredChange c) {
   return e;
 }
 
+SubscriptionTransition fromStored(storage::StoredTransition t) {
+  SubscriptionTransition out;
+  out.kind = t.kind == storage::StoredTransition::Kind::kEnter ? SubscriptionTransition::Kind::kEnter
+                                                               : SubscriptionTransition::Kind::kExit;
+  out.subscription = t.subscription;
+  out.map_version = t.map_version;
+  out.subject = t.subject_id;
+  out.reference = t.reference_id;
+  if (t.subject) out.subject_state = std::make_shared<const MapObject>(std::move(*t.subject));
+  if (t.reference) out.reference_state = std::make_shared<const MapObject>(std::move(*t.reference));
+  out.robot_id = std::move(t.robot_id);
+  out.timestamp_s = t.timestamp_s;
+  out.recorded_unix_s = t.recorded_unix_s;
+  return out;
+}
+
+storage::StoredTransition toStored(const SubscriptionTransition& t) {
+  storage::StoredTransition out;
+  out.kind = t.kind == SubscriptionTransition::Kind::kEnter ? storage::StoredTransition::Kind::kEnter
+                                                            : storage::StoredTransition::Kind::kExit;
+  out.subscription = t.subscription;
+  out.map_version = t.map_version;
+  out.subject_id = t.subject;
+  out.reference_id = t.reference;
+  if (t.subject_state) out.subject = *t.subject_state;
+  if (t.reference_state) out.reference = *t.reference_state;
+  out.robot_id = t.robot_id;
+  out.timestamp_s = t.timestamp_s;
+  out.recorded_unix_s = t.recorded_unix_s;
+  return out;
+}
+
 // The stats of a map as stored.
 MapStats storedStats(const storage::StoredMap& stored) {
   const storage::MapCounters& c = stored.counters;
@@ -115,6 +148,8 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
   std::optional<Mapper> mapper;
   MapStats stats;
   std::vector<ChangeEvent> history;
+  std::vector<SubscriptionTransition> transitions;
+  std::vector<storage::StoredSubscription> subscriptions;
   const bool clouds_deferred = stored && stored->clouds_deferred;
   if (clouds_deferred && !store) return Status::InvalidArgument("a map stored without clouds needs its store");
   if (stored) {
@@ -130,6 +165,8 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
     mapper.emplace(std::move(restored));
     stats = storedStats(*stored);
     for (storage::StoredChange& change : stored->changes) history.push_back(fromStored(std::move(change)));
+    for (storage::StoredTransition& t : stored->transitions) transitions.push_back(fromStored(std::move(t)));
+    subscriptions = std::move(stored->subscriptions);
   } else {
     SEMMAP_ASSIGN_OR_RETURN(Mapper fresh, Mapper::create(config));
     mapper.emplace(std::move(fresh));
@@ -146,12 +183,15 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
   }
   map->frames_rejected_ = stats.frames_rejected;
   map->robots_ = stats.robots;
+  SEMMAP_RETURN_IF_ERROR(map->restoreSubscriptions(std::move(subscriptions)));
   {
     MutexLock snapshot_lock(map->snapshot_mutex_);
     map->clouds_loading_ = clouds_deferred;
-    map->snapshot_ = firstSnapshot(map->name_, map->mapper_, clouds_deferred);
+    auto first = firstSnapshot(map->name_, map->mapper_, clouds_deferred);
+    first->subscriptions = map->subscriptionTable();
+    map->snapshot_ = std::move(first);
   }
-  map->events_.restore(std::move(history), map->mapper_.mapVersion());
+  map->events_.restore(std::move(history), std::move(transitions), map->mapper_.mapVersion());
   map->writer_thread_ = std::thread([raw = map.get(), clouds_deferred] { raw->writerLoop(clouds_deferred); });
   return map;
 }
@@ -277,6 +317,7 @@ bool LiveMap::readStoredClouds(CloudReading& reading, bool closing) {
   auto published = std::make_shared<MapSnapshot>();
   published->objects = mapper_.objects();
   published->map_version = mapper_.mapVersion();
+  published->subscriptions = snapshot()->subscriptions;
   if (closing) {
     broken_ = Status::Unavailable("map '" + name_ + "' closed before it had read its point clouds");
   } else if (failed.ok() && mapper_.cloudsAwaited() == 0) {
@@ -320,18 +361,21 @@ void LiveMap::writerLoop(bool read_clouds_first) {
   bool clouds_turn = false;  // a batch of frames was applied: a batch of clouds comes next
   for (;;) {
     std::vector<Queued> dropped;
+    std::deque<std::function<void()>> tasks;
     bool frames_waiting = false, closing = false;
     {
       MutexLock lock(queue_mutex_);
       lock.wait(queue_changed_, [&] {
         queue_mutex_.assertHeld();
-        return reading || !queue_.empty() || !dropped_.empty() || closing_;
+        return reading || !queue_.empty() || !dropped_.empty() || !tasks_.empty() || closing_;
       });
       dropped.swap(dropped_);
+      tasks.swap(tasks_);
       frames_waiting = !queue_.empty();
       closing = closing_;
     }
     answerDropped(dropped);
+    for (auto& task : tasks) task();
     // The stored clouds are read a batch at a time while no frame waits, and
     // after every batch of frames while frames keep coming (so that a busy
     // map still gets them all): a frame reads the clouds it reaches itself,
@@ -369,7 +413,7 @@ LiveMap::TakenBatch LiveMap::takeBatch() {
   TakenBatch taken;
   MutexLock lock(queue_mutex_);
   if (queue_.empty()) {
-    taken.drained = closing_ && dropped_.empty();
+    taken.drained = closing_ && dropped_.empty() && tasks_.empty();
     return taken;
   }
   // What is already queued goes into one transaction.
@@ -394,6 +438,8 @@ struct LiveMap::BatchChanges {
   // later frames (a removal's last state) and for the commit.
   std::map<ObjectId, std::shared_ptr<const MapObject>> latest;
   std::vector<std::pair<std::uint64_t, std::vector<ChangeEvent>>> frame_events;  // by map version
+  std::map<std::uint64_t, std::vector<SubscriptionTransition>> frame_transitions;  // by map version
+  std::set<std::uint64_t> subscriptions_changed;                                   // ids with transitions
   std::set<ObjectId> upserted, removed;
   RefusalCounts before;     // its keys are the robots the batch counted
   std::size_t applied = 0;  // frames
@@ -403,7 +449,18 @@ struct LiveMap::BatchChanges {
   // batch started from.
   void addFrame(const Frame& frame, const FrameResult& result, const ObjectMap& objects, const MapSnapshot& before,
                 double now);
+  // Object `id` as the last frame applied left it (removed: its last state),
+  // without its cloud; null if it never existed.
+  std::shared_ptr<const MapObject> stateOf(ObjectId id, const ObjectMap& objects, const MapSnapshot& before) const;
 };
+
+std::shared_ptr<const MapObject> LiveMap::BatchChanges::stateOf(ObjectId id, const ObjectMap& objects,
+                                                                const MapSnapshot& before) const {
+  if (auto it = latest.find(id); it != latest.end()) return it->second;  // changed by this batch
+  if (const MapObject* o = objects.find(id)) return withoutCloud(*o);
+  if (const MapObject* o = before.objects.find(id)) return withoutCloud(*o);
+  return nullptr;
+}
 
 void LiveMap::BatchChanges::addFrame(const Frame& frame, const FrameResult& result, const ObjectMap& objects,
                                      const MapSnapshot& before, double now) {
@@ -477,6 +534,7 @@ void LiveMap::applyBatch(std::vector<Queued>& batch) {
     ++changes.applied;
     changes.last_applied_timestamp_s = frame.timestamp_s;
     changes.addFrame(frame, outcome.result, mapper_.objects(), *before, now);
+    evaluateSubscriptions(frame, outcome.result, *before, now, changes);
   }
   if (store_) {
     double commit_ms = 0.0;
@@ -542,6 +600,9 @@ Status LiveMap::commitBatch(const BatchChanges& changes, double now, double& com
   for (const auto& [version, events] : changes.frame_events) {
     for (const ChangeEvent& e : events) commit.changes.push_back(toStored(e));
   }
+  for (const auto& [version, transitions] : changes.frame_transitions) {
+    for (const SubscriptionTransition& t : transitions) commit.transitions.push_back(toStored(t));
+  }
   std::set<std::string> robots = unstored_robots_;
   for (const auto& [robot, counters] : changes.before.robots) robots.insert(robot);
   robots.insert(unstored_robots_.begin(), unstored_robots_.end());
@@ -561,6 +622,11 @@ void LiveMap::publishBatch(BatchChanges& changes, const MapSnapshot& before, dou
     next->map_version = mapper_.mapVersion();
     next->point_clouds = before.point_clouds;  // until the stored clouds are read, or could not be
     next->clouds_in_store = before.clouds_in_store;
+    for (std::uint64_t id : changes.subscriptions_changed) {
+      LiveSubscription& sub = subscriptions_.at(id);
+      sub.matches = std::make_shared<const std::vector<Transition>>(sub.query.matches());
+    }
+    next->subscriptions = changes.subscriptions_changed.empty() ? before.subscriptions : subscriptionTable();
     publish(std::move(next), /*clouds_settled=*/false);
   }
   {
@@ -575,7 +641,11 @@ void LiveMap::publishBatch(BatchChanges& changes, const MapSnapshot& before, dou
       stats_.last_update_unix_s = now;
     }
   }
-  for (auto& [version, events] : changes.frame_events) events_.append(version, std::move(events));
+  for (auto& [version, events] : changes.frame_events) {
+    auto transitions = changes.frame_transitions.extract(version);
+    events_.append(version, std::move(events),
+                   transitions ? std::move(transitions.mapped()) : std::vector<SubscriptionTransition>{});
+  }
 }
 
 void LiveMap::commitFailed(std::vector<Queued>& batch, const std::vector<FrameOutcome>& outcomes,
@@ -662,6 +732,8 @@ Status LiveMap::rollBackToStored() {
   SEMMAP_ASSIGN_OR_RETURN(Mapper restored, Mapper::restore(config_, std::move(stored.objects), c.map_version,
                                                            c.frames_applied, std::move(stored.walls)));
   mapper_ = std::move(restored);
+  // Back to what the last published snapshot (the stored state) satisfies.
+  for (auto& [id, sub] : subscriptions_) sub.query.start(mapper_.objects());
   return Status::Ok();
 }
 
@@ -692,6 +764,138 @@ void LiveMap::close(Status reason, bool drain) {
   for (Parked& p : refused) p.job.done(FrameOutcome{reason, {}, 0.0, 0.0, false});
   if (writer_thread_.joinable()) writer_thread_.join();
   events_.close(std::move(reason));
+}
+
+Status LiveMap::onWriter(const std::function<Status()>& task) {
+  std::promise<Status> done;
+  std::future<Status> result = done.get_future();
+  {
+    MutexLock lock(queue_mutex_);
+    if (closing_) return close_reason_;
+    // The writer runs every task it was given before it ends: `task` and
+    // `done` outlive it, the caller waits below.
+    tasks_.push_back([&] { done.set_value(task()); });
+    queue_changed_.notify_one();
+  }
+  return result.get();
+}
+
+Status LiveMap::restoreSubscriptions(std::vector<storage::StoredSubscription> stored) {
+  for (storage::StoredSubscription& s : stored) {
+    const auto context = [&](const Status& status) {
+      return status.withContext("map '" + name_ + "', stored subscription '" + s.name + "'");
+    };
+    if (!options_.decode_subscription) return context(Status::Internal("no decoder for stored subscriptions"));
+    StatusOr<Relation> relation = options_.decode_subscription(s.definition);
+    if (!relation.ok()) return context(relation.status());
+    StatusOr<StandingQuery> query = StandingQuery::create(*relation, config_.labels);
+    if (!query.ok()) return context(query.status());
+    query->start(mapper_.objects());
+    auto spec = std::make_shared<const SubscriptionSpec>(SubscriptionSpec{s.id, std::move(s.name),
+                                                                          std::move(s.definition), std::move(*relation),
+                                                                          s.created_map_version, s.created_unix_s});
+    auto matches = std::make_shared<const std::vector<Transition>>(query->matches());
+    subscriptions_.emplace(s.id, LiveSubscription{std::move(spec), std::move(*query), std::move(matches)});
+    next_subscription_id_ = std::max(next_subscription_id_, s.id + 1);
+  }
+  return Status::Ok();
+}
+
+std::shared_ptr<const SubscriptionTable> LiveMap::subscriptionTable() const {
+  auto table = std::make_shared<SubscriptionTable>();
+  for (const auto& [id, sub] : subscriptions_)
+    table->emplace(sub.spec->name, PublishedSubscription{sub.spec, sub.matches});
+  return table;
+}
+
+void LiveMap::publishSubscriptions() {
+  auto next = std::make_shared<MapSnapshot>(*snapshot());
+  next->subscriptions = subscriptionTable();
+  publish(std::move(next), /*clouds_settled=*/false);
+}
+
+StatusOr<PublishedSubscription> LiveMap::addSubscription(std::string name, std::string definition, Relation relation) {
+  PublishedSubscription added;
+  const Status status = onWriter([&]() -> Status {
+    writer_.assume();  // onWriter runs it on the writer thread
+    for (const auto& [id, sub] : subscriptions_) {
+      if (sub.spec->name != name) continue;
+      if (sub.spec->definition != definition) {
+        return Status::AlreadyExists("map '" + name_ + "' has a subscription '" + name +
+                                     "' with another query; delete it first or choose another name");
+      }
+      added = {sub.spec, sub.matches};
+      return Status::Ok();
+    }
+    if (subscriptions_.size() >= options_.max_subscriptions) {
+      return Status::FailedPrecondition("map '" + name_ + "' has " + std::to_string(subscriptions_.size()) +
+                                        " subscriptions, its limit server.max_subscriptions_per_map; delete some");
+    }
+    SEMMAP_ASSIGN_OR_RETURN(StandingQuery query, StandingQuery::create(relation, config_.labels));
+    auto spec = std::make_shared<const SubscriptionSpec>(SubscriptionSpec{
+        next_subscription_id_, name, std::move(definition), std::move(relation), mapper_.mapVersion(), unixNowS()});
+    if (store_) {
+      SEMMAP_RETURN_IF_ERROR(store_->addSubscription(
+          name_, {spec->id, spec->name, spec->definition, spec->created_map_version, spec->created_unix_s}));
+    }
+    ++next_subscription_id_;
+    query.start(mapper_.objects());
+    auto matches = std::make_shared<const std::vector<Transition>>(query.matches());
+    added = {spec, matches};
+    subscriptions_.emplace(spec->id, LiveSubscription{spec, std::move(query), std::move(matches)});
+    publishSubscriptions();
+    return Status::Ok();
+  });
+  if (!status.ok()) return status;
+  return added;
+}
+
+Status LiveMap::removeSubscription(const std::string& name) {
+  return onWriter([&]() -> Status {
+    writer_.assume();  // onWriter runs it on the writer thread
+    auto it = std::find_if(subscriptions_.begin(), subscriptions_.end(),
+                           [&](const auto& entry) { return entry.second.spec->name == name; });
+    if (it == subscriptions_.end()) return Status::NotFound("map '" + name_ + "' has no subscription '" + name + "'");
+    if (store_) SEMMAP_RETURN_IF_ERROR(store_->deleteSubscription(name_, it->first));
+    const std::uint64_t id = it->first;
+    subscriptions_.erase(it);
+    publishSubscriptions();
+    events_.endSubscription(id, name);
+    return Status::Ok();
+  });
+}
+
+void LiveMap::evaluateSubscriptions(const Frame& frame, const FrameResult& result, const MapSnapshot& before,
+                                    double now, BatchChanges& changes) {
+  const ChangeSet& cs = result.changes;
+  if (subscriptions_.empty() || cs.empty()) return;
+  std::vector<ObjectId> changed;
+  for (const auto* list : {&cs.created, &cs.updated, &cs.removed}) {
+    for (const ObjectChange& c : *list) changed.push_back(c.id);
+  }
+  const ObjectMap& objects = mapper_.objects();
+  std::vector<SubscriptionTransition> out;
+  for (auto& [id, sub] : subscriptions_) {
+    const std::vector<Transition> transitions = sub.query.apply(changed, objects);
+    if (transitions.empty()) continue;
+    changes.subscriptions_changed.insert(id);
+    for (const Transition& t : transitions) {
+      SubscriptionTransition e;
+      e.kind = t.kind == Transition::Kind::kEnter ? SubscriptionTransition::Kind::kEnter
+                                                  : SubscriptionTransition::Kind::kExit;
+      e.subscription = id;
+      e.map_version = result.map_version;
+      e.subject = t.a;
+      e.reference = t.b;
+      e.subject_state = changes.stateOf(t.a, objects, before);
+      if (t.b) e.reference_state = changes.stateOf(*t.b, objects, before);
+      e.robot_id = frame.robot_id;
+      e.timestamp_s = frame.timestamp_s;
+      e.recorded_unix_s = now;
+      out.push_back(std::move(e));
+    }
+  }
+  if (!out.empty()) changes.frame_transitions[result.map_version] = std::move(out);
 }
 
 }  // namespace semmap::server

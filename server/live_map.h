@@ -30,6 +30,7 @@
 #include "prepare_pool.h"
 #include "semmap/core/mapper.h"
 #include "semmap/core/mutex.h"
+#include "semmap/core/standing_query.h"
 #include "semmap/storage/map_store.h"
 
 namespace semmap::server {
@@ -40,6 +41,24 @@ enum class QueueFullPolicy {
   kDropOldest,  // the oldest waiting frame is answered RESOURCE_EXHAUSTED and the new one queued
   kReject,      // the new frame is answered RESOURCE_EXHAUSTED
 };
+
+// A map's standing query (the API's Subscription) as the server keeps it.
+struct SubscriptionSpec {
+  std::uint64_t id = 0;  // unique within the map: a name may be reused after a delete
+  std::string name;
+  std::string definition;  // the API's encoding: stored, and compared when it is created again
+  Relation relation;
+  std::uint64_t created_map_version = 0;
+  double created_unix_s = 0.0;
+};
+
+// A subscription as a snapshot serves it: what satisfies it at the
+// snapshot's version, ascending by (a, b).
+struct PublishedSubscription {
+  std::shared_ptr<const SubscriptionSpec> spec;
+  std::shared_ptr<const std::vector<Transition>> matches;
+};
+using SubscriptionTable = std::map<std::string, PublishedSubscription>;  // by name
 
 struct LiveMapOptions {
   std::size_t queue_capacity = 16;       // frames waiting to be applied
@@ -55,6 +74,11 @@ struct LiveMapOptions {
   // the map update then runs frame after frame, in order), shared by the
   // maps of a registry; null: on the writer thread alone.
   std::shared_ptr<PreparePool> prepare_pool;
+  // Subscriptions a map keeps at most (each is evaluated after every frame).
+  std::size_t max_subscriptions = 1000;  // server.max_subscriptions_per_map
+  // Decodes a stored subscription's definition; needed to reload a map
+  // that has any.
+  std::function<StatusOr<Relation>(const std::string& definition)> decode_subscription;
 };
 
 // The state queries read: a consistent copy, never half a frame. Publishing
@@ -68,6 +92,7 @@ struct MapSnapshot {
   // before its clouds are read: until then UNAVAILABLE with clouds_in_store
   // set, or why reading them failed.
   Status point_clouds;
+  std::shared_ptr<const SubscriptionTable> subscriptions = std::make_shared<const SubscriptionTable>();
   // The writer is still reading the stored clouds: an object without a cloud
   // here has its cloud in the database (LiveMap::storedCloud).
   bool clouds_in_store = false;
@@ -133,6 +158,15 @@ class LiveMap {
   StatusOr<Admission> submit(FrameJob job, std::function<void()> on_queued);
 
   std::shared_ptr<const MapSnapshot> snapshot() const;
+
+  // Subscription `name` of `relation` (encoded as `definition`), stored when
+  // the map has a database, followed from the next frame on; the one that
+  // exists if it has the same definition, else ALREADY_EXISTS;
+  // FAILED_PRECONDITION beyond max_subscriptions. Runs on the writer thread
+  // between batches; returns once the snapshot that has it is published.
+  StatusOr<PublishedSubscription> addSubscription(std::string name, std::string definition, Relation relation);
+  // Deletes it and its transitions; its streams end with NOT_FOUND.
+  Status removeSubscription(const std::string& name);
   // The newest snapshot once its point clouds are there (or could not be
   // read), waiting at most `timeout` for the writer to read them.
   std::shared_ptr<const MapSnapshot> snapshotWithPointClouds(std::chrono::milliseconds timeout) const;
@@ -164,6 +198,21 @@ class LiveMap {
     std::function<void()> on_queued;
   };
   void writerLoop(bool read_clouds_first);
+  // Runs `task` on the writer thread between batches and waits for it; the
+  // close reason if the map closes first.
+  Status onWriter(const std::function<Status()>& task);
+  // A subscription the writer follows.
+  struct LiveSubscription {
+    std::shared_ptr<const SubscriptionSpec> spec;
+    StandingQuery query;
+    std::shared_ptr<const std::vector<Transition>> matches;  // as last published
+  };
+  // The reloaded map's stored subscriptions, started on its objects, and
+  // their transitions for its event log.
+  Status restoreSubscriptions(std::vector<storage::StoredSubscription> stored) SEMMAP_REQUIRES(writer_);
+  std::shared_ptr<const SubscriptionTable> subscriptionTable() const SEMMAP_REQUIRES(writer_);
+  // Publishes the current snapshot again with the current subscriptions.
+  void publishSubscriptions() SEMMAP_REQUIRES(writer_);
   // Answers frames that kDropOldest pushed out.
   void answerDropped(std::vector<Queued>& dropped);
   // The next queued frames (at most commit_batch_frames), as one batch.
@@ -186,6 +235,9 @@ class LiveMap {
   // preparation, or applied by the mapper.
   StatusOr<FrameResult> applyFrame(const Frame& frame, const Status& refused, StatusOr<PreparedFrame>& prepared)
       SEMMAP_REQUIRES(writer_);
+  // The subscriptions' transitions that the frame's changes cause.
+  void evaluateSubscriptions(const Frame& frame, const FrameResult& result, const MapSnapshot& before, double now,
+                             BatchChanges& changes) SEMMAP_REQUIRES(writer_);
   // The frame's robot counts it, applied or refused, unless it keeps no entry.
   void countForRobot(const Frame& frame, bool applied, double now, BatchChanges& changes) SEMMAP_REQUIRES(writer_);
   // Stores what the batch changed; its duration in commit_ms.
@@ -226,6 +278,8 @@ class LiveMap {
   std::map<std::string, storage::RobotCounters> robots_ SEMMAP_GUARDED_BY(writer_);
   std::set<std::string> unstored_robots_ SEMMAP_GUARDED_BY(writer_);  // refusals not in the store yet
   Status broken_ SEMMAP_GUARDED_BY(writer_);                          // set when the database can no longer be trusted
+  std::map<std::uint64_t, LiveSubscription> subscriptions_ SEMMAP_GUARDED_BY(writer_);  // by id
+  std::uint64_t next_subscription_id_ SEMMAP_GUARDED_BY(writer_) = 1;
   EventLog events_;
 
   mutable Mutex queue_mutex_;
@@ -233,6 +287,7 @@ class LiveMap {
   std::deque<Queued> queue_ SEMMAP_GUARDED_BY(queue_mutex_);
   std::deque<Parked> parked_ SEMMAP_GUARDED_BY(queue_mutex_);
   std::vector<Queued> dropped_ SEMMAP_GUARDED_BY(queue_mutex_);  // pushed out by kDropOldest, answered by the writer
+  std::deque<std::function<void()>> tasks_ SEMMAP_GUARDED_BY(queue_mutex_);  // onWriter's
   std::uint64_t frames_dropped_ SEMMAP_GUARDED_BY(queue_mutex_) = 0;
   bool closing_ SEMMAP_GUARDED_BY(queue_mutex_) = false;
   bool drain_ SEMMAP_GUARDED_BY(queue_mutex_) = true;

@@ -156,7 +156,142 @@ StatusOr<WatchStart> MapApi::watch(const v1::WatchRequest& request) const {
   // appended later can be missed.
   const std::uint64_t after =
       request.has_after_map_version() ? request.after_map_version() : map->events().lastVersion();
-  return WatchStart{std::move(map), std::move(filter), after};
+  LiveMap* log_owner = map.get();  // the feed holds the map
+  auto read = [log_owner, filter = std::move(filter)](std::uint64_t& after, std::size_t max,
+                                                      std::vector<v1::ChangeEvent>& out) -> Status {
+    SEMMAP_ASSIGN_OR_RETURN(const std::vector<ChangeEvent> events, log_owner->events().readAfter(after, max));
+    for (const ChangeEvent& e : events) {
+      v1::ChangeEvent message;
+      if (streamedChangeToProto(e, filter, log_owner->config().labels, &message)) out.push_back(std::move(message));
+      after = e.map_version;
+    }
+    return Status::Ok();
+  };
+  return WatchStart{std::move(map), after, {}, std::move(read)};
+}
+
+// --- Subscriptions ---
+
+namespace {
+
+// Subscription `name` as `snapshot` serves it.
+StatusOr<const PublishedSubscription*> publishedIn(const MapSnapshot& snapshot, const std::string& map,
+                                                   const std::string& name) {
+  SEMMAP_RETURN_IF_ERROR(validateName(name, "subscription"));
+  const auto it = snapshot.subscriptions->find(name);
+  if (it == snapshot.subscriptions->end()) {
+    return Status::NotFound("map '" + map + "' has no subscription '" + name + "' (create it with CreateSubscription)");
+  }
+  return &it->second;
+}
+
+// An event of `name` about the pair (or object) `match` of `snapshot`.
+v1::SubscriptionEvent insideEvent(const MapSnapshot& snapshot, const std::string& name, const Transition& match) {
+  v1::SubscriptionEvent e;
+  e.set_kind(v1::SubscriptionEvent::INSIDE);
+  e.set_map_version(snapshot.map_version);
+  e.set_subscription(name);
+  const auto encode = [&](ObjectId id, v1::Object* out) {
+    if (const MapObject* o = snapshot.objects.find(id)) objectToProto(*o, Representations{}, EvidenceConfig{}, out);
+  };
+  encode(match.a, e.mutable_subject());
+  if (match.b) encode(*match.b, e.mutable_reference());
+  return e;
+}
+
+}  // namespace
+
+Status MapApi::createSubscription(const v1::CreateSubscriptionRequest& request, v1::Subscription* response) const {
+  SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, existingMap(request.map()));
+  const std::string& name = request.subscription().name();
+  SEMMAP_RETURN_IF_ERROR(validateName(name, "subscription"));
+  SEMMAP_ASSIGN_OR_RETURN(Relation relation,
+                          relationFromProto(request.subscription().query(), config_.query_limits, config_.on));
+  std::string definition;
+  (void)request.subscription().query().SerializeToString(&definition);
+  SEMMAP_ASSIGN_OR_RETURN(const PublishedSubscription added,
+                          map->addSubscription(name, std::move(definition), std::move(relation)));
+  const std::shared_ptr<const MapSnapshot> snapshot = map->snapshot();
+  const auto now = snapshot->subscriptions->find(name);
+  if (now != snapshot->subscriptions->end() && now->second.spec == added.spec) {
+    subscriptionToProto(now->second, snapshot->map_version, response);
+  } else {  // deleted again meanwhile
+    subscriptionToProto(added, added.spec->created_map_version, response);
+  }
+  return Status::Ok();
+}
+
+Status MapApi::getSubscription(const v1::GetSubscriptionRequest& request, v1::Subscription* response) const {
+  SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, existingMap(request.map()));
+  const std::shared_ptr<const MapSnapshot> snapshot = map->snapshot();
+  SEMMAP_ASSIGN_OR_RETURN(const PublishedSubscription* found, publishedIn(*snapshot, map->name(), request.name()));
+  subscriptionToProto(*found, snapshot->map_version, response);
+  return Status::Ok();
+}
+
+Status MapApi::listSubscriptions(const v1::ListSubscriptionsRequest& request,
+                                 v1::ListSubscriptionsResponse* response) const {
+  SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, existingMap(request.map()));
+  const std::shared_ptr<const MapSnapshot> snapshot = map->snapshot();
+  for (const auto& [name, s] : *snapshot->subscriptions) {
+    subscriptionToProto(s, snapshot->map_version, response->add_subscriptions());
+  }
+  return Status::Ok();
+}
+
+Status MapApi::deleteSubscription(const v1::DeleteSubscriptionRequest& request) const {
+  SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, existingMap(request.map()));
+  SEMMAP_RETURN_IF_ERROR(validateName(request.name(), "subscription"));
+  return map->removeSubscription(request.name());
+}
+
+StatusOr<SubscribeStart> MapApi::subscribe(const v1::SubscribeRequest& request) const {
+  SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, existingMap(request.map()));
+  // The snapshot fixes where the stream starts: what satisfies the query at
+  // its version, and every transition after it.
+  const std::shared_ptr<const MapSnapshot> snapshot = map->snapshot();
+  SEMMAP_ASSIGN_OR_RETURN(const PublishedSubscription* found, publishedIn(*snapshot, map->name(), request.name()));
+  const SubscriptionSpec& spec = *found->spec;
+  SubscribeStart start{map, snapshot->map_version, {}, {}};
+  if (request.has_after_map_version()) {
+    const std::uint64_t after = request.after_map_version();
+    if (after > snapshot->map_version) {
+      return Status::OutOfRange("map version " + std::to_string(after) + " is in the future (the map is at " +
+                                std::to_string(snapshot->map_version) +
+                                "; was it recreated?): subscribe without "
+                                "after_map_version");
+    }
+    if (after < spec.created_map_version) {
+      return Status::OutOfRange("subscription '" + spec.name + "' was created at map version " +
+                                std::to_string(spec.created_map_version) + ", after " + std::to_string(after) +
+                                ": subscribe without after_map_version (with inside) to get what it matches now");
+    }
+    if (request.inside()) {
+      return Status::InvalidArgument(
+          "inside is for a new stream; a resumed one (after_map_version) replays the "
+          "transitions instead");
+    }
+    start.after_version = after;
+  } else if (request.inside()) {
+    for (const Transition& m : *found->matches) start.first.push_back(insideEvent(*snapshot, spec.name, m));
+  }
+  v1::SubscriptionEvent synced;
+  synced.set_kind(v1::SubscriptionEvent::SYNCED);
+  synced.set_map_version(start.after_version);
+  synced.set_subscription(spec.name);
+  start.first.push_back(std::move(synced));
+  LiveMap* log_owner = map.get();  // the feed holds the map
+  start.read = [log_owner, id = spec.id, name = spec.name](std::uint64_t& after, std::size_t max,
+                                                           std::vector<v1::SubscriptionEvent>& out) -> Status {
+    SEMMAP_ASSIGN_OR_RETURN(const std::vector<SubscriptionTransition> transitions,
+                            log_owner->events().readTransitionsAfter(id, after, max));
+    for (const SubscriptionTransition& t : transitions) {
+      transitionToProto(t, name, &out.emplace_back());
+      after = t.map_version;
+    }
+    return Status::Ok();
+  };
+  return start;
 }
 
 // --- Maps ---

@@ -5,8 +5,10 @@
 #pragma once
 
 #include <chrono>
+#include <functional>
 #include <memory>
 #include <optional>
+#include <vector>
 
 #include "config.h"
 #include "convert.h"
@@ -16,12 +18,21 @@
 
 namespace semmap::server {
 
-// Where a change-event stream (Watch, Server-Sent Events) starts.
-struct WatchStart {
+// Where an event stream (Watch or Subscribe, over gRPC or as Server-Sent
+// Events) starts, and how it reads on. The map's event log wakes it.
+template <class Message>
+struct EventFeed {
   std::shared_ptr<LiveMap> map;
-  ObjectFilter filter;
-  std::uint64_t after_version = 0;  // events of later versions are sent
+  std::uint64_t after_version = 0;  // the messages of later versions follow `first`
+  std::vector<Message> first;       // sent before them (a subscription's INSIDE and SYNCED)
+  // Appends the messages of the versions after `after`, whole versions and
+  // about `max` of them, and advances `after` past what it read (which may
+  // have passed no message); `after` unchanged: nothing new yet. An error
+  // ends the stream.
+  std::function<Status(std::uint64_t& after, std::size_t max, std::vector<Message>& out)> read;
 };
+using WatchStart = EventFeed<v1::ChangeEvent>;
+using SubscribeStart = EventFeed<v1::SubscriptionEvent>;
 
 class MapApi {
  public:
@@ -35,6 +46,12 @@ class MapApi {
   Status listChanges(const v1::ListChangesRequest& request, v1::ListChangesResponse* response) const;
   // Absent after_map_version: from now on.
   StatusOr<WatchStart> watch(const v1::WatchRequest& request) const;
+
+  Status createSubscription(const v1::CreateSubscriptionRequest& request, v1::Subscription* response) const;
+  Status getSubscription(const v1::GetSubscriptionRequest& request, v1::Subscription* response) const;
+  Status listSubscriptions(const v1::ListSubscriptionsRequest& request, v1::ListSubscriptionsResponse* response) const;
+  Status deleteSubscription(const v1::DeleteSubscriptionRequest& request) const;
+  StatusOr<SubscribeStart> subscribe(const v1::SubscribeRequest& request) const;
 
   Status createMap(const v1::CreateMapRequest& request, v1::MapInfo* response) const;
   Status listMaps(v1::ListMapsResponse* response) const;

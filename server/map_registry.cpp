@@ -6,21 +6,26 @@
 
 namespace semmap::server {
 
-Status validateMapName(const std::string& name) {
+Status validateName(const std::string& name, std::string_view what) {
+  const std::string kind(what);
   if (name.empty() || name.size() > kMaxMapNameLength) {
-    return Status::InvalidArgument("map name must have 1 to " + std::to_string(kMaxMapNameLength) +
+    return Status::InvalidArgument(kind + " name must have 1 to " + std::to_string(kMaxMapNameLength) +
                                    " characters (got " + std::to_string(name.size()) + ")");
   }
   if (name == "." || name == "..") {
-    return Status::InvalidArgument("map names '.' and '..' cannot be reached in HTTP paths; choose another name");
+    return Status::InvalidArgument(kind + " names '.' and '..' cannot be reached in HTTP paths; choose another name");
   }
   for (char c : name) {
     const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') || c == '_' ||
                     c == '-' || c == '.';
-    if (!ok) return Status::InvalidArgument("map name '" + name + "' may only contain letters, digits, '_', '-', '.'");
+    if (!ok) {
+      return Status::InvalidArgument(kind + " name '" + name + "' may only contain letters, digits, '_', '-', '.'");
+    }
   }
   return Status::Ok();
 }
+
+Status validateMapName(const std::string& name) { return validateName(name, "map"); }
 
 MapRegistry::MapRegistry(MapperConfig config, LiveMapOptions options, std::shared_ptr<storage::MapStore> store,
                          MapRegistryLimits limits)

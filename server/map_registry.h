@@ -6,6 +6,7 @@
 #include <memory>
 #include <mutex>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "live_map.h"
@@ -18,6 +19,9 @@ inline constexpr std::size_t kMaxMapNameLength = 64;
 // 1-64 characters of [A-Za-z0-9_.-], not "." or "..": names appear in URLs,
 // logs and files.
 Status validateMapName(const std::string& name);
+// The same rules for other names that appear in HTTP paths; `what` names
+// them in the message ("subscription").
+Status validateName(const std::string& name, std::string_view what);
 
 struct MapRegistryLimits {
   static constexpr std::size_t kDefaultMaxMaps = 256;  // each map has a writer thread and a queue

@@ -26,6 +26,15 @@ std::size_t frameThreads(const ServerConfig& c) {
   return std::max(1u, std::thread::hardware_concurrency());
 }
 
+// Stored subscriptions are v1.StandingQuery messages, checked again on load.
+std::function<StatusOr<Relation>(const std::string&)> subscriptionDecoder(const ServerConfig& c) {
+  return [limits = c.query_limits, on = c.on](const std::string& definition) -> StatusOr<Relation> {
+    v1::StandingQuery query;
+    if (!query.ParseFromString(definition)) return Status::DataLoss("its stored definition cannot be read");
+    return relationFromProto(query, limits, on);
+  };
+}
+
 }  // namespace
 
 struct SemmapServer::State {
@@ -35,7 +44,8 @@ struct SemmapServer::State {
         maps(c.mapper,
              LiveMapOptions{c.queue_capacity, c.watch_history_events, c.commit_batch_frames, toToml(c),
                             queueFullPolicy(c.queue_full_policy), c.max_robots_per_map,
-                            std::make_shared<PreparePool>(frameThreads(c))},
+                            std::make_shared<PreparePool>(frameThreads(c)), c.max_subscriptions_per_map,
+                            subscriptionDecoder(c)},
              store, MapRegistryLimits{c.max_maps, c.create_maps_on_ingest}),
         api(maps, config),
         auth(config.auth.tokens),

@@ -347,25 +347,28 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
   std::uint64_t parked_token_ SEMMAP_GUARDED_BY(mutex_) = 0;
 };
 
-// One Watch stream: pulls events from the map's log after the last version
-// it sent, filters them and writes them one at a time; the log wakes it when
-// new events arrive. Locking as IngestReactor's.
-class WatchReactor final : public grpc::ServerWriteReactor<v1::ChangeEvent> {
+// One Watch or Subscribe stream: writes its feed's first messages, then
+// pulls messages from the map's log after the last version it read and
+// writes them one at a time; the log wakes it when new events arrive.
+// Locking as IngestReactor's.
+template <class Message>
+class FeedReactor final : public grpc::ServerWriteReactor<Message> {
  public:
   static constexpr std::size_t kReadBatchEvents = 256;
 
-  WatchReactor(ServiceContext context, WatchStart start)
-      : context_(context), map_(std::move(start.map)), filter_(std::move(start.filter)) {
+  FeedReactor(ServiceContext context, EventFeed<Message> feed)
+      : context_(context), map_(std::move(feed.map)), read_(std::move(feed.read)) {
     waker_ = std::make_shared<Waker>([this] { pump(); });
     stopper_ = std::make_shared<Waker>([this] { stop(); });
     context_.streams.add(stopper_);
     context_.metrics.streamOpened("grpc");
     // The start version is fixed before subscribing: a wake-up may run pump()
     // as soon as the subscription exists.
-    next_after_ = start.after_version;
+    next_after_ = feed.after_version;
+    for (Message& m : feed.first) pending_.push_back(std::move(m));
     // Headers now, not with the first event (which may be far off): the
     // client learns at once that the watch is established.
-    StartSendInitialMetadata();
+    this->StartSendInitialMetadata();
     map_->events().subscribe(waker_);
     if (context_.streams.stopping()) stop();
     pump();
@@ -380,7 +383,7 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::ChangeEvent> {
       if (!ok) finish = finishing(grpc::Status::CANCELLED);
     }
     if (ok) return pump();
-    if (finish) Finish(*finish);
+    if (finish) this->Finish(*finish);
   }
 
   void OnCancel() override { finishUnlessWriting(grpc::Status::CANCELLED); }
@@ -405,39 +408,36 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::ChangeEvent> {
       finish_status_ = status;
       if (!writing_) finish = finishing(status);
     }
-    if (finish) Finish(*finish);
+    if (finish) this->Finish(*finish);
   }
 
   void pump() SEMMAP_EXCLUDES(mutex_) {
     std::optional<grpc::Status> finish;
-    const v1::ChangeEvent* next = nullptr;
+    const Message* next = nullptr;
     {
       MutexLock lock(mutex_);
       if (finished_ || writing_) return;
       if (finish_status_) {
         finish = finishing(*finish_status_);
-      } else if (StatusOr<const v1::ChangeEvent*> event = nextEvent(); !event.ok()) {
+      } else if (StatusOr<const Message*> event = nextEvent(); !event.ok()) {
         finish = finishing(toGrpc(event.status()));
       } else {
         next = *event;
       }
     }
-    if (finish) return Finish(*finish);
-    if (next) StartWrite(next);
+    if (finish) return this->Finish(*finish);
+    if (next) this->StartWrite(next);
   }
 
   // The next event to write, marked as being written; nullptr when the log
   // has none yet (it wakes the stream on the next append).
-  StatusOr<const v1::ChangeEvent*> nextEvent() SEMMAP_REQUIRES(mutex_) {
+  StatusOr<const Message*> nextEvent() SEMMAP_REQUIRES(mutex_) {
     while (pending_.empty()) {
-      StatusOr<std::vector<ChangeEvent>> events = map_->events().readAfter(next_after_, kReadBatchEvents);
-      if (!events.ok()) return events.status();
-      if (events->empty()) return static_cast<const v1::ChangeEvent*>(nullptr);
-      for (const ChangeEvent& e : *events) {
-        next_after_ = e.map_version;
-        v1::ChangeEvent message;
-        if (streamedChangeToProto(e, filter_, map_->config().labels, &message)) pending_.push_back(std::move(message));
-      }
+      const std::uint64_t before = next_after_;
+      std::vector<Message> read;
+      SEMMAP_RETURN_IF_ERROR(read_(next_after_, kReadBatchEvents, read));
+      if (read.empty() && next_after_ == before) return static_cast<const Message*>(nullptr);
+      for (Message& m : read) pending_.push_back(std::move(m));
     }
     writing_ = true;
     return &pending_.front();
@@ -452,11 +452,11 @@ class WatchReactor final : public grpc::ServerWriteReactor<v1::ChangeEvent> {
 
   ServiceContext context_;
   std::shared_ptr<LiveMap> map_;
-  const ObjectFilter filter_;
+  const decltype(EventFeed<Message>::read) read_;
   std::shared_ptr<Waker> waker_, stopper_;
 
   Mutex mutex_;
-  std::deque<v1::ChangeEvent> pending_ SEMMAP_GUARDED_BY(mutex_);
+  std::deque<Message> pending_ SEMMAP_GUARDED_BY(mutex_);
   std::uint64_t next_after_ SEMMAP_GUARDED_BY(mutex_) = 0;
   bool writing_ SEMMAP_GUARDED_BY(mutex_) = false;
   bool finished_ SEMMAP_GUARDED_BY(mutex_) = false;
@@ -606,7 +606,46 @@ grpc::ServerWriteReactor<v1::ChangeEvent>* QueryServiceImpl::Watch(grpc::Callbac
   }
   StatusOr<WatchStart> start = context_.api.watch(*request);
   if (!start.ok()) return new Refused(start.status());
-  return new WatchReactor(context_, std::move(*start));
+  return new FeedReactor<v1::ChangeEvent>(context_, std::move(*start));
+}
+
+grpc::ServerUnaryReactor* QueryServiceImpl::CreateSubscription(grpc::CallbackServerContext* call,
+                                                               const v1::CreateSubscriptionRequest* request,
+                                                               v1::Subscription* response) {
+  return answer(call, context_, "CreateSubscription", Role::kRead,
+                [&] { return context_.api.createSubscription(*request, response); });
+}
+
+grpc::ServerUnaryReactor* QueryServiceImpl::GetSubscription(grpc::CallbackServerContext* call,
+                                                            const v1::GetSubscriptionRequest* request,
+                                                            v1::Subscription* response) {
+  return answer(call, context_, "GetSubscription", Role::kRead,
+                [&] { return context_.api.getSubscription(*request, response); });
+}
+
+grpc::ServerUnaryReactor* QueryServiceImpl::ListSubscriptions(grpc::CallbackServerContext* call,
+                                                              const v1::ListSubscriptionsRequest* request,
+                                                              v1::ListSubscriptionsResponse* response) {
+  return answer(call, context_, "ListSubscriptions", Role::kRead,
+                [&] { return context_.api.listSubscriptions(*request, response); });
+}
+
+grpc::ServerUnaryReactor* QueryServiceImpl::DeleteSubscription(grpc::CallbackServerContext* call,
+                                                               const v1::DeleteSubscriptionRequest* request,
+                                                               v1::DeleteSubscriptionResponse*) {
+  return answer(call, context_, "DeleteSubscription", Role::kRead,
+                [&] { return context_.api.deleteSubscription(*request); });
+}
+
+grpc::ServerWriteReactor<v1::SubscriptionEvent>* QueryServiceImpl::Subscribe(grpc::CallbackServerContext* call,
+                                                                             const v1::SubscribeRequest* request) {
+  using Refused = RefusedStream<v1::SubscriptionEvent>;
+  if (Status allowed = context_.auth.check(credentialsOf(call), Role::kRead, "Subscribe"); !allowed.ok()) {
+    return new Refused(allowed);
+  }
+  StatusOr<SubscribeStart> start = context_.api.subscribe(*request);
+  if (!start.ok()) return new Refused(start.status());
+  return new FeedReactor<v1::SubscriptionEvent>(context_, std::move(*start));
 }
 
 // --- MapService ---

@@ -81,6 +81,20 @@ class QueryServiceImpl final : public v1::QueryService::CallbackService {
                                                    const v1::WatchRequest* request) override;
   grpc::ServerUnaryReactor* ListChanges(grpc::CallbackServerContext* call, const v1::ListChangesRequest* request,
                                         v1::ListChangesResponse* response) override;
+  grpc::ServerUnaryReactor* CreateSubscription(grpc::CallbackServerContext* call,
+                                               const v1::CreateSubscriptionRequest* request,
+                                               v1::Subscription* response) override;
+  grpc::ServerUnaryReactor* GetSubscription(grpc::CallbackServerContext* call,
+                                            const v1::GetSubscriptionRequest* request,
+                                            v1::Subscription* response) override;
+  grpc::ServerUnaryReactor* ListSubscriptions(grpc::CallbackServerContext* call,
+                                              const v1::ListSubscriptionsRequest* request,
+                                              v1::ListSubscriptionsResponse* response) override;
+  grpc::ServerUnaryReactor* DeleteSubscription(grpc::CallbackServerContext* call,
+                                               const v1::DeleteSubscriptionRequest* request,
+                                               v1::DeleteSubscriptionResponse* response) override;
+  grpc::ServerWriteReactor<v1::SubscriptionEvent>* Subscribe(grpc::CallbackServerContext* call,
+                                                             const v1::SubscribeRequest* request) override;
 
  private:
   ServiceContext context_;

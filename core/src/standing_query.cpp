@@ -52,7 +52,12 @@ void StandingQuery::keysInvolving(ObjectId id, const ObjectMap& map, std::set<Ke
 std::vector<Transition> StandingQuery::start(const ObjectMap& map) {
   satisfied_.clear();
   for (const auto& [id, object] : map.objects()) keysInvolving(id, map, satisfied_);
+  return matches();
+}
+
+std::vector<Transition> StandingQuery::matches() const {
   std::vector<Transition> out;
+  out.reserve(satisfied_.size());
   for (const Key& k : satisfied_) out.push_back(transition(Transition::Kind::kEnter, k.first, k.second));
   return out;
 }

@@ -122,6 +122,35 @@ UPDATE objects SET last_changed_map_version = last.version
         GROUP BY map, object_id) AS last
   WHERE last.map = objects.map AND last.object_id = objects.id;
 )sql",
+    // Standing queries, and the transitions recorded for them (kept for the
+    // map versions the change log holds).
+    R"sql(
+CREATE TABLE subscriptions (
+  map TEXT NOT NULL REFERENCES maps(name) ON DELETE CASCADE,
+  id INTEGER NOT NULL,
+  name TEXT NOT NULL,
+  definition BLOB NOT NULL,
+  created_map_version INTEGER NOT NULL,
+  created_unix_s REAL NOT NULL,
+  PRIMARY KEY (map, id),
+  UNIQUE (map, name)
+) WITHOUT ROWID;
+CREATE TABLE transitions (
+  seq INTEGER PRIMARY KEY AUTOINCREMENT,
+  map TEXT NOT NULL REFERENCES maps(name) ON DELETE CASCADE,
+  subscription INTEGER NOT NULL,
+  map_version INTEGER NOT NULL,
+  kind INTEGER NOT NULL,
+  subject_id INTEGER NOT NULL,
+  reference_id INTEGER,
+  robot_id TEXT NOT NULL,
+  timestamp_s REAL NOT NULL,
+  recorded_unix_s REAL NOT NULL,
+  subject BLOB,
+  reference BLOB
+);
+CREATE INDEX transitions_by_map_version ON transitions(map, map_version);
+)sql",
 };
 constexpr int kMigrationCount = static_cast<int>(std::size(kMigrations));
 constexpr int kConfirmsSchema = 5;  // the migration that adds changes.confirms
@@ -177,7 +206,8 @@ struct MapStore::State {
   Database db SEMMAP_GUARDED_BY(mutex);
   // Prepared once: every write goes through these.
   std::optional<Statement> upsert_object SEMMAP_GUARDED_BY(mutex), delete_object SEMMAP_GUARDED_BY(mutex),
-      insert_change SEMMAP_GUARDED_BY(mutex), update_counters SEMMAP_GUARDED_BY(mutex),
+      insert_change SEMMAP_GUARDED_BY(mutex), insert_transition SEMMAP_GUARDED_BY(mutex),
+      trim_transitions SEMMAP_GUARDED_BY(mutex), update_counters SEMMAP_GUARDED_BY(mutex),
       trim_changes SEMMAP_GUARDED_BY(mutex), upsert_robot SEMMAP_GUARDED_BY(mutex);
   std::optional<Statement> upsert_cloud SEMMAP_GUARDED_BY(mutex), delete_cloud SEMMAP_GUARDED_BY(mutex),
       update_walls SEMMAP_GUARDED_BY(mutex);
@@ -186,6 +216,8 @@ struct MapStore::State {
   // The writers of a commit, a table each; the caller holds the transaction.
   Status writeObjects(const std::string& map, const MapCommit& commit) SEMMAP_REQUIRES(mutex);
   Status writeChanges(const std::string& map, const std::vector<StoredChange>& changes) SEMMAP_REQUIRES(mutex);
+  Status writeTransitions(const std::string& map, const std::vector<StoredTransition>& transitions)
+      SEMMAP_REQUIRES(mutex);
   Status writeRobots(const std::string& map, const std::map<std::string, RobotCounters>& robots) SEMMAP_REQUIRES(mutex);
   Status writeWalls(const std::string& map, const std::vector<RememberedWall>& walls) SEMMAP_REQUIRES(mutex);
   Status writeCounters(const std::string& map, const MapCounters& k) SEMMAP_REQUIRES(mutex);
@@ -286,6 +318,16 @@ Status MapStore::State::prepareStatements() {
       trim_changes,
       d.prepare("DELETE FROM changes WHERE map = ?1 AND map_version <= (SELECT map_version FROM changes WHERE map = "
                 "?1 ORDER BY map_version DESC, seq DESC LIMIT 1 OFFSET ?2)"));
+  SEMMAP_ASSIGN_OR_RETURN(
+      insert_transition,
+      d.prepare("INSERT INTO transitions (map, subscription, map_version, kind, subject_id, reference_id, robot_id, "
+                "timestamp_s, recorded_unix_s, subject, reference) VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, "
+                "?11)"));
+  // Transitions of versions the trimmed change log no longer holds.
+  SEMMAP_ASSIGN_OR_RETURN(
+      trim_transitions,
+      d.prepare("DELETE FROM transitions WHERE map = ?1 AND map_version < COALESCE((SELECT MIN(map_version) FROM "
+                "changes WHERE map = ?1), 0)"));
   SEMMAP_ASSIGN_OR_RETURN(update_walls, d.prepare("UPDATE maps SET walls = ?2 WHERE name = ?1"));
   SEMMAP_ASSIGN_OR_RETURN(upsert_robot,
                           d.prepare("INSERT OR REPLACE INTO robots (map, robot_id, frames_applied, frames_rejected, "
@@ -539,6 +581,70 @@ StatusOr<std::vector<StoredChange>> readChangeLog(Database& db, const std::strin
   return changes;
 }
 
+StatusOr<std::vector<StoredSubscription>> readSubscriptions(Database& db, const std::string& name) {
+  SEMMAP_ASSIGN_OR_RETURN(Statement s, db.prepare("SELECT id, name, definition, created_map_version, created_unix_s "
+                                                  "FROM subscriptions WHERE map = ?1 ORDER BY id"));
+  s.bind(1, name);
+  std::vector<StoredSubscription> out;
+  for (;;) {
+    SEMMAP_ASSIGN_OR_RETURN(const bool row, s.step());
+    if (!row) return out;
+    const std::span<const std::uint8_t> definition = s.columnBlob(2);
+    out.push_back({static_cast<std::uint64_t>(s.columnInt(0)), s.columnText(1),
+                   std::string(definition.begin(), definition.end()), static_cast<std::uint64_t>(s.columnInt(3)),
+                   s.columnDouble(4)});
+  }
+}
+
+StatusOr<std::optional<MapObject>> readOptionalObject(const Statement& s, int column) {
+  if (s.columnIsNull(column)) return std::optional<MapObject>();
+  SEMMAP_ASSIGN_OR_RETURN(MapObject o, codec::decodeObjectWithoutCloud(s.columnBlob(column)));
+  return std::optional<MapObject>(std::move(o));
+}
+
+// The transitions of map versions `from_version` and later, in order.
+StatusOr<std::vector<StoredTransition>> readTransitions(Database& db, const std::string& name,
+                                                        std::uint64_t from_version) {
+  SEMMAP_ASSIGN_OR_RETURN(
+      Statement s,
+      db.prepare("SELECT subscription, map_version, kind, subject_id, reference_id, robot_id, timestamp_s, "
+                 "recorded_unix_s, subject, reference FROM transitions WHERE map = ?1 AND map_version >= "
+                 "?2 ORDER BY map_version, seq"));
+  s.bind(1, name).bind(2, asInt(from_version));
+  std::vector<StoredTransition> out;
+  for (;;) {
+    SEMMAP_ASSIGN_OR_RETURN(const bool row, s.step());
+    if (!row) return out;
+    StoredTransition t;
+    const std::int64_t kind = s.columnInt(2);
+    if (kind < 1 || kind > 2) return Status::DataLoss("transition with unknown kind " + std::to_string(kind));
+    t.kind = static_cast<StoredTransition::Kind>(kind);
+    t.subscription = static_cast<std::uint64_t>(s.columnInt(0));
+    t.map_version = static_cast<std::uint64_t>(s.columnInt(1));
+    t.subject_id = ObjectId{static_cast<std::uint64_t>(s.columnInt(3))};
+    if (!s.columnIsNull(4)) t.reference_id = ObjectId{static_cast<std::uint64_t>(s.columnInt(4))};
+    t.robot_id = s.columnText(5);
+    t.timestamp_s = s.columnDouble(6);
+    t.recorded_unix_s = s.columnDouble(7);
+    SEMMAP_ASSIGN_OR_RETURN(t.subject, readOptionalObject(s, 8));
+    SEMMAP_ASSIGN_OR_RETURN(t.reference, readOptionalObject(s, 9));
+    out.push_back(std::move(t));
+  }
+}
+
+// The map's subscriptions, and the transitions of the versions its loaded
+// change log holds.
+Status readStandingQueries(Database& db, const std::string& name, const std::string& path, StoredMap& map) {
+  StatusOr<std::vector<StoredSubscription>> subscriptions = readSubscriptions(db, name);
+  if (!subscriptions.ok()) return subscriptions.status().withContext("map '" + name + "' in " + path);
+  map.subscriptions = std::move(*subscriptions);
+  const std::uint64_t from = map.changes.empty() ? map.counters.map_version + 1 : map.changes.front().map_version;
+  StatusOr<std::vector<StoredTransition>> transitions = readTransitions(db, name, from);
+  if (!transitions.ok()) return transitions.status().withContext("map '" + name + "' in " + path);
+  map.transitions = std::move(*transitions);
+  return Status::Ok();
+}
+
 }  // namespace
 
 StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_changes, CloudLoading clouds) {
@@ -560,6 +666,7 @@ StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_c
   map.clouds_deferred = clouds == CloudLoading::kLater;
   SEMMAP_ASSIGN_OR_RETURN(map.robots, readRobots(db, name, path()));
   SEMMAP_ASSIGN_OR_RETURN(map.changes, readChangeLog(db, name, path(), max_changes));
+  SEMMAP_RETURN_IF_ERROR(readStandingQueries(db, name, path(), map));
   return map;
 }
 
@@ -658,7 +765,8 @@ Status MapStore::createMap(const std::string& name, const std::string& parameter
 Status MapStore::deleteMap(const std::string& name) {
   MutexLock lock(state_->mutex);
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
-  for (const char* sql : {"DELETE FROM changes WHERE map = ?1", "DELETE FROM objects WHERE map = ?1",
+  for (const char* sql : {"DELETE FROM changes WHERE map = ?1", "DELETE FROM transitions WHERE map = ?1",
+                          "DELETE FROM subscriptions WHERE map = ?1", "DELETE FROM objects WHERE map = ?1",
                           "DELETE FROM object_clouds WHERE map = ?1", "DELETE FROM robots WHERE map = ?1",
                           "DELETE FROM maps WHERE name = ?1"}) {
     SEMMAP_ASSIGN_OR_RETURN(Statement s, state_->db.prepare(sql));
@@ -708,11 +816,44 @@ Status MapStore::State::writeChanges(const std::string& map, const std::vector<S
   return Status::Ok();
 }
 
+Status MapStore::State::writeTransitions(const std::string& map, const std::vector<StoredTransition>& transitions) {
+  const auto bindObject = [](Statement& s, int column, const std::optional<MapObject>& o) {
+    if (o) {
+      s.bindBlob(column, codec::encodeObjectWithoutCloud(*o));
+    } else {
+      s.bindNull(column);
+    }
+  };
+  for (const StoredTransition& t : transitions) {
+    Statement& s = *insert_transition;
+    s.reset();
+    s.bind(1, map)
+        .bind(2, asInt(t.subscription))
+        .bind(3, asInt(t.map_version))
+        .bind(4, std::int64_t{static_cast<int>(t.kind)})
+        .bind(5, asInt(t.subject_id.value))
+        .bind(7, t.robot_id)
+        .bind(8, t.timestamp_s)
+        .bind(9, t.recorded_unix_s);
+    if (t.reference_id) {
+      s.bind(6, asInt(t.reference_id->value));
+    } else {
+      s.bindNull(6);
+    }
+    bindObject(s, 10, t.subject);
+    bindObject(s, 11, t.reference);
+    SEMMAP_RETURN_IF_ERROR(s.run());
+  }
+  return Status::Ok();
+}
+
 Status MapStore::State::trimChangeLog(const std::string& map) {
   if (++commits_since_trim[map] < kTrimEveryCommits) return Status::Ok();
   commits_since_trim[map] = 0;
   trim_changes->reset();
-  return trim_changes->bind(1, map).bind(2, asInt(options.change_log_retention)).run();
+  SEMMAP_RETURN_IF_ERROR(trim_changes->bind(1, map).bind(2, asInt(options.change_log_retention)).run());
+  trim_transitions->reset();
+  return trim_transitions->bind(1, map).run();
 }
 
 Status MapStore::State::writeRobots(const std::string& map, const std::map<std::string, RobotCounters>& robots) {
@@ -761,10 +902,41 @@ Status MapStore::commit(const std::string& map, const MapCommit& commit) {
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, st.db.begin());
   SEMMAP_RETURN_IF_ERROR(st.writeObjects(map, commit));
   SEMMAP_RETURN_IF_ERROR(st.writeChanges(map, commit.changes));
+  SEMMAP_RETURN_IF_ERROR(st.writeTransitions(map, commit.transitions));
   SEMMAP_RETURN_IF_ERROR(st.writeRobots(map, commit.robots));
   if (commit.walls) SEMMAP_RETURN_IF_ERROR(st.writeWalls(map, *commit.walls));
   SEMMAP_RETURN_IF_ERROR(st.writeCounters(map, commit.counters));
   if (!commit.changes.empty()) SEMMAP_RETURN_IF_ERROR(st.trimChangeLog(map));
+  return t.commit();
+}
+
+Status MapStore::addSubscription(const std::string& map, const StoredSubscription& subscription) {
+  MutexLock lock(state_->mutex);
+  SEMMAP_ASSIGN_OR_RETURN(
+      Statement insert,
+      state_->db.prepare("INSERT INTO subscriptions (map, id, name, definition, created_map_version, created_unix_s) "
+                         "VALUES (?1, ?2, ?3, ?4, ?5, ?6)"));
+  const std::string& d = subscription.definition;
+  return insert.bind(1, map)
+      .bind(2, asInt(subscription.id))
+      .bind(3, subscription.name)
+      .bindBlob(4, {reinterpret_cast<const std::uint8_t*>(d.data()), d.size()})
+      .bind(5, asInt(subscription.created_map_version))
+      .bind(6, subscription.created_unix_s)
+      .run();
+}
+
+Status MapStore::deleteSubscription(const std::string& map, std::uint64_t id) {
+  MutexLock lock(state_->mutex);
+  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
+  SEMMAP_ASSIGN_OR_RETURN(Statement events,
+                          state_->db.prepare("DELETE FROM transitions WHERE map = ?1 AND subscription = ?2"));
+  SEMMAP_RETURN_IF_ERROR(events.bind(1, map).bind(2, asInt(id)).run());
+  SEMMAP_ASSIGN_OR_RETURN(Statement row, state_->db.prepare("DELETE FROM subscriptions WHERE map = ?1 AND id = ?2"));
+  SEMMAP_RETURN_IF_ERROR(row.bind(1, map).bind(2, asInt(id)).run());
+  if (state_->db.changes() != 1) {
+    return Status::NotFound("map '" + map + "' has no stored subscription " + std::to_string(id));
+  }
   return t.commit();
 }
 

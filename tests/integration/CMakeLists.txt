@@ -89,3 +89,13 @@ add_test(NAME semmapctl_two_robots
   COMMAND ${CMAKE_CURRENT_SOURCE_DIR}/cli_two_robots.sh $<TARGET_FILE:semmapd> $<TARGET_FILE:semmapctl>
           ${SEMMAP_SHARED_DATA_DIR}/redkitchen ${CMAKE_CURRENT_BINARY_DIR}/two-robots-out)
 set_tests_properties(semmapctl_two_robots PROPERTIES LABELS integration TIMEOUT 900)
+
+# Standing queries on the redkitchen frames: events equal on() / near() after every frame.
+add_executable(semmap_test_subscriptions test_subscriptions.cpp)
+target_link_libraries(semmap_test_subscriptions PRIVATE semmap::tools semmap::client semmap_test_server_process
+  GTest::gtest_main GTest::gmock semmap_warnings)
+target_compile_definitions(semmap_test_subscriptions PRIVATE ${integration_defs}
+  SEMMAP_SEMMAPD="$<TARGET_FILE:semmapd>"
+  SEMMAP_TEST_OUTPUT_DIR="${CMAKE_CURRENT_BINARY_DIR}/subscriptions-out")
+add_dependencies(semmap_test_subscriptions semmapd)
+gtest_discover_tests(semmap_test_subscriptions DISCOVERY_TIMEOUT 60 PROPERTIES LABELS integration TIMEOUT 600)

@@ -234,6 +234,28 @@ StatusOr<v1::PairsResponse> Client::on(const v1::ObjectFilter& subject, const v1
   return response;
 }
 
+namespace {
+
+// Reads a server stream until `on_event` returns false (OK) or it ends.
+template <class Event>
+Status readStream(grpc::ClientReader<Event>& reader, grpc::ClientContext& context,
+                  const std::function<bool(const Event&)>& on_event, const std::string& server) {
+  Event event;
+  bool stopped_by_caller = false;
+  while (reader.Read(&event)) {
+    if (!on_event(event)) {
+      stopped_by_caller = true;
+      context.TryCancel();
+      break;
+    }
+  }
+  const grpc::Status status = reader.Finish();
+  if (stopped_by_caller) return Status::Ok();
+  return fromGrpc(status, server);
+}
+
+}  // namespace
+
 Status Client::watch(const v1::WatchRequest& request, const std::function<bool(const v1::ChangeEvent&)>& on_event,
                      grpc::ClientContext* cancel) const {
   grpc::ClientContext own;
@@ -242,18 +264,65 @@ Status Client::watch(const v1::WatchRequest& request, const std::function<bool(c
   if (with_map.map().empty()) with_map.set_map(options_.map);
   authorize(context);
   std::unique_ptr<grpc::ClientReader<v1::ChangeEvent>> reader = query_->Watch(&context, with_map);
-  v1::ChangeEvent event;
-  bool stopped_by_caller = false;
-  while (reader->Read(&event)) {
-    if (!on_event(event)) {
-      stopped_by_caller = true;
-      context.TryCancel();
-      break;
-    }
-  }
-  const grpc::Status status = reader->Finish();
-  if (stopped_by_caller) return Status::Ok();
-  return fromGrpc(status, options_.server);
+  return readStream(*reader, context, on_event, options_.server);
+}
+
+Status Client::subscribe(const v1::SubscribeRequest& request,
+                         const std::function<bool(const v1::SubscriptionEvent&)>& on_event,
+                         grpc::ClientContext* cancel) const {
+  grpc::ClientContext own;
+  grpc::ClientContext& context = cancel ? *cancel : own;
+  v1::SubscribeRequest with_map = request;
+  if (with_map.map().empty()) with_map.set_map(options_.map);
+  authorize(context);
+  std::unique_ptr<grpc::ClientReader<v1::SubscriptionEvent>> reader = query_->Subscribe(&context, with_map);
+  return readStream(*reader, context, on_event, options_.server);
+}
+
+StatusOr<v1::Subscription> Client::createSubscription(const std::string& name, const v1::StandingQuery& query) const {
+  v1::CreateSubscriptionRequest request;
+  request.set_map(options_.map);
+  request.mutable_subscription()->set_name(name);
+  *request.mutable_subscription()->mutable_query() = query;
+  grpc::ClientContext context;
+  prepare(context);
+  v1::Subscription response;
+  Status s = fromGrpc(query_->CreateSubscription(&context, request, &response), options_.server);
+  if (!s.ok()) return s;
+  return response;
+}
+
+StatusOr<v1::Subscription> Client::getSubscription(const std::string& name) const {
+  v1::GetSubscriptionRequest request;
+  request.set_map(options_.map);
+  request.set_name(name);
+  grpc::ClientContext context;
+  prepare(context);
+  v1::Subscription response;
+  Status s = fromGrpc(query_->GetSubscription(&context, request, &response), options_.server);
+  if (!s.ok()) return s;
+  return response;
+}
+
+StatusOr<v1::ListSubscriptionsResponse> Client::listSubscriptions() const {
+  v1::ListSubscriptionsRequest request;
+  request.set_map(options_.map);
+  grpc::ClientContext context;
+  prepare(context);
+  v1::ListSubscriptionsResponse response;
+  Status s = fromGrpc(query_->ListSubscriptions(&context, request, &response), options_.server);
+  if (!s.ok()) return s;
+  return response;
+}
+
+Status Client::deleteSubscription(const std::string& name) const {
+  v1::DeleteSubscriptionRequest request;
+  request.set_map(options_.map);
+  request.set_name(name);
+  grpc::ClientContext context;
+  prepare(context);
+  v1::DeleteSubscriptionResponse response;
+  return fromGrpc(query_->DeleteSubscription(&context, request, &response), options_.server);
 }
 
 std::unique_ptr<IngestStream> Client::ingest() const {

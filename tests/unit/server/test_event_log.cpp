@@ -63,6 +63,47 @@ TEST(EventLog, EvictsOldFramesAndSaysWhenAResumeIsNoLongerPossible) {
   EXPECT_THAT(future.status().message(), HasSubstr("in the future"));
 }
 
+std::vector<SubscriptionTransition> transitionsOf(std::initializer_list<std::pair<std::uint64_t, std::uint64_t>> ids) {
+  std::vector<SubscriptionTransition> out;
+  for (const auto& [subscription, object] : ids) {
+    SubscriptionTransition t;
+    t.subscription = subscription;
+    t.subject = ObjectId{object};
+    out.push_back(t);
+  }
+  return out;
+}
+
+std::vector<std::pair<std::uint64_t, std::uint64_t>> versionsAndSubjects(
+    const std::vector<SubscriptionTransition>& transitions) {
+  std::vector<std::pair<std::uint64_t, std::uint64_t>> out;
+  for (const auto& t : transitions) out.emplace_back(t.map_version, t.subject.value);
+  return out;
+}
+
+TEST(EventLog, HoldsEachSubscriptionsTransitionsWithTheirFramesAndEndsThemWhenDeleted) {
+  EventLog log(4);
+  log.append(1, frameEvents({1}), transitionsOf({{7, 1}}));
+  log.append(2, frameEvents({2}), transitionsOf({{8, 2}}));
+  log.append(3, frameEvents({1, 2}), transitionsOf({{7, 1}, {7, 2}, {8, 1}}));
+  using Pairs = std::vector<std::pair<std::uint64_t, std::uint64_t>>;
+  auto seven = log.readTransitionsAfter(7, 0, 100);
+  ASSERT_TRUE(seven.ok());
+  EXPECT_EQ(versionsAndSubjects(*seven), (Pairs{{1, 1}, {3, 1}, {3, 2}}));
+  EXPECT_EQ(versionsAndSubjects(*log.readTransitionsAfter(7, 1, 1)), (Pairs{{3, 1}, {3, 2}})) << "whole versions";
+  EXPECT_EQ(versionsAndSubjects(*log.readTransitionsAfter(8, 0, 1)), (Pairs{{2, 2}}));
+  EXPECT_TRUE(log.readTransitionsAfter(8, 3, 100)->empty());
+  EXPECT_TRUE(log.readTransitionsAfter(8, 4, 100)->empty()) << "a version a snapshot showed before its events came";
+  log.append(4, frameEvents({3}), transitionsOf({{8, 3}}));  // 5 events > 4: frame 1 goes, and its transition
+  EXPECT_EQ(log.readTransitionsAfter(7, 0, 100).status().code(), StatusCode::kOutOfRange);
+  EXPECT_EQ(versionsAndSubjects(*log.readTransitionsAfter(8, 1, 100)), (Pairs{{2, 2}, {3, 1}, {4, 3}}));
+  log.endSubscription(8, "near-the-box");
+  auto ended = log.readTransitionsAfter(8, 1, 100);
+  EXPECT_EQ(ended.status().code(), StatusCode::kNotFound);
+  EXPECT_THAT(ended.status().message(), HasSubstr("'near-the-box' was deleted"));
+  EXPECT_TRUE(log.readTransitionsAfter(7, 2, 100).ok()) << "another subscription goes on";
+}
+
 TEST(EventLog, AFrameLargerThanTheCapacityIsKeptWhole) {
   EventLog log(2);
   log.append(1, frameEvents({1, 2, 3, 4}));

@@ -347,6 +347,79 @@ TEST(MapStore, CommitsReplaceAndRemoveObjectsAndTheLogIsBounded) {
   EXPECT_EQ(rowsOf(path, "object_clouds"), 0) << "and so do a deleted map's";
 }
 
+StoredTransition transition(std::uint64_t subscription, std::uint64_t version, const MapObject& a, const MapObject* b) {
+  StoredTransition t;
+  t.kind = version % 2 ? StoredTransition::Kind::kEnter : StoredTransition::Kind::kExit;
+  t.subscription = subscription;
+  t.map_version = version;
+  t.subject_id = a.id;
+  t.subject = a;
+  t.subject->cloud = {};
+  if (b) {
+    t.reference_id = b->id;
+    t.reference = *b;
+    t.reference->cloud = {};
+  }
+  t.robot_id = "robot-a";
+  t.timestamp_s = 0.5 * static_cast<double>(version);
+  t.recorded_unix_s = 1.7e9;
+  return t;
+}
+
+TEST(MapStore, SubscriptionsAndTheirTransitionsSurviveAReopenAndGoWithTheLogsVersions) {
+  const std::string path = tempPath("subscriptions.db");
+  StoreOptions options;
+  options.change_log_retention = 10;
+  MapObject mug = sampleObject(1, "Mug"), table = sampleObject(2, "Table");
+  {
+    auto store = MapStore::open(path, options);
+    ASSERT_TRUE(store.ok());
+    ASSERT_TRUE((*store)->createMap("m", "", 0).ok());
+    ASSERT_TRUE((*store)->addSubscription("m", {1, "mug-on-table", std::string("\x08\x02\0", 3), 0, 1.7e9}).ok());
+    ASSERT_TRUE((*store)->addSubscription("m", {2, "mugs", "def", 0, 1.7e9}).ok());
+    EXPECT_FALSE((*store)->addSubscription("m", {3, "mugs", "other", 0, 1.7e9}).ok()) << "names are unique";
+    for (std::uint64_t v = 1; v <= 200; ++v) {
+      mug.version = v;
+      MapCommit commit;
+      commit.counters.map_version = v;
+      commit.counters.next_object_id = 3;
+      commit.upserts = {&mug};
+      commit.changes = {change(StoredChange::Kind::kUpdated, v, mug)};
+      commit.transitions = {transition(1, v, mug, &table), transition(2, v, mug, nullptr)};
+      ASSERT_TRUE((*store)->commit("m", commit).ok());
+    }
+    ASSERT_TRUE((*store)->deleteSubscription("m", 2).ok());
+    EXPECT_EQ((*store)->deleteSubscription("m", 2).code(), StatusCode::kNotFound);
+  }
+  auto store = MapStore::open(path, options);
+  ASSERT_TRUE(store.ok());
+  auto loaded = (*store)->loadMap("m", 1000);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  ASSERT_EQ(loaded->subscriptions.size(), 1u);
+  const StoredSubscription& s = loaded->subscriptions[0];
+  EXPECT_EQ(s.id, 1u);
+  EXPECT_EQ(s.name, "mug-on-table");
+  EXPECT_EQ(s.definition, std::string("\x08\x02\0", 3)) << "a definition is bytes, NULs included";
+  // Transitions are kept for the versions the trimmed log holds, and the
+  // deleted subscription's are gone.
+  ASSERT_FALSE(loaded->transitions.empty());
+  EXPECT_EQ(loaded->transitions.front().map_version, loaded->changes.front().map_version);
+  EXPECT_EQ(loaded->transitions.size(), loaded->changes.size());
+  const StoredTransition& last = loaded->transitions.back();
+  EXPECT_EQ(last.subscription, 1u);
+  EXPECT_EQ(last.map_version, 200u);
+  EXPECT_EQ(last.kind, StoredTransition::Kind::kExit);
+  EXPECT_EQ(last.subject_id, ObjectId{1});
+  ASSERT_TRUE(last.reference_id && last.subject && last.reference);
+  EXPECT_EQ(*last.reference_id, ObjectId{2});
+  expectSameObject(*last.reference, table, /*with_cloud=*/false);
+  EXPECT_EQ(last.subject->version, 200u);
+  EXPECT_EQ((*store)->loadMap("m", 5)->transitions.size(), 5u) << "those of the newest 5 versions";
+  ASSERT_TRUE((*store)->deleteMap("m").ok());
+  EXPECT_EQ(rowsOf(path, "subscriptions"), 0);
+  EXPECT_EQ(rowsOf(path, "transitions"), 0);
+}
+
 TEST(MapStore, AFailedCommitStoresNothing) {
   const std::string path = tempPath("atomic.db");
   auto store = MapStore::open(path);

@@ -58,6 +58,9 @@ class StandingQuery {
   // the map's R-tree: the cost grows with the changes, not the map.
   std::vector<Transition> apply(const std::vector<ObjectId>& changed, const ObjectMap& map);
 
+  // What satisfies the query now, as kEnter transitions ascending by (a, b).
+  std::vector<Transition> matches() const;
+  std::size_t matchCount() const { return satisfied_.size(); }
   const Relation& relation() const { return relation_; }
 
  private:

@@ -26,8 +26,8 @@ namespace semmap::storage {
 // 1: maps, objects, change log. 2: per-robot counters. 3: clouds in their
 // own table. 4: the objects' existence filter state. 5: which changes
 // confirmed their object. 6: the maps' remembered walls. 7: the map version
-// of each object's last change.
-inline constexpr int kSchemaVersion = 7;
+// of each object's last change. 8: subscriptions and their transitions.
+inline constexpr int kSchemaVersion = 8;
 
 struct StoreOptions {
   static constexpr std::size_t kDefaultChangeLogRetention = 100'000;  // events kept per map
@@ -49,6 +49,32 @@ struct StoredChange {
   double recorded_unix_s = 0.0;  // server wall clock
   std::optional<MapObject> object;  // its state after the change, without the cloud
   bool confirms = false;  // the change confirmed the object (it was tentative or new)
+};
+
+// A map's standing query. The store keeps its definition as the server
+// encoded it.
+struct StoredSubscription {
+  std::uint64_t id = 0;  // unique within the map
+  std::string name;
+  std::string definition;
+  std::uint64_t created_map_version = 0;
+  double created_unix_s = 0.0;
+};
+
+// An object (reference_id unset) or pair starting or ceasing to satisfy a
+// subscription.
+struct StoredTransition {
+  enum class Kind { kEnter = 1, kExit = 2 };
+  Kind kind = Kind::kEnter;
+  std::uint64_t subscription = 0;  // StoredSubscription::id
+  std::uint64_t map_version = 0;
+  ObjectId subject_id;
+  std::optional<ObjectId> reference_id;
+  std::string robot_id;
+  double timestamp_s = 0.0;
+  double recorded_unix_s = 0.0;
+  // Their states then, without the clouds.
+  std::optional<MapObject> subject, reference;
 };
 
 struct MapCounters {
@@ -89,6 +115,10 @@ struct StoredMap {
   bool clouds_deferred = false;       // read with CloudLoading::kLater: the objects' clouds are empty
   std::vector<StoredChange> changes;  // the most recent, oldest first
   std::vector<RememberedWall> walls;  // the mapper's structure memory
+  std::vector<StoredSubscription> subscriptions;  // ascending id
+  // The subscriptions' transitions of the map versions `changes` holds,
+  // in map-version order.
+  std::vector<StoredTransition> transitions;
 };
 
 // What one commit writes for one map.
@@ -97,6 +127,7 @@ struct MapCommit {
   std::vector<const MapObject*> upserts;  // full state, cloud included
   std::vector<ObjectId> removed;
   std::vector<StoredChange> changes;
+  std::vector<StoredTransition> transitions;
   std::map<std::string, RobotCounters> robots;  // the robots whose counters changed
   const std::vector<RememberedWall>* walls = nullptr;  // the map's remembered walls; nullptr: unchanged
 };
@@ -141,8 +172,13 @@ class MapStore {
 
   Status createMap(const std::string& name, const std::string& parameters, double created_unix_s);
   Status deleteMap(const std::string& name);
-  // One transaction: counters, objects and log entries; trims the log to the
-  // retention. On error nothing of it is stored.
+  // ALREADY_EXISTS when the map has a subscription of that name or id.
+  Status addSubscription(const std::string& map, const StoredSubscription& subscription);
+  // The subscription and its transitions; NOT_FOUND if there is none.
+  Status deleteSubscription(const std::string& map, std::uint64_t id);
+  // One transaction: counters, objects, log entries and transitions; trims
+  // the log to the retention (transitions go with the versions they belong
+  // to). On error nothing of it is stored.
   Status commit(const std::string& map, const MapCommit& commit);
 
   // A consistent copy of the whole database at `path` (online backup API).

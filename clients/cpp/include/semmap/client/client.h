@@ -109,6 +109,16 @@ class Client {
   Status watch(const v1::WatchRequest& request, const std::function<bool(const v1::ChangeEvent&)>& on_event,
                grpc::ClientContext* cancel = nullptr) const;
 
+  // Standing queries on the client's map (see v1.Subscription).
+  StatusOr<v1::Subscription> createSubscription(const std::string& name, const v1::StandingQuery& query) const;
+  StatusOr<v1::Subscription> getSubscription(const std::string& name) const;
+  StatusOr<v1::ListSubscriptionsResponse> listSubscriptions() const;
+  Status deleteSubscription(const std::string& name) const;
+  // A subscription's events, as watch() streams change events.
+  Status subscribe(const v1::SubscribeRequest& request,
+                   const std::function<bool(const v1::SubscriptionEvent&)>& on_event,
+                   grpc::ClientContext* cancel = nullptr) const;
+
   // Opens an Ingest stream (frames name their own map).
   std::unique_ptr<IngestStream> ingest() const;
 
