@@ -733,7 +733,8 @@ Status LiveMap::rollBackToStored() {
                                                            c.frames_applied, std::move(stored.walls)));
   mapper_ = std::move(restored);
   // Back to what the last published snapshot (the stored state) satisfies.
-  for (auto& [id, sub] : subscriptions_) sub.query.start(mapper_.objects());
+  PairGeometry geometry;
+  for (auto& [id, sub] : subscriptions_) sub.query.start(mapper_.objects(), &geometry);
   return Status::Ok();
 }
 
@@ -781,6 +782,7 @@ Status LiveMap::onWriter(const std::function<Status()>& task) {
 }
 
 Status LiveMap::restoreSubscriptions(std::vector<storage::StoredSubscription> stored) {
+  PairGeometry geometry;
   for (storage::StoredSubscription& s : stored) {
     const auto context = [&](const Status& status) {
       return status.withContext("map '" + name_ + "', stored subscription '" + s.name + "'");
@@ -874,9 +876,10 @@ void LiveMap::evaluateSubscriptions(const Frame& frame, const FrameResult& resul
     for (const ObjectChange& c : *list) changed.push_back(c.id);
   }
   const ObjectMap& objects = mapper_.objects();
+  PairGeometry geometry;  // this map state's: the queries often ask about the same pairs
   std::vector<SubscriptionTransition> out;
   for (auto& [id, sub] : subscriptions_) {
-    const std::vector<Transition> transitions = sub.query.apply(changed, objects);
+    const std::vector<Transition> transitions = sub.query.apply(changed, objects, &geometry);
     if (transitions.empty()) continue;
     changes.subscriptions_changed.insert(id);
     for (const Transition& t : transitions) {

@@ -76,38 +76,44 @@ std::vector<ObjectId> unite(const std::vector<ObjectId>& a, const std::vector<Ob
   return out;
 }
 
-// A validated filter prepared for testing many objects: label terms
-// resolved once, ids sorted. Same answers as ObjectFilter::matches.
-class Matcher {
+}  // namespace
+
+PreparedFilter::PreparedFilter(ObjectFilter filter, const LabelPolicy& policy)
+    : filter_(std::move(filter)), ids_(filter_.ids) {
+  std::sort(ids_.begin(), ids_.end());
+  ids_.erase(std::unique(ids_.begin(), ids_.end()), ids_.end());
+  for (const std::string& term : filter_.labels) terms_.push_back(policy.resolveQuery(term));
+}
+
+bool PreparedFilter::matches(const MapObject& o) const {
+  if (!filter_.include_tentative && !o.belief.confirmed()) return false;
+  if (o.likelihood < filter_.min_likelihood) return false;
+  if (!ids_.empty() && !std::binary_search(ids_.begin(), ids_.end(), o.id)) return false;
+  if (!filter_.seen_by.empty() && !o.seen_by.count(filter_.seen_by)) return false;
+  if (!terms_.empty() &&
+      std::none_of(terms_.begin(), terms_.end(), [&](const LabelQuery& q) { return q.matches(o.label); })) {
+    return false;
+  }
+  return !filter_.region || inRegion(o, *filter_.region, filter_.region_test);
+}
+
+bool PreparedFilter::mayMatchLabel(std::uint32_t label_fingerprint) const {
+  return terms_.empty() ||
+         std::any_of(terms_.begin(), terms_.end(), [&](const LabelQuery& q) { return q.mayMatch(label_fingerprint); });
+}
+
+namespace {
+
+// A prepared filter with the searches that narrow a map to its candidates.
+class Matcher : public PreparedFilter {
  public:
-  Matcher(const ObjectFilter& filter, const LabelPolicy& policy) : filter_(filter), ids_(filter.ids) {
-    std::sort(ids_.begin(), ids_.end());
-    ids_.erase(std::unique(ids_.begin(), ids_.end()), ids_.end());
-    for (const std::string& term : filter.labels) terms_.push_back(policy.resolveQuery(term));
-  }
+  using PreparedFilter::PreparedFilter;
 
-  bool matches(const MapObject& o) const {
-    if (!filter_.include_tentative && !o.belief.confirmed()) return false;
-    if (o.likelihood < filter_.min_likelihood) return false;
-    if (!ids_.empty() && !std::binary_search(ids_.begin(), ids_.end(), o.id)) return false;
-    if (!filter_.seen_by.empty() && !o.seen_by.count(filter_.seen_by)) return false;
-    if (!terms_.empty() &&
-        std::none_of(terms_.begin(), terms_.end(), [&](const LabelQuery& q) { return q.matches(o.label); })) {
-      return false;
-    }
-    return !filter_.region || inRegion(o, *filter_.region, filter_.region_test);
-  }
-
-  // False when no object with a label of this fingerprint can match.
-  bool mayMatchLabel(std::uint32_t label_fingerprint) const {
-    return terms_.empty() ||
-           std::any_of(terms_.begin(), terms_.end(), [&](const LabelQuery& q) { return q.mayMatch(label_fingerprint); });
-  }
   // mayMatchLabel for the index's searches, which then pass over the other
   // classes' entries without looking their objects up; empty when the
   // filter takes every label.
   std::function<bool(std::uint32_t)> indexLabelFilter() const {
-    if (terms_.empty()) return {};
+    if (filter().labels.empty()) return {};
     return [this](std::uint32_t label_fingerprint) { return mayMatchLabel(label_fingerprint); };
   }
 
@@ -116,15 +122,15 @@ class Matcher {
   // envelope that meets the region's bounds); nullopt when every object has to be
   // tested. Candidates still need matches().
   std::optional<std::vector<ObjectId>> candidates(const ObjectMap& map) const {
-    if (!ids_.empty()) {
+    if (!ids().empty()) {
       std::vector<ObjectId> present;
-      for (ObjectId id : ids_) {
+      for (ObjectId id : ids()) {
         if (map.find(id)) present.push_back(id);
       }
       return present;
     }
-    if (filter_.region) {
-      return unite(map.envelopeIntersects(boundsOf(*filter_.region), indexLabelFilter()), map.unindexed());
+    if (filter().region) {
+      return unite(map.envelopeIntersects(boundsOf(*filter().region), indexLabelFilter()), map.unindexed());
     }
     return std::nullopt;
   }
@@ -143,11 +149,6 @@ class Matcher {
     map.visitObjects([&](std::uint32_t label_fingerprint) { return mayMatchLabel(label_fingerprint); },
                      [&](const MapObject& o) { return !matches(o) || visit(o); });
   }
-
- private:
-  const ObjectFilter& filter_;
-  std::vector<ObjectId> ids_;
-  std::vector<LabelQuery> terms_;
 };
 
 }  // namespace

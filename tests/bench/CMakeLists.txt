@@ -17,7 +17,8 @@ add_executable(semmap-bench
   frame_bench.cpp
   ingest_bench.cpp
   query_bench.cpp
-  reload_bench.cpp)
+  reload_bench.cpp
+  subscription_bench.cpp)
 target_link_libraries(semmap-bench PRIVATE semmap_bench_reference semmap::tools semmap::client semmap::storage
   semmap_test_server_process nlohmann_json::nlohmann_json Threads::Threads semmap_warnings)
 cmake_path(SET semmap_bench_default_data NORMALIZE "${PROJECT_SOURCE_DIR}/../shared/data/redkitchen")

@@ -113,6 +113,17 @@ def check_ingest(bench, sample):
         require(run_["ack_latency_ms"], SUMMARY_KEYS, f"ingest.streams.{n}.ack_latency_ms")
 
 
+def check_subscriptions(bench, sample):
+    j = run_json(bench, "subscriptions", "--data", sample, "--frames", "4", "--objects", "200",
+                 "--subscriptions", "10")
+    require(j, {"benchmark", "frames", "objects", "subscriptions", "frame_ms", "with_subscriptions_ms",
+                "subscriptions_ms", "ratio_median", "transitions", "command"}, "subscriptions")
+    assert j["frames"] == 4 and j["objects"] == 200 and j["subscriptions"] == 10, f"subscriptions: {j}"
+    for key in ("frame_ms", "with_subscriptions_ms", "subscriptions_ms"):
+        require(j[key], SUMMARY_KEYS, f"subscriptions.{key}")
+    assert j["with_subscriptions_ms"]["median"] >= j["frame_ms"]["median"], "subscriptions: the sum is smaller"
+
+
 def check_usage_errors(bench):
     for args in (["nonsense"], ["frame", "--frames", "abc"], ["query", "--objects", "0"], ["reload", "--bogus"]):
         code, _, err = run(bench, *args)
@@ -131,6 +142,7 @@ def main():
     check_query(bench)
     check_reload(bench, sample)
     check_ingest(bench, sample)
+    check_subscriptions(bench, sample)
     print("bench_smoke: every subcommand ran and reported its keys")
 
 

@@ -13,6 +13,7 @@
 #include "ingest_bench.h"
 #include "query_bench.h"
 #include "reload_bench.h"
+#include "subscription_bench.h"
 
 namespace {
 
@@ -34,6 +35,7 @@ std::string usage() {
       "  query    near / nearest / region / label queries in process; near / nearest (and GetMap, the\n"
       "           setup's ceiling) qps and CPU per call over gRPC\n"
       "  reload   bytes per object (with and without clouds) and reload time of a stored map\n"
+      "  subscriptions  frame time of a served map with and without standing queries\n"
       "\n"
       "frame [--data DIR] [--frames N] [--detections FILE] [--pin-cpu CPU] [--retain-freed-memory]\n"
       "      [--seeds N]\n"
@@ -68,6 +70,11 @@ std::string usage() {
        "  --objects N        objects in the synthetic map (default 100000)\n"
        "  --data DIR         dataset whose first frame semmapd gets right after its start\n"
        "  --no-server        skip timing semmapd's start with the map\n"
+       "\n"
+       "subscriptions [--data DIR] [--frames N] [--objects N] [--subscriptions N]\n"
+       "  --frames N         first N frames only (default 0 = all)\n"
+       "  --objects N        objects of the synthetic map both maps start from (default 1000)\n"
+       "  --subscriptions N  standing queries on the second map (default 100)\n"
        "\n"
        "  --semmapd PATH     the server binary (default ";
   s += kDefaultSemmapd;
@@ -169,6 +176,25 @@ StatusOr<BenchReport> run(const std::string& command, const tools::Args& args, b
     usage_error = false;
     return semmap::bench::runQueryBench(o);
   }
+  if (command == "subscriptions") {
+    semmap::bench::SubscriptionBenchOptions o;
+    o.data_dir = args.get("--data", kDefaultData);
+    std::uint64_t n = 0;
+    if (args.has("--frames")) {
+      if (!take(tools::parseCount(args.get("--frames"), "--frames"), n, error)) return error;
+      o.max_frames = n;
+    }
+    if (args.has("--objects")) {
+      if (!take(tools::parseCount(args.get("--objects"), "--objects"), n, error)) return error;
+      o.objects = n;
+    }
+    if (args.has("--subscriptions")) {
+      if (!take(tools::parseCount(args.get("--subscriptions"), "--subscriptions"), n, error)) return error;
+      o.subscriptions = n;
+    }
+    usage_error = false;
+    return semmap::bench::runSubscriptionBench(o);
+  }
   if (command == "reload") {
     semmap::bench::ReloadBenchOptions o;
     o.semmapd = semmapd;
@@ -197,7 +223,9 @@ const Accepted* acceptedOptions(const std::string& command) {
                                {"--json", "--help", "--shared-map"}};
   static const Accepted query{{"--objects", "--seconds", "--clients", "--in-flight", "--semmapd"}, {"--json", "--help", "--no-grpc"}};
   static const Accepted reload{{"--objects", "--data", "--semmapd"}, {"--json", "--help", "--no-server"}};
+  static const Accepted subscriptions{{"--data", "--frames", "--objects", "--subscriptions"}, {"--json", "--help"}};
   if (command == "frame") return &frame;
+  if (command == "subscriptions") return &subscriptions;
   if (command == "ingest") return &ingest;
   if (command == "query") return &query;
   if (command == "reload") return &reload;

@@ -1,6 +1,6 @@
 #!/usr/bin/python3
 """Renders docs/PERFORMANCE.md from the JSON that update_performance_md.sh
-collected (RESULTS_DIR/{frame,frame_retained,ingest,ingest_shared,query,reload}.json, their .run.json with
+collected (RESULTS_DIR/{frame,frame_retained,ingest,ingest_shared,query,reload,subscriptions}.json, their .run.json with
 command and duration, machine.json). Prints the Markdown on stdout.
 
 Every figure comes from those files; the only numbers written here are the
@@ -28,6 +28,9 @@ GOAL_QUERY_OBJECTS = "100000"
 GOAL_GRPC_QPS = 20000.0
 GOAL_RELOAD_OBJECTS = 100000
 GOAL_RELOAD_S = 2.0
+GOAL_SUBSCRIPTIONS = 100            # issue 29: standing queries on a
+GOAL_SUBSCRIPTION_OBJECTS = 1000    # map this large may grow the frame
+GOAL_SUBSCRIPTION_GROWTH = 1.05     # median by at most this factor
 
 STAGE_TITLES = [
     ("transform", "transform (depth to map-frame points)"),
@@ -179,8 +182,8 @@ def main():
         sys.exit(__doc__)
     d = sys.argv[1]
     machine = load(d, "machine")
-    names = ("frame", "frame_retained", "ingest", "ingest_shared", "query", "reload")
-    frame, frame_retained, ingest, ingest_shared, query, reload_ = (load(d, n) for n in names)
+    names = ("frame", "frame_retained", "ingest", "ingest_shared", "query", "reload", "subscriptions")
+    frame, frame_retained, ingest, ingest_shared, query, reload_, subscriptions = (load(d, n) for n in names)
     runs = {n: load(d, n + ".run") for n in names}
     md = []
     w = md.append
@@ -306,6 +309,20 @@ def main():
                  status(met)])
     w(table(["goal", "target", "this run", "status"], rows))
     w("")
+    if subscriptions:
+        growth = get(subscriptions, "ratio_median")
+        measured = (get(subscriptions, "subscriptions"), get(subscriptions, "objects"))
+        met = None if growth is None or measured != (GOAL_SUBSCRIPTIONS, GOAL_SUBSCRIPTION_OBJECTS) else \
+            growth <= GOAL_SUBSCRIPTION_GROWTH
+        w("Issue 29 (standing queries):")
+        w("")
+        w(table(["goal", "target", "this run", "status"], [[
+            f"frame median with {GOAL_SUBSCRIPTIONS} subscriptions on a {GOAL_SUBSCRIPTION_OBJECTS:,}-object map",
+            f"<= {GOAL_SUBSCRIPTION_GROWTH:g}x without",
+            f"{f(growth, 3)}x ({f(get(subscriptions, 'frame_ms', 'median'))} -> "
+            f"{f(get(subscriptions, 'with_subscriptions_ms', 'median'))} ms; {measured[0]} subscriptions, "
+            f"{measured[1]} objects)", status(met)]]))
+        w("")
 
     # ---- frame ----
     if frame:
@@ -506,6 +523,29 @@ def main():
         w(table(["map", "points / object", "file B / object", "memory B / object (estimate)", "RSS B / object",
                  "write s", "objects s", "reload s", "semmapd start s", "semmapd load ms", "semmapd first frame s",
                  "semmapd last cloud query s", "semmapd clouds s"], rows))
+        w("")
+
+    # ---- subscriptions ----
+    if subscriptions:
+        w("## Standing queries")
+        w("")
+        w(f"`{subscriptions['frames']}` frames of `{subscriptions['dataset']}` applied by one `Mapper` that starts "
+          f"from a synthetic map of {subscriptions['objects']:,} objects laid around the first camera (so frames "
+          "change some of them as well as their own); after each frame, as a map's writer does, "
+          f"{subscriptions['subscriptions']} standing queries (region, *on* and *near* queries in turn over the "
+          "synthetic classes) take the frame's change set and share one `PairGeometry` (the footprint distance "
+          "or overlap of a pair several queries ask about is computed once). One thread; *frame* is the apply "
+          "alone, *with subscriptions* the apply and the queries of the same frame, so the ratio of the medians "
+          "is the growth of the frame pipeline's median. A map without subscriptions skips the step.")
+        w("")
+        rows = [[name, f(get(subscriptions, key, "median"), 3), f(get(subscriptions, key, "p95"), 3),
+                 f(get(subscriptions, key, "p99"), 3)]
+                for name, key in (("frame", "frame_ms"), ("frame + subscriptions", "with_subscriptions_ms"),
+                                  ("subscriptions alone", "subscriptions_ms"))]
+        w(table(["", "median ms", "p95 ms", "p99 ms"], rows))
+        w("")
+        w(f"Median growth: {f(get(subscriptions, 'ratio_median'), 3)}x; the queries produced "
+          f"{subscriptions['transitions']} ENTER / EXIT events.")
         w("")
 
     w("## What the reference reproduces, and what it leaves out")

@@ -66,7 +66,7 @@ ObjectMap buildSyntheticMap(const SyntheticMapOptions& options) {
     const double length = c.length_m * (1.0 - kSizeSpread + 2.0 * kSizeSpread * unit(rng));
     const double width = c.width_m * (1.0 - kSizeSpread + 2.0 * kSizeSpread * unit(rng));
     const double yaw = M_PI * unit(rng);
-    const Point2 centre{side * unit(rng), side * unit(rng)};
+    const Point2 centre{options.origin_x + side * unit(rng), options.origin_y + side * unit(rng)};
     const double cos_yaw = std::cos(yaw), sin_yaw = std::sin(yaw);
     // A point of the object's rectangle in map coordinates.
     auto inRectangle = [&] {

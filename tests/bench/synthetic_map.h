@@ -28,10 +28,12 @@ struct SyntheticMapOptions {
   // clouds (what queries read is the same).
   bool with_clouds = false;
   double objects_per_m2 = kDefaultObjectsPerM2;
+  // The floor's lower corner: the objects lie in origin + [0, side]^2.
+  double origin_x = 0.0, origin_y = 0.0;
   std::uint64_t seed = kDefaultSeed;
 };
 
-// The square floor the objects are spread over, [0, side] x [0, side].
+// The side of the square floor the objects are spread over.
 double syntheticFloorSideM(const SyntheticMapOptions& options);
 
 ObjectMap buildSyntheticMap(const SyntheticMapOptions& options);

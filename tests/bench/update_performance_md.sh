@@ -60,11 +60,14 @@ ingest_args=(ingest)
 query_args=(query)
 reload_args=(reload)
 [[ -n "$data" ]] && reload_args+=(--data "$data")
+subscription_args=(subscriptions)
+[[ -n "$data" ]] && subscription_args+=(--data "$data")
 if [[ -n "$quick" ]]; then
   [[ -z "$frames" ]] && frame_args+=(--frames 5)
   ingest_args+=(--frames 4)
   query_args+=(--objects 1000 --seconds 0.5)
   reload_args+=(--objects 1000)
+  subscription_args+=(--frames 5)
 fi
 
 # name, then the semmap-bench arguments; run in this order (the quick ones
@@ -92,6 +95,7 @@ run ingest "${ingest_args[@]}"
 run ingest_shared "${ingest_args[@]}" --shared-map
 run query "${query_args[@]}"
 run reload "${reload_args[@]}"
+run subscriptions "${subscription_args[@]}"
 load_after="$(cut -d' ' -f1-3 /proc/loadavg)"
 
 cat > "$results/machine.json" <<EOF

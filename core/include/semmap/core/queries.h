@@ -45,6 +45,23 @@ struct ObjectFilter {
   bool matches(const MapObject& o, const LabelPolicy& labels) const;  // ignores limit
 };
 
+// A filter prepared for testing many objects: its label terms resolved
+// (synonyms) once, its ids sorted. Same answers as ObjectFilter::matches.
+class PreparedFilter {
+ public:
+  PreparedFilter(ObjectFilter filter, const LabelPolicy& policy);
+  bool matches(const MapObject& o) const;  // ignores limit
+  // False when no object with a label of this fingerprint can match.
+  bool mayMatchLabel(std::uint32_t label_fingerprint) const;
+  const ObjectFilter& filter() const { return filter_; }
+  const std::vector<ObjectId>& ids() const { return ids_; }  // ascending, unique
+
+ private:
+  ObjectFilter filter_;
+  std::vector<ObjectId> ids_;
+  std::vector<LabelQuery> terms_;
+};
+
 // Objects passing the filter, ascending by id.
 StatusOr<std::vector<ObjectId>> findObjects(const ObjectMap& map, const LabelPolicy& labels,
                                             const ObjectFilter& filter);
