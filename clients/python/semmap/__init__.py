@@ -13,7 +13,7 @@ Units: metres, radians, seconds; map frame z up, floor near z = 0.
 """
 
 from . import dataset, errors
-from .client import DEFAULT_ADDRESS, Client, IngestStream, Watch
+from .client import DEFAULT_ADDRESS, Client, IngestStream, SubscriptionStream, Watch
 from .errors import (
     AlreadyExists,
     Cancelled,
@@ -54,11 +54,16 @@ from .types import (
     Point3,
     PointCloud,
     Polygon,
+    Relation,
     Representation,
     Results,
     RobotSighting,
     RobotStats,
     StageTimings,
+    StandingQuery,
+    Subscription,
+    SubscriptionEvent,
+    TransitionKind,
     ZRange,
 )
 
@@ -66,6 +71,7 @@ __all__ = [
     "DEFAULT_ADDRESS",
     "Client",
     "IngestStream",
+    "SubscriptionStream",
     "Watch",
     "dataset",
     "errors",
@@ -108,10 +114,15 @@ __all__ = [
     "Point3",
     "PointCloud",
     "Polygon",
+    "Relation",
     "Representation",
     "Results",
     "RobotSighting",
     "RobotStats",
     "StageTimings",
+    "StandingQuery",
+    "Subscription",
+    "SubscriptionEvent",
+    "TransitionKind",
     "ZRange",
 ]

@@ -33,11 +33,16 @@ from .types import (
     PointCloud,
     Polygon,
     Region,
+    Relation,
     Representation,
     RobotSighting,
     RobotStats,
     Selector,
     StageTimings,
+    StandingQuery,
+    Subscription,
+    SubscriptionEvent,
+    TransitionKind,
     ZRange,
 )
 from .v1 import ingest_pb2, maps_pb2, query_pb2, types_pb2
@@ -56,6 +61,25 @@ _KINDS = {
     query_pb2.ChangeEvent.CREATED: ChangeKind.CREATED,
     query_pb2.ChangeEvent.UPDATED: ChangeKind.UPDATED,
     query_pb2.ChangeEvent.REMOVED: ChangeKind.REMOVED,
+}
+
+_RELATIONS = {
+    Relation.MATCHES: query_pb2.StandingQuery.MATCHES,
+    Relation.ON: query_pb2.StandingQuery.ON,
+    Relation.NEAR: query_pb2.StandingQuery.NEAR,
+}
+
+_TRANSITIONS = {
+    query_pb2.SubscriptionEvent.INSIDE: TransitionKind.INSIDE,
+    query_pb2.SubscriptionEvent.ENTER: TransitionKind.ENTER,
+    query_pb2.SubscriptionEvent.EXIT: TransitionKind.EXIT,
+    query_pb2.SubscriptionEvent.SYNCED: TransitionKind.SYNCED,
+}
+
+_REGION_TESTS = {
+    types_pb2.Region.CENTROID: "centroid",
+    types_pb2.Region.INTERSECTS: "intersects",
+    types_pb2.Region.WITHIN: "within",
 }
 
 # FrameStatus.Code values are gRPC's status codes.
@@ -127,6 +151,14 @@ def filter_to_proto(f: Filter) -> types_pb2.ObjectFilter:
     out.limit = f.limit
     if f.seen_by:
         out.seen_by = f.seen_by
+    return out
+
+
+def standing_query_to_proto(q: StandingQuery) -> query_pb2.StandingQuery:
+    out = query_pb2.StandingQuery(relation=_RELATIONS[Relation(q.relation)], subject=filter_to_proto(q.subject))
+    if q.reference is not None:
+        out.reference.CopyFrom(filter_to_proto(q.reference))
+    out.within_m = float(q.within_m)
     return out
 
 
@@ -238,6 +270,61 @@ def event_from_proto(e: query_pb2.ChangeEvent) -> ChangeEvent:
         timestamp_s=e.timestamp_s,
         recorded_unix_s=e.recorded_unix_s,
         confirms=e.confirms,
+    )
+
+
+def _point(p: types_pb2.Point2) -> Point2:
+    return Point2(p.x, p.y)
+
+
+def filter_from_proto(f: types_pb2.ObjectFilter) -> Filter:
+    region: Optional[Region] = None
+    which = f.region.WhichOneof("shape") if f.HasField("region") else None
+    if which == "box":
+        region = Box(_point(f.region.box.min), _point(f.region.box.max))
+    elif which == "circle":
+        region = Circle(_point(f.region.circle.center), f.region.circle.radius_m)
+    elif which == "polygon":
+        region = Polygon(tuple(_point(v) for v in f.region.polygon.vertices))
+    return Filter(
+        labels=tuple(f.labels),
+        ids=tuple(f.ids),
+        min_likelihood=f.min_likelihood,
+        region=region,
+        limit=f.limit,
+        seen_by=f.seen_by or None,
+        include_tentative=f.include_tentative,
+        region_test=_REGION_TESTS.get(f.region.test, "centroid") if region is not None else "centroid",
+    )
+
+
+def subscription_from_proto(s: query_pb2.Subscription) -> Subscription:
+    relation = {v: k for k, v in _RELATIONS.items()}.get(s.query.relation)
+    if relation is None:
+        raise InvalidArgument(f"subscription {s.name!r} has an unknown relation {s.query.relation} (a newer server?)")
+    query = StandingQuery(
+        relation=relation,
+        subject=filter_from_proto(s.query.subject),
+        reference=filter_from_proto(s.query.reference) if relation != Relation.MATCHES else None,
+        within_m=s.query.within_m,
+    )
+    return Subscription(s.name, query, s.created_map_version, s.created_unix_s, s.match_count, s.map_version)
+
+
+def subscription_event_from_proto(e: query_pb2.SubscriptionEvent) -> SubscriptionEvent:
+    try:
+        kind = _TRANSITIONS[e.kind]
+    except KeyError:
+        raise InvalidArgument(f"subscription event of unknown kind {e.kind} (a newer server?)") from None
+    return SubscriptionEvent(
+        kind=kind,
+        map_version=e.map_version,
+        subscription=e.subscription,
+        subject=object_from_proto(e.subject) if e.HasField("subject") else None,
+        reference=object_from_proto(e.reference) if e.HasField("reference") else None,
+        robot_id=e.robot_id,
+        timestamp_s=e.timestamp_s,
+        recorded_unix_s=e.recorded_unix_s,
     )
 
 

@@ -36,9 +36,13 @@ from .types import (
     Object,
     Pair,
     Region,
+    Relation,
     Representation,
     Results,
     Selector,
+    StandingQuery,
+    Subscription,
+    SubscriptionEvent,
 )
 from .v1 import (
     ingest_pb2,
@@ -49,7 +53,7 @@ from .v1 import (
     query_pb2_grpc,
 )
 
-__all__ = ["Client", "Watch", "IngestStream", "DEFAULT_ADDRESS"]
+__all__ = ["Client", "Watch", "SubscriptionStream", "IngestStream", "DEFAULT_ADDRESS"]
 
 DEFAULT_ADDRESS = "127.0.0.1:50051"  # semmapd's default --grpc
 DEFAULT_TIMEOUT_S = 30.0  # per unary call, as the C++ client
@@ -59,7 +63,8 @@ DEFAULT_ROBOT_ID = "python"
 
 Representations = Optional[Iterable[Union[Representation, str]]]
 _Reply = TypeVar("_Reply")
-_Stream = TypeVar("_Stream", "Watch", "IngestStream")
+_Stream = TypeVar("_Stream", "Watch", "SubscriptionStream", "IngestStream")
+_Event = TypeVar("_Event")
 
 
 class _CallDetails(
@@ -451,6 +456,107 @@ class Client:
             reply.resume_after_map_version,
         )
 
+    # --- standing queries ---
+
+    def create_subscription(
+        self,
+        name: str,
+        subject: Selector = None,
+        *,
+        on: Selector = None,
+        near: Selector = None,
+        within: Optional[float] = None,
+        min_likelihood: float = 0.0,
+        map: Optional[str] = None,  # noqa: A002
+    ) -> Subscription:
+        """Creates the standing query ``name`` (1-64 characters of
+        ``[A-Za-z0-9_.-]``), stored with the map and evaluated after every
+        frame; :meth:`subscribe` streams its events.
+
+        >>> client.create_subscription("mug-on-table", "Mug", on="Table")
+        >>> client.create_subscription("near-the-box", None, near="Box", within=0.3)
+        >>> client.create_subscription("counter", semmap.Filter(region=counter, region_test="intersects"))
+
+        Sides are given as for :meth:`on` and :meth:`near` (``None``: any
+        object); with neither ``on`` nor ``near`` the query is the subject
+        alone. Creating a name that exists with the same query returns it (a
+        planner may create its subscriptions at every start);
+        :class:`AlreadyExists` with another query.
+        """
+        if on is not None and near is not None:
+            raise InvalidArgument("create_subscription: give on= or near=, not both")
+        if (near is None) != (within is None):
+            raise InvalidArgument("create_subscription: near= needs within= (metres) and within= needs near=")
+        subject_filter = _convert.selector_to_filter(subject, "subscription subject", min_likelihood=min_likelihood)
+        if on is not None:
+            query = StandingQuery(Relation.ON, subject_filter,
+                                  _convert.selector_to_filter(on, "subscription on", min_likelihood=min_likelihood))
+        elif near is not None:
+            reference = _convert.selector_to_filter(near, "subscription near", min_likelihood=min_likelihood)
+            query = StandingQuery(Relation.NEAR, subject_filter, reference, _number(within, "within"))
+        else:
+            query = StandingQuery(Relation.MATCHES, subject_filter)
+        request = query_pb2.CreateSubscriptionRequest(map=self._map(map))
+        request.subscription.name = name
+        request.subscription.query.CopyFrom(_convert.standing_query_to_proto(query))
+        return _convert.subscription_from_proto(self._unary(self._query.CreateSubscription, request))
+
+    def subscription(self, name: str, *, map: Optional[str] = None) -> Subscription:  # noqa: A002
+        """One subscription with its current match count; :class:`NotFound`
+        if the map has none of that name."""
+        request = query_pb2.GetSubscriptionRequest(map=self._map(map), name=name)
+        return _convert.subscription_from_proto(self._unary(self._query.GetSubscription, request))
+
+    def subscriptions(self, *, map: Optional[str] = None) -> List[Subscription]:  # noqa: A002
+        """The map's subscriptions, ascending by name."""
+        reply = self._unary(self._query.ListSubscriptions, query_pb2.ListSubscriptionsRequest(map=self._map(map)))
+        return [_convert.subscription_from_proto(s) for s in reply.subscriptions]
+
+    def delete_subscription(self, name: str, *, map: Optional[str] = None) -> None:  # noqa: A002
+        """Deletes a subscription and its stored events; its streams end with
+        :class:`NotFound`."""
+        self._unary(self._query.DeleteSubscription, query_pb2.DeleteSubscriptionRequest(map=self._map(map), name=name))
+
+    def subscribe(
+        self,
+        name: str,
+        *,
+        after_version: Optional[int] = None,
+        inside: bool = False,
+        callback: Optional[Callable[[SubscriptionEvent], Any]] = None,
+        map: Optional[str] = None,  # noqa: A002
+    ) -> "SubscriptionStream":
+        """The events of subscription ``name``: ENTER when an object (pair)
+        starts to satisfy it, EXIT when it stops, in map-version order.
+
+        >>> for event in client.subscribe("mug-on-table", inside=True):
+        ...     print(event.kind, event.subject.label, event.map_version)
+
+        The stream first sends, with ``inside``, an INSIDE event for every
+        object (pair) satisfying the query now, then one SYNCED event whose
+        ``map_version`` is where it stands. To resume after a reconnect or a
+        restart, pass the last ``map_version`` seen (SYNCED's if no ENTER /
+        EXIT came since) as ``after_version``: every transition after it is
+        replayed first (:class:`OutOfRange` once the history no longer
+        reaches back, or for a version before the subscription was created).
+
+        Iterate the returned stream, or give ``callback``: it is then called
+        with each event on a thread of the stream's own until the stream is
+        closed or fails (:attr:`SubscriptionStream.error`); a callback that
+        raises ends the stream with that error. Either way the stream ends
+        as :meth:`watch` does (``close()``, its ``with`` block, closing the
+        client; :class:`NotFound` when the subscription or the map is
+        deleted, :class:`Unavailable` when the server shuts down).
+        """
+        self._check_open()
+        request = query_pb2.SubscribeRequest(map=self._map(map), name=name, inside=bool(inside))
+        if after_version is not None:
+            request.after_map_version = _version(after_version, "after_version")
+        stream = self._register(SubscriptionStream(self, lambda: self._query.Subscribe(request)))
+        if callback is not None:
+            stream._run_in_thread(callback)
+        return stream
+
     # --- ingest ---
 
     def ingest(
@@ -567,56 +673,92 @@ class Client:
             self._streams.add(stream)
         return stream
 
-    def _forget(self, stream: Union["Watch", "IngestStream"]) -> None:
+    def _forget(self, stream: Union["Watch", "SubscriptionStream", "IngestStream"]) -> None:
         with self._lock:
             self._streams.discard(stream)
 
 
-class Watch(Iterator[ChangeEvent]):
-    """The change events of :meth:`Client.watch`, until closed.
-
-    Iterate it on one thread; ``close()`` may be called from any thread and
-    makes the iteration end (StopIteration), as do leaving its ``with`` block
-    and closing the client.
+class _ServerStream(Iterator[_Event]):
+    """A server stream of events until closed: iterate it on one thread;
+    ``close()`` may be called from any thread and makes the iteration end
+    (StopIteration), as do leaving its ``with`` block and closing the client.
     """
 
-    def __init__(self, client: Client, start: Callable[[], Any]) -> None:
+    def __init__(self, client: Client, start: Callable[[], Any], convert: Callable[[Any], _Event]) -> None:
         self._client = client
+        self._convert = convert
         self._closed = False
         self._call = start()  # the call starts now, not at the first next()
 
-    def __iter__(self) -> "Watch":
+    def __iter__(self) -> "_ServerStream[_Event]":
         return self
 
-    def __next__(self) -> ChangeEvent:
+    def __next__(self) -> _Event:
         if self._closed:
             raise StopIteration
         try:
             message = next(self._call)
         except grpc.RpcError as e:
-            self._client._forget(self)
+            self._client._forget(self)  # type: ignore[arg-type]
             if self._closed or (self._client.closed and e.code() == grpc.StatusCode.CANCELLED):
                 raise StopIteration from None
             raise from_grpc(e, self._client.address) from None
-        return _convert.event_from_proto(message)
+        return self._convert(message)
 
     def close(self) -> None:
         """Cancels the stream; the iterating thread (if any) stops. Idempotent."""
         self._closed = True
         self._call.cancel()
-        self._client._forget(self)
+        self._client._forget(self)  # type: ignore[arg-type]
 
     _abort = close  # the client is closing
 
-    def __enter__(self) -> "Watch":
+    def __enter__(self) -> "_ServerStream[_Event]":
         return self
 
     def __exit__(self, *exc_info: Any) -> None:
         self.close()
 
     def __del__(self) -> None:
-        if not self._closed and hasattr(self, "_call"):
+        if not getattr(self, "_closed", True) and hasattr(self, "_call"):
             self._call.cancel()
+
+
+class Watch(_ServerStream[ChangeEvent]):
+    """The change events of :meth:`Client.watch`, until closed."""
+
+    def __init__(self, client: Client, start: Callable[[], Any]) -> None:
+        super().__init__(client, start, _convert.event_from_proto)
+
+
+class SubscriptionStream(_ServerStream[SubscriptionEvent]):
+    """The events of :meth:`Client.subscribe`, until closed: an iterator, or
+    with a callback, a thread of its own that calls it."""
+
+    def __init__(self, client: Client, start: Callable[[], Any]) -> None:
+        super().__init__(client, start, _convert.subscription_event_from_proto)
+        self.error: Optional[BaseException] = None  # what ended a callback stream, if not close()
+        self._thread: Optional[threading.Thread] = None
+
+    def _run_in_thread(self, callback: Callable[[SubscriptionEvent], Any]) -> None:
+        def run() -> None:
+            try:
+                for event in self:
+                    callback(event)
+            except BaseException as e:  # noqa: BLE001 - kept for the caller, who asks for it
+                self.error = e
+                self.close()
+
+        self._thread = threading.Thread(target=run, name="semmap-subscription", daemon=True)
+        self._thread.start()
+
+    def wait(self, timeout_s: Optional[float] = None) -> bool:
+        """With a callback: waits until the stream has ended (True) or
+        ``timeout_s`` passed (False). Without one it has no thread: True."""
+        if self._thread is None:
+            return True
+        self._thread.join(timeout_s)
+        return not self._thread.is_alive()
 
 
 class IngestStream(Iterator[FrameResult]):
@@ -751,6 +893,12 @@ def _object_id(value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:
         raise InvalidArgument(f"an object id is an integer >= 0, got {value!r}")
     return value
+
+
+def _number(value: Any, what: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise InvalidArgument(f"{what} must be a number, got {value!r}")
+    return float(value)
 
 
 def _version(value: Any, what: str) -> int:

@@ -376,6 +376,67 @@ class ChangeEvent:
     confirms: bool = False
 
 
+# --- Standing queries ----------------------------------------------------------
+
+
+class Relation(str, enum.Enum):
+    """What a standing query tests: one object, or a pair."""
+
+    MATCHES = "matches"  # an object passing the subject filter (a region query, a label, ...)
+    ON = "on"  # a subject on a reference (its support), as Client.on
+    NEAR = "near"  # a subject within within_m of a reference, as Client.near
+
+
+@dataclass(frozen=True)
+class StandingQuery:
+    """A subscription's predicate (:meth:`semmap.Client.create_subscription`
+    builds one from the same arguments as :meth:`~semmap.Client.on` and
+    :meth:`~semmap.Client.near`)."""
+
+    relation: Relation
+    subject: Filter
+    reference: Optional[Filter] = None  # ON: the support; NEAR: what the subject is near
+    within_m: float = 0.0  # NEAR
+
+
+@dataclass(frozen=True)
+class Subscription:
+    """A named standing query stored with its map: the server evaluates it
+    after every frame and keeps its transitions as long as the map's change
+    log, so a subscriber that was away resumes without missing any."""
+
+    name: str
+    query: StandingQuery
+    created_map_version: int  # its events start after it
+    created_unix_s: float
+    match_count: int  # objects (pairs) satisfying it at map_version
+    map_version: int
+
+
+class TransitionKind(str, enum.Enum):
+    INSIDE = "inside"  # satisfies the query as the stream starts (subscribe(inside=True))
+    ENTER = "enter"  # started to satisfy it
+    EXIT = "exit"  # stopped: moved, shrank, relabelled, its likelihood fell, or removed
+    SYNCED = "synced"  # the stream's position: everything up to map_version has been sent
+
+
+@dataclass(frozen=True)
+class SubscriptionEvent:
+    """One event of :meth:`semmap.Client.subscribe`. ``subject`` is the object
+    (ON / NEAR: the one on or near the reference) as it was at
+    ``map_version`` (EXIT by removal: its last state); ``reference`` is set
+    for ON and NEAR. SYNCED events carry neither."""
+
+    kind: TransitionKind
+    map_version: int
+    subscription: str
+    subject: Optional[Object]
+    reference: Optional[Object]
+    robot_id: str  # whose frame caused it (ENTER / EXIT)
+    timestamp_s: float
+    recorded_unix_s: float
+
+
 @dataclass(frozen=True)
 class ChangeLog:
     """The answer of :meth:`semmap.Client.changes`: events in map-version
