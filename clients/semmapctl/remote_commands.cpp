@@ -41,6 +41,17 @@ environment variable SEMMAP_TOKEN, for a server with access control; for a serve
   semmapctl watch [--label L[,L...]] [--after-version V] [--count N] [--include-tentative] [--json]
       Prints change events as they happen (resumes after map version V): of
       the confirmed map, or of every object with --include-tentative.
+  semmapctl watch (--on LABEL|ID | --near LABEL|ID --within METRES) [--label L[,L...]] [--name NAME]
+                [--inside] [--after-version V] [--count N] [--json]
+  semmapctl watch --subscription NAME [--inside] [--after-version V] [--count N] [--json]
+      A standing query: ENTER when an object (--label, default any) comes to
+      be on the support / near the reference, EXIT when it no longer is.
+      It is stored on the server as subscription NAME (default: made of the
+      query, e.g. mug-on-table), so running the same command again with
+      --after-version V resumes it without missing an event; --inside first
+      prints what satisfies it now. --count N ends after N INSIDE / ENTER /
+      EXIT events.
+  semmapctl subscriptions [--json] | unsubscribe NAME
   semmapctl changes (--after-version V | --after-time UNIX_S) [--label L[,L...]] [--limit N]
                   [--include-tentative] [--json]
       What changed since a map version or a time, from the server's change log.
@@ -352,9 +363,24 @@ void printEvent(const v1::ChangeEvent& e, bool json) {
               e.robot_id().c_str());
 }
 
+int runSubscriptionWatch(const Args& args);
+
 int runWatch(int argc, char** argv) {
-  auto args = parseArgs(argc, argv, 2, with({"--label", "--after-version", "--count"}), {"--json", "--include-tentative"});
+  auto args = parseArgs(argc, argv, 2,
+                        with({"--label", "--after-version", "--count", "--on", "--near", "--within", "--name",
+                              "--subscription"}),
+                        {"--json", "--include-tentative", "--inside"});
   if (!args.ok()) return fail(args.status());
+  if (args->has("--on") || args->has("--near") || args->has("--subscription")) {
+    if (args->flags.count("--include-tentative")) {
+      return fail(Status::InvalidArgument("watch --on / --near follows confirmed objects; --include-tentative is for "
+                                          "the change stream"));
+    }
+    return runSubscriptionWatch(*args);
+  }
+  if (args->has("--within") || args->has("--name") || args->flags.count("--inside")) {
+    return fail(Status::InvalidArgument("--within, --name and --inside are for watch --on / --near / --subscription"));
+  }
   v1::WatchRequest request;
   request.set_map(args->get("--map"));
   *request.mutable_filter() = client::labelFilter(splitLabels(args->get("--label")));
@@ -379,6 +405,142 @@ int runWatch(int argc, char** argv) {
     return limit == 0 || ++seen < limit;
   });
   return ended.ok() ? 0 : fail(ended);
+}
+
+// A subscription name made of the query ("mug-on-table", "any-near-box-0.3m"):
+// the same command names the same subscription.
+std::string subscriptionNameOf(const std::string& label, const std::string& relation, const std::string& reference,
+                               const std::string& within) {
+  std::string name = (label.empty() ? "any" : label) + "-" + relation + "-" + reference;
+  if (!within.empty()) name += "-" + within + "m";
+  for (char& c : name) {
+    const bool ok = std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.';
+    c = ok ? static_cast<char>(std::tolower(static_cast<unsigned char>(c))) : '_';
+  }
+  return name.substr(0, 64);
+}
+
+// A filter of labels or, for a number, of that object id.
+v1::ObjectFilter labelOrIdFilter(const std::string& text) {
+  v1::ObjectFilter f;
+  if (auto id = parseCount(text, "id"); id.ok()) {
+    f.add_ids(*id);
+    return f;
+  }
+  return client::labelFilter(splitLabels(text));
+}
+
+// The subscription --on / --near describe, created on the server (or found,
+// if it exists with the same query): its name.
+StatusOr<std::string> subscriptionOf(const Args& args, const client::Client& client) {
+  if (args.has("--subscription")) {
+    if (args.has("--on") || args.has("--near") || args.has("--label") || args.has("--name")) {
+      return Status::InvalidArgument("watch --subscription NAME follows a stored subscription: it takes no --on, "
+                                     "--near, --label or --name");
+    }
+    return args.get("--subscription");
+  }
+  if (args.has("--on") == args.has("--near")) {
+    return Status::InvalidArgument("watch: give one of --on SUPPORT and --near REFERENCE --within METRES");
+  }
+  if (args.has("--near") != args.has("--within")) {
+    return Status::InvalidArgument("watch --near needs --within METRES (and --within needs --near)");
+  }
+  v1::StandingQuery query;
+  *query.mutable_subject() = client::labelFilter(splitLabels(args.get("--label")));
+  const bool on = args.has("--on");
+  const std::string reference = on ? args.get("--on") : args.get("--near");
+  query.set_relation(on ? v1::StandingQuery::ON : v1::StandingQuery::NEAR);
+  *query.mutable_reference() = labelOrIdFilter(reference);
+  if (!on) {
+    SEMMAP_ASSIGN_OR_RETURN(const double within, parseNumber(args.get("--within"), "--within"));
+    query.set_within_m(within);
+  }
+  const std::string name =
+      args.has("--name") ? args.get("--name")
+                         : subscriptionNameOf(args.get("--label"), on ? "on" : "near", reference, args.get("--within"));
+  SEMMAP_RETURN_IF_ERROR(client.createSubscription(name, query).status());
+  return name;
+}
+
+void printTransition(const v1::SubscriptionEvent& e, bool json) {
+  if (json) {
+    std::printf("%s\n", toJson(e).dump().c_str());
+    return;
+  }
+  const auto unsigned_long = [](std::uint64_t v) { return static_cast<unsigned long long>(v); };
+  if (e.kind() == v1::SubscriptionEvent::SYNCED) {
+    std::printf("v%-6llu SYNCED   (resume with --after-version %llu)\n", unsigned_long(e.map_version()),
+                unsigned_long(e.map_version()));
+    return;
+  }
+  std::printf("v%-6llu %-8s %5llu  %-16s (%.2f, %.2f)", unsigned_long(e.map_version()),
+              v1::SubscriptionEvent::Kind_Name(e.kind()).c_str(), unsigned_long(e.subject().id()),
+              e.subject().label().c_str(), e.subject().centroid_2d().x(), e.subject().centroid_2d().y());
+  if (e.has_reference()) {
+    std::printf("  with %llu %s", unsigned_long(e.reference().id()), e.reference().label().c_str());
+  }
+  if (!e.robot_id().empty()) std::printf("  by %s", e.robot_id().c_str());
+  std::printf("\n");
+}
+
+int runSubscriptionWatch(const Args& args) {
+  auto connected = connect(args);
+  if (!connected.ok()) return fail(connected.status());
+  auto name = subscriptionOf(args, *connected);
+  if (!name.ok()) return fail(name.status());
+  v1::SubscribeRequest request;
+  request.set_name(*name);
+  request.set_inside(args.flags.count("--inside") > 0);
+  if (args.has("--after-version")) {
+    auto v = parseCount(args.get("--after-version"), "--after-version");
+    if (!v.ok()) return fail(v.status());
+    request.set_after_map_version(*v);
+  }
+  std::uint64_t limit = 0, seen = 0;
+  if (args.has("--count")) {
+    auto n = parseCount(args.get("--count"), "--count");
+    if (!n.ok()) return fail(n.status());
+    limit = *n;
+  }
+  const bool json = args.flags.count("--json") > 0;
+  if (!json) std::printf("subscription '%s'\n", name->c_str());
+  const Status ended = connected->subscribe(request, [&](const v1::SubscriptionEvent& e) {
+    printTransition(e, json);
+    std::fflush(stdout);
+    // --count counts INSIDE, ENTER and EXIT, not the stream's SYNCED mark.
+    return limit == 0 || e.kind() == v1::SubscriptionEvent::SYNCED || ++seen < limit;
+  });
+  return ended.ok() ? 0 : fail(ended);
+}
+
+int runSubscriptions(int argc, char** argv) {
+  auto args = parseArgs(argc, argv, 2, with({}), {"--json"});
+  if (!args.ok()) return fail(args.status());
+  auto connected = connect(*args);
+  if (!connected.ok()) return fail(connected.status());
+  if (std::string(argv[1]) == "unsubscribe") {
+    if (args->positional.size() != 1) return fail(Status::InvalidArgument("unsubscribe needs one subscription name"));
+    if (Status s = connected->deleteSubscription(args->positional[0]); !s.ok()) return fail(s);
+    std::printf("deleted subscription %s\n", args->positional[0].c_str());
+    return 0;
+  }
+  auto listed = connected->listSubscriptions();
+  if (!listed.ok()) return fail(listed.status());
+  if (args->flags.count("--json")) {
+    nlohmann::json array = nlohmann::json::array();
+    for (const v1::Subscription& s : listed->subscriptions()) array.push_back(toJson(s));
+    printJson(array);
+    return 0;
+  }
+  std::printf("%-32s %-8s %8s %10s\n", "SUBSCRIPTION", "RELATION", "MATCHES", "SINCE v");
+  for (const v1::Subscription& s : listed->subscriptions()) {
+    std::string relation = v1::StandingQuery::Relation_Name(s.query().relation());
+    std::transform(relation.begin(), relation.end(), relation.begin(), [](unsigned char c) { return std::tolower(c); });
+    std::printf("%-32s %-8s %8u %10llu\n", s.name().c_str(), relation.c_str(), s.match_count(),
+                static_cast<unsigned long long>(s.created_map_version()));
+  }
+  return 0;
 }
 
 int runChanges(int argc, char** argv) {
@@ -513,7 +675,7 @@ int runMaps(int argc, char** argv) {
 bool isRemoteCommand(const std::string& command) {
   static const std::set<std::string> kCommands = {"replay",     "objects", "get",    "nearest", "near",
                                                   "on",         "watch",   "export", "maps",    "create-map",
-                                                  "delete-map", "changes", "robots"};
+                                                  "delete-map", "changes", "robots", "subscriptions", "unsubscribe"};
   return kCommands.count(command) > 0;
 }
 
@@ -529,6 +691,7 @@ int runRemoteCommand(int argc, char** argv) {
   if (command == "export") return runExport(argc, argv);
   if (command == "changes") return runChanges(argc, argv);
   if (command == "robots") return runRobots(argc, argv);
+  if (command == "subscriptions" || command == "unsubscribe") return runSubscriptions(argc, argv);
   return runMaps(argc, argv);
 }
 

@@ -43,14 +43,40 @@ c() { "$ctl" --server "$server" "$@"; }
 c maps > "$out/maps.txt" && grep -q "^default" "$out/maps.txt"
 grep -q "CLOUDS" "$out/maps.txt" && grep -q "^default .* ready$" "$out/maps.txt"
 
-# A watcher started before the replay sees the first objects being created.
+# A watcher started before the replay sees the first objects being created,
+# and a standing query the two mugs the sample puts on the table.
 c watch --count 3 > "$out/watch.txt" &
 watcher=$!
+c watch --on Table --label Mug --count 2 > "$out/watch-on.txt" &
+on_watcher=$!
+for _ in $(seq 100); do c subscriptions > "$out/subscriptions.txt"; grep -q "^mug-on-table" "$out/subscriptions.txt" && break; sleep 0.1; done
 c replay "$data" --robot cli-robot --quiet | tee "$out/replay.txt"
 grep -q "63 applied, 0 rejected" "$out/replay.txt"
 wait $watcher
 [[ $(grep -c "CREATED" "$out/watch.txt") -ge 1 ]]
 grep -q "by cli-robot" "$out/watch.txt"
+timeout 60 tail --pid=$on_watcher -f /dev/null
+wait $on_watcher
+grep -q "^subscription 'mug-on-table'" "$out/watch-on.txt"
+[[ $(grep -Ec "ENTER .* Mug .* with [0-9]+ Table  by cli-robot" "$out/watch-on.txt") -eq 2 ]]
+c subscriptions > "$out/subscriptions.txt" && grep -Eq "^mug-on-table +on +2 " "$out/subscriptions.txt"
+# The same command again is the same subscription: it resumes from version 0
+# with both events, and --inside lists what is on the table now.
+c watch --on Table --label Mug --after-version 0 --count 2 --json > "$out/watch-again.ndjson"
+/usr/bin/python3 - "$out/watch-again.ndjson" <<'PY'
+import json, sys
+events = [json.loads(line) for line in open(sys.argv[1])]
+assert [e["kind"] for e in events] == ["SYNCED", "ENTER", "ENTER"], events
+assert all(e["subscription"] == "mug-on-table" for e in events)
+PY
+c watch --subscription mug-on-table --inside --count 2 > "$out/inside.txt"
+[[ $(grep -c "INSIDE" "$out/inside.txt") -eq 2 ]]
+expect_fail 2 "are for watch --on" c watch --label Mug --within 1
+expect_fail 2 "give one of --on" c watch --on Table --near Box --within 1
+expect_fail 2 "takes no --on" c watch --subscription mug-on-table --on Table
+expect_fail 1 "no subscription 'nope'" c watch --subscription nope
+c unsubscribe mug-on-table > /dev/null
+c subscriptions > "$out/subscriptions.txt" && ! grep -q "mug-on-table" "$out/subscriptions.txt"
 
 # Questions a planner asks, as tables and as JSON.
 c objects > "$out/objects.txt" && tail -1 "$out/objects.txt" | grep -Eq "^[0-9]+ objects"
