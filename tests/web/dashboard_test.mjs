@@ -10,7 +10,9 @@
 //      (no reload), and in the end the map shows exactly the API's objects, and the robot;
 //   3. a query typed into the query bar highlights exactly the API's answer;
 //   4. clicking an object opens its details (id, label, likelihood window, point cloud);
-//   5. "Tentative" adds the objects not yet confirmed, faded, and takes them away again.
+//   5. "Tentative" adds the objects not yet confirmed, faded, and takes them away again;
+//   6. "Follow" on the near question before the replay makes it a subscription: in the end it
+//      highlights exactly the API's near answer and its panel logs the ENTER events.
 // Screenshots: OUT/dashboard.png, OUT/query.png, OUT/detail.png.
 
 import { spawn } from 'node:child_process';
@@ -29,6 +31,7 @@ const POLL_MS = 250;
 // The sample has mugs next to the box on the table (README: "Mug 16 near Box 18").
 const NEAR_QUERY = { text: 'cup near box within 0.5', params: { label: 'cup', to: 'box', within: '0.5' } };
 const LABEL_QUERY = { text: 'chair', params: { label: 'chair' } };
+const SUBSCRIPTION = 'dashboard.cup-near-box-within-0.5';
 
 class TestFailure extends Error {}
 
@@ -93,6 +96,38 @@ function startReplay(options) {
     child.on('exit', (code, signal) => resolve({ code, signal }));
   });
   return { child, finished };
+}
+
+// Follows the near question as a subscription while the map is still empty.
+async function followNearQuery(page) {
+  const input = page.locator('#query-input');
+  await input.fill(NEAR_QUERY.text);
+  await page.click('#query-follow');
+  await page.locator('#subscription-status').filter({ hasText: 'following since map version' })
+    .waitFor({ timeout: PAGE_READY_MS })
+    .catch(async () => {
+      const shown = await page.locator('#subscriptions').innerText().catch(() => '(no panel)');
+      throw new TestFailure(`"Follow" did not start following "${NEAR_QUERY.text}"; the panel shows: ${JSON.stringify(shown)}`);
+    });
+  log(`following "${NEAR_QUERY.text}" as subscription ${SUBSCRIPTION}`);
+}
+
+// After the replay: what the subscription highlights is the near query's answer, and each
+// match entered in the log.
+async function checkFollowedSubscription(page, baseUrl) {
+  const answer = await apiGet(baseUrl, 'v1/maps/default/near', NEAR_QUERY.params);
+  const expected = [...new Set(answer.pairs.map((pair) => String(pair.subject.id)))];
+  check(expected.length > 0, `the API answers "${NEAR_QUERY.text}" with nothing on the sample`);
+  await waitFor('the subscription to highlight the near answer', SETTLE_MS, async () => {
+    const highlighted = await highlightedIds(page);
+    return { ok: sameIds(highlighted, expected), why: `highlighted ${idList(highlighted)}, the API's ${idList(expected)}` };
+  });
+  const listed = await apiGet(baseUrl, 'v1/maps/default/subscriptions');
+  check(listed.subscriptions.some((s) => s.name === SUBSCRIPTION && s.match_count === answer.pairs.length),
+    `the API should list ${SUBSCRIPTION} with ${answer.pairs.length} matches: ${JSON.stringify(listed)}`);
+  const enters = await page.locator('#subscription-log li[data-kind="enter"]').count();
+  check(enters >= answer.pairs.length, `the log shows ${enters} ENTER events for ${answer.pairs.length} matches`);
+  log(`the subscription highlights ${idList(expected)} = the API's near answer, ${enters} ENTER events logged`);
 }
 
 async function checkEmptyMapPage(page) {
@@ -275,8 +310,10 @@ async function main() {
     check(response?.ok(), `GET ${options.url} answered ${response?.status()}: semmapd does not serve the dashboard`);
 
     await checkEmptyMapPage(page);
+    await followNearQuery(page);
     await replayWhileWatching(page, options);
     await checkMapMatchesApi(page, options.url);
+    await checkFollowedSubscription(page, options.url);
     await screenshot(page, 'dashboard.png');
 
     await checkQuery(page, options.url, LABEL_QUERY, 'objects',

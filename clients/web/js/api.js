@@ -52,33 +52,39 @@ function askForToken(reason) {
   return tokenPrompt;
 }
 
-async function getJson(path, params, mayAskForToken = true) {
+async function getJson(path, params, mayAskForToken = true, body = undefined) {
   const url = buildUrl(path, params);
   const headers = { Accept: 'application/json' };
   const sentToken = storedToken();
   if (sentToken) headers.Authorization = `Bearer ${sentToken}`;
+  const request = { headers };
+  if (body !== undefined) {
+    request.method = 'POST';
+    request.body = JSON.stringify(body);
+    headers['Content-Type'] = 'application/json';
+  }
   let response;
   try {
-    response = await fetch(url, { headers });
+    response = await fetch(url, request);
   } catch (networkError) {
     throw new ApiError(0, `semmapd does not answer (${networkError.message})`);
   }
-  const body = await response.json().catch(() => null);
+  const answer = await response.json().catch(() => null);
   if (!response.ok) {
     // The server's error body: {"error": {"code", "status", "message"}}.
-    const message = body?.error?.message ?? `HTTP ${response.status} from ${url.pathname}`;
+    const message = answer?.error?.message ?? `HTTP ${response.status} from ${url.pathname}`;
     // Calls sent before a token was entered come back refused too: they try
     // the new token rather than asking again.
     if (response.status === 401 && mayAskForToken &&
         (storedToken() !== sentToken || (await askForToken(message)))) {
-      return getJson(path, params, false);
+      return getJson(path, params, false, body);
     }
     throw new ApiError(response.status, message);
   }
-  if (body === null) {
+  if (answer === null) {
     throw new ApiError(response.status, `${url.pathname} did not answer JSON`);
   }
-  return body;
+  return answer;
 }
 
 function mapPath(map) {
@@ -126,6 +132,30 @@ export function eventsUrl(map, afterVersion, includeTentative = false) {
   return buildUrl(`${mapPath(map)}/events`, {
     after_version: afterVersion,
     include_tentative: includeTentative ? 'true' : undefined,
+    access_token: storedToken(),
+  }).href;
+}
+
+/** ListSubscriptionsResponse: {subscriptions: [Subscription]} (the map's standing queries). */
+export function listSubscriptions(map) {
+  return getJson(`${mapPath(map)}/subscriptions`);
+}
+
+/**
+ * Creates subscription `name` of `query` (a StandingQuery: {relation, subject, reference,
+ * within_m}), or finds it if it exists with the same query. Answers the Subscription.
+ */
+export function createSubscription(map, name, query) {
+  return getJson(`${mapPath(map)}/subscriptions`, {}, true, { name, query });
+}
+
+/**
+ * The Server-Sent Events of a subscription (events inside, enter, exit, synced), starting
+ * with what satisfies it now.
+ */
+export function subscriptionEventsUrl(map, name) {
+  return buildUrl(`${mapPath(map)}/subscriptions/${encodeURIComponent(name)}/events`, {
+    inside: 'true',
     access_token: storedToken(),
   }).href;
 }

@@ -13,6 +13,7 @@ import {
   describeQuery, parseQuery, QuerySyntaxError, runQuery,
 } from './query.js';
 import { StatusBar } from './status_bar.js';
+import { SubscriptionPanel } from './subscription_panel.js';
 
 // Robots move continuously; the issue asks for their pose about once a second.
 const MAP_INFO_POLL_MS = 1000;
@@ -41,6 +42,7 @@ class Dashboard {
   #mapView;
   #detail;
   #status;
+  #subscriptions;
 
   constructor() {
     this.#status = new StatusBar(byId('status-bar'));
@@ -55,6 +57,14 @@ class Dashboard {
       store: this.#store,
       getMapName: () => this.#mapName,
       onClose: () => this.#select(null),
+    });
+    this.#subscriptions = new SubscriptionPanel({
+      container: byId('subscriptions'),
+      getMapName: () => this.#mapName,
+      onMatches: (ids, referenceIds) => {
+        if (this.#subscriptions?.following) this.#mapView.setHighlighted(ids, referenceIds);
+      },
+      onSelect: (id) => this.#select(id),
     });
     new Legend({
       container: byId('legend'),
@@ -72,7 +82,10 @@ class Dashboard {
     });
     this.#openMap(mapFromHash() ?? DEFAULT_MAP);
     this.#refreshMapList();
-    setInterval(() => this.#refreshMapList(), MAP_LIST_POLL_MS);
+    setInterval(() => {
+      this.#refreshMapList();
+      this.#subscriptions.refresh();
+    }, MAP_LIST_POLL_MS);
   }
 
   // ---- the map being shown ----
@@ -86,6 +99,7 @@ class Dashboard {
     byId('map-select').value = name;
     document.title = `semmap · ${name}`;
     this.#clearQuery();
+    this.#subscriptions.refresh();
     this.#select(null);
     this.#store.reset([], '0');
     this.#mapView.setRobots([]);
@@ -221,6 +235,7 @@ class Dashboard {
       byId('query-input').value = '';
       this.#clearQuery();
     });
+    byId('query-follow').addEventListener('click', () => this.#followQueryText(byId('query-input').value));
     byId('map-select').addEventListener('change', (event) => this.#chooseMap(event.target.value));
     for (const radio of document.querySelectorAll('input[name="shape-mode"]')) {
       radio.addEventListener('change', () => this.#mapView.setShapeMode(radio.value));
@@ -238,7 +253,26 @@ class Dashboard {
     });
   }
 
+  // The query bar's question as a stored subscription, followed in its panel.
+  async #followQueryText(text) {
+    let query;
+    try {
+      query = parseQuery(text);
+    } catch (error) {
+      if (!(error instanceof QuerySyntaxError)) throw error;
+      this.#showResultsMessage('Cannot read the query', error.message);
+      return;
+    }
+    this.#clearQuery();
+    try {
+      await this.#subscriptions.followQuery(subscriptionName(text), standingQuery(query));
+    } catch (error) {
+      this.#showResultsMessage(`Cannot follow: ${describeQuery(query)}`, error.message);
+    }
+  }
+
   async #runQueryText(text) {
+    this.#subscriptions.stop();
     byId('query-input').value = text;
     let query;
     try {
@@ -311,11 +345,32 @@ class Dashboard {
   }
 
   #clearQuery() {
+    this.#subscriptions.stop();
     this.#lastQuery = null;
     this.#lastAnswer = null;
     this.#mapView.setHighlighted([]);
     byId('results').hidden = true;
     byId('results-list').replaceChildren();
+  }
+}
+
+// "cup near box within 0.5" -> "dashboard.cup-near-box-within-0.5": the same question is
+// the same subscription.
+function subscriptionName(text) {
+  const slug = text.trim().toLowerCase().replace(/[^a-z0-9_.]+/g, '-').replace(/^-+|-+$/g, '');
+  return `dashboard.${slug}`.slice(0, 64);
+}
+
+function standingQuery(query) {
+  const labels = (text) => (text ? { labels: [text] } : {});
+  const support = (text) => (/^\d+$/.test(text) ? { ids: [text] } : { labels: [text] });
+  switch (query.kind) {
+    case 'near':
+      return { relation: 'NEAR', subject: labels(query.label), reference: labels(query.to), within_m: query.withinM };
+    case 'on':
+      return { relation: 'ON', subject: labels(query.label), reference: support(query.support) };
+    default:
+      return { relation: 'MATCHES', subject: labels(query.label) };
   }
 }
 
