@@ -15,7 +15,7 @@ from typing import Dict, List, Set, Tuple
 import pytest
 
 import semmap
-from support import wait_until
+from support import start_semmapd, wait_until
 
 Key = Tuple[int, int]
 Event = Tuple[str, int, int, int]  # kind, map version, subject id, reference id
@@ -231,3 +231,64 @@ def test_subscription_errors_are_clear(server, client):
     assert client.subscriptions(map=map_name) == []
     with pytest.raises(semmap.NotFound):
         client.delete_subscription("mugs", map=map_name)
+
+
+def test_a_subscriber_resumes_after_a_server_restart_over_python_and_sse(semmapd_binary, tmp_path, sample):
+    """Frames replayed while nobody listens and across a restart of semmapd:
+    resumed after the last version seen, Python and SSE (Last-Event-ID, as a
+    browser reconnects) get exactly the transitions they missed."""
+    frames = list(sample)
+    name = "near-the-box"
+    server = start_semmapd(semmapd_binary, tmp_path)
+    try:
+        with semmap.Client(server.address) as client:
+            client.create_subscription(name, **QUERIES[name])
+            held: Set[Key] = set()
+            expected: List[Event] = []
+
+            def replay(part: List[semmap.Frame], c: semmap.Client) -> None:
+                nonlocal held
+                for frame in part:
+                    [result] = c.ingest([frame], robot_id="replay").results()
+                    assert result.ok, result.message
+                    answer = ask(c, name)
+                    now = pairs_of(answer)
+                    expected.extend(differences(held, now, answer.map_version))
+                    held = now
+
+            half = len(frames) // 2
+            replay(frames[:half], client)
+            seen = len(expected)
+            last_seen = client.map_info().map_version
+            replay(frames[half:], client)  # nobody listens
+            assert 0 < seen < len(expected), f"both halves should have transitions: {expected}"
+    finally:
+        assert server.stop() == 0, server.log()
+
+    server = start_semmapd(semmapd_binary, tmp_path)  # the same database
+    try:
+        with semmap.Client(server.address) as client:
+            missed = expected[seen:]
+            follower = Follower(client.subscribe(name, after_version=last_seen))
+            wait_until(lambda: len(follower.transitions()) == len(missed), timeout_s=30, what="the missed events")
+            assert as_events(follower.stop()) == missed
+            host, port = server.http_address.rsplit(":", 1)
+            connection = http.client.HTTPConnection(host, int(port), timeout=30)
+            connection.request("GET", f"/v1/maps/default/subscriptions/{name}/events",
+                               headers={"Last-Event-ID": str(last_seen)})
+            response = connection.getresponse()
+            assert response.status == 200
+            events: List[Event] = []
+            for raw in response:
+                line = raw.decode().rstrip("\n")
+                if line.startswith("data: "):
+                    d = json.loads(line[len("data: "):])
+                    if d["kind"] in ("ENTER", "EXIT"):
+                        events.append((d["kind"].lower(), int(d["map_version"]), int(d["subject"]["id"]),
+                                       int(d["reference"]["id"])))
+                if len(events) == len(missed):
+                    break
+            connection.close()
+            assert events == missed
+    finally:
+        assert server.stop() == 0, server.log()

@@ -524,6 +524,100 @@ TEST(LiveMap, AfterAPowerCutAtASyncTheFileHoldsExactlyTheDurableFrames) {
   }
 }
 
+// Subscriptions in these tests: the definition is the label of a MATCHES query.
+LiveMapOptions withSubscriptions(LiveMapOptions options) {
+  options.decode_subscription = [](const std::string& label) -> StatusOr<Relation> {
+    Relation r;
+    r.subject.labels = {label};
+    return r;
+  };
+  options.max_subscriptions = 2;
+  return options;
+}
+
+Relation matching(const std::string& label) { return *withSubscriptions({}).decode_subscription(label); }
+
+std::vector<std::pair<SubscriptionTransition::Kind, std::uint64_t>> transitionsOf(LiveMap& map, std::uint64_t id) {
+  auto read = map.events().readTransitionsAfter(id, 0, 1000);
+  EXPECT_TRUE(read.ok()) << read.status();
+  std::vector<std::pair<SubscriptionTransition::Kind, std::uint64_t>> out;
+  if (read.ok()) {
+    for (const SubscriptionTransition& t : *read) out.emplace_back(t.kind, t.map_version);
+  }
+  return out;
+}
+
+TEST(LiveMap, SubscriptionsAreNamedLimitedAndDeleted) {
+  auto map = makeMap(withSubscriptions(LiveMapOptions{8, 1000}));
+  auto chairs = map->addSubscription("chairs", "Chair", matching("Chair"));
+  ASSERT_TRUE(chairs.ok()) << chairs.status();
+  auto again = map->addSubscription("chairs", "Chair", matching("Chair"));
+  ASSERT_TRUE(again.ok());
+  EXPECT_EQ(again->spec, chairs->spec) << "the same name and definition is the same subscription";
+  EXPECT_EQ(map->addSubscription("chairs", "Table", matching("Table")).status().code(), StatusCode::kAlreadyExists);
+  ASSERT_TRUE(map->addSubscription("tables", "Table", matching("Table")).ok());
+  auto third = map->addSubscription("mugs", "Mug", matching("Mug"));
+  EXPECT_EQ(third.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_THAT(third.status().message(), HasSubstr("server.max_subscriptions_per_map"));
+  EXPECT_EQ(map->snapshot()->subscriptions->size(), 2u) << "published with the snapshot";
+  ASSERT_TRUE(map->removeSubscription("tables").ok());
+  EXPECT_EQ(map->removeSubscription("tables").code(), StatusCode::kNotFound);
+  auto reused = map->addSubscription("tables", "Table", matching("Table"));
+  ASSERT_TRUE(reused.ok());
+  EXPECT_GT(reused->spec->id, chairs->spec->id) << "a name reused after a delete is a new subscription";
+  map->close(Status::Unavailable("closed"), true);
+  EXPECT_EQ(map->addSubscription("x", "Mug", matching("Mug")).status().code(), StatusCode::kUnavailable);
+}
+
+// The frame that confirms the chair fails to commit: the map goes back to
+// what is stored, and so does the subscription, so that the chair enters
+// once, with the frame that does commit, and the transition is stored.
+TEST(LiveMap, AFailedCommitLeavesNoTransitionBehindAndTransitionsReload) {
+  // Which frame confirms the chair, on a map that commits everything.
+  std::uint64_t confirming = 0;
+  {
+    auto probe = makeMap(withSubscriptions(LiveMapOptions{8, 1000}));
+    const auto id = probe->addSubscription("chairs", "Chair", matching("Chair"))->spec->id;
+    Outcomes outcomes;
+    for (std::uint64_t seq = 1; confirming == 0 && seq <= 10; ++seq) {
+      ASSERT_TRUE(probe->submit(outcomes.job(chairFrame(seq)), nullptr).ok());
+      outcomes.waitFor(seq);
+      if (!transitionsOf(*probe, id).empty()) confirming = seq;
+    }
+    ASSERT_GT(confirming, 1u) << "the chair should be tentative at first";
+  }
+  const std::string path = tempDb("subscription-faults.db");
+  std::shared_ptr<LiveMap> map = faultyMap(path, withSubscriptions(LiveMapOptions{8, 1000, 1, ""}));
+  ASSERT_TRUE(map);
+  const auto id = map->addSubscription("chairs", "Chair", matching("Chair"))->spec->id;
+  Outcomes outcomes;
+  for (std::uint64_t seq = 1; seq <= confirming + 2; ++seq) {
+    if (seq == confirming) storage::injectFault(storage::FaultOp::kWrite, 0, SQLITE_FULL);
+    ASSERT_TRUE(map->submit(outcomes.job(chairFrame(seq)), nullptr).ok());
+    outcomes.waitFor(seq);
+    storage::clearFaults();
+    EXPECT_EQ(outcomes.done.back().second.status.ok(), seq != confirming) << "frame " << seq;
+  }
+  using Kind = SubscriptionTransition::Kind;
+  const std::vector<std::pair<Kind, std::uint64_t>> expected = {{Kind::kEnter, confirming}};
+  EXPECT_EQ(transitionsOf(*map, id), expected) << "one ENTER, at the version of the frame that committed";
+  EXPECT_EQ(map->snapshot()->subscriptions->at("chairs").matches->size(), 1u);
+  map->close(Status::Unavailable("test"), true);
+  map.reset();
+
+  auto store = storage::MapStore::open(path);
+  ASSERT_TRUE(store.ok());
+  auto stored = (*store)->loadMap("m", 1000);
+  ASSERT_TRUE(stored.ok()) << stored.status();
+  auto reloaded = LiveMap::create("m", MapperConfig{}, withSubscriptions(LiveMapOptions{8, 1000, 1, ""}),
+                                  std::shared_ptr<storage::MapStore>(std::move(*store)), std::move(*stored));
+  ASSERT_TRUE(reloaded.ok()) << reloaded.status();
+  EXPECT_EQ(transitionsOf(**reloaded, id), expected) << "the transition was stored with its frame";
+  const auto published = (*reloaded)->snapshot()->subscriptions->at("chairs");
+  EXPECT_EQ(published.matches->size(), 1u) << "and the reloaded map matches what it did";
+  EXPECT_EQ(published.spec->created_map_version, 0u);
+}
+
 // A commit of several frames that fails (here a write that fails once) is
 // retried a frame at a time: no frame is refused for another's trouble.
 TEST(LiveMap, AFailedCommitOfABatchRefusesNoFrameThatCommitsAlone) {
