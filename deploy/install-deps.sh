@@ -8,7 +8,8 @@ set -euo pipefail
 # toml++, SQLite, Boost.Program_options for the flags),
 # semmapctl and the tests (GoogleTest, Python for the scripts' checks), the
 # Python client (Debian's grpcio and protobuf for /usr/bin/python3, pytest; h2
-# for the test that speaks raw HTTP/2 to semmapd),
+# for the test that speaks raw HTTP/2 to semmapd; pip, venv and setuptools to
+# install it as a package),
 # the dashboard's browser test (Chromium), the fuzz targets (clang and its
 # libFuzzer runtime, tests/fuzz).
 packages=(
@@ -19,6 +20,7 @@ packages=(
   libgtest-dev libgmock-dev
   nlohmann-json3-dev libpng-dev libssl-dev openssl
   python3 python3-grpcio python3-protobuf python3-pytest python3-h2
+  python3-pip python3-venv python3-setuptools
   chromium
   clang-14 libclang-rt-14-dev
 )

@@ -35,6 +35,10 @@ foreach(name ${python_protos})
   list(APPEND generated_python ${base}_pb2.py ${base}_pb2.pyi ${base}_pb2_grpc.py)
 endforeach()
 
+# semmap.__version__ is semmapd's (setup.py writes the same file for a pip install).
+file(CONFIGURE OUTPUT ${python_package}/_version.py
+  CONTENT "__version__ = \"${PROJECT_VERSION}\"  # semmapd's\n")
+
 # The generated modules import each other as `from semmap.v1 import types_pb2`.
 file(CONFIGURE OUTPUT ${python_package}/v1/__init__.py
   CONTENT "\"\"\"Messages and gRPC stubs generated from proto/semmap/v1 (do not edit).\"\"\"\n")

@@ -65,6 +65,36 @@ def test_bad_arguments_are_refused_before_anything_is_sent(sample_client):
         sample_client.ingest([], window=0)
 
 
+def test_values_the_request_messages_refuse_are_invalid_arguments_too(sample_client):
+    # protobuf itself refuses these (a negative unsigned, a string for a
+    # number): the client's own exception, naming the call, all the same.
+    with pytest.raises(semmap.InvalidArgument, match="nearest"):
+        sample_client.nearest("chair", x=0, y=0, k=-1)
+    with pytest.raises(semmap.InvalidArgument, match="nearest"):
+        sample_client.nearest("chair", x="left", y=0)
+    with pytest.raises(semmap.InvalidArgument, match="near"):
+        sample_client.near("cup", to="box", within="far")
+    with pytest.raises(semmap.InvalidArgument, match="objects"):
+        sample_client.objects(min_likelihood="high")
+    with pytest.raises(semmap.InvalidArgument, match="limit"):
+        sample_client.changes(after_version=0, limit=-1)
+
+
+def test_result_values_are_hashable(sample_client):
+    objects = sample_client.objects()
+    assert len({o for o in objects}) == len(objects)
+    some = objects[0]
+    assert hash(some) == hash(sample_client.get(some.id)) and some == sample_client.get(some.id)
+    assert some.label_scores == dict(some.label_scores) and some.label in some.label_scores
+    pairs = sample_client.near("cup", to="box", within=0.5)
+    assert len(set(pairs)) == len(pairs)
+    assert hash(semmap.Filter(labels=["cup"])) == hash(semmap.Filter(labels=("cup",)))
+    assert hash(sample_client.map_info()) is not None
+    query = semmap.StandingQuery(semmap.Relation.ON, semmap.Filter(labels=["Mug"]), semmap.Filter(labels=["Table"]))
+    assert hash(query) == hash(semmap.StandingQuery(semmap.Relation.ON, semmap.Filter(labels=("Mug",)),
+                                                    semmap.Filter(labels=("Table",))))
+
+
 def test_map_names_and_duplicates(client):
     with pytest.raises(semmap.InvalidArgument):
         client.create_map("no spaces allowed")

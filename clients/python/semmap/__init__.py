@@ -13,6 +13,7 @@ Units: metres, radians, seconds; map frame z up, floor near z = 0.
 """
 
 from . import dataset, errors
+from ._version import __version__
 from .client import DEFAULT_ADDRESS, Client, IngestStream, SubscriptionStream, Watch
 from .errors import (
     AlreadyExists,
@@ -41,6 +42,7 @@ from .types import (
     Detection,
     Filter,
     Frame,
+    FrozenMapping,
     FrameResult,
     Intrinsics,
     Likelihood,
@@ -68,6 +70,7 @@ from .types import (
 )
 
 __all__ = [
+    "__version__",
     "DEFAULT_ADDRESS",
     "Client",
     "IngestStream",
@@ -100,6 +103,7 @@ __all__ = [
     "Depth",
     "Detection",
     "Filter",
+    "FrozenMapping",
     "Frame",
     "FrameResult",
     "Intrinsics",

@@ -15,6 +15,7 @@ from __future__ import annotations
 import collections
 import dataclasses
 import datetime
+import functools
 import json
 import os
 import threading
@@ -24,7 +25,7 @@ from typing import Any, Callable, Dict, Iterable, Iterator, List, Optional, Type
 import grpc
 
 from . import _convert
-from .errors import Cancelled, FailedPrecondition, InvalidArgument, Unavailable, from_grpc
+from .errors import Cancelled, FailedPrecondition, InvalidArgument, SemmapError, Unavailable, from_grpc
 from .types import (
     ChangeEvent,
     ChangeLog,
@@ -101,6 +102,26 @@ class _BearerToken(
 
     def intercept_stream_stream(self, continuation, details, requests):  # type: ignore[no-untyped-def]
         return continuation(self._with_token(details), requests)
+
+
+_Method = TypeVar("_Method", bound=Callable[..., Any])
+
+
+def _argument_errors(method: _Method) -> _Method:
+    """A value the request messages refuse (protobuf raises ValueError or
+    TypeError, e.g. ``k=-1`` for an unsigned field) is an InvalidArgument
+    naming the call, like every other bad argument."""
+
+    @functools.wraps(method)
+    def checked(*args: Any, **kwargs: Any) -> Any:
+        try:
+            return method(*args, **kwargs)
+        except SemmapError:
+            raise
+        except (ValueError, TypeError) as e:
+            raise InvalidArgument(f"{method.__name__}: {e}") from None
+
+    return checked  # type: ignore[return-value]
 
 
 class Client:
@@ -201,6 +222,7 @@ class Client:
 
     # --- queries ---
 
+    @_argument_errors
     def objects(
         self,
         label: Union[None, str, Iterable[str]] = None,
@@ -245,6 +267,7 @@ class Client:
         reply = self._unary(self._query.ListObjects, request)
         return Results((_convert.object_from_proto(o) for o in reply.objects), reply.map_version)
 
+    @_argument_errors
     def get(
         self,
         id: int,  # noqa: A002 - the object's id
@@ -260,6 +283,7 @@ class Client:
         )
         return _convert.object_from_proto(self._unary(self._query.GetObject, request))
 
+    @_argument_errors
     def nearest(
         self,
         label: Selector = None,
@@ -291,6 +315,7 @@ class Client:
             reply.map_version,
         )
 
+    @_argument_errors
     def near(
         self,
         subject: Selector,
@@ -324,6 +349,7 @@ class Client:
         reply = self._unary(self._query.Near, request)
         return Results((_convert.pair_from_proto(p) for p in reply.pairs), reply.map_version)
 
+    @_argument_errors
     def on(
         self,
         subject: Selector = None,
@@ -357,6 +383,7 @@ class Client:
 
     # --- changes ---
 
+    @_argument_errors
     def watch(
         self,
         after_version: Optional[int] = None,
@@ -403,6 +430,7 @@ class Client:
             request.after_map_version = _version(after_version, "after_version")
         return self._register(Watch(self, lambda: self._query.Watch(request)))
 
+    @_argument_errors
     def changes(
         self,
         *,
@@ -458,6 +486,7 @@ class Client:
 
     # --- standing queries ---
 
+    @_argument_errors
     def create_subscription(
         self,
         name: str,
@@ -501,22 +530,26 @@ class Client:
         request.subscription.query.CopyFrom(_convert.standing_query_to_proto(query))
         return _convert.subscription_from_proto(self._unary(self._query.CreateSubscription, request))
 
+    @_argument_errors
     def subscription(self, name: str, *, map: Optional[str] = None) -> Subscription:  # noqa: A002
         """One subscription with its current match count; :class:`NotFound`
         if the map has none of that name."""
         request = query_pb2.GetSubscriptionRequest(map=self._map(map), name=name)
         return _convert.subscription_from_proto(self._unary(self._query.GetSubscription, request))
 
+    @_argument_errors
     def subscriptions(self, *, map: Optional[str] = None) -> List[Subscription]:  # noqa: A002
         """The map's subscriptions, ascending by name."""
         reply = self._unary(self._query.ListSubscriptions, query_pb2.ListSubscriptionsRequest(map=self._map(map)))
         return [_convert.subscription_from_proto(s) for s in reply.subscriptions]
 
+    @_argument_errors
     def delete_subscription(self, name: str, *, map: Optional[str] = None) -> None:  # noqa: A002
         """Deletes a subscription and its stored events; its streams end with
         :class:`NotFound`."""
         self._unary(self._query.DeleteSubscription, query_pb2.DeleteSubscriptionRequest(map=self._map(map), name=name))
 
+    @_argument_errors
     def subscribe(
         self,
         name: str,
@@ -559,6 +592,7 @@ class Client:
 
     # --- ingest ---
 
+    @_argument_errors
     def ingest(
         self,
         frames: Iterable[Frame],
@@ -602,21 +636,25 @@ class Client:
         reply = self._unary(self._maps.ListMaps, maps_pb2.ListMapsRequest())
         return [_convert.map_info_from_proto(m) for m in reply.maps]
 
+    @_argument_errors
     def map_info(self, name: Optional[str] = None) -> MapInfo:
         """One map's counters, including per-robot frame statistics
         (default: the client's map). :class:`NotFound` if it does not exist."""
         return _convert.map_info_from_proto(self._unary(self._maps.GetMap, maps_pb2.GetMapRequest(name=self._map(name))))
 
+    @_argument_errors
     def create_map(self, name: str) -> MapInfo:
         """Creates an empty map (1-64 characters of ``[A-Za-z0-9_.-]``);
         :class:`AlreadyExists` if there is one of that name. (Ingesting into a
         map that does not exist creates it too.)"""
         return _convert.map_info_from_proto(self._unary(self._maps.CreateMap, maps_pb2.CreateMapRequest(name=name)))
 
+    @_argument_errors
     def delete_map(self, name: str) -> None:
         """Deletes a map and its stored state; its watchers end with NotFound."""
         self._unary(self._maps.DeleteMap, maps_pb2.DeleteMapRequest(name=name))
 
+    @_argument_errors
     def export_geojson(self, name: Optional[str] = None) -> Dict[str, Any]:
         """The map as a GeoJSON FeatureCollection (parsed), one Feature per
         object: the format of ``semmapctl replay --save``, readable by

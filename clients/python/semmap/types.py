@@ -19,6 +19,7 @@ from typing import (
     Iterable,
     Iterator,
     List,
+    Mapping,
     NamedTuple,
     Optional,
     Sequence,
@@ -150,7 +151,7 @@ Region = Union[Box, Polygon, Circle]
 """A query region; :attr:`Filter.region_test` says how a footprint must lie in it."""
 
 
-@dataclass
+@dataclass(frozen=True)
 class Filter:
     """Selects objects; every criterion that is set must hold.
 
@@ -175,6 +176,14 @@ class Filter:
     # it is in it).
     region_test: str = "centroid"
 
+    def __post_init__(self) -> None:
+        # Lists given for labels or ids are kept as tuples: a Filter is a
+        # value (hashable, comparable) like the results.
+        for name in ("labels", "ids"):
+            value = getattr(self, name)
+            if isinstance(value, list):
+                object.__setattr__(self, name, tuple(value))
+
 
 Selector = Union[None, str, int, "Object", Sequence[str], Sequence[int], Filter]
 """What a query's subject, reference or support may be given as: ``None``
@@ -195,6 +204,32 @@ class Representation(str, enum.Enum):
 
 
 # --- Objects --------------------------------------------------------------------
+
+
+class FrozenMapping(Mapping[str, float]):
+    """A read-only dict that can be hashed, so that result values (which are
+    frozen) can be set members and dict keys. Compares equal to a dict with
+    the same items."""
+
+    __slots__ = ("_items",)
+
+    def __init__(self, items: Any = ()) -> None:
+        self._items: Dict[str, float] = dict(items)
+
+    def __getitem__(self, key: str) -> float:
+        return self._items[key]
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._items)
+
+    def __len__(self) -> int:
+        return len(self._items)
+
+    def __hash__(self) -> int:
+        return hash(frozenset(self._items.items()))
+
+    def __repr__(self) -> str:
+        return repr(self._items)
 
 
 @dataclass(frozen=True)
@@ -270,7 +305,7 @@ class Object:
     id: int  # unique within its map, never reused
     label: str
     version: int  # the object's own change counter, not a map version
-    label_scores: Dict[str, float]  # accumulated detection scores per label
+    label_scores: FrozenMapping  # accumulated detection scores per label
     point_count: int
     total_observations: int
     first_seen_s: float  # frame timestamps
