@@ -32,3 +32,9 @@ add_library(semmap::proto ALIAS semmap_proto)
 # Generated code is a system include: its warnings are not ours.
 target_include_directories(semmap_proto SYSTEM PUBLIC ${generated_dir})
 target_link_libraries(semmap_proto PUBLIC protobuf::libprotobuf gRPC::grpc++)
+
+# Text forms of API messages shared by the HTTP API and semmapctl.
+add_library(semmap_proto_text text/region_text.cpp)
+add_library(semmap::proto_text ALIAS semmap_proto_text)
+target_include_directories(semmap_proto_text PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/text)
+target_link_libraries(semmap_proto_text PUBLIC semmap_proto semmap::core PRIVATE semmap_warnings)

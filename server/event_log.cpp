@@ -46,29 +46,40 @@ void EventLog::evict(std::uint64_t keep_version) {
     while (!events_.empty() && events_.front().map_version == oldest) events_.pop_front();
     evicted_through_ = oldest;
   }
-  while (!transitions_.empty() && transitions_.front().map_version <= evicted_through_) transitions_.pop_front();
+  while (!transitions_.empty() && transitions_.front().map_version <= evicted_through_) {
+    std::uint64_t& through = transitions_evicted_through_[transitions_.front().subscription];
+    through = std::max(through, transitions_.front().map_version);
+    transitions_.pop_front();
+  }
 }
 
-StatusOr<std::vector<SubscriptionTransition>> EventLog::readTransitionsAfter(std::uint64_t id,
-                                                                             std::uint64_t after_version,
-                                                                             std::size_t max_events) const {
+StatusOr<EventLog::TransitionsRead> EventLog::readTransitionsAfter(std::uint64_t id, std::uint64_t after_version,
+                                                                   std::size_t max_events) const {
   MutexLock lock(mutex_);
   if (auto ended = ended_.find(id); ended != ended_.end()) {
     return Status::NotFound("subscription '" + ended->second + "' was deleted");
   }
-  if (after_version < evicted_through_) {
-    return Status::OutOfRange("the history of this map starts after map version " + std::to_string(evicted_through_) +
-                              "; subscribe again without after_map_version");
+  const auto evicted = transitions_evicted_through_.find(id);
+  const std::uint64_t lost_through =
+      std::max(restored_through_, evicted == transitions_evicted_through_.end() ? 0 : evicted->second);
+  if (after_version < lost_through) {
+    return Status::OutOfRange("this subscription's history starts after map version " + std::to_string(lost_through) +
+                              "; subscribe again without after_map_version (with inside)");
   }
   auto it = std::partition_point(transitions_.begin(), transitions_.end(),
                                  [&](const SubscriptionTransition& t) { return t.map_version <= after_version; });
-  std::vector<SubscriptionTransition> out;
+  TransitionsRead out;
+  out.through = std::max(after_version, last_version_);
   for (; it != transitions_.end(); ++it) {
     if (it->subscription != id) continue;
-    if (!out.empty() && out.size() >= max_events && it->map_version != out.back().map_version) break;
-    out.push_back(*it);
+    if (!out.transitions.empty() && out.transitions.size() >= max_events &&
+        it->map_version != out.transitions.back().map_version) {
+      out.through = out.transitions.back().map_version;  // cut here: the next read goes on from it
+      break;
+    }
+    out.transitions.push_back(*it);
   }
-  if (out.empty() && is_closed_) return closed_;
+  if (out.transitions.empty() && is_closed_) return closed_;
   return out;
 }
 
@@ -112,6 +123,7 @@ void EventLog::restore(std::vector<ChangeEvent> events, std::vector<Subscription
   last_version_ = map_version;
   evicted_through_ = events_.empty() ? map_version : events_.front().map_version - 1;
   evict(events_.empty() ? map_version : events_.back().map_version);  // the newest whole frames that fit
+  restored_through_ = evicted_through_;
 }
 
 StatusOr<std::vector<ChangeEvent>> EventLog::readSince(double unix_s, std::size_t max_events) const {

@@ -88,14 +88,21 @@ class EventLog {
   StatusOr<std::vector<ChangeEvent>> readAfter(std::uint64_t after_version, std::size_t max_events) const;
 
   // Subscription `id`'s transitions of the versions after `after_version`,
-  // whole versions, about `max_events` when there are more; empty: nothing
-  // yet. A version the log has not reached yet is not an error here (the
-  // caller checked the client's version against a snapshot, which may be
-  // published a moment before its events). OUT_OF_RANGE when that history
-  // is gone; NOT_FOUND once the subscription is deleted; the close reason
-  // once closed and read to the end.
-  StatusOr<std::vector<SubscriptionTransition>> readTransitionsAfter(std::uint64_t id, std::uint64_t after_version,
-                                                                     std::size_t max_events) const;
+  // whole versions, about `max_events` when there are more, and the version
+  // they were read through (every transition of `id` up to it is in them:
+  // where the next read starts, also when there is none). A version the log
+  // has not reached yet is not an error here (the caller checked the
+  // client's version against a snapshot, which may be published a moment
+  // before its events). OUT_OF_RANGE when a transition of `id` after that
+  // version is no longer held (or, for versions before a reload, may not
+  // be); NOT_FOUND once the subscription is deleted; the close reason once
+  // closed and read to the end.
+  struct TransitionsRead {
+    std::vector<SubscriptionTransition> transitions;
+    std::uint64_t through = 0;
+  };
+  StatusOr<TransitionsRead> readTransitionsAfter(std::uint64_t id, std::uint64_t after_version,
+                                                 std::size_t max_events) const;
   // Subscription `id` was deleted: its readers end, woken now.
   void endSubscription(std::uint64_t id, std::string name);
 
@@ -130,6 +137,12 @@ class EventLog {
   std::deque<ChangeEvent> events_ SEMMAP_GUARDED_BY(mutex_);  // ascending map_version
   std::deque<SubscriptionTransition> transitions_ SEMMAP_GUARDED_BY(mutex_);  // ascending map_version
   std::map<std::uint64_t, std::string> ended_ SEMMAP_GUARDED_BY(mutex_);      // deleted subscriptions' ids and names
+  // Per subscription, the newest version of a transition evicted: resuming
+  // before it would miss that transition. Events evicted without a
+  // transition of the subscription lose it nothing.
+  std::map<std::uint64_t, std::uint64_t> transitions_evicted_through_ SEMMAP_GUARDED_BY(mutex_);
+  // What a reloaded map's history did not bring back (transitions included).
+  std::uint64_t restored_through_ SEMMAP_GUARDED_BY(mutex_) = 0;
   // Every event of this version and older is gone.
   std::uint64_t evicted_through_ SEMMAP_GUARDED_BY(mutex_) = 0;
   std::uint64_t last_version_ SEMMAP_GUARDED_BY(mutex_) = 0;

@@ -774,8 +774,17 @@ Status LiveMap::onWriter(const std::function<Status()>& task) {
     MutexLock lock(queue_mutex_);
     if (closing_) return close_reason_;
     // The writer runs every task it was given before it ends: `task` and
-    // `done` outlive it, the caller waits below.
-    tasks_.push_back([&] { done.set_value(task()); });
+    // `done` outlive it, the caller waits below. A task that throws
+    // (bad_alloc) fails its call, not the writer.
+    tasks_.push_back([&] {
+      Status result;
+      try {
+        result = task();
+      } catch (const std::exception& e) {
+        result = Status::Internal(std::string("map '") + name_ + "': " + e.what());
+      }
+      done.set_value(std::move(result));
+    });
     queue_changed_.notify_one();
   }
   return result.get();
@@ -820,6 +829,7 @@ StatusOr<PublishedSubscription> LiveMap::addSubscription(std::string name, std::
   PublishedSubscription added;
   const Status status = onWriter([&]() -> Status {
     writer_.assume();  // onWriter runs it on the writer thread
+    if (!broken_.ok()) return broken_;  // its objects may not be what is stored
     for (const auto& [id, sub] : subscriptions_) {
       if (sub.spec->name != name) continue;
       if (sub.spec->definition != definition) {

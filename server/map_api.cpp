@@ -185,6 +185,19 @@ StatusOr<const PublishedSubscription*> publishedIn(const MapSnapshot& snapshot, 
   return &it->second;
 }
 
+// A subscription stream says where it stands at least this often, in map
+// versions without a transition: a resume point far inside the change
+// history (which holds thousands of versions by default).
+constexpr std::uint64_t kSyncedEveryVersions = 256;
+
+v1::SubscriptionEvent syncedEvent(const std::string& name, std::uint64_t map_version) {
+  v1::SubscriptionEvent synced;
+  synced.set_kind(v1::SubscriptionEvent::SYNCED);
+  synced.set_map_version(map_version);
+  synced.set_subscription(name);
+  return synced;
+}
+
 // An event of `name` about the pair (or object) `match` of `snapshot`.
 v1::SubscriptionEvent insideEvent(const MapSnapshot& snapshot, const std::string& name, const Transition& match) {
   v1::SubscriptionEvent e;
@@ -275,19 +288,21 @@ StatusOr<SubscribeStart> MapApi::subscribe(const v1::SubscribeRequest& request) 
   } else if (request.inside()) {
     for (const Transition& m : *found->matches) start.first.push_back(insideEvent(*snapshot, spec.name, m));
   }
-  v1::SubscriptionEvent synced;
-  synced.set_kind(v1::SubscriptionEvent::SYNCED);
-  synced.set_map_version(start.after_version);
-  synced.set_subscription(spec.name);
-  start.first.push_back(std::move(synced));
+  start.first.push_back(syncedEvent(spec.name, start.after_version));
   LiveMap* log_owner = map.get();  // the feed holds the map
-  start.read = [log_owner, id = spec.id, name = spec.name](std::uint64_t& after, std::size_t max,
-                                                           std::vector<v1::SubscriptionEvent>& out) -> Status {
-    SEMMAP_ASSIGN_OR_RETURN(const std::vector<SubscriptionTransition> transitions,
+  start.read = [log_owner, id = spec.id, name = spec.name, last_sent = start.after_version](
+                   std::uint64_t& after, std::size_t max, std::vector<v1::SubscriptionEvent>& out) mutable -> Status {
+    SEMMAP_ASSIGN_OR_RETURN(const EventLog::TransitionsRead read,
                             log_owner->events().readTransitionsAfter(id, after, max));
-    for (const SubscriptionTransition& t : transitions) {
-      transitionToProto(t, name, &out.emplace_back());
-      after = t.map_version;
+    for (const SubscriptionTransition& t : read.transitions) transitionToProto(t, name, &out.emplace_back());
+    after = read.through;
+    if (!out.empty()) {
+      last_sent = out.back().map_version();
+    } else if (after >= last_sent + kSyncedEveryVersions) {
+      // A quiet subscription: its subscriber learns how far the stream has
+      // come, so that a resume starts from there.
+      out.push_back(syncedEvent(name, after));
+      last_sent = after;
     }
     return Status::Ok();
   };

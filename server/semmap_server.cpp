@@ -4,6 +4,7 @@
 
 #include <algorithm>
 #include <chrono>
+#include <limits>
 #include <mutex>
 #include <optional>
 #include <thread>
@@ -26,13 +27,17 @@ std::size_t frameThreads(const ServerConfig& c) {
   return std::max(1u, std::thread::hardware_concurrency());
 }
 
-// Stored subscriptions are v1.StandingQuery messages, checked again on load.
+// Stored subscriptions are v1.StandingQuery messages, checked again on
+// load, but not against today's query_limits: lowering a limit must not keep
+// a map with an older, larger subscription from loading.
 std::function<StatusOr<Relation>(const std::string&)> subscriptionDecoder(const ServerConfig& c) {
-  return [limits = c.query_limits, on = c.on](const std::string& definition) -> StatusOr<Relation> {
-    v1::StandingQuery query;
-    if (!query.ParseFromString(definition)) return Status::DataLoss("its stored definition cannot be read");
-    return relationFromProto(query, limits, on);
-  };
+  constexpr std::size_t kAny = std::numeric_limits<std::size_t>::max();
+  return
+      [limits = QueryLimits{kAny, kAny, kAny, kAny}, on = c.on](const std::string& definition) -> StatusOr<Relation> {
+        v1::StandingQuery query;
+        if (!query.ParseFromString(definition)) return Status::DataLoss("its stored definition cannot be read");
+        return relationFromProto(query, limits, on);
+      };
 }
 
 }  // namespace

@@ -407,7 +407,7 @@ int runWatch(int argc, char** argv) {
   return ended.ok() ? 0 : fail(ended);
 }
 
-// A subscription name made of the query ("mug-on-table", "any-near-box-0.3m"):
+// A subscription name made of the query ("Mug-on-Table", "any-near-Box-0.3m"):
 // the same command names the same subscription.
 std::string subscriptionNameOf(const std::string& label, const std::string& relation, const std::string& reference,
                                const std::string& within) {
@@ -415,7 +415,7 @@ std::string subscriptionNameOf(const std::string& label, const std::string& rela
   if (!within.empty()) name += "-" + within + "m";
   for (char& c : name) {
     const bool ok = std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '-' || c == '.';
-    c = ok ? static_cast<char>(std::tolower(static_cast<unsigned char>(c))) : '_';
+    if (!ok) c = '_';  // the case stays: labels "Mug" and "mug" make different definitions
   }
   return name.substr(0, 64);
 }

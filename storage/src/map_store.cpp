@@ -150,6 +150,7 @@ CREATE TABLE transitions (
   reference BLOB
 );
 CREATE INDEX transitions_by_map_version ON transitions(map, map_version);
+CREATE INDEX transitions_by_subscription ON transitions(map, subscription);
 )sql",
 };
 constexpr int kMigrationCount = static_cast<int>(std::size(kMigrations));

@@ -49,7 +49,7 @@ c watch --count 3 > "$out/watch.txt" &
 watcher=$!
 c watch --on Table --label Mug --count 2 > "$out/watch-on.txt" &
 on_watcher=$!
-for _ in $(seq 100); do c subscriptions > "$out/subscriptions.txt"; grep -q "^mug-on-table" "$out/subscriptions.txt" && break; sleep 0.1; done
+for _ in $(seq 100); do c subscriptions > "$out/subscriptions.txt"; grep -q "^Mug-on-Table" "$out/subscriptions.txt" && break; sleep 0.1; done
 c replay "$data" --robot cli-robot --quiet | tee "$out/replay.txt"
 grep -q "63 applied, 0 rejected" "$out/replay.txt"
 wait $watcher
@@ -57,9 +57,9 @@ wait $watcher
 grep -q "by cli-robot" "$out/watch.txt"
 timeout 60 tail --pid=$on_watcher -f /dev/null
 wait $on_watcher
-grep -q "^subscription 'mug-on-table'" "$out/watch-on.txt"
+grep -q "^subscription 'Mug-on-Table'" "$out/watch-on.txt"
 [[ $(grep -Ec "ENTER .* Mug .* with [0-9]+ Table  by cli-robot" "$out/watch-on.txt") -eq 2 ]]
-c subscriptions > "$out/subscriptions.txt" && grep -Eq "^mug-on-table +on +2 " "$out/subscriptions.txt"
+c subscriptions > "$out/subscriptions.txt" && grep -Eq "^Mug-on-Table +on +2 " "$out/subscriptions.txt"
 # The same command again is the same subscription: it resumes from version 0
 # with both events, and --inside lists what is on the table now.
 c watch --on Table --label Mug --after-version 0 --count 2 --json > "$out/watch-again.ndjson"
@@ -67,16 +67,16 @@ c watch --on Table --label Mug --after-version 0 --count 2 --json > "$out/watch-
 import json, sys
 events = [json.loads(line) for line in open(sys.argv[1])]
 assert [e["kind"] for e in events] == ["SYNCED", "ENTER", "ENTER"], events
-assert all(e["subscription"] == "mug-on-table" for e in events)
+assert all(e["subscription"] == "Mug-on-Table" for e in events)
 PY
-c watch --subscription mug-on-table --inside --count 2 > "$out/inside.txt"
+c watch --subscription Mug-on-Table --inside --count 2 > "$out/inside.txt"
 [[ $(grep -c "INSIDE" "$out/inside.txt") -eq 2 ]]
 expect_fail 2 "are for watch --on" c watch --label Mug --within 1
 expect_fail 2 "give one of --on" c watch --on Table --near Box --within 1
-expect_fail 2 "takes no --on" c watch --subscription mug-on-table --on Table
+expect_fail 2 "takes no --on" c watch --subscription Mug-on-Table --on Table
 expect_fail 1 "no subscription 'nope'" c watch --subscription nope
-c unsubscribe mug-on-table > /dev/null
-c subscriptions > "$out/subscriptions.txt" && ! grep -q "mug-on-table" "$out/subscriptions.txt"
+c unsubscribe Mug-on-Table > /dev/null
+c subscriptions > "$out/subscriptions.txt" && ! grep -q "Mug-on-Table" "$out/subscriptions.txt"
 
 # Questions a planner asks, as tables and as JSON.
 c objects > "$out/objects.txt" && tail -1 "$out/objects.txt" | grep -Eq "^[0-9]+ objects"

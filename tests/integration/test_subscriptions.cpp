@@ -139,6 +139,19 @@ class Follower {
       std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
   }
+  // Waits until a SYNCED event of at least `version` arrived (or 30 s passed).
+  bool waitForSynced(std::uint64_t version) {
+    for (int i = 0; i < 3000; ++i) {
+      {
+        std::lock_guard lock(mutex_);
+        for (const v1::SubscriptionEvent& e : events_) {
+          if (e.kind() == v1::SubscriptionEvent::SYNCED && e.map_version() >= version) return true;
+        }
+      }
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+    return false;
+  }
   std::vector<Event> transitions() const {
     std::lock_guard lock(mutex_);
     std::vector<Event> out;
@@ -292,6 +305,11 @@ TEST(Subscriptions, EventsEqualOnAndNearAfterEveryFrameAcrossAReconnectAndAResta
     SCOPED_TRACE(queries[q].name);
     const std::size_t missing = offline.events[q].size() - received[q].size();
     followers[q]->waitFor(missing);
+    const std::uint64_t last = offline.events[q].empty() ? 0 : std::get<1>(offline.events[q].back());
+    if (offline.version_after.back() >= std::max(last, resume_after[q]) + 256) {
+      EXPECT_TRUE(followers[q]->waitForSynced(offline.version_after.back() - 255))
+          << "a quiet stream says where it stands every 256 versions";
+    }
     followers[q]->stop();
     for (const Event& e : followers[q]->transitions()) received[q].push_back(e);
     EXPECT_EQ(received[q], offline.events[q]);

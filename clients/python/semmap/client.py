@@ -567,9 +567,9 @@ class Client:
 
         The stream first sends, with ``inside``, an INSIDE event for every
         object (pair) satisfying the query now, then one SYNCED event whose
-        ``map_version`` is where it stands. To resume after a reconnect or a
-        restart, pass the last ``map_version`` seen (SYNCED's if no ENTER /
-        EXIT came since) as ``after_version``: every transition after it is
+        ``map_version`` is where it stands (and another after every 256 map
+        versions without a transition). To resume after a reconnect or a
+        restart, pass the newest ``map_version`` seen as ``after_version``: every transition after it is
         replayed first (:class:`OutOfRange` once the history no longer
         reaches back, or for a version before the subscription was created).
 

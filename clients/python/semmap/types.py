@@ -452,7 +452,7 @@ class TransitionKind(str, enum.Enum):
     INSIDE = "inside"  # satisfies the query as the stream starts (subscribe(inside=True))
     ENTER = "enter"  # started to satisfy it
     EXIT = "exit"  # stopped: moved, shrank, relabelled, its likelihood fell, or removed
-    SYNCED = "synced"  # the stream's position: everything up to map_version has been sent
+    SYNCED = "synced"  # the stream's position (at its start, then every 256 quiet versions): all up to map_version sent
 
 
 @dataclass(frozen=True)

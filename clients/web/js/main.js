@@ -355,9 +355,9 @@ class Dashboard {
 }
 
 // "cup near box within 0.5" -> "dashboard.cup-near-box-within-0.5": the same question is
-// the same subscription.
+// the same subscription (case kept: "Cup" and "cup" are different definitions).
 function subscriptionName(text) {
-  const slug = text.trim().toLowerCase().replace(/[^a-z0-9_.]+/g, '-').replace(/^-+|-+$/g, '');
+  const slug = text.trim().replace(/[^A-Za-z0-9_.]+/g, '-').replace(/^-+|-+$/g, '');
   return `dashboard.${slug}`.slice(0, 64);
 }
 

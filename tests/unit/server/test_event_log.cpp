@@ -89,19 +89,43 @@ TEST(EventLog, HoldsEachSubscriptionsTransitionsWithTheirFramesAndEndsThemWhenDe
   using Pairs = std::vector<std::pair<std::uint64_t, std::uint64_t>>;
   auto seven = log.readTransitionsAfter(7, 0, 100);
   ASSERT_TRUE(seven.ok());
-  EXPECT_EQ(versionsAndSubjects(*seven), (Pairs{{1, 1}, {3, 1}, {3, 2}}));
-  EXPECT_EQ(versionsAndSubjects(*log.readTransitionsAfter(7, 1, 1)), (Pairs{{3, 1}, {3, 2}})) << "whole versions";
-  EXPECT_EQ(versionsAndSubjects(*log.readTransitionsAfter(8, 0, 1)), (Pairs{{2, 2}}));
-  EXPECT_TRUE(log.readTransitionsAfter(8, 3, 100)->empty());
-  EXPECT_TRUE(log.readTransitionsAfter(8, 4, 100)->empty()) << "a version a snapshot showed before its events came";
-  log.append(4, frameEvents({3}), transitionsOf({{8, 3}}));  // 5 events > 4: frame 1 goes, and its transition
-  EXPECT_EQ(log.readTransitionsAfter(7, 0, 100).status().code(), StatusCode::kOutOfRange);
-  EXPECT_EQ(versionsAndSubjects(*log.readTransitionsAfter(8, 1, 100)), (Pairs{{2, 2}, {3, 1}, {4, 3}}));
+  EXPECT_EQ(versionsAndSubjects(seven->transitions), (Pairs{{1, 1}, {3, 1}, {3, 2}}));
+  EXPECT_EQ(seven->through, 3u);
+  EXPECT_EQ(versionsAndSubjects(log.readTransitionsAfter(7, 1, 1)->transitions), (Pairs{{3, 1}, {3, 2}}))
+      << "whole versions";
+  auto cut = log.readTransitionsAfter(8, 0, 1);
+  EXPECT_EQ(versionsAndSubjects(cut->transitions), (Pairs{{2, 2}}));
+  EXPECT_EQ(cut->through, 2u) << "cut by the limit: the next read goes on after version 2";
+  auto quiet = log.readTransitionsAfter(8, 3, 100);
+  EXPECT_TRUE(quiet->transitions.empty());
+  EXPECT_EQ(quiet->through, 3u) << "nothing new, read through the log's version";
+  EXPECT_TRUE(log.readTransitionsAfter(8, 4, 100)->transitions.empty())
+      << "a version a snapshot showed before its events came";
+  log.append(4, frameEvents({3}), transitionsOf({{8, 3}}));  // 5 events > 4: frame 1 goes, with 7's transition
+  EXPECT_EQ(log.readTransitionsAfter(7, 0, 100).status().code(), StatusCode::kOutOfRange)
+      << "7's transition of version 1 is gone";
+  EXPECT_EQ(versionsAndSubjects(log.readTransitionsAfter(8, 0, 100)->transitions), (Pairs{{2, 2}, {3, 1}, {4, 3}}))
+      << "8 lost nothing with frame 1: it resumes from before it";
   log.endSubscription(8, "near-the-box");
   auto ended = log.readTransitionsAfter(8, 1, 100);
   EXPECT_EQ(ended.status().code(), StatusCode::kNotFound);
   EXPECT_THAT(ended.status().message(), HasSubstr("'near-the-box' was deleted"));
   EXPECT_TRUE(log.readTransitionsAfter(7, 2, 100).ok()) << "another subscription goes on";
+}
+
+TEST(EventLog, AReloadedLogResumesSubscriptionsOnlyWithinWhatItReloaded) {
+  EventLog log(100);
+  std::vector<ChangeEvent> held = frameEvents({1});
+  held[0].map_version = 10;
+  std::vector<SubscriptionTransition> transitions = transitionsOf({{7, 1}});
+  transitions[0].map_version = 10;
+  log.restore(std::move(held), std::move(transitions), 12);
+  EXPECT_EQ(log.readTransitionsAfter(7, 8, 100).status().code(), StatusCode::kOutOfRange)
+      << "versions before the reloaded history may have had transitions";
+  auto read = log.readTransitionsAfter(7, 9, 100);
+  ASSERT_TRUE(read.ok());
+  EXPECT_EQ(read->transitions.size(), 1u);
+  EXPECT_EQ(read->through, 12u);
 }
 
 TEST(EventLog, AFrameLargerThanTheCapacityIsKeptWhole) {

@@ -542,7 +542,7 @@ std::vector<std::pair<SubscriptionTransition::Kind, std::uint64_t>> transitionsO
   EXPECT_TRUE(read.ok()) << read.status();
   std::vector<std::pair<SubscriptionTransition::Kind, std::uint64_t>> out;
   if (read.ok()) {
-    for (const SubscriptionTransition& t : *read) out.emplace_back(t.kind, t.map_version);
+    for (const SubscriptionTransition& t : read->transitions) out.emplace_back(t.kind, t.map_version);
   }
   return out;
 }

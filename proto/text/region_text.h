@@ -1,0 +1,28 @@
+// The text form of a query region that the HTTP API's parameters and
+// semmapctl's options share: box=XMIN,YMIN,XMAX,YMAX, circle=X,Y,RADIUS,
+// polygon=X1,Y1,X2,Y2,X3,Y3[,...] (metres, map frame; at most one) and the
+// test centroid | intersects | within. One parser, so that both say the same
+// about the same mistake.
+#pragma once
+
+#include <optional>
+#include <string>
+
+#include "semmap/core/status.h"
+#include "semmap/v1/types.pb.h"
+
+namespace semmap::text {
+
+struct RegionText {
+  std::optional<std::string> box, circle, polygon, test;
+  // How the options are spelt for messages: "" for box=, "--" for --box.
+  std::string prefix;
+};
+
+// Sets `filter`'s region from the text (none given: unchanged).
+// INVALID_ARGUMENT naming the option for a malformed value, two regions, or
+// a test without a region. The values themselves (finite, min <= max, a
+// simple polygon) are the server's to check.
+Status fillRegion(const RegionText& text, v1::ObjectFilter* filter);
+
+}  // namespace semmap::text
