@@ -42,7 +42,7 @@ add_library(semmap_server
 add_library(semmap::server ALIAS semmap_server)
 target_include_directories(semmap_server PUBLIC ${CMAKE_CURRENT_SOURCE_DIR} ${CMAKE_CURRENT_BINARY_DIR}/generated)
 target_link_libraries(semmap_server
-  PUBLIC semmap::core semmap::storage semmap::proto semmap_server_config spdlog::spdlog
+  PUBLIC semmap::core semmap::storage semmap::proto semmap::proto_text semmap_server_config spdlog::spdlog
   PRIVATE gRPC::grpc++_reflection Boost::boost OpenSSL::SSL OpenSSL::Crypto Threads::Threads semmap_warnings)
 
 add_executable(semmapd main.cpp)

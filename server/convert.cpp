@@ -525,6 +525,14 @@ bool streamedChangeToProto(const ChangeEvent& event, const ObjectFilter& filter,
   return true;
 }
 
+namespace {
+
+// A frame applied more than this long after its timestamp is no live
+// robot's: its timestamps are not Unix time (RobotStats.lag_s).
+constexpr double kMaxPlausibleLagS = 24 * 3600.0;
+
+}  // namespace
+
 void mapInfoToProto(const std::string& name, const MapStats& s, v1::MapInfo* out) {
   out->set_name(name);
   out->set_object_count(s.object_count);
@@ -542,7 +550,8 @@ void mapInfoToProto(const std::string& name, const MapStats& s, v1::MapInfo* out
     stats->set_frames_rejected(r.frames_rejected);
     stats->set_last_frame_timestamp_s(r.last_frame_timestamp_s);
     stats->set_last_frame_unix_s(r.last_frame_unix_s);
-    if (r.frames_applied) stats->set_lag_s(r.last_frame_unix_s - r.last_frame_timestamp_s);
+    const double lag_s = r.last_frame_unix_s - r.last_frame_timestamp_s;
+    if (r.frames_applied && std::abs(lag_s) <= kMaxPlausibleLagS) stats->set_lag_s(lag_s);
     for (double v : r.last_t_map_camera) stats->add_last_t_map_camera(v);
     stats->set_horizontal_fov_rad(r.horizontal_fov_rad);
     stats->set_view_range_m(s.view_range_m);

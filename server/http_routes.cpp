@@ -10,6 +10,7 @@
 #include <limits>
 #include <set>
 
+#include "region_text.h"
 #include "utf8.h"
 
 namespace semmap::server {
@@ -147,20 +148,6 @@ class Params {
     return std::optional<std::uint64_t>(value);
   }
 
-  StatusOr<std::vector<double>> numbers(const std::string& name, const std::string& shape) const {
-    SEMMAP_ASSIGN_OR_RETURN(const std::optional<std::string> text, single(name));
-    std::vector<double> values;
-    if (!text) return values;
-    for (std::string_view part : split(*text, ',')) {
-      StatusOr<double> v = parseDouble(part, name);
-      if (!v.ok()) {
-        return Status::InvalidArgument(name + ": expected " + shape + ", got \"" + *text + "\"");
-      }
-      values.push_back(*v);
-    }
-    return values;
-  }
-
  private:
   const ParsedTarget& target_;
   const std::set<std::string> allowed_;
@@ -182,54 +169,12 @@ std::string upperCase(std::string_view text) {
 
 // box=, circle= or polygon= (at most one), and region_test= with it.
 Status fillRegion(const Params& p, v1::ObjectFilter* filter) {
-  const int regions = int{p.has("box")} + int{p.has("circle")} + int{p.has("polygon")};
-  if (regions > 1) return Status::InvalidArgument("give at most one region: box, circle or polygon");
-  if (p.has("box")) {
-    SEMMAP_ASSIGN_OR_RETURN(const std::vector<double> v, p.numbers("box", "4 comma-separated numbers XMIN,YMIN,XMAX,YMAX"));
-    if (v.size() != 4) {
-      return Status::InvalidArgument("box: expected 4 comma-separated numbers XMIN,YMIN,XMAX,YMAX, got " +
-                                     std::to_string(v.size()));
-    }
-    v1::Box2* box = filter->mutable_region()->mutable_box();
-    box->mutable_min()->set_x(v[0]);
-    box->mutable_min()->set_y(v[1]);
-    box->mutable_max()->set_x(v[2]);
-    box->mutable_max()->set_y(v[3]);
+  text::RegionText region;
+  for (auto [name, value] : {std::pair{"box", &region.box}, std::pair{"circle", &region.circle},
+                             std::pair{"polygon", &region.polygon}, std::pair{"region_test", &region.test}}) {
+    SEMMAP_ASSIGN_OR_RETURN(*value, p.single(name));
   }
-  if (p.has("circle")) {
-    SEMMAP_ASSIGN_OR_RETURN(const std::vector<double> v, p.numbers("circle", "3 comma-separated numbers X,Y,RADIUS"));
-    if (v.size() != 3) {
-      return Status::InvalidArgument("circle: expected 3 comma-separated numbers X,Y,RADIUS, got " +
-                                     std::to_string(v.size()));
-    }
-    v1::Circle* circle = filter->mutable_region()->mutable_circle();
-    circle->mutable_center()->set_x(v[0]);
-    circle->mutable_center()->set_y(v[1]);
-    circle->set_radius_m(v[2]);
-  }
-  if (p.has("polygon")) {
-    SEMMAP_ASSIGN_OR_RETURN(const std::vector<double> v,
-                            p.numbers("polygon", "an even number of comma-separated numbers X1,Y1,X2,Y2,..."));
-    if (v.size() % 2 != 0 || v.size() < 6) {
-      return Status::InvalidArgument("polygon: expected at least 3 vertices as X1,Y1,X2,Y2,X3,Y3,..., got " +
-                                     std::to_string(v.size()) + " numbers");
-    }
-    v1::Polygon* polygon = filter->mutable_region()->mutable_polygon();
-    for (std::size_t i = 0; i < v.size(); i += 2) {
-      v1::Point2* vertex = polygon->add_vertices();
-      vertex->set_x(v[i]);
-      vertex->set_y(v[i + 1]);
-    }
-  }
-  SEMMAP_ASSIGN_OR_RETURN(const std::optional<std::string> test, p.single("region_test"));
-  if (!test) return Status::Ok();
-  if (regions == 0) return Status::InvalidArgument("region_test: give a region too (box, circle or polygon)");
-  v1::Region::Test value;
-  if (!v1::Region::Test_Parse(upperCase(*test), &value)) {
-    return Status::InvalidArgument("region_test: expected centroid, intersects or within, got \"" + *test + "\"");
-  }
-  filter->mutable_region()->set_test(value);
-  return Status::Ok();
+  return text::fillRegion(region, filter);
 }
 
 Status fillFilter(const Params& p, v1::ObjectFilter* filter) {

@@ -12,7 +12,7 @@ add_library(semmap::tools ALIAS semmap_tools)
 target_include_directories(semmap_tools PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(semmap_tools
   PUBLIC semmap::core semmap::storage semmap::client nlohmann_json::nlohmann_json
-  PRIVATE semmap_server_config semmap_warnings)  # server/flags.h: the flags parser semmapd uses
+  PRIVATE semmap::proto_text semmap_server_config semmap_warnings)  # server/flags.h: the flags parser semmapd uses
 
 add_executable(semmapctl main.cpp)
 target_link_libraries(semmapctl PRIVATE semmap_tools semmap_server_config semmap_warnings)

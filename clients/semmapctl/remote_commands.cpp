@@ -10,6 +10,7 @@
 #include <nlohmann/json.hpp>
 
 #include "cli_args.h"
+#include "region_text.h"
 #include "remote_replay.h"
 #include "semmap/client/client.h"
 #include "semmap/storage/geojson.h"
@@ -28,15 +29,17 @@ environment variable SEMMAP_TOKEN, for a server with access control; for a serve
       --first/--every send frames K, K+N, K+2N, ... (e.g. two robots sharing a
       sequence: --robot a --every 2 and --robot b --first 1 --every 2).
   semmapctl objects [--label L[,L...]] [--min-likelihood P] [--seen-by ROBOT] [--limit N]
-                  [--include-tentative] [--json]
+                  [--box XMIN,YMIN,XMAX,YMAX | --circle X,Y,R | --polygon X1,Y1,X2,Y2,X3,Y3[,...]]
+                  [--region-test centroid|intersects|within] [--include-tentative] [--json]
       Lists confirmed objects (ascending id; tentative ones too with
       --include-tentative). --json prints a JSON array with every
       representation except the point cloud.
   semmapctl get ID [--cloud] [--json]
-  semmapctl nearest LABEL --x X --y Y [-k K] [--json]
-  semmapctl near LABEL --to LABEL --within METRES [--json]
+  semmapctl nearest LABEL --x X --y Y [-k K] [--min-likelihood P] [--json]
+  semmapctl near LABEL --to LABEL --within METRES [--min-likelihood P] [--json]
       e.g. semmapctl near cup --to "coffee machine" --within 1.5
-  semmapctl on [LABEL] --support LABEL|ID [--json]
+  semmapctl on [LABEL] --support LABEL|ID [--min-likelihood P] [--json]
+      (--min-likelihood applies to both sides of near and on)
       e.g. semmapctl on --support 3 (everything on object 3), semmapctl on Mug --support Table
   semmapctl watch [--label L[,L...]] [--after-version V] [--count N] [--include-tentative] [--json]
       Prints change events as they happen (resumes after map version V): of
@@ -54,12 +57,14 @@ environment variable SEMMAP_TOKEN, for a server with access control; for a serve
   semmapctl subscriptions [--json] | unsubscribe NAME
   semmapctl changes (--after-version V | --after-time UNIX_S) [--label L[,L...]] [--limit N]
                   [--include-tentative] [--json]
-      What changed since a map version or a time, from the server's change log.
+      What changed since a map version or a time, from the server's change log
+      (--json: one JSON array of the events).
   semmapctl export --out FILE.geojson        (one map; readable by semmapctl eval)
   semmapctl export --format sqlite --out FILE.db   (a consistent backup of every map: semmapd --db FILE serves it)
   semmapctl maps [--json] | create-map NAME | delete-map NAME
   semmapctl robots [--json]
-      Per-robot frames, rejected frames, last frame time and lag of the map.
+      Per-robot frames, rejected frames, last frame time and lag of the map
+      (the lag is "-" for frames not stamped with Unix time).
 )";
 
 namespace {
@@ -97,6 +102,16 @@ std::vector<std::string> splitLabels(const std::string& text) {
     start = comma + 1;
   }
   return out;
+}
+
+// A filter of labels or, for a number, of that object id.
+v1::ObjectFilter labelOrIdFilter(const std::string& text) {
+  v1::ObjectFilter f;
+  if (auto id = parseCount(text, "id"); id.ok()) {
+    f.add_ids(*id);
+    return f;
+  }
+  return client::labelFilter(splitLabels(text));
 }
 
 // protobuf's own JSON mapping, keys sorted, so two dumps of one state compare
@@ -222,19 +237,37 @@ int runReplayRemote(int argc, char** argv) {
   return summary->applied == 0 && summary->frames_sent > 0 ? 1 : 0;
 }
 
+// --min-likelihood P, for every filter of a command.
+Status applyMinLikelihood(const Args& args, std::initializer_list<v1::ObjectFilter*> filters) {
+  if (!args.has("--min-likelihood")) return Status::Ok();
+  SEMMAP_ASSIGN_OR_RETURN(const double p, parseNumber(args.get("--min-likelihood"), "--min-likelihood"));
+  for (v1::ObjectFilter* f : filters) f->set_min_likelihood(p);
+  return Status::Ok();
+}
+
+// --box / --circle / --polygon and --region-test, as the HTTP API's parameters.
+Status applyRegion(const Args& args, v1::ObjectFilter* filter) {
+  text::RegionText region;
+  region.prefix = "--";
+  for (auto [name, value] : {std::pair{"--box", &region.box}, std::pair{"--circle", &region.circle},
+                             std::pair{"--polygon", &region.polygon}, std::pair{"--region-test", &region.test}}) {
+    if (args.has(name)) *value = args.get(name);
+  }
+  return text::fillRegion(region, filter);
+}
+
 int runObjects(int argc, char** argv) {
-  auto args = parseArgs(argc, argv, 2, with({"--label", "--min-likelihood", "--seen-by", "--limit"}),
-                        {"--json", "--include-tentative"});
+  auto args = parseArgs(
+      argc, argv, 2,
+      with({"--label", "--min-likelihood", "--seen-by", "--limit", "--box", "--circle", "--polygon", "--region-test"}),
+      {"--json", "--include-tentative"});
   if (!args.ok()) return fail(args.status());
   if (!args->positional.empty()) return fail(Status::InvalidArgument("unexpected argument " + args->positional[0]));
   v1::ObjectFilter filter = client::labelFilter(splitLabels(args->get("--label")));
   filter.set_seen_by(args->get("--seen-by"));
   filter.set_include_tentative(args->flags.count("--include-tentative") > 0);
-  if (args->has("--min-likelihood")) {
-    auto p = parseNumber(args->get("--min-likelihood"), "--min-likelihood");
-    if (!p.ok()) return fail(p.status());
-    filter.set_min_likelihood(*p);
-  }
+  if (Status s = applyMinLikelihood(*args, {&filter}); !s.ok()) return fail(s);
+  if (Status s = applyRegion(*args, &filter); !s.ok()) return fail(s);
   if (args->has("--limit")) {
     auto n = parseCount(args->get("--limit"), "--limit");
     if (!n.ok()) return fail(n.status());
@@ -286,7 +319,7 @@ int runGet(int argc, char** argv) {
 }
 
 int runNearest(int argc, char** argv) {
-  auto args = parseArgs(argc, argv, 2, with({"--x", "--y", "-k", "--k"}), {"--json"});
+  auto args = parseArgs(argc, argv, 2, with({"--x", "--y", "-k", "--k", "--min-likelihood"}), {"--json"});
   if (!args.ok()) return fail(args.status());
   if (args->positional.size() > 1) return fail(Status::InvalidArgument("nearest takes at most one LABEL"));
   if (!args->has("--x") || !args->has("--y")) return fail(Status::InvalidArgument("nearest needs --x X --y Y"));
@@ -296,8 +329,9 @@ int runNearest(int argc, char** argv) {
   if (!y.ok()) return fail(y.status());
   auto k = parseCount(args->get("-k", args->get("--k", "1")), "-k");
   if (!k.ok()) return fail(k.status());
-  const v1::ObjectFilter filter =
+  v1::ObjectFilter filter =
       client::labelFilter(args->positional.empty() ? std::vector<std::string>{} : splitLabels(args->positional[0]));
+  if (Status s = applyMinLikelihood(*args, {&filter}); !s.ok()) return fail(s);
   auto connected = connect(*args);
   if (!connected.ok()) return fail(connected.status());
   auto response = connected->nearest(*x, *y, static_cast<std::uint32_t>(*k), filter);
@@ -314,36 +348,33 @@ int runNearest(int argc, char** argv) {
 }
 
 int runNear(int argc, char** argv) {
-  auto args = parseArgs(argc, argv, 2, with({"--to", "--within"}), {"--json"});
+  auto args = parseArgs(argc, argv, 2, with({"--to", "--within", "--min-likelihood"}), {"--json"});
   if (!args.ok()) return fail(args.status());
   if (args->positional.size() != 1 || !args->has("--to") || !args->has("--within")) {
     return fail(Status::InvalidArgument("usage: near LABEL --to LABEL --within METRES"));
   }
   auto within = parseNumber(args->get("--within"), "--within");
   if (!within.ok()) return fail(within.status());
+  v1::ObjectFilter subject = client::labelFilter(splitLabels(args->positional[0]));
+  v1::ObjectFilter reference = client::labelFilter(splitLabels(args->get("--to")));
+  if (Status s = applyMinLikelihood(*args, {&subject, &reference}); !s.ok()) return fail(s);
   auto connected = connect(*args);
   if (!connected.ok()) return fail(connected.status());
-  auto response = connected->near(client::labelFilter(splitLabels(args->positional[0])),
-                                  client::labelFilter(splitLabels(args->get("--to"))), *within);
+  auto response = connected->near(subject, reference, *within);
   if (!response.ok()) return fail(response.status());
   return printPairs(*response, "near", "distance", args->flags.count("--json") > 0);
 }
 
 int runOn(int argc, char** argv) {
-  auto args = parseArgs(argc, argv, 2, with({"--support"}), {"--json"});
+  auto args = parseArgs(argc, argv, 2, with({"--support", "--min-likelihood"}), {"--json"});
   if (!args.ok()) return fail(args.status());
   if (args->positional.size() > 1 || !args->has("--support")) {
     return fail(Status::InvalidArgument("usage: on [LABEL] --support LABEL|ID"));
   }
-  const v1::ObjectFilter subject =
+  v1::ObjectFilter subject =
       client::labelFilter(args->positional.empty() ? std::vector<std::string>{} : splitLabels(args->positional[0]));
-  v1::ObjectFilter support;
-  const std::string s = args->get("--support");
-  if (auto id = parseCount(s, "--support"); id.ok()) {
-    support.add_ids(*id);
-  } else {
-    support = client::labelFilter(splitLabels(s));
-  }
+  v1::ObjectFilter support = labelOrIdFilter(args->get("--support"));
+  if (Status s = applyMinLikelihood(*args, {&subject, &support}); !s.ok()) return fail(s);
   auto connected = connect(*args);
   if (!connected.ok()) return fail(connected.status());
   auto response = connected->on(subject, support);
@@ -418,16 +449,6 @@ std::string subscriptionNameOf(const std::string& label, const std::string& rela
     if (!ok) c = '_';  // the case stays: labels "Mug" and "mug" make different definitions
   }
   return name.substr(0, 64);
-}
-
-// A filter of labels or, for a number, of that object id.
-v1::ObjectFilter labelOrIdFilter(const std::string& text) {
-  v1::ObjectFilter f;
-  if (auto id = parseCount(text, "id"); id.ok()) {
-    f.add_ids(*id);
-    return f;
-  }
-  return client::labelFilter(splitLabels(text));
 }
 
 // The subscription --on / --near describe, created on the server (or found,
@@ -572,7 +593,13 @@ int runChanges(int argc, char** argv) {
   }
   if (!changes.ok()) return fail(changes.status());
   const bool json = args->flags.count("--json") > 0;
-  for (const v1::ChangeEvent& e : changes->events()) printEvent(e, json);
+  if (json) {  // one JSON array, as objects --json
+    nlohmann::json array = nlohmann::json::array();
+    for (const v1::ChangeEvent& e : changes->events()) array.push_back(toJson(e));
+    printJson(array);
+  } else {
+    for (const v1::ChangeEvent& e : changes->events()) printEvent(e, false);
+  }
   if (!json) {
     std::printf("%d change%s; map version %llu\n", changes->events_size(), changes->events_size() == 1 ? "" : "s",
                 static_cast<unsigned long long>(changes->map_version()));
@@ -599,9 +626,12 @@ int runRobots(int argc, char** argv) {
   }
   std::printf("%-20s %8s %8s %14s %10s\n", "ROBOT", "FRAMES", "REJECTED", "LAST FRAME s", "LAG s");
   for (const v1::RobotStats& r : info->robots()) {
-    std::printf("%-20s %8llu %8llu %14.3f %10.3f\n", r.robot_id().c_str(),
+    // No lag for frames not stamped with Unix time (RobotStats.lag_s).
+    char lag[32] = "-";
+    if (r.has_lag_s()) std::snprintf(lag, sizeof lag, "%.3f", r.lag_s());
+    std::printf("%-20s %8llu %8llu %14.3f %10s\n", r.robot_id().c_str(),
                 static_cast<unsigned long long>(r.frames_applied()),
-                static_cast<unsigned long long>(r.frames_rejected()), r.last_frame_timestamp_s(), r.lag_s());
+                static_cast<unsigned long long>(r.frames_rejected()), r.last_frame_timestamp_s(), lag);
   }
   std::printf("%d robot%s in map '%s'\n", info->robots_size(), info->robots_size() == 1 ? "" : "s",
               info->name().c_str());

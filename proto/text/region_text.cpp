@@ -15,7 +15,7 @@ std::string_view trim(std::string_view s) {
   return s;
 }
 
-// The comma-separated numbers of `text`, `count_ok` their number.
+// The comma-separated numbers of `text`.
 StatusOr<std::vector<double>> numbers(const std::string& text, const std::string& option, const std::string& shape) {
   std::vector<double> values;
   std::size_t start = 0;
@@ -78,15 +78,17 @@ Status fillRegion(const RegionText& t, v1::ObjectFilter* filter) {
     filter->clear_region();
   }
   if (!t.test) return Status::Ok();
+  // region_test= as a parameter, --region-test as an option.
+  const std::string test_name = p.empty() ? "region_test" : p + "region-test";
   if (regions == 0) {
-    return Status::InvalidArgument(p + "region_test: give a region too (" + p + "box, " + p + "circle or " + p +
+    return Status::InvalidArgument(test_name + ": give a region too (" + p + "box, " + p + "circle or " + p +
                                    "polygon)");
   }
   std::string upper;
   for (char c : *t.test) upper += static_cast<char>(std::toupper(static_cast<unsigned char>(c)));
   v1::Region::Test value;
   if (!v1::Region::Test_Parse(upper, &value)) {
-    return Status::InvalidArgument(p + "region_test: expected centroid, intersects or within, got \"" + *t.test + "\"");
+    return Status::InvalidArgument(test_name + ": expected centroid, intersects or within, got \"" + *t.test + "\"");
   }
   filter->mutable_region()->set_test(value);
   return Status::Ok();

@@ -15,7 +15,8 @@ namespace semmap::text {
 
 struct RegionText {
   std::optional<std::string> box, circle, polygon, test;
-  // How the options are spelt for messages: "" for box=, "--" for --box.
+  // How the options are spelt for messages: "" for box= and region_test=,
+  // "--" for --box and --region-test.
   std::string prefix;
 };
 

@@ -96,12 +96,12 @@ for o in objects:
 PY
 # Tentative objects only when asked for, in objects and in the change log alike.
 c objects --include-tentative --json > "$out/all-objects.json"
-c changes --after-version 0 --json > "$out/changes.ndjson"
-c changes --after-version 0 --include-tentative --json > "$out/all-changes.ndjson"
-/usr/bin/python3 - "$out/objects-1.json" "$out/all-objects.json" "$out/changes.ndjson" "$out/all-changes.ndjson" <<'PY'
+c changes --after-version 0 --json > "$out/changes.json"
+c changes --after-version 0 --include-tentative --json > "$out/all-changes.json"
+/usr/bin/python3 - "$out/objects-1.json" "$out/all-objects.json" "$out/changes.json" "$out/all-changes.json" <<'PY'
 import json, sys
 confirmed, everything = (json.load(open(p)) for p in sys.argv[1:3])
-changes, all_changes = ([json.loads(line) for line in open(p)] for p in sys.argv[3:5])
+changes, all_changes = (json.load(open(p)) for p in sys.argv[3:5])  # one JSON array each
 assert len(everything) > len(confirmed), "the sample leaves tentative objects"
 assert all(o.get("confirmed") for o in confirmed) and not all(o.get("confirmed") for o in everything)
 assert 0 < len(changes) < len(all_changes)
@@ -115,6 +115,34 @@ import json, sys
 n = json.load(sys.stdin)['neighbours']
 assert len(n) == 2 and all(x['object']['label'] == 'Chair' for x in n), n
 assert n[0]['distance_m'] <= n[1]['distance_m']"
+# The API's filters from the command line: a likelihood floor on nearest,
+# near and on (both sides), and regions with their test on objects.
+c nearest chair --x 0 --y 0 -k 10 --min-likelihood 0.99 --json > "$out/nearest-likely.json"
+c near cup --to box --within 0.5 --min-likelihood 0.99 --json > "$out/near-likely.json"
+c on --support "$table" --min-likelihood 0.99 --json > "$out/on-likely.json"
+c objects --json --box -10,-10,10,10 > "$out/in-box.json"
+c objects --json --circle 0,0,0.01 > "$out/in-circle.json"
+c objects --json --polygon -10,-10,10,-10,10,10 --region-test intersects > "$out/in-polygon.json"
+c objects --json --box -10,-10,10,10 --region-test within > "$out/within-box.json"
+/usr/bin/python3 - "$out" <<'PY'
+import json, sys
+out = sys.argv[1]
+load = lambda name: json.load(open(f"{out}/{name}"))
+everything = load("objects-1.json")
+for o in (x["object"] for x in load("nearest-likely.json")["neighbours"]):
+    assert o["likelihood"]["value"] >= 0.99, o
+for p in load("near-likely.json")["pairs"] + load("on-likely.json")["pairs"]:
+    assert p["subject"]["likelihood"]["value"] >= 0.99 and p["reference"]["likelihood"]["value"] >= 0.99, p
+assert len(load("in-box.json")) == len(everything), "every object's centroid is within 10 m"
+assert len(load("within-box.json")) == len(everything)
+assert load("in-circle.json") == [] or len(load("in-circle.json")) < len(everything)
+assert 0 < len(load("in-polygon.json")) <= len(everything)
+PY
+expect_fail 2 "--box: expected 4 comma-separated numbers" c objects --box 1,2
+expect_fail 2 "give at most one region" c objects --box 0,0,1,1 --circle 0,0,1
+expect_fail 2 "--region-test: give a region too" c objects --region-test within
+c robots > "$out/robots.txt"
+grep -Eq "^cli-robot +63 +0 +[0-9.]+ +-$" "$out/robots.txt"  # the sample's timestamps are no Unix time: no lag
 c get "$table" > "$out/get.txt" && grep -q "footprint:" "$out/get.txt"
 expect_fail 1 "object 999999 is not in map 'default'" c get 999999
 expect_fail 1 "map 'attic' does not exist" c objects --map attic

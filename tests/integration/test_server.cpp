@@ -4,9 +4,12 @@
 // every change and resume without gaps; bad frames are answered and the
 // stream goes on; several streams and maps work at once.
 #include <gmock/gmock.h>
+#include <google/protobuf/descriptor.pb.h>
+#include <grpcpp/grpcpp.h>
 #include <gtest/gtest.h>
 
 #include <atomic>
+#include <chrono>
 #include <csignal>
 #include <filesystem>
 #include <fstream>
@@ -16,9 +19,6 @@
 #include <optional>
 #include <set>
 #include <thread>
-
-#include <google/protobuf/descriptor.pb.h>
-#include <grpcpp/grpcpp.h>
 
 #include "dataset.h"
 #include "grpc/health/v1/health.grpc.pb.h"
@@ -798,7 +798,7 @@ TEST_F(Server, EveryObjectKnowsWhichRobotsSawItAndTheMapCountsEachRobotsFrames) 
     EXPECT_EQ(a.frames_rejected(), 0u);
     EXPECT_DOUBLE_EQ(a.last_frame_timestamp_s(), 0.6);
     EXPECT_GT(a.last_frame_unix_s(), 1.6e9);
-    EXPECT_NEAR(a.lag_s(), a.last_frame_unix_s() - 0.6, 1e-6);
+    EXPECT_FALSE(a.has_lag_s()) << "frames stamped from 0 are not Unix time: no lag";
     EXPECT_EQ(b.robot_id(), "robot-b");
     EXPECT_EQ(b.frames_applied(), 6u);
     EXPECT_DOUBLE_EQ(b.last_frame_timestamp_s(), 10.6);
@@ -811,6 +811,26 @@ TEST_F(Server, EveryObjectKnowsWhichRobotsSawItAndTheMapCountsEachRobotsFrames) 
   server_.reset();
   startServer({"--db", db});
   check_robots(*client_);
+}
+
+TEST_F(Server, ARobotsLagIsShownOnlyForFramesStampedWithUnixTime) {
+  const KitchenScene k;
+  const double now = std::chrono::duration<double>(std::chrono::system_clock::now().time_since_epoch()).count();
+  v1::Frame live = k.frames(1, "lag", "live", 1).front();
+  live.set_timestamp_s(now - 0.25);
+  v1::Frame replayed = k.frames(1, "lag", "replayed", 2).front();  // stamped 0.2 s after the epoch
+  ASSERT_EQ(ingest({live}).at(1).status().code(), v1::FrameStatus::OK);
+  ASSERT_EQ(ingest({replayed}).at(2).status().code(), v1::FrameStatus::OK);
+  auto info = client_->getMap("lag");
+  ASSERT_TRUE(info.ok()) << info.status();
+  ASSERT_EQ(info->robots_size(), 2);
+  const v1::RobotStats &a = info->robots(0), &b = info->robots(1);
+  EXPECT_EQ(a.robot_id(), "live");
+  ASSERT_TRUE(a.has_lag_s());
+  EXPECT_GE(a.lag_s(), 0.25);
+  EXPECT_LT(a.lag_s(), 60.0);
+  EXPECT_EQ(b.robot_id(), "replayed");
+  EXPECT_FALSE(b.has_lag_s());
 }
 
 TEST_F(Server, ARobotLookingElsewhereCountsNoMissesAgainstObjectsOnlyAnotherRobotSees) {

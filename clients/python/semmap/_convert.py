@@ -377,7 +377,7 @@ def map_info_from_proto(m: maps_pb2.MapInfo) -> MapInfo:
                 r.frames_rejected,
                 r.last_frame_timestamp_s,
                 r.last_frame_unix_s,
-                r.lag_s,
+                r.lag_s if r.HasField("lag_s") else None,
             )
             for r in m.robots
         ),

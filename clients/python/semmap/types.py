@@ -561,7 +561,9 @@ class RobotStats:
     frames_rejected: int
     last_frame_timestamp_s: float  # the robot's own timestamp of its last applied frame
     last_frame_unix_s: float  # server wall clock when it was applied
-    lag_s: float  # server clock minus last_frame_timestamp_s (meaningful for Unix-time stamps)
+    # Server clock minus last_frame_timestamp_s; None unless the robot stamps
+    # its frames with Unix time (as far as the server can tell: within a day).
+    lag_s: Optional[float]
 
 
 @dataclass(frozen=True)
