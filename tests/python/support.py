@@ -59,11 +59,13 @@ class ServerProcess:
         return self.process.returncode
 
 
-def start_semmapd(binary: str, workdir: Path, extra_args: Sequence[str] = ()) -> ServerProcess:
-    """Starts semmapd on a free port with its database and log in `workdir`."""
+def start_semmapd(binary: str, workdir: Path, extra_args: Sequence[str] = (),
+                  grpc_address: str = "127.0.0.1:0") -> ServerProcess:
+    """Starts semmapd on a free port (or `grpc_address`, e.g. the one a
+    stopped server had) with its database and log in `workdir`."""
     workdir.mkdir(parents=True, exist_ok=True)
     log_path = workdir / "semmapd.log"
-    args = [binary, "--grpc", "127.0.0.1:0", "--http", "127.0.0.1:0", *extra_args]
+    args = [binary, "--grpc", grpc_address, "--http", "127.0.0.1:0", *extra_args]
     if "--db" not in extra_args:
         args += ["--db", str(workdir / "semmap.db")]
     with open(log_path, "wb") as log:

@@ -14,7 +14,7 @@ Units: metres, radians, seconds; map frame z up, floor near z = 0.
 
 from . import dataset, errors
 from ._version import __version__
-from .client import DEFAULT_ADDRESS, Client, IngestStream, SubscriptionStream, Watch
+from .client import DEFAULT_ADDRESS, Client, IngestStream, ResumingStream, SubscriptionStream, Watch
 from .errors import (
     AlreadyExists,
     Cancelled,
@@ -74,6 +74,7 @@ __all__ = [
     "DEFAULT_ADDRESS",
     "Client",
     "IngestStream",
+    "ResumingStream",
     "SubscriptionStream",
     "Watch",
     "dataset",

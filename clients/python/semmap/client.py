@@ -18,7 +18,9 @@ import datetime
 import functools
 import json
 import os
+import queue
 import threading
+import time
 import weakref
 from typing import Any, Callable, Dict, Iterable, Iterator, List, Optional, TypeVar, Union
 
@@ -44,6 +46,7 @@ from .types import (
     StandingQuery,
     Subscription,
     SubscriptionEvent,
+    TransitionKind,
 )
 from .v1 import (
     ingest_pb2,
@@ -54,7 +57,7 @@ from .v1 import (
     query_pb2_grpc,
 )
 
-__all__ = ["Client", "Watch", "SubscriptionStream", "IngestStream", "DEFAULT_ADDRESS"]
+__all__ = ["Client", "Watch", "SubscriptionStream", "ResumingStream", "IngestStream", "DEFAULT_ADDRESS"]
 
 DEFAULT_ADDRESS = "127.0.0.1:50051"  # semmapd's default --grpc
 DEFAULT_TIMEOUT_S = 30.0  # per unary call, as the C++ client
@@ -64,7 +67,7 @@ DEFAULT_ROBOT_ID = "python"
 
 Representations = Optional[Iterable[Union[Representation, str]]]
 _Reply = TypeVar("_Reply")
-_Stream = TypeVar("_Stream", "Watch", "SubscriptionStream", "IngestStream")
+_Stream = TypeVar("_Stream", "Watch", "SubscriptionStream", "ResumingStream", "IngestStream")
 _Event = TypeVar("_Event")
 
 
@@ -394,10 +397,19 @@ class Client:
         region: Optional[Region] = None,
         seen_by: Optional[str] = None,
         include_tentative: bool = False,
+        reconnect: bool = False,
+        idle_timeout_s: Optional[float] = None,
         map: Optional[str] = None,  # noqa: A002
     ) -> "Watch":
         """Follows the map's changes: an iterator of :class:`ChangeEvent` in
         map-version order, for objects whose state passes the filter.
+
+        With ``reconnect`` the stream survives a server restart or a dropped
+        connection: it resumes after the last map version it delivered, with
+        backoff, and only the server's refusals (:class:`NotFound`,
+        :class:`OutOfRange`, ...) end it. With ``idle_timeout_s`` it yields
+        ``None`` after that many seconds without an event, so that a loop
+        over an idle map can do other work (either option alone works).
 
         Without ``include_tentative`` the events are those of the confirmed
         map, as :meth:`objects` returns it: a tentative object's events are
@@ -428,7 +440,20 @@ class Client:
         request = query_pb2.WatchRequest(map=self._map(map), filter=_convert.filter_to_proto(f))
         if after_version is not None:
             request.after_map_version = _version(after_version, "after_version")
-        return self._register(Watch(self, lambda: self._query.Watch(request)))
+        if not reconnect and idle_timeout_s is None:
+            return self._register(Watch(self, lambda: self._query.Watch(request)))
+        if reconnect and after_version is None:
+            # Resumable from the first moment: events after the map's version
+            # now (those between this and the call are replayed, not lost).
+            request.after_map_version = self.map_info(map).map_version
+
+        def start(after: Optional[int]) -> Any:
+            if after is not None:
+                request.after_map_version = after
+            return self._query.Watch(request)
+
+        return self._register(ResumingStream(self, start, _convert.event_from_proto, reconnect, idle_timeout_s,
+                                             request.after_map_version if request.HasField("after_map_version") else None))
 
     @_argument_errors
     def changes(
@@ -557,6 +582,8 @@ class Client:
         after_version: Optional[int] = None,
         inside: bool = False,
         callback: Optional[Callable[[SubscriptionEvent], Any]] = None,
+        reconnect: bool = False,
+        idle_timeout_s: Optional[float] = None,
         map: Optional[str] = None,  # noqa: A002
     ) -> "SubscriptionStream":
         """The events of subscription ``name``: ENTER when an object (pair)
@@ -580,12 +607,26 @@ class Client:
         as :meth:`watch` does (``close()``, its ``with`` block, closing the
         client; :class:`NotFound` when the subscription or the map is
         deleted, :class:`Unavailable` when the server shuts down).
+        ``reconnect`` and ``idle_timeout_s`` as for :meth:`watch`: a
+        reconnecting stream resumes after the newest ``map_version`` it
+        delivered (no INSIDE events again).
         """
         self._check_open()
         request = query_pb2.SubscribeRequest(map=self._map(map), name=name, inside=bool(inside))
         if after_version is not None:
             request.after_map_version = _version(after_version, "after_version")
-        stream = self._register(SubscriptionStream(self, lambda: self._query.Subscribe(request)))
+        if reconnect or idle_timeout_s is not None:
+
+            def start(after: Optional[int]) -> Any:
+                if after is not None:
+                    request.after_map_version = after
+                    request.inside = False
+                return self._query.Subscribe(request)
+
+            stream: Any = self._register(ResumingStream(self, start, _convert.subscription_event_from_proto,
+                                                        reconnect, idle_timeout_s, after_version))
+        else:
+            stream = self._register(SubscriptionStream(self, lambda: self._query.Subscribe(request)))
         if callback is not None:
             stream._run_in_thread(callback)
         return stream
@@ -769,23 +810,22 @@ class Watch(_ServerStream[ChangeEvent]):
         super().__init__(client, start, _convert.event_from_proto)
 
 
-class SubscriptionStream(_ServerStream[SubscriptionEvent]):
-    """The events of :meth:`Client.subscribe`, until closed: an iterator, or
-    with a callback, a thread of its own that calls it."""
+class _CallbackThread:
+    """For a stream given a callback: a thread of its own iterates it and
+    calls the callback with each event (idle ``None`` ticks are not passed)."""
 
-    def __init__(self, client: Client, start: Callable[[], Any]) -> None:
-        super().__init__(client, start, _convert.subscription_event_from_proto)
-        self.error: Optional[BaseException] = None  # what ended a callback stream, if not close()
-        self._thread: Optional[threading.Thread] = None
+    error: Optional[BaseException] = None  # what ended a callback stream, if not close()
+    _thread: Optional[threading.Thread] = None
 
-    def _run_in_thread(self, callback: Callable[[SubscriptionEvent], Any]) -> None:
+    def _run_in_thread(self, callback: Callable[[Any], Any]) -> None:
         def run() -> None:
             try:
-                for event in self:
-                    callback(event)
+                for event in self:  # type: ignore[attr-defined]
+                    if event is not None:
+                        callback(event)
             except BaseException as e:  # noqa: BLE001 - kept for the caller, who asks for it
                 self.error = e
-                self.close()
+                self.close()  # type: ignore[attr-defined]
 
         self._thread = threading.Thread(target=run, name="semmap-subscription", daemon=True)
         self._thread.start()
@@ -797,6 +837,143 @@ class SubscriptionStream(_ServerStream[SubscriptionEvent]):
             return True
         self._thread.join(timeout_s)
         return not self._thread.is_alive()
+
+
+class SubscriptionStream(_ServerStream[SubscriptionEvent], _CallbackThread):
+    """The events of :meth:`Client.subscribe`, until closed: an iterator, or
+    with a callback, a thread of its own that calls it."""
+
+    def __init__(self, client: Client, start: Callable[[], Any]) -> None:
+        super().__init__(client, start, _convert.subscription_event_from_proto)
+
+
+class ResumingStream(Iterator[Optional[_Event]], _CallbackThread):
+    """A Watch or subscription stream read on a thread of its own, that
+    reconnects after a server restart or a dropped connection (UNAVAILABLE,
+    or CANCELLED that this client did not ask for) and resumes where it
+    stopped, waiting RECONNECT_FIRST_S, then twice as long each time up to
+    RECONNECT_MAX_S. A map version's events may come in several messages: a
+    version whose events may not all have come is asked for again and the
+    ones delivered already are skipped (the server sends them in the same
+    order), so every event is delivered once. Yields ``None`` after
+    ``idle_timeout_s`` without an event. ``close()`` from any thread."""
+
+    RECONNECT_FIRST_S = 0.1
+    RECONNECT_MAX_S = 5.0
+    _END = object()
+
+    def __init__(self, client: Client, start: Callable[[Optional[int]], Any], convert: Callable[[Any], _Event],
+                 reconnect: bool, idle_timeout_s: Optional[float], after_version: Optional[int]) -> None:
+        if idle_timeout_s is not None and not (isinstance(idle_timeout_s, (int, float)) and idle_timeout_s > 0):
+            raise InvalidArgument(f"idle_timeout_s must be a number of seconds > 0, got {idle_timeout_s!r}")
+        self._client = client
+        self._start = start
+        self._convert = convert
+        self._reconnect = reconnect
+        self._idle_timeout_s = idle_timeout_s
+        self._complete = after_version  # every event up to this version delivered
+        self._partial: Optional[int] = None  # the newest version delivered, perhaps not all of it
+        self._partial_count = 0  # its events delivered
+        self._queue: "queue.Queue[Any]" = queue.Queue()
+        self._lock = threading.Lock()
+        self._closed = False
+        self._call: Any = None
+        self.reconnects = 0  # how often it has reconnected
+        self._thread = threading.Thread(target=self._run, name="semmap-resuming-stream", daemon=True)
+        self._thread.start()
+
+    def _run(self) -> None:
+        delay = self.RECONNECT_FIRST_S
+        while True:
+            with self._lock:
+                if self._closed:
+                    return
+                self._call = self._start(self.after_version)
+            skip = self._partial_count  # of version _partial, delivered before the reconnect
+            try:
+                for message in self._call:
+                    event = self._convert(message)
+                    version = event.map_version  # type: ignore[attr-defined]
+                    delay = self.RECONNECT_FIRST_S
+                    if getattr(event, "kind", None) == TransitionKind.SYNCED:
+                        if self._partial is not None and version < self._partial:
+                            continue  # a resumed stream's start: behind what has come already
+                    elif version == self._partial and skip > 0:
+                        skip -= 1
+                        continue
+                    else:
+                        skip = 0
+                    self._delivered(event, version)
+                    self._queue.put(event)
+                self._queue.put(self._END)  # the server ended it without an error
+                return
+            except grpc.RpcError as e:
+                if self._closed:
+                    return
+                retry = self._reconnect and e.code() in (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.CANCELLED)
+                if not retry:
+                    self._queue.put(from_grpc(e, self._client.address))
+                    return
+            except BaseException as e:  # noqa: BLE001 - handed to the iterating thread
+                self._queue.put(e)
+                return
+            self.reconnects += 1
+            time.sleep(delay)
+            delay = min(2 * delay, self.RECONNECT_MAX_S)
+
+    def __iter__(self) -> "ResumingStream[_Event]":
+        return self
+
+    def __next__(self) -> Optional[_Event]:
+        if self._closed:
+            raise StopIteration
+        try:
+            item = self._queue.get(timeout=self._idle_timeout_s)
+        except queue.Empty:
+            return None  # idle: nothing for idle_timeout_s
+        if item is self._END:
+            self._closed = True
+            raise StopIteration
+        if isinstance(item, BaseException):
+            self._closed = True
+            self._client._forget(self)  # type: ignore[arg-type]
+            raise item
+        return item  # type: ignore[no-any-return]
+
+    def _delivered(self, event: Any, version: int) -> None:
+        if getattr(event, "kind", None) == TransitionKind.SYNCED:  # everything up to it has come
+            self._complete, self._partial, self._partial_count = version, None, 0
+        elif version == self._partial:
+            self._partial_count += 1
+        else:
+            if self._partial is not None:
+                self._complete = self._partial  # a newer version came: the older one is complete
+            self._partial, self._partial_count = version, 1
+
+    @property
+    def after_version(self) -> Optional[int]:
+        """Where a reconnect resumes: after the newest version that has come
+        completely (before the one that may not have)."""
+        if self._partial is not None:
+            return self._partial - 1
+        return self._complete
+
+    def close(self) -> None:
+        """Ends the stream (and its reconnecting); idempotent."""
+        with self._lock:
+            self._closed = True
+            if self._call is not None:
+                self._call.cancel()
+        self._queue.put(self._END)
+        self._client._forget(self)  # type: ignore[arg-type]
+
+    _abort = close  # the client is closing
+
+    def __enter__(self) -> "ResumingStream[_Event]":
+        return self
+
+    def __exit__(self, *exc_info: Any) -> None:
+        self.close()
 
 
 class IngestStream(Iterator[FrameResult]):
