@@ -258,42 +258,36 @@ Status MapApi::deleteSubscription(const v1::DeleteSubscriptionRequest& request) 
   return map->removeSubscription(request.name());
 }
 
-StatusOr<SubscribeStart> MapApi::subscribe(const v1::SubscribeRequest& request) const {
-  SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, existingMap(request.map()));
-  // The snapshot fixes where the stream starts: what satisfies the query at
-  // its version, and every transition after it.
-  const std::shared_ptr<const MapSnapshot> snapshot = map->snapshot();
-  SEMMAP_ASSIGN_OR_RETURN(const PublishedSubscription* found, publishedIn(*snapshot, map->name(), request.name()));
-  const SubscriptionSpec& spec = *found->spec;
-  SubscribeStart start{map, snapshot->map_version, {}, {}};
-  if (request.has_after_map_version()) {
-    const std::uint64_t after = request.after_map_version();
-    if (after > snapshot->map_version) {
-      return Status::OutOfRange("map version " + std::to_string(after) + " is in the future (the map is at " +
-                                std::to_string(snapshot->map_version) +
-                                "; was it recreated?): subscribe without "
-                                "after_map_version");
-    }
-    if (after < spec.created_map_version) {
-      return Status::OutOfRange("subscription '" + spec.name + "' was created at map version " +
-                                std::to_string(spec.created_map_version) + ", after " + std::to_string(after) +
-                                ": subscribe without after_map_version (with inside) to get what it matches now");
-    }
-    if (request.inside()) {
-      return Status::InvalidArgument(
-          "inside is for a new stream; a resumed one (after_map_version) replays the "
-          "transitions instead");
-    }
-    start.after_version = after;
-  } else if (request.inside()) {
-    for (const Transition& m : *found->matches) start.first.push_back(insideEvent(*snapshot, spec.name, m));
+namespace {
+
+// Whether a stream may resume subscription `spec` after `after` on a map at
+// `map_version`.
+Status checkResume(const SubscriptionSpec& spec, std::uint64_t after, std::uint64_t map_version, bool inside) {
+  if (after > map_version) {
+    return Status::OutOfRange("map version " + std::to_string(after) + " is in the future (the map is at " +
+                              std::to_string(map_version) +
+                              "; was it recreated?): subscribe without "
+                              "after_map_version");
   }
-  start.first.push_back(syncedEvent(spec.name, start.after_version));
-  LiveMap* log_owner = map.get();  // the feed holds the map
-  start.read = [log_owner, id = spec.id, name = spec.name, last_sent = start.after_version](
-                   std::uint64_t& after, std::size_t max, std::vector<v1::SubscriptionEvent>& out) mutable -> Status {
-    SEMMAP_ASSIGN_OR_RETURN(const EventLog::TransitionsRead read,
-                            log_owner->events().readTransitionsAfter(id, after, max));
+  if (after < spec.created_map_version) {
+    return Status::OutOfRange("subscription '" + spec.name + "' was created at map version " +
+                              std::to_string(spec.created_map_version) + ", after " + std::to_string(after) +
+                              ": subscribe without after_map_version (with inside) to get what it matches now");
+  }
+  if (inside) {
+    return Status::InvalidArgument(
+        "inside is for a new stream; a resumed one (after_map_version) replays the transitions instead");
+  }
+  return Status::Ok();
+}
+
+// Reads subscription `spec`'s transitions from `map`'s log after the stream's
+// position, and says where it stands after every kSyncedEveryVersions quiet
+// versions.
+decltype(SubscribeStart::read) transitionReader(LiveMap* map, const SubscriptionSpec& spec, std::uint64_t start) {
+  return [map, id = spec.id, name = spec.name, last_sent = start](
+             std::uint64_t& after, std::size_t max, std::vector<v1::SubscriptionEvent>& out) mutable -> Status {
+    SEMMAP_ASSIGN_OR_RETURN(const EventLog::TransitionsRead read, map->events().readTransitionsAfter(id, after, max));
     for (const SubscriptionTransition& t : read.transitions) transitionToProto(t, name, &out.emplace_back());
     after = read.through;
     if (!out.empty()) {
@@ -306,6 +300,26 @@ StatusOr<SubscribeStart> MapApi::subscribe(const v1::SubscribeRequest& request) 
     }
     return Status::Ok();
   };
+}
+
+}  // namespace
+
+StatusOr<SubscribeStart> MapApi::subscribe(const v1::SubscribeRequest& request) const {
+  SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, existingMap(request.map()));
+  // The snapshot fixes where the stream starts: what satisfies the query at
+  // its version, and every transition after it.
+  const std::shared_ptr<const MapSnapshot> snapshot = map->snapshot();
+  SEMMAP_ASSIGN_OR_RETURN(const PublishedSubscription* found, publishedIn(*snapshot, map->name(), request.name()));
+  const SubscriptionSpec& spec = *found->spec;
+  SubscribeStart start{map, snapshot->map_version, {}, {}};
+  if (request.has_after_map_version()) {
+    SEMMAP_RETURN_IF_ERROR(checkResume(spec, request.after_map_version(), snapshot->map_version, request.inside()));
+    start.after_version = request.after_map_version();
+  } else if (request.inside()) {
+    for (const Transition& m : *found->matches) start.first.push_back(insideEvent(*snapshot, spec.name, m));
+  }
+  start.first.push_back(syncedEvent(spec.name, start.after_version));
+  start.read = transitionReader(map.get(), spec, start.after_version);  // the feed holds the map
   return start;
 }
 

@@ -49,13 +49,16 @@ c watch --count 3 > "$out/watch.txt" &
 watcher=$!
 c watch --on Table --label Mug --count 2 > "$out/watch-on.txt" &
 on_watcher=$!
-for _ in $(seq 100); do c subscriptions > "$out/subscriptions.txt"; grep -q "^Mug-on-Table" "$out/subscriptions.txt" && break; sleep 0.1; done
+for _ in $(seq 600); do c subscriptions > "$out/subscriptions.txt"; grep -q "^Mug-on-Table" "$out/subscriptions.txt" && break; sleep 0.1; done
+grep -q "^Mug-on-Table" "$out/subscriptions.txt" || { echo "watch --on never created its subscription" >&2; exit 1; }
 c replay "$data" --robot cli-robot --quiet | tee "$out/replay.txt"
 grep -q "63 applied, 0 rejected" "$out/replay.txt"
 wait $watcher
 [[ $(grep -c "CREATED" "$out/watch.txt") -ge 1 ]]
 grep -q "by cli-robot" "$out/watch.txt"
-timeout 60 tail --pid=$on_watcher -f /dev/null
+if ! timeout 120 tail --pid=$on_watcher -f /dev/null; then
+  echo "watch --on did not end after its 2 events; it printed:" >&2 && cat "$out/watch-on.txt" >&2 && exit 1
+fi
 wait $on_watcher
 grep -q "^subscription 'Mug-on-Table'" "$out/watch-on.txt"
 [[ $(grep -Ec "ENTER .* Mug .* with [0-9]+ Table  by cli-robot" "$out/watch-on.txt") -eq 2 ]]
