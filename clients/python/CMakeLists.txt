@@ -46,6 +46,7 @@ file(CONFIGURE OUTPUT ${python_package}/v1/__init__.py
 set(package_sources
   __init__.py
   _convert.py
+  aio.py
   client.py
   dataset.py
   errors.py

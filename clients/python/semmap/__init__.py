@@ -13,6 +13,7 @@ Units: metres, radians, seconds; map frame z up, floor near z = 0.
 """
 
 from . import dataset, errors
+from .aio import AsyncClient
 from ._version import __version__
 from .client import DEFAULT_ADDRESS, Client, IngestStream, ResumingStream, SubscriptionStream, Watch
 from .errors import (
@@ -71,6 +72,7 @@ from .types import (
 
 __all__ = [
     "__version__",
+    "AsyncClient",
     "DEFAULT_ADDRESS",
     "Client",
     "IngestStream",

@@ -267,8 +267,8 @@ class Client:
             filter=_convert.filter_to_proto(f),
             representations=_convert.representations(representations),
         )
-        reply = self._unary(self._query.ListObjects, request)
-        return Results((_convert.object_from_proto(o) for o in reply.objects), reply.map_version)
+        return self._call(self._query.ListObjects, request,
+                          lambda reply: Results((_convert.object_from_proto(o) for o in reply.objects), reply.map_version))
 
     @_argument_errors
     def get(
@@ -284,7 +284,7 @@ class Client:
         request = query_pb2.GetObjectRequest(
             map=self._map(map), id=_object_id(id), representations=_convert.representations(representations, cloud)
         )
-        return _convert.object_from_proto(self._unary(self._query.GetObject, request))
+        return self._call(self._query.GetObject, request, _convert.object_from_proto)
 
     @_argument_errors
     def nearest(
@@ -312,11 +312,10 @@ class Client:
             representations=_convert.representations(representations),
         )
         request.point.x, request.point.y = x, y
-        reply = self._unary(self._query.Nearest, request)
-        return Results(
+        return self._call(self._query.Nearest, request, lambda reply: Results(
             (Neighbour(_convert.object_from_proto(n.object), n.distance_m) for n in reply.neighbours),
             reply.map_version,
-        )
+        ))
 
     @_argument_errors
     def near(
@@ -349,8 +348,7 @@ class Client:
             within_m=within,
             representations=_convert.representations(representations),
         )
-        reply = self._unary(self._query.Near, request)
-        return Results((_convert.pair_from_proto(p) for p in reply.pairs), reply.map_version)
+        return self._call(self._query.Near, request, _pairs)
 
     @_argument_errors
     def on(
@@ -381,8 +379,7 @@ class Client:
             ),
             representations=_convert.representations(representations),
         )
-        reply = self._unary(self._query.On, request)
-        return Results((_convert.pair_from_proto(p) for p in reply.pairs), reply.map_version)
+        return self._call(self._query.On, request, _pairs)
 
     # --- changes ---
 
@@ -428,18 +425,9 @@ class Client:
         :class:`Unavailable` when the server shuts down. Errors, like events,
         arrive when iterating.
         """
-        f = Filter(
-            labels=_labels(label),
-            ids=list(ids),
-            min_likelihood=min_likelihood,
-            region=region,
-            seen_by=seen_by,
-            include_tentative=include_tentative,
-        )
         self._check_open()
-        request = query_pb2.WatchRequest(map=self._map(map), filter=_convert.filter_to_proto(f))
-        if after_version is not None:
-            request.after_map_version = _version(after_version, "after_version")
+        request = self._watch_request(after_version, label, ids, min_likelihood, region, seen_by, include_tentative,
+                                      map)
         if not reconnect and idle_timeout_s is None:
             return self._register(Watch(self, lambda: self._query.Watch(request)))
         if reconnect and after_version is None:
@@ -454,6 +442,16 @@ class Client:
 
         return self._register(ResumingStream(self, start, _convert.event_from_proto, reconnect, idle_timeout_s,
                                              request.after_map_version if request.HasField("after_map_version") else None))
+
+    def _watch_request(self, after_version: Optional[int], label: Union[None, str, Iterable[str]], ids: Iterable[int],
+                       min_likelihood: float, region: Optional[Region], seen_by: Optional[str],
+                       include_tentative: bool, map: Optional[str]) -> query_pb2.WatchRequest:  # noqa: A002
+        f = Filter(labels=_labels(label), ids=list(ids), min_likelihood=min_likelihood, region=region, seen_by=seen_by,
+                   include_tentative=include_tentative)
+        request = query_pb2.WatchRequest(map=self._map(map), filter=_convert.filter_to_proto(f))
+        if after_version is not None:
+            request.after_map_version = _version(after_version, "after_version")
+        return request
 
     @_argument_errors
     def changes(
@@ -501,13 +499,12 @@ class Client:
             request.after_unix_s = after_time.timestamp()
         else:
             request.after_unix_s = float(after_time)  # type: ignore[arg-type]
-        reply = self._unary(self._query.ListChanges, request)
-        return ChangeLog(
+        return self._call(self._query.ListChanges, request, lambda reply: ChangeLog(
             tuple(_convert.event_from_proto(e) for e in reply.events),
             reply.map_version,
             reply.truncated,
             reply.resume_after_map_version,
-        )
+        ))
 
     # --- standing queries ---
 
@@ -553,26 +550,27 @@ class Client:
         request = query_pb2.CreateSubscriptionRequest(map=self._map(map))
         request.subscription.name = name
         request.subscription.query.CopyFrom(_convert.standing_query_to_proto(query))
-        return _convert.subscription_from_proto(self._unary(self._query.CreateSubscription, request))
+        return self._call(self._query.CreateSubscription, request, _convert.subscription_from_proto)
 
     @_argument_errors
     def subscription(self, name: str, *, map: Optional[str] = None) -> Subscription:  # noqa: A002
         """One subscription with its current match count; :class:`NotFound`
         if the map has none of that name."""
         request = query_pb2.GetSubscriptionRequest(map=self._map(map), name=name)
-        return _convert.subscription_from_proto(self._unary(self._query.GetSubscription, request))
+        return self._call(self._query.GetSubscription, request, _convert.subscription_from_proto)
 
     @_argument_errors
     def subscriptions(self, *, map: Optional[str] = None) -> List[Subscription]:  # noqa: A002
         """The map's subscriptions, ascending by name."""
-        reply = self._unary(self._query.ListSubscriptions, query_pb2.ListSubscriptionsRequest(map=self._map(map)))
-        return [_convert.subscription_from_proto(s) for s in reply.subscriptions]
+        return self._call(self._query.ListSubscriptions, query_pb2.ListSubscriptionsRequest(map=self._map(map)),
+                          lambda reply: [_convert.subscription_from_proto(s) for s in reply.subscriptions])
 
     @_argument_errors
     def delete_subscription(self, name: str, *, map: Optional[str] = None) -> None:  # noqa: A002
         """Deletes a subscription and its stored events; its streams end with
         :class:`NotFound`."""
-        self._unary(self._query.DeleteSubscription, query_pb2.DeleteSubscriptionRequest(map=self._map(map), name=name))
+        return self._call(self._query.DeleteSubscription,
+                          query_pb2.DeleteSubscriptionRequest(map=self._map(map), name=name), _nothing)
 
     @_argument_errors
     def subscribe(
@@ -674,35 +672,34 @@ class Client:
 
     def maps(self) -> List[MapInfo]:
         """Every map on the server, ascending by name."""
-        reply = self._unary(self._maps.ListMaps, maps_pb2.ListMapsRequest())
-        return [_convert.map_info_from_proto(m) for m in reply.maps]
+        return self._call(self._maps.ListMaps, maps_pb2.ListMapsRequest(),
+                          lambda reply: [_convert.map_info_from_proto(m) for m in reply.maps])
 
     @_argument_errors
     def map_info(self, name: Optional[str] = None) -> MapInfo:
         """One map's counters, including per-robot frame statistics
         (default: the client's map). :class:`NotFound` if it does not exist."""
-        return _convert.map_info_from_proto(self._unary(self._maps.GetMap, maps_pb2.GetMapRequest(name=self._map(name))))
+        return self._call(self._maps.GetMap, maps_pb2.GetMapRequest(name=self._map(name)), _convert.map_info_from_proto)
 
     @_argument_errors
     def create_map(self, name: str) -> MapInfo:
         """Creates an empty map (1-64 characters of ``[A-Za-z0-9_.-]``);
         :class:`AlreadyExists` if there is one of that name. (Ingesting into a
         map that does not exist creates it too.)"""
-        return _convert.map_info_from_proto(self._unary(self._maps.CreateMap, maps_pb2.CreateMapRequest(name=name)))
+        return self._call(self._maps.CreateMap, maps_pb2.CreateMapRequest(name=name), _convert.map_info_from_proto)
 
     @_argument_errors
     def delete_map(self, name: str) -> None:
         """Deletes a map and its stored state; its watchers end with NotFound."""
-        self._unary(self._maps.DeleteMap, maps_pb2.DeleteMapRequest(name=name))
+        return self._call(self._maps.DeleteMap, maps_pb2.DeleteMapRequest(name=name), _nothing)
 
     @_argument_errors
     def export_geojson(self, name: Optional[str] = None) -> Dict[str, Any]:
         """The map as a GeoJSON FeatureCollection (parsed), one Feature per
         object: the format of ``semmapctl replay --save``, readable by
         ``semmapctl eval`` once written with ``json.dump``."""
-        reply = self._unary(self._maps.ExportMap, maps_pb2.ExportMapRequest(name=self._map(name)))
-        collection: Dict[str, Any] = json.loads(reply.geojson)
-        return collection
+        return self._call(self._maps.ExportMap, maps_pb2.ExportMapRequest(name=self._map(name)),
+                          lambda reply: json.loads(reply.geojson))
 
     def backup(self, path: Union[str, "os.PathLike[str]"]) -> int:
         """Writes a consistent copy of the server's whole database (every map)
@@ -735,6 +732,11 @@ class Client:
     def _check_open(self) -> None:
         if self._closed:
             raise FailedPrecondition(f"this semmap.Client for {self.address} is closed")
+
+    def _call(self, method: Callable[..., Any], request: Any, convert: Callable[[Any], _Reply]) -> _Reply:
+        """Runs a unary call and converts its reply (AsyncClient: a coroutine
+        doing the same, so that both share every method's request building)."""
+        return convert(self._unary(method, request))
 
     def _unary(self, method: Callable[..., _Reply], request: Any) -> _Reply:
         self._check_open()
@@ -1108,6 +1110,14 @@ def _object_id(value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < 0:
         raise InvalidArgument(f"an object id is an integer >= 0, got {value!r}")
     return value
+
+
+def _pairs(reply: query_pb2.PairsResponse) -> Results[Pair]:
+    return Results((_convert.pair_from_proto(p) for p in reply.pairs), reply.map_version)
+
+
+def _nothing(reply: Any) -> None:
+    return None
 
 
 def _number(value: Any, what: str) -> float:

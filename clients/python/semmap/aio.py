@@ -1,0 +1,222 @@
+"""semmap for asyncio programs: :class:`AsyncClient` has the methods of
+:class:`semmap.Client` as coroutines over ``grpc.aio``, and its streams
+(:meth:`AsyncClient.watch`, :meth:`~AsyncClient.subscribe`,
+:meth:`~AsyncClient.ingest`) are async iterators.
+
+>>> async with semmap.AsyncClient("127.0.0.1:50051") as client:
+...     for pair in await client.near("cup", to="box", within=0.5):
+...         print(pair.subject.id)
+...     async for event in client.subscribe("mug-on-table", inside=True):
+...         print(event.kind, event.subject.label)
+
+The unary methods share the Client's request building (its ``_call`` runs
+them on the blocking channel, this one's awaits them on an asyncio channel),
+so the two clients take the same arguments and raise the same errors. Use an
+AsyncClient from one event loop.
+"""
+
+from __future__ import annotations
+
+import os
+import threading
+import weakref
+from typing import Any, AsyncIterator, Callable, Iterable, Optional, Tuple, TypeVar, Union
+
+import grpc
+import grpc.aio
+
+from . import _convert
+from .client import (
+    DEFAULT_ADDRESS,
+    DEFAULT_MAX_MESSAGE_BYTES,
+    DEFAULT_ROBOT_ID,
+    DEFAULT_TIMEOUT_S,
+    Client,
+    _argument_errors,
+    _version,
+)
+from .errors import Unavailable, from_grpc
+from .types import ChangeEvent, Frame, FrameResult, Region, SubscriptionEvent
+from .v1 import ingest_pb2, ingest_pb2_grpc, maps_pb2, maps_pb2_grpc, query_pb2, query_pb2_grpc
+
+__all__ = ["AsyncClient"]
+
+_Reply = TypeVar("_Reply")
+
+
+class AsyncClient(Client):
+    """A connection to semmapd for asyncio programs: the arguments of
+    :class:`semmap.Client`; every unary method returns a coroutine (``await
+    client.objects(label="cup")``). Close it with ``await client.close()`` or
+    ``async with``."""
+
+    def __init__(
+        self,
+        address: str = DEFAULT_ADDRESS,
+        map: Optional[str] = None,  # noqa: A002
+        *,
+        timeout_s: float = DEFAULT_TIMEOUT_S,
+        max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
+        robot_id: str = DEFAULT_ROBOT_ID,
+        token: Optional[str] = None,
+        tls: bool = False,
+        root_certificates: Optional[bytes] = None,
+        certificate_chain: Optional[bytes] = None,
+        private_key: Optional[bytes] = None,
+    ) -> None:
+        # Not Client.__init__: an asyncio channel instead of a blocking one.
+        self.address = address
+        self.map = map
+        self.timeout_s = timeout_s
+        self.robot_id = robot_id
+        if (certificate_chain is None) != (private_key is None):
+            raise ValueError("a client certificate needs its private key and a key its certificate: give both or neither")
+        options = [
+            ("grpc.max_send_message_length", max_message_bytes),
+            ("grpc.max_receive_message_length", max_message_bytes),
+        ]
+        if tls or root_certificates is not None or certificate_chain is not None:
+            credentials = grpc.ssl_channel_credentials(root_certificates, private_key, certificate_chain)
+            self._channel = grpc.aio.secure_channel(address, credentials, options=options)
+        else:
+            self._channel = grpc.aio.insecure_channel(address, options=options)
+        token = token if token is not None else os.environ.get("SEMMAP_TOKEN")
+        self._metadata: Tuple[Tuple[str, str], ...] = (("authorization", f"Bearer {token}"),) if token else ()
+        self._ingest = ingest_pb2_grpc.IngestServiceStub(self._channel)
+        self._query = query_pb2_grpc.QueryServiceStub(self._channel)
+        self._maps = maps_pb2_grpc.MapServiceStub(self._channel)
+        self._lock = threading.Lock()
+        self._closed = False
+        self._streams: "weakref.WeakSet[Any]" = weakref.WeakSet()
+
+    async def close(self) -> None:  # type: ignore[override]
+        """Closes the channel; open streams end. Idempotent."""
+        with self._lock:
+            if self._closed:
+                return
+            self._closed = True
+        await self._channel.close()
+
+    async def __aenter__(self) -> "AsyncClient":
+        return self
+
+    async def __aexit__(self, *exc_info: Any) -> None:
+        await self.close()
+
+    async def wait_for_server(self, timeout_s: float = 10.0) -> None:  # type: ignore[override]
+        """Waits until the channel is connected (Unavailable after timeout_s)."""
+        import asyncio
+
+        self._check_open()
+        try:
+            await asyncio.wait_for(self._channel.channel_ready(), timeout_s)
+        except asyncio.TimeoutError:
+            raise Unavailable(f"cannot reach semmapd at {self.address} within {timeout_s:g} s") from None
+
+    def _call(self, method: Callable[..., Any], request: Any, convert: Callable[[Any], _Reply]) -> Any:
+        self._check_open()
+
+        async def run() -> _Reply:
+            try:
+                reply = await method(request, timeout=self.timeout_s, metadata=self._metadata)
+            except grpc.aio.AioRpcError as e:
+                raise from_grpc(e, self.address) from None
+            return convert(reply)
+
+        return run()
+
+    async def _stream(self, call: Any, convert: Callable[[Any], _Reply]) -> AsyncIterator[_Reply]:
+        try:
+            async for message in call:
+                yield convert(message)
+        except grpc.aio.AioRpcError as e:
+            if e.code() == grpc.StatusCode.CANCELLED and self._closed:
+                return
+            raise from_grpc(e, self.address) from None
+        finally:
+            call.cancel()
+
+    @_argument_errors
+    def watch(  # type: ignore[override]
+        self,
+        after_version: Optional[int] = None,
+        *,
+        label: Union[None, str, Iterable[str]] = None,
+        ids: Iterable[int] = (),
+        min_likelihood: float = 0.0,
+        region: Optional[Region] = None,
+        seen_by: Optional[str] = None,
+        include_tentative: bool = False,
+        map: Optional[str] = None,  # noqa: A002
+    ) -> AsyncIterator[ChangeEvent]:
+        """:meth:`semmap.Client.watch` as an async iterator (``async for``);
+        leaving the loop ends the call."""
+        self._check_open()
+        request = self._watch_request(after_version, label, ids, min_likelihood, region, seen_by, include_tentative,
+                                      map)
+        return self._stream(self._query.Watch(request, metadata=self._metadata), _convert.event_from_proto)
+
+    @_argument_errors
+    def subscribe(  # type: ignore[override]
+        self,
+        name: str,
+        *,
+        after_version: Optional[int] = None,
+        inside: bool = False,
+        map: Optional[str] = None,  # noqa: A002
+    ) -> AsyncIterator[SubscriptionEvent]:
+        """:meth:`semmap.Client.subscribe` as an async iterator."""
+        self._check_open()
+        request = query_pb2.SubscribeRequest(map=self._map(map), name=name, inside=bool(inside))
+        if after_version is not None:
+            request.after_map_version = _version(after_version, "after_version")
+        return self._stream(self._query.Subscribe(request, metadata=self._metadata),
+                            _convert.subscription_event_from_proto)
+
+    def ingest(  # type: ignore[override]
+        self,
+        frames: Union[Iterable[Frame], AsyncIterator[Frame]],
+        *,
+        robot_id: Optional[str] = None,
+        map: Optional[str] = None,  # noqa: A002
+    ) -> AsyncIterator[FrameResult]:
+        """Streams frames (an iterable or an async iterable) and yields one
+        :class:`FrameResult` per frame as the server answers it (gRPC's flow
+        control bounds what is in flight)."""
+        self._check_open()
+        robot = robot_id if robot_id is not None else self.robot_id
+        map_name = self._map(map)
+
+        async def requests() -> AsyncIterator[ingest_pb2.IngestRequest]:
+            position = 0
+            if hasattr(frames, "__aiter__"):
+                async for frame in frames:  # type: ignore[union-attr]
+                    yield ingest_pb2.IngestRequest(frame=_convert.frame_to_proto(frame, position, robot, map_name))
+                    position += 1
+            else:
+                for frame in frames:  # type: ignore[union-attr]
+                    yield ingest_pb2.IngestRequest(frame=_convert.frame_to_proto(frame, position, robot, map_name))
+                    position += 1
+
+        call = self._ingest.Ingest(requests(), metadata=self._metadata)
+        return self._stream(call, _convert.frame_result_from_proto)
+
+    async def backup(self, path: Union[str, "os.PathLike[str]"]) -> int:  # type: ignore[override]
+        """:meth:`semmap.Client.backup`: a consistent copy of the server's
+        database at ``path`` (through a temporary file); its size."""
+        self._check_open()
+        target = os.fspath(path)
+        partial = target + ".partial"
+        written = 0
+        try:
+            with open(partial, "wb") as out:
+                async for chunk in self._maps.BackupDatabase(maps_pb2.BackupDatabaseRequest(), metadata=self._metadata):
+                    out.write(chunk.data)
+                    written += len(chunk.data)
+            os.replace(partial, target)
+        except grpc.aio.AioRpcError as e:
+            raise from_grpc(e, self.address) from None
+        finally:
+            if os.path.exists(partial):
+                os.remove(partial)
+        return written
