@@ -20,6 +20,7 @@ nlohmann::json mapToGeoJson(const ObjectMap& map, bool include_tentative) {
     const auto& s = o.shapes;
     features.push_back({
         {"type", "Feature"},
+        {"id", id.value},  // RFC 7946's feature identifier: GIS tools key features by it
         {"geometry", {{"type", "Polygon"}, {"coordinates", nlohmann::json::array({ring})}}},
         {"properties",
          {{"id", id.value},
@@ -41,7 +42,13 @@ nlohmann::json mapToGeoJson(const ObjectMap& map, bool include_tentative) {
           {"point_count", s.point_count}}},
     });
   }
-  return {{"type", "FeatureCollection"}, {"frame", "map"}, {"units", "m"}, {"features", features}};
+  // RFC 7946 coordinates are WGS84 longitude / latitude; these are not, and
+  // the file says so for whoever opens it in a GIS tool.
+  return {{"type", "FeatureCollection"},
+          {"frame", "map"},
+          {"units", "m"},
+          {"coordinates_note", kLocalFrameNote},
+          {"features", features}};
 }
 
 Status writeJsonFile(const std::string& path, const nlohmann::json& json) {

@@ -34,8 +34,10 @@ def test_export_geojson_has_one_feature_per_object(sample_client):
     objects = {o.id: o for o in sample_client.objects()}
     exported = sample_client.export_geojson()
     assert exported["type"] == "FeatureCollection"
+    assert "not RFC 7946 WGS84" in exported["coordinates_note"], "a local frame says so"
     features = exported["features"]
     assert sorted(f["properties"]["id"] for f in features) == sorted(objects)
+    assert all(f["id"] == f["properties"]["id"] for f in features), "the object id is the Feature id"
     for f in features:
         o = objects[f["properties"]["id"]]
         assert f["properties"]["label"] == o.label

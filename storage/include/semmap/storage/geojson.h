@@ -1,5 +1,6 @@
-// The map as a GeoJSON FeatureCollection (map frame, metres): one Feature per
-// object, geometry = footprint Polygon, properties = id, label, likelihood
+// The map as a GeoJSON FeatureCollection (map frame, metres, said in its
+// "coordinates_note"): one Feature per object, its id the object's, geometry
+// = footprint Polygon, properties = id, label, likelihood
 // (the paper's), hits, misses, existence (probability), confirmed, obb
 // {center, length_m, width_m, yaw_rad}, centroid_2d, centroid_3d, z_min_m,
 // z_max_m, point_count. Confirmed objects only, unless include_tentative.
@@ -15,6 +16,11 @@
 #include "semmap/core/status.h"
 
 namespace semmap::storage {
+
+// What a map export says about its coordinates (member "coordinates_note").
+inline constexpr const char* kLocalFrameNote =
+    "local map frame in metres (x, y of the map's axes), not RFC 7946 WGS84 longitude/latitude: a GIS tool "
+    "reading this file as GeoJSON places it wrongly";
 
 nlohmann::json mapToGeoJson(const ObjectMap& map, bool include_tentative = false);
 Status writeJsonFile(const std::string& path, const nlohmann::json& json);
