@@ -13,10 +13,11 @@ import math
 import re
 import signal
 import subprocess
+import threading
 import time
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable, List, Optional, Sequence, Tuple
+from typing import Any, Callable, List, Optional, Sequence, Tuple
 
 import pytest
 
@@ -82,6 +83,42 @@ def start_semmapd(binary: str, workdir: Path, extra_args: Sequence[str] = (),
     process.kill()
     process.wait()
     raise RuntimeError(f"semmapd did not report a listening address within {START_TIMEOUT_S:.0f} s")
+
+
+class Collector:
+    """Iterates a stream (a Watch, a subscription) on its own thread,
+    keeping every event (or the error)."""
+
+    def __init__(self, stream: Any) -> None:
+        self.stream = stream
+        self.events: List[Any] = []
+        self.error: BaseException | None = None
+        self._lock = threading.Lock()
+        self.thread = threading.Thread(target=self._run, daemon=True)
+        self.thread.start()
+
+    def _run(self) -> None:
+        try:
+            for event in self.stream:
+                with self._lock:
+                    self.events.append(event)
+        except BaseException as e:  # noqa: BLE001 - checked by the test
+            self.error = e
+
+    def count(self) -> int:
+        with self._lock:
+            return len(self.events)
+
+    def snapshot(self) -> List[Any]:
+        with self._lock:
+            return list(self.events)
+
+    def stop(self) -> List[Any]:
+        self.stream.close()
+        self.thread.join(timeout=30)
+        assert not self.thread.is_alive(), "closing the stream did not end its iteration"
+        assert self.error is None, f"the stream raised {self.error!r}"
+        return self.events
 
 
 def wait_until(

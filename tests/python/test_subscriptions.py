@@ -15,7 +15,7 @@ from typing import Dict, List, Set, Tuple
 import pytest
 
 import semmap
-from support import start_semmapd, wait_until
+from support import Collector, start_semmapd, wait_until
 
 Key = Tuple[int, int]
 Event = Tuple[str, int, int, int]  # kind, map version, subject id, reference id
@@ -37,35 +37,11 @@ def as_events(events: List[semmap.SubscriptionEvent]) -> List[Event]:
             for e in events if e.kind in (semmap.TransitionKind.ENTER, semmap.TransitionKind.EXIT)]
 
 
-class Follower:
-    """Iterates a subscription on a thread, keeping its events."""
-
-    def __init__(self, stream: semmap.SubscriptionStream) -> None:
-        self.stream = stream
-        self.events: List[semmap.SubscriptionEvent] = []
-        self.error: BaseException | None = None
-        self._lock = threading.Lock()
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-
-    def _run(self) -> None:
-        try:
-            for event in self.stream:
-                with self._lock:
-                    self.events.append(event)
-        except BaseException as e:  # noqa: BLE001 - checked by the test
-            self.error = e
+class Follower(Collector):
+    """A subscription's events, gathered on a thread."""
 
     def transitions(self) -> List[Event]:
-        with self._lock:
-            return as_events(self.events)
-
-    def stop(self) -> List[semmap.SubscriptionEvent]:
-        self.stream.close()
-        self.thread.join(timeout=30)
-        assert not self.thread.is_alive(), "closing the stream did not end its iteration"
-        assert self.error is None, f"the stream raised {self.error!r}"
-        return self.events
+        return as_events(self.snapshot())
 
 
 class SseReader:

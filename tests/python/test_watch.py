@@ -5,44 +5,11 @@ from __future__ import annotations
 
 import datetime
 import itertools
-import threading
-from typing import List
 
 import pytest
 
 import semmap
-from support import wait_until
-
-
-class Collector:
-    """Iterates a Watch on its own thread, keeping every event (or the error)."""
-
-    def __init__(self, watch: semmap.Watch) -> None:
-        self.watch = watch
-        self.events: List[semmap.ChangeEvent] = []
-        self.error: BaseException | None = None
-        self._lock = threading.Lock()
-        self.thread = threading.Thread(target=self._run, daemon=True)
-        self.thread.start()
-
-    def _run(self) -> None:
-        try:
-            for event in self.watch:
-                with self._lock:
-                    self.events.append(event)
-        except BaseException as e:  # noqa: BLE001 - checked by the test
-            self.error = e
-
-    def count(self) -> int:
-        with self._lock:
-            return len(self.events)
-
-    def stop(self) -> List[semmap.ChangeEvent]:
-        self.watch.close()
-        self.thread.join(timeout=30)
-        assert not self.thread.is_alive(), "closing the watch did not end its iteration"
-        assert self.error is None, f"the watch raised {self.error!r}"
-        return self.events
+from support import Collector, wait_until
 
 
 def test_a_watcher_sees_what_another_robots_frames_create(server, sample):

@@ -18,26 +18,20 @@ AsyncClient from one event loop.
 from __future__ import annotations
 
 import os
-import threading
-import weakref
-from typing import Any, AsyncIterator, Callable, Iterable, Optional, Tuple, TypeVar, Union
+from typing import Any, AsyncIterator, Callable, Iterable, List, Optional, Tuple, TypeVar, Union
 
 import grpc
 import grpc.aio
 
 from . import _convert
 from .client import (
-    DEFAULT_ADDRESS,
-    DEFAULT_MAX_MESSAGE_BYTES,
-    DEFAULT_ROBOT_ID,
-    DEFAULT_TIMEOUT_S,
     Client,
     _argument_errors,
     _version,
 )
 from .errors import Unavailable, from_grpc
 from .types import ChangeEvent, Frame, FrameResult, Region, SubscriptionEvent
-from .v1 import ingest_pb2, ingest_pb2_grpc, maps_pb2, maps_pb2_grpc, query_pb2, query_pb2_grpc
+from .v1 import ingest_pb2, maps_pb2, query_pb2
 
 __all__ = ["AsyncClient"]
 
@@ -46,48 +40,19 @@ _Reply = TypeVar("_Reply")
 
 class AsyncClient(Client):
     """A connection to semmapd for asyncio programs: the arguments of
-    :class:`semmap.Client`; every unary method returns a coroutine (``await
+    :class:`semmap.Client` (whose constructor opens the channel through
+    ``_open_channel``); every unary method returns a coroutine (``await
     client.objects(label="cup")``). Close it with ``await client.close()`` or
     ``async with``."""
 
-    def __init__(
-        self,
-        address: str = DEFAULT_ADDRESS,
-        map: Optional[str] = None,  # noqa: A002
-        *,
-        timeout_s: float = DEFAULT_TIMEOUT_S,
-        max_message_bytes: int = DEFAULT_MAX_MESSAGE_BYTES,
-        robot_id: str = DEFAULT_ROBOT_ID,
-        token: Optional[str] = None,
-        tls: bool = False,
-        root_certificates: Optional[bytes] = None,
-        certificate_chain: Optional[bytes] = None,
-        private_key: Optional[bytes] = None,
-    ) -> None:
-        # Not Client.__init__: an asyncio channel instead of a blocking one.
-        self.address = address
-        self.map = map
-        self.timeout_s = timeout_s
-        self.robot_id = robot_id
-        if (certificate_chain is None) != (private_key is None):
-            raise ValueError("a client certificate needs its private key and a key its certificate: give both or neither")
-        options = [
-            ("grpc.max_send_message_length", max_message_bytes),
-            ("grpc.max_receive_message_length", max_message_bytes),
-        ]
-        if tls or root_certificates is not None or certificate_chain is not None:
-            credentials = grpc.ssl_channel_credentials(root_certificates, private_key, certificate_chain)
-            self._channel = grpc.aio.secure_channel(address, credentials, options=options)
-        else:
-            self._channel = grpc.aio.insecure_channel(address, options=options)
-        token = token if token is not None else os.environ.get("SEMMAP_TOKEN")
+    def _open_channel(self, address: str, credentials: Optional[grpc.ChannelCredentials],
+                      options: List[Tuple[str, Any]], token: Optional[str]) -> Any:
+        # The token goes with each call: grpc.aio channels take no interceptor
+        # of the blocking kind.
         self._metadata: Tuple[Tuple[str, str], ...] = (("authorization", f"Bearer {token}"),) if token else ()
-        self._ingest = ingest_pb2_grpc.IngestServiceStub(self._channel)
-        self._query = query_pb2_grpc.QueryServiceStub(self._channel)
-        self._maps = maps_pb2_grpc.MapServiceStub(self._channel)
-        self._lock = threading.Lock()
-        self._closed = False
-        self._streams: "weakref.WeakSet[Any]" = weakref.WeakSet()
+        if credentials is not None:
+            return grpc.aio.secure_channel(address, credentials, options=options)
+        return grpc.aio.insecure_channel(address, options=options)
 
     async def close(self) -> None:  # type: ignore[override]
         """Closes the channel; open streams end. Idempotent."""

@@ -22,7 +22,7 @@ import queue
 import threading
 import time
 import weakref
-from typing import Any, Callable, Dict, Iterable, Iterator, List, Optional, TypeVar, Union
+from typing import Any, Callable, Dict, Iterable, Iterator, List, Optional, Tuple, TypeVar, Union
 
 import grpc
 
@@ -171,21 +171,27 @@ class Client:
             ("grpc.max_send_message_length", max_message_bytes),
             ("grpc.max_receive_message_length", max_message_bytes),
         ]
+        credentials = None
         if tls or root_certificates is not None or certificate_chain is not None:
             credentials = grpc.ssl_channel_credentials(root_certificates, private_key, certificate_chain)
-            self._channel = grpc.secure_channel(address, credentials, options=options)
-        else:
-            self._channel = grpc.insecure_channel(address, options=options)
         # A server with access control wants a bearer token on every call.
         token = token if token is not None else os.environ.get("SEMMAP_TOKEN")
-        if token:
-            self._channel = grpc.intercept_channel(self._channel, _BearerToken(token))
+        self._channel = self._open_channel(address, credentials, options, token)
         self._ingest = ingest_pb2_grpc.IngestServiceStub(self._channel)
         self._query = query_pb2_grpc.QueryServiceStub(self._channel)
         self._maps = maps_pb2_grpc.MapServiceStub(self._channel)
         self._lock = threading.Lock()  # guards _closed and _streams
         self._closed = False
         self._streams: "weakref.WeakSet[Union[Watch, IngestStream]]" = weakref.WeakSet()
+
+    def _open_channel(self, address: str, credentials: Optional[grpc.ChannelCredentials],
+                      options: List[Tuple[str, Any]], token: Optional[str]) -> Any:
+        """The channel the stubs use (AsyncClient: an asyncio one)."""
+        if credentials is not None:
+            channel = grpc.secure_channel(address, credentials, options=options)
+        else:
+            channel = grpc.insecure_channel(address, options=options)
+        return grpc.intercept_channel(channel, _BearerToken(token)) if token else channel
 
     # --- lifetime ---
 
