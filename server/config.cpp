@@ -407,6 +407,8 @@ void visitObjectParams(Mapper& m, Rows& param) {
         "a detection without points of its own gets its box's rays on a mapped table top (books, magazines)");
   param("min_plane_fraction", m.flat_objects.min_plane_fraction,
         "share of those plane samples whose depth must agree with the plane (nothing stands in the box), 0..1");
+  param("max_height_m", m.flat_objects.max_height_m,
+        "so does a detection whose points all lie on a mapped table top at most this high above it, m");
 
   param.section("mapper.walls");
   param("enabled", m.walls.enabled,

@@ -29,6 +29,9 @@ Status FlatObjectConfig::validate() const {
   if (!(min_plane_fraction > 0.0 && min_plane_fraction <= 1.0)) {
     return Status::InvalidArgument("flat_objects: min_plane_fraction must be in (0, 1]");
   }
+  if (!(max_height_m >= 0.0) || !std::isfinite(max_height_m)) {
+    return Status::InvalidArgument("flat_objects: max_height_m must be >= 0");
+  }
   return Status::Ok();
 }
 
@@ -197,6 +200,12 @@ class Mapper::FrameUpdate {
   void associate(const Observation& given) {
     const std::optional<Observation> trimmed = withoutRememberedStructure(given);
     const Observation& obs = trimmed ? *trimmed : given;
+    if (liesFlatOnASupport(obs)) {
+      if (const std::optional<Observation> flat = flatObservation(obs.detection_index)) {
+        associate(*flat);
+        return;
+      }
+    }
     if (obs.points.size() < static_cast<std::size_t>(config_.assignment.min_observation_points)) {
       pointless_detections_.push_back(obs.detection_index);
       return;
@@ -210,7 +219,7 @@ class Mapper::FrameUpdate {
       refused_detections_.insert(obs.detection_index);
       return;
     }
-    std::vector<ObjectId> matches = matchesOf(obs, shapes.footprint);
+    std::vector<ObjectId> matches = matchesOf(obs, shapes);
     // The merged object keeps the oldest id (planners hold ids).
     std::sort(matches.begin(), matches.end());
     if (matches.empty()) {
@@ -379,11 +388,15 @@ class Mapper::FrameUpdate {
   }
 
   static bool fitsTogether(const MapObject& a, const MapObject& b, const SizeLimit& limit) {
-    std::vector<Point2> corners = a.shapes.footprint;
-    corners.insert(corners.end(), b.shapes.footprint.begin(), b.shapes.footprint.end());
+    return fitsTogether(a.shapes, b.shapes, limit);
+  }
+
+  static bool fitsTogether(const ObjectShapes& a, const ObjectShapes& b, const SizeLimit& limit) {
+    std::vector<Point2> corners = a.footprint;
+    corners.insert(corners.end(), b.footprint.begin(), b.footprint.end());
     const OrientedBox2 box = minAreaRectangle(convexHull(corners));
-    const double z_min = std::min(a.shapes.z_min_m, b.shapes.z_min_m);
-    const double z_max = std::max(a.shapes.z_max_m, b.shapes.z_max_m);
+    const double z_min = std::min(a.z_min_m, b.z_min_m);
+    const double z_max = std::max(a.z_max_m, b.z_max_m);
     return std::max(box.length_m, box.width_m) <= limit.max_extent_m && z_max - z_min <= limit.max_height_m;
   }
 
@@ -604,12 +617,7 @@ class Mapper::FrameUpdate {
     if (obs.on_support_plane || config_.labels.isSupportClass(obs.label) || obs.points.empty()) {
       return std::nullopt;
     }
-    const Box2 box = xyBox(obs.points);
-    std::vector<const MapObject*> supports;
-    for (ObjectId id : map_.envelopeIntersects(box)) {
-      const MapObject& o = *map_.find(id);
-      if (o.belief.confirmed() && config_.labels.isSupportClass(o.label)) supports.push_back(&o);
-    }
+    const std::vector<const MapObject*> supports = confirmedSupportsUnder(xyBox(obs.points));
     if (supports.empty()) return std::nullopt;
     const double band = config_.preprocess.planes.distance_threshold_m;
     auto onASupport = [&](const Eigen::Vector3f& p) {
@@ -627,6 +635,34 @@ class Mapper::FrameUpdate {
     return out;
   }
 
+  std::vector<const MapObject*> confirmedSupportsUnder(const Box2& box) const {
+    std::vector<const MapObject*> supports;
+    for (ObjectId id : map_.envelopeIntersects(box)) {
+      const MapObject& o = *map_.find(id);
+      if (o.belief.confirmed() && config_.labels.isSupportClass(o.label)) supports.push_back(&o);
+    }
+    return supports;
+  }
+
+  // Every point of the observation lies on a mapped table's top, at most
+  // flat_objects.max_height_m above it: what depth shows of a flat object
+  // there is its thickest parts, and its box on the plane is its footprint.
+  bool liesFlatOnASupport(const Observation& obs) const {
+    if (!config_.flat_objects.enabled || obs.on_support_plane || obs.points.empty() ||
+        config_.labels.isSupportClass(obs.label)) {
+      return false;
+    }
+    const std::vector<const MapObject*> supports = confirmedSupportsUnder(xyBox(obs.points));
+    const double band = config_.preprocess.planes.distance_threshold_m;
+    return !supports.empty() && std::all_of(obs.points.begin(), obs.points.end(), [&](const Eigen::Vector3f& p) {
+      return std::any_of(supports.begin(), supports.end(), [&](const MapObject* o) {
+        const double above = p.z() - o->shapes.centroid_3d.z();
+        return above >= -band && above <= config_.flat_objects.max_height_m &&
+               polygonContains(o->shapes.footprint, {p.x(), p.y()});
+      });
+    });
+  }
+
   bool tooLargeFor(const std::string& label, const ObjectShapes& shapes) const {
     const SizeLimit* limit = config_.labels.sizeLimit(label);
     if (!limit) return false;
@@ -636,8 +672,12 @@ class Mapper::FrameUpdate {
 
   // The objects an observation updates: first the same-class object not yet
   // updated in this frame that its footprint overlaps most (ties: the
-  // oldest), then the others it covers at least min_merge_cover of.
-  std::vector<ObjectId> matchesOf(const Observation& obs, const Polygon2& footprint) const {
+  // oldest), then the others it covers at least min_merge_cover of. An
+  // object that together with the observation would be larger than its
+  // class can be is another (a box over a television and the cabinet below
+  // it overlaps the screen's footprint, not its height).
+  std::vector<ObjectId> matchesOf(const Observation& obs, const ObjectShapes& shapes) const {
+    const Polygon2& footprint = shapes.footprint;
     struct Candidate {
       ObjectId id;
       double overlap_m2 = 0.0, cover = 0.0;
@@ -648,6 +688,8 @@ class Mapper::FrameUpdate {
       const MapObject& o = *map_.find(id);
       if (hit_.count(id) || !config_.labels.canAssociate(obs.label, o.label)) continue;
       if (!polygonsIntersect(footprint, o.shapes.footprint)) continue;
+      const SizeLimit* limit = config_.labels.sizeLimit(o.label);
+      if (limit && !fitsTogether(shapes, o.shapes, *limit)) continue;
       const double overlap = intersectionArea(footprint, o.shapes.footprint);
       const double area = polygonArea(o.shapes.footprint);
       candidates.push_back({id, overlap, area > 0.0 ? overlap / area : 1.0});

@@ -36,6 +36,14 @@ std::optional<ObjectId> matchOf(const tools::EvalResult& eval, const std::string
   return std::nullopt;
 }
 
+// The polygon IoU of the map object matched to a ground-truth id (0 if none).
+double iouOf(const tools::EvalResult& eval, const std::string& gt_id) {
+  for (const auto& m : eval.matches) {
+    if (m.gt_id == gt_id) return m.polygon_iou;
+  }
+  return 0.0;
+}
+
 RunResult replayAndScore(const std::string& dir, const tools::DetectorNoise* noise = nullptr) {
   RunResult r;
   auto dataset = tools::loadDataset(dir);
@@ -143,6 +151,10 @@ TEST(RedkitchenFull, ReplayEvalAndQueries) {
   // and its footprint comes from its boxes on the table's plane.
   EXPECT_TRUE(matchOf(r.eval, "mug_1").has_value()) << tools::evalToTable(r.eval);
   EXPECT_TRUE(matchOf(r.eval, "book_2").has_value()) << tools::evalToTable(r.eval);
+  // book_1's thickest leaflets show 1-4 cm above the table: its boxes on the
+  // plane, not those patches, give its footprint (0.38 IoU from the patches,
+  // 0.51 from the plane when this was written).
+  EXPECT_GE(iouOf(r.eval, "book_1"), 0.45) << tools::evalToTable(r.eval);
 }
 
 TEST(RedkitchenFull, NoisyDetectorStillGivesAUsableMap) {
@@ -171,6 +183,10 @@ TEST(RedkitchenFull, HeavyNoiseServesFewGhosts) {
   EXPECT_EQ(r.summary.rejected, 0u) << r.summary.first_error;
   EXPECT_LE(r.eval.fp, 6) << tools::evalToTable(r.eval);
   EXPECT_GE(r.eval.tp, 11) << tools::evalToTable(r.eval);
+  // Jittered boxes over tv_1 and the cabinet below it overlapped the screen's
+  // footprint and merged into it (0.32 IoU); together they are taller than a
+  // screen can be, so they are another object now (0.58).
+  EXPECT_GE(iouOf(r.eval, "tv_1"), 0.5) << tools::evalToTable(r.eval);
   std::size_t tentative = 0;
   for (const auto& [id, o] : r.map.objects()) tentative += o.belief.confirmed() ? 0 : 1;
   EXPECT_EQ(r.objects - tentative, static_cast<std::size_t>(r.eval.tp + r.eval.fp)) << "eval scores confirmed objects";

@@ -676,6 +676,41 @@ TEST(Mapper, AFlatObjectOnAMappedTableTakesItsFootprintFromItsBoxOnThePlane) {
   EXPECT_TRUE(polygonContains(magazine->shapes.footprint, {s.magazine.center.x(), s.magazine.center.y()}));
 }
 
+TEST(Mapper, AMagazineWhoseLeafletsShowAboveTheTableTakesItsFootprintFromItsBoxOnThePlane) {
+  // The 1 cm magazine with a fan of leaflets along one edge, 3 cm high: the
+  // leaflets' top lies above the plane's band, so depth shows a strip of the
+  // magazine and nothing else (redkitchen's book_1). The strip is no
+  // footprint; the box on the plane is.
+  const TableScene s;
+  const ts::SceneBox leaflets{
+      {s.magazine.center.x(), s.magazine.center.y() - 0.085, TableScene::kTopZ + 0.015}, {0.3, 0.05, 0.03}, 0.0};
+  ts::SyntheticScene scene = s.scene(true);
+  scene.addBox(leaflets);
+  Mapper mapper = makeMapper();
+  for (int i = 0; i < 10; ++i) {
+    const Eigen::Matrix4d T = s.view(i);
+    applyOk(mapper, ts::makeFrame(
+                        scene, T,
+                        {ts::detectionOf("Table", s.k, T, s.table_bounds), ts::detectionOf("Book", s.k, T, s.magazine)},
+                        mapper.framesApplied() + 1));
+  }
+  const MapObject* magazine = onlyObjectLabelled(mapper, "Book");
+  ASSERT_NE(magazine, nullptr);
+  EXPECT_NEAR(magazine->shapes.centroid_3d.z(), TableScene::kTopZ, 0.01) << "its points are the plane's samples";
+  EXPECT_GE(intersectionOverUnion(magazine->shapes.footprint, footprintOf(s.magazine)), 0.45);
+}
+
+TEST(Mapper, AStackTallerThanFlatKeepsItsOwnPoints) {
+  TableScene s;
+  s.magazine.size.z() = 0.10;
+  s.magazine.center.z() = TableScene::kTopZ + 0.05;
+  Mapper mapper = makeMapper();
+  for (int i = 0; i < 10; ++i) applyOk(mapper, s.frame(i, true, mapper.framesApplied() + 1));
+  const MapObject* stack = onlyObjectLabelled(mapper, "Book");
+  ASSERT_NE(stack, nullptr);
+  EXPECT_GT(stack->shapes.z_max_m, TableScene::kTopZ + 0.07) << "its measured top, not the plane";
+}
+
 TEST(Mapper, ATableThatGoesTakesItsRememberedPlaneAlong) {
   const TableScene s;
   Mapper mapper = makeMapper();
@@ -721,6 +756,27 @@ TEST(Mapper, AnObservationLargerThanItsClassCanBeMakesNoObject) {
     }
     EXPECT_EQ(mapper.objects().size(), std::string(label) == "Mug" ? 0u : 1u) << label;
   }
+}
+
+TEST(Mapper, AnObservationThatWouldMakeAnObjectLargerThanItsClassIsAnotherObject) {
+  // A wall-mounted screen above a cabinet: a "Television" box over the
+  // cabinet overlaps the screen's footprint, but screen and cabinet together
+  // are taller than a screen can be, so the screen keeps its shape.
+  const ts::SceneBox screen{{2.9, 0.0, 1.55}, {0.08, 1.0, 0.5}, 0.0};
+  const ts::SceneBox cabinet = ts::boxOnFloor(2.8, 0.0, {0.3, 0.5, 0.8});  // too small to be a wall or a table
+  ts::SyntheticScene scene = room();
+  scene.addBox(screen).addBox(cabinet);
+  const PinholeIntrinsics k = ts::defaultIntrinsics();
+  Mapper mapper = makeMapper();
+  for (int i = 0; i < 6; ++i) {
+    const Eigen::Matrix4d T = viewFrom(i, {2.8, 0.0, 1.0});
+    const ts::SceneBox& boxed = i < 3 ? screen : cabinet;
+    applyOk(mapper, ts::makeFrame(scene, T, {ts::detectionOf("Television", k, T, boxed)}, mapper.framesApplied() + 1));
+  }
+  ASSERT_EQ(mapper.objects().size(), 2u);
+  const MapObject& first = mapper.objects().objects().begin()->second;
+  EXPECT_GT(first.shapes.z_min_m, 1.2) << "the screen took none of the cabinet";
+  EXPECT_LT(first.shapes.z_max_m - first.shapes.z_min_m, 0.6);
 }
 
 }  // namespace

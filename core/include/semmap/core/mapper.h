@@ -44,18 +44,25 @@ struct AssociationConfig {
 };
 
 // Flat objects on a support (books, magazines): their depth lies inside the
-// table's plane band, so they yield no points of their own. When a
-// detection yields none, its box's corner rays are intersected with a mapped
-// table's top; where the box sees that plane almost everywhere (nothing
-// stands in it), the plane inside the quadrilateral, clipped to the table,
-// is the observation. Views vote: a voxel seen outside a later box of the
-// object is contradicted (recordOutsideDetection).
+// table's plane band, so they yield no points of their own, or only their
+// thickest parts (a fan of leaflets) just above it. When a detection yields
+// none, or only points that lie on a mapped table's top no higher than
+// max_height_m, its box's corner rays are intersected with that table's
+// top; where the box sees that plane almost everywhere (nothing stands in
+// it), the plane inside the quadrilateral, clipped to the table, is the
+// observation. Views vote: a voxel seen outside a later box of the object
+// is contradicted (recordOutsideDetection).
 struct FlatObjectConfig {
   // Share of the quadrilateral's samples whose depth agrees with the plane;
   // an upright object leaves holes (its own surface, or no depth at all).
   static constexpr double kDefaultMinPlaneFraction = 0.8;
+  // Twice the support band (mapper.preprocess.planes.distance_threshold_m,
+  // 0.02): what depth shows of a magazine above the band is within depth
+  // noise of the plane, a cup's rim is not.
+  static constexpr double kDefaultMaxHeightM = 0.04;
   bool enabled = true;
   double min_plane_fraction = kDefaultMinPlaneFraction;
+  double max_height_m = kDefaultMaxHeightM;
   Status validate() const;
 };
 
