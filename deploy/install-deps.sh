@@ -11,7 +11,8 @@ set -euo pipefail
 # for the test that speaks raw HTTP/2 to semmapd; pip, venv and setuptools to
 # install it as a package),
 # the dashboard's browser test (Chromium), the fuzz targets (clang and its
-# libFuzzer runtime, tests/fuzz).
+# libFuzzer runtime, tests/fuzz), PROJ for the WGS84 export of georeferenced
+# maps and GDAL's ogrinfo, which reads that export back in a test.
 packages=(
   build-essential cmake ninja-build ccache pkg-config git
   libpcl-dev libeigen3-dev libboost-dev libboost-program-options-dev
@@ -19,6 +20,7 @@ packages=(
   libspdlog-dev libtomlplusplus-dev libsqlite3-dev
   libgtest-dev libgmock-dev
   nlohmann-json3-dev libpng-dev libssl-dev openssl
+  libproj-dev gdal-bin
   python3 python3-grpcio python3-protobuf python3-pytest python3-h2
   python3-pip python3-venv python3-setuptools
   chromium

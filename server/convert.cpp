@@ -543,6 +543,7 @@ void mapInfoToProto(const std::string& name, const MapStats& s, v1::MapInfo* out
   out->set_last_update_unix_s(s.last_update_unix_s);
   out->set_queue_depth(static_cast<std::uint32_t>(s.queue_depth));
   out->set_loading_point_clouds(s.loading_point_clouds);
+  if (s.georeference) georeferenceToProto(*s.georeference, out->mutable_georeference());
   for (const auto& [robot, r] : s.robots) {
     v1::RobotStats* stats = out->add_robots();
     stats->set_robot_id(robot);
@@ -556,6 +557,19 @@ void mapInfoToProto(const std::string& name, const MapStats& s, v1::MapInfo* out
     stats->set_horizontal_fov_rad(r.horizontal_fov_rad);
     stats->set_view_range_m(s.view_range_m);
   }
+}
+
+StatusOr<storage::Georeference> georeferenceFromProto(const v1::Georeference& g, const std::string& field) {
+  const storage::Georeference out{g.latitude_deg(), g.longitude_deg(), g.altitude_m(), g.x_axis_heading_deg()};
+  SEMMAP_RETURN_IF_ERROR(out.validate(field));
+  return out;
+}
+
+void georeferenceToProto(const storage::Georeference& g, v1::Georeference* out) {
+  out->set_latitude_deg(g.latitude_deg);
+  out->set_longitude_deg(g.longitude_deg);
+  out->set_altitude_m(g.altitude_m);
+  out->set_x_axis_heading_deg(g.x_axis_heading_deg);
 }
 
 StatusOr<std::string> mapNameFromProto(const std::string& name, const std::string& default_map) {

@@ -68,6 +68,10 @@ void subscriptionToProto(const PublishedSubscription& s, std::uint64_t map_versi
 void transitionToProto(const SubscriptionTransition& t, const std::string& subscription, v1::SubscriptionEvent* out);
 void mapInfoToProto(const std::string& name, const MapStats& stats, v1::MapInfo* out);
 
+// `field` names the request's member in the error ("georeference").
+StatusOr<storage::Georeference> georeferenceFromProto(const v1::Georeference& g, const std::string& field);
+void georeferenceToProto(const storage::Georeference& g, v1::Georeference* out);
+
 // Empty = the server's default map; otherwise the name is validated.
 StatusOr<std::string> mapNameFromProto(const std::string& name, const std::string& default_map);
 

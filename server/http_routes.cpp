@@ -566,6 +566,7 @@ const std::vector<HttpRoutes::Route>& HttpRoutes::routes() {
         {"GET", "/v1/maps", Role::kRead, &HttpRoutes::listMaps},
         {"POST", "/v1/maps", Role::kAdmin, &HttpRoutes::createMap},
         {"GET", "/v1/maps/{map}", Role::kRead, &HttpRoutes::getMap},
+        {"PATCH", "/v1/maps/{map}", Role::kAdmin, &HttpRoutes::updateMap},
         {"DELETE", "/v1/maps/{map}", Role::kAdmin, &HttpRoutes::deleteMap},
         {"GET", "/v1/maps/{map}/events", Role::kRead, &HttpRoutes::events, "the event stream"},
         {"GET", "/v1/maps/{map}/export", Role::kRead, &HttpRoutes::exportMap},
@@ -784,6 +785,19 @@ HttpResult HttpRoutes::getMap(const RouteMatch& m) const {
   });
 }
 
+HttpResult HttpRoutes::updateMap(const RouteMatch& m) const {
+  v1::MapInfo response;
+  return timed(metrics_, "UpdateMap", response, [&]() -> Status {
+    SEMMAP_RETURN_IF_ERROR(noParams(m));
+    SEMMAP_ASSIGN_OR_RETURN(v1::UpdateMapRequest update, fromJsonBody<v1::UpdateMapRequest>(m.request));
+    if (!update.name().empty() && update.name() != m.map) {
+      return Status::InvalidArgument("the body names map '" + update.name() + "', the path '" + m.map + "'");
+    }
+    update.set_name(m.map);
+    return api_.updateMap(update, &response);
+  });
+}
+
 HttpResult HttpRoutes::deleteMap(const RouteMatch& m) const {
   v1::DeleteMapRequest remove;
   remove.set_name(m.map);
@@ -799,10 +813,12 @@ HttpResult HttpRoutes::exportMap(const RouteMatch& m) const {
   request.set_name(m.map);
   v1::ExportMapResponse response;
   HttpResponse r = timed(metrics_, "ExportMap", response, [&]() -> Status {
-    const Params p(m.target, {"include_tentative"});
+    const Params p(m.target, {"include_tentative", "local_frame"});
     SEMMAP_RETURN_IF_ERROR(p.checkNames());
     SEMMAP_ASSIGN_OR_RETURN(const std::optional<bool> tentative, p.boolean("include_tentative"));
+    SEMMAP_ASSIGN_OR_RETURN(const std::optional<bool> local_frame, p.boolean("local_frame"));
     request.set_include_tentative(tentative.value_or(false));
+    request.set_local_frame(local_frame.value_or(false));
     return api_.exportMap(request, &response);
   });
   if (r.status != 200) return r;

@@ -121,6 +121,7 @@ class HttpRoutes {
   HttpResult getMap(const RouteMatch& m) const;
   HttpResult deleteMap(const RouteMatch& m) const;
   HttpResult exportMap(const RouteMatch& m) const;
+  HttpResult updateMap(const RouteMatch& m) const;
   HttpResult getObject(const RouteMatch& m) const;
   HttpResult listObjects(const RouteMatch& m) const;
   HttpResult nearest(const RouteMatch& m) const;

@@ -119,6 +119,7 @@ MapStats storedStats(const storage::StoredMap& stored) {
   stats.last_frame_timestamp_s = c.last_frame_timestamp_s;
   stats.last_update_unix_s = c.last_update_unix_s;
   stats.robots = stored.robots;
+  stats.georeference = stored.georeference;
   return stats;
 }
 
@@ -142,7 +143,8 @@ std::shared_ptr<MapSnapshot> firstSnapshot(const std::string& name, const Mapper
 StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const MapperConfig& config,
                                                    const LiveMapOptions& options,
                                                    std::shared_ptr<storage::MapStore> store,
-                                                   std::optional<storage::StoredMap> stored) {
+                                                   std::optional<storage::StoredMap> stored,
+                                                   std::optional<storage::Georeference> georeference) {
   if (options.queue_capacity == 0) return Status::InvalidArgument("queue capacity must be at least 1");
   if (options.commit_batch_frames == 0) return Status::InvalidArgument("commit batch must be at least 1 frame");
   std::optional<Mapper> mapper;
@@ -170,7 +172,9 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
   } else {
     SEMMAP_ASSIGN_OR_RETURN(Mapper fresh, Mapper::create(config));
     mapper.emplace(std::move(fresh));
-    if (store) SEMMAP_RETURN_IF_ERROR(store->createMap(name, options.parameters, unixNowS()));
+    if (georeference) SEMMAP_RETURN_IF_ERROR(georeference->validate());
+    if (store) SEMMAP_RETURN_IF_ERROR(store->createMap(name, options.parameters, unixNowS(), georeference));
+    stats.georeference = georeference;
   }
   std::shared_ptr<LiveMap> map(new LiveMap(std::move(name), config, options, std::move(store), std::move(*mapper)));
   map->writer_.assume();  // its thread starts below
@@ -335,6 +339,15 @@ bool LiveMap::readStoredClouds(CloudReading& reading, bool closing) {
   published->point_clouds = broken_;
   publish(std::move(published), /*clouds_settled=*/true);
   return false;
+}
+
+Status LiveMap::setGeoreference(const std::optional<storage::Georeference>& georeference) {
+  if (georeference) SEMMAP_RETURN_IF_ERROR(georeference->validate());
+  MutexLock lock(georeference_mutex_);
+  if (store_) SEMMAP_RETURN_IF_ERROR(store_->setGeoreference(name_, georeference));
+  MutexLock stats_lock(stats_mutex_);
+  stats_.georeference = georeference;
+  return Status::Ok();
 }
 
 MapStats LiveMap::stats() const {

@@ -130,6 +130,7 @@ struct MapStats {
   std::map<std::string, storage::RobotCounters> robots;  // by robot id
   double view_range_m = 0.0;  // how far the map's frames are used (preprocess.max_range_m)
   bool loading_point_clouds = false;  // reloaded, its clouds still being read (frames read what they reach)
+  std::optional<storage::Georeference> georeference;  // unset: a local map
 };
 
 class LiveMap {
@@ -139,10 +140,12 @@ class LiveMap {
   // without its clouds (CloudLoading::kLater) is served at once: its writer
   // reads the clouds in batches while no frame waits, and a frame first reads
   // those of the objects it can reach (Mapper::deferClouds).
+  // A new map starts with `georeference` (a stored one with its own).
   static StatusOr<std::shared_ptr<LiveMap>> create(std::string name, const MapperConfig& config,
                                                    const LiveMapOptions& options,
                                                    std::shared_ptr<storage::MapStore> store,
-                                                   std::optional<storage::StoredMap> stored = std::nullopt);
+                                                   std::optional<storage::StoredMap> stored = std::nullopt,
+                                                   std::optional<storage::Georeference> georeference = std::nullopt);
   ~LiveMap();  // close()s with UNAVAILABLE and joins the writer
   LiveMap(const LiveMap&) = delete;
   LiveMap& operator=(const LiveMap&) = delete;
@@ -179,6 +182,8 @@ class LiveMap {
   const std::string& name() const { return name_; }
   const MapperConfig& config() const { return config_; }
   MapStats stats() const;
+  // Stores (nullopt: removes) the map's georeference, then serves it.
+  Status setGeoreference(const std::optional<storage::Georeference>& georeference);
 
   // Stops taking frames. With `drain`, frames already queued or parked are
   // still applied; otherwise they are answered with `reason`. Watchers end
@@ -299,6 +304,7 @@ class LiveMap {
   std::shared_ptr<const MapSnapshot> snapshot_ SEMMAP_GUARDED_BY(snapshot_mutex_);
   bool clouds_loading_ SEMMAP_GUARDED_BY(snapshot_mutex_) = false;  // snapshot_ still waits for its clouds
 
+  Mutex georeference_mutex_;  // serializes setGeoreference: the store's and stats_'s stay one
   mutable Mutex stats_mutex_;
   MapStats stats_ SEMMAP_GUARDED_BY(stats_mutex_);
 

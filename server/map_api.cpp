@@ -331,7 +331,27 @@ StatusOr<std::shared_ptr<LiveMap>> MapApi::existingMap(const std::string& name) 
 }
 
 Status MapApi::createMap(const v1::CreateMapRequest& request, v1::MapInfo* response) const {
-  SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, maps_.create(request.name()));
+  std::optional<storage::Georeference> georeference;
+  if (request.has_georeference()) {
+    SEMMAP_ASSIGN_OR_RETURN(georeference, georeferenceFromProto(request.georeference(), "georeference"));
+  }
+  SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, maps_.create(request.name(), georeference));
+  mapInfoToProto(map->name(), map->stats(), response);
+  return Status::Ok();
+}
+
+Status MapApi::updateMap(const v1::UpdateMapRequest& request, v1::MapInfo* response) const {
+  if (request.has_georeference() == request.clear_georeference()) {
+    return Status::InvalidArgument(request.clear_georeference()
+                                       ? "UpdateMap: give a georeference or clear_georeference, not both"
+                                       : "UpdateMap: nothing to update (give a georeference, or clear_georeference)");
+  }
+  std::optional<storage::Georeference> georeference;
+  if (request.has_georeference()) {
+    SEMMAP_ASSIGN_OR_RETURN(georeference, georeferenceFromProto(request.georeference(), "georeference"));
+  }
+  SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, existingMap(request.name()));
+  SEMMAP_RETURN_IF_ERROR(map->setGeoreference(georeference));
   mapInfoToProto(map->name(), map->stats(), response);
   return Status::Ok();
 }
@@ -359,8 +379,16 @@ Status MapApi::deleteMap(const v1::DeleteMapRequest& request) const {
 
 Status MapApi::exportMap(const v1::ExportMapRequest& request, v1::ExportMapResponse* response) const {
   SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, existingMap(request.name()));
+  const std::optional<storage::Georeference> georeference = map->stats().georeference;
   const std::shared_ptr<const MapSnapshot> snapshot = map->snapshot();
-  response->set_geojson(storage::mapToGeoJson(snapshot->objects, request.include_tentative()).dump(1));
+  if (georeference && !request.local_frame()) {
+    SEMMAP_ASSIGN_OR_RETURN(const storage::GeoTransform wgs84, storage::GeoTransform::create(*georeference));
+    SEMMAP_ASSIGN_OR_RETURN(const nlohmann::json geojson,
+                            storage::mapToWgs84GeoJson(snapshot->objects, wgs84, request.include_tentative()));
+    response->set_geojson(geojson.dump(1));
+  } else {
+    response->set_geojson(storage::mapToGeoJson(snapshot->objects, request.include_tentative()).dump(1));
+  }
   response->set_map_version(snapshot->map_version);
   return Status::Ok();
 }

@@ -56,6 +56,7 @@ class MapApi {
   Status createMap(const v1::CreateMapRequest& request, v1::MapInfo* response) const;
   Status listMaps(v1::ListMapsResponse* response) const;
   Status getMap(const v1::GetMapRequest& request, v1::MapInfo* response) const;
+  Status updateMap(const v1::UpdateMapRequest& request, v1::MapInfo* response) const;
   Status deleteMap(const v1::DeleteMapRequest& request) const;
   Status exportMap(const v1::ExportMapRequest& request, v1::ExportMapResponse* response) const;
 

@@ -60,7 +60,8 @@ Status MapRegistry::loadStored() {
 
 MapRegistry::~MapRegistry() { closeAll(Status::Unavailable("the server is shutting down")); }
 
-StatusOr<std::shared_ptr<LiveMap>> MapRegistry::createLocked(const std::string& name) {
+StatusOr<std::shared_ptr<LiveMap>> MapRegistry::createLocked(const std::string& name,
+                                                             const std::optional<storage::Georeference>& georeference) {
   SEMMAP_RETURN_IF_ERROR(validateMapName(name));
   if (closed_) return Status::Unavailable("the server is shutting down");
   if (maps_.size() >= limits_.max_maps) {
@@ -68,17 +69,18 @@ StatusOr<std::shared_ptr<LiveMap>> MapRegistry::createLocked(const std::string& 
                                      std::to_string(maps_.size()) + " maps, its limit server.max_maps; delete one or "
                                      "raise the limit");
   }
-  StatusOr<std::shared_ptr<LiveMap>> map = LiveMap::create(name, config_, options_, store_);
+  StatusOr<std::shared_ptr<LiveMap>> map = LiveMap::create(name, config_, options_, store_, std::nullopt, georeference);
   if (!map.ok()) return map.status();
   maps_.emplace(name, *map);
   spdlog::info("map={} created", name);
   return map;
 }
 
-StatusOr<std::shared_ptr<LiveMap>> MapRegistry::create(const std::string& name) {
+StatusOr<std::shared_ptr<LiveMap>> MapRegistry::create(const std::string& name,
+                                                       const std::optional<storage::Georeference>& georeference) {
   MutexLock lock(mutex_);
   if (maps_.contains(name)) return Status::AlreadyExists("map '" + name + "' already exists");
-  return createLocked(name);
+  return createLocked(name, georeference);
 }
 
 Status MapRegistry::notFoundLocked(const std::string& name) const {

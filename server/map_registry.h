@@ -41,7 +41,8 @@ class MapRegistry {
   Status loadStored();
 
   // ALREADY_EXISTS if the name is taken.
-  StatusOr<std::shared_ptr<LiveMap>> create(const std::string& name);
+  StatusOr<std::shared_ptr<LiveMap>> create(const std::string& name,
+                                            const std::optional<storage::Georeference>& georeference = std::nullopt);
   // NOT_FOUND naming the existing maps.
   StatusOr<std::shared_ptr<LiveMap>> get(const std::string& name) const;
   // Frames may name a map that does not exist yet: it is created, unless
@@ -56,7 +57,9 @@ class MapRegistry {
   void closeAll(const Status& reason);
 
  private:
-  StatusOr<std::shared_ptr<LiveMap>> createLocked(const std::string& name) SEMMAP_REQUIRES(mutex_);
+  StatusOr<std::shared_ptr<LiveMap>> createLocked(
+      const std::string& name, const std::optional<storage::Georeference>& georeference = std::nullopt)
+      SEMMAP_REQUIRES(mutex_);
   Status notFoundLocked(const std::string& name) const SEMMAP_REQUIRES(mutex_);
 
   const MapperConfig config_;

@@ -670,6 +670,11 @@ grpc::ServerUnaryReactor* MapServiceImpl::DeleteMap(grpc::CallbackServerContext*
   return answer(call, context_, "DeleteMap", Role::kAdmin, [&] { return context_.api.deleteMap(*request); });
 }
 
+grpc::ServerUnaryReactor* MapServiceImpl::UpdateMap(grpc::CallbackServerContext* call,
+                                                    const v1::UpdateMapRequest* request, v1::MapInfo* response) {
+  return answer(call, context_, "UpdateMap", Role::kAdmin, [&] { return context_.api.updateMap(*request, response); });
+}
+
 grpc::ServerUnaryReactor* MapServiceImpl::ExportMap(grpc::CallbackServerContext* call,
                                                     const v1::ExportMapRequest* request,
                                                     v1::ExportMapResponse* response) {

@@ -117,6 +117,8 @@ class MapServiceImpl final : public v1::MapService::CallbackService {
                                    v1::MapInfo* response) override;
   grpc::ServerUnaryReactor* DeleteMap(grpc::CallbackServerContext* call, const v1::DeleteMapRequest* request,
                                       v1::DeleteMapResponse* response) override;
+  grpc::ServerUnaryReactor* UpdateMap(grpc::CallbackServerContext* call, const v1::UpdateMapRequest* request,
+                                      v1::MapInfo* response) override;
   grpc::ServerUnaryReactor* ExportMap(grpc::CallbackServerContext* call, const v1::ExportMapRequest* request,
                                       v1::ExportMapResponse* response) override;
   grpc::ServerWriteReactor<v1::BackupChunk>* BackupDatabase(grpc::CallbackServerContext* call,

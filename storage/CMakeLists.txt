@@ -2,6 +2,7 @@
 # SQLite map store. Depends on core only; never on gRPC.
 add_library(semmap_storage
   src/geojson.cpp
+  src/georeference.cpp
   src/png_depth.cpp
   src/sqlite.cpp
   src/object_codec.cpp
@@ -11,4 +12,4 @@ add_library(semmap::storage ALIAS semmap_storage)
 target_include_directories(semmap_storage PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(semmap_storage
   PUBLIC semmap::core nlohmann_json::nlohmann_json
-  PRIVATE PNG::PNG SQLite::SQLite3 semmap_warnings)
+  PRIVATE PNG::PNG SQLite::SQLite3 PROJ::proj semmap_warnings)

@@ -59,9 +59,16 @@ environment variable SEMMAP_TOKEN, for a server with access control; for a serve
                   [--include-tentative] [--json]
       What changed since a map version or a time, from the server's change log
       (--json: one JSON array of the events).
-  semmapctl export --out FILE.geojson        (one map; readable by semmapctl eval)
+  semmapctl export --out FILE.geojson [--local-frame]
+      One map as GeoJSON (readable by semmapctl eval): WGS84 longitude /
+      latitude for a georeferenced map (RFC 7946, what GIS tools read), map-
+      frame metres for a local one or with --local-frame.
   semmapctl export --format sqlite --out FILE.db   (a consistent backup of every map: semmapd --db FILE serves it)
-  semmapctl maps [--json] | create-map NAME | delete-map NAME
+  semmapctl maps [--json] | create-map NAME [--origin LAT,LON[,ALT] [--heading DEG]] | delete-map NAME
+  semmapctl georeference NAME (--origin LAT,LON[,ALT] [--heading DEG] | --clear)
+      Where the map lies on the Earth: its origin (WGS84 degrees, altitude in
+      metres above the ellipsoid, default 0) and the compass heading of its x
+      axis (degrees clockwise from north, default 0: x points north).
   semmapctl robots [--json]
       Per-robot frames, rejected frames, last frame time and lag of the map
       (the lag is "-" for frames not stamped with Unix time).
@@ -639,7 +646,7 @@ int runRobots(int argc, char** argv) {
 }
 
 int runExport(int argc, char** argv) {
-  auto args = parseArgs(argc, argv, 2, with({"--out", "--format"}), {});
+  auto args = parseArgs(argc, argv, 2, with({"--out", "--format"}), {"--local-frame"});
   if (!args.ok()) return fail(args.status());
   if (!args->has("--out")) return fail(Status::InvalidArgument("export needs --out FILE"));
   const std::string format = args->get("--format", "geojson");
@@ -655,26 +662,95 @@ int runExport(int argc, char** argv) {
   if (format != "geojson") return fail(Status::InvalidArgument("export --format: geojson or sqlite"));
   auto connected = connect(*args);
   if (!connected.ok()) return fail(connected.status());
-  auto response = connected->exportMap(args->get("--map"));
+  auto response = connected->exportMap(args->get("--map"), args->flags.count("--local-frame") > 0);
   if (!response.ok()) return fail(response.status());
-  Status written = storage::writeJsonFile(args->get("--out"), nlohmann::json::parse(response->geojson()));
+  const nlohmann::json geojson = nlohmann::json::parse(response->geojson());
+  Status written = storage::writeJsonFile(args->get("--out"), geojson);
   if (!written.ok()) return fail(written);
-  std::printf("exported map at version %llu to %s\n", static_cast<unsigned long long>(response->map_version()),
-              args->get("--out").c_str());
+  const bool wgs84 = geojson.value("frame", "") == storage::kWgs84Frame;
+  std::printf("exported map at version %llu to %s (%s)\n", static_cast<unsigned long long>(response->map_version()),
+              args->get("--out").c_str(), wgs84 ? "WGS84 longitude/latitude" : "map-frame metres");
+  return 0;
+}
+
+// --origin LAT,LON[,ALT] and --heading DEG as a georeference.
+StatusOr<v1::Georeference> georeferenceFromArgs(const Args& args) {
+  if (!args.has("--origin")) return Status::InvalidArgument("--heading needs --origin LAT,LON[,ALT]");
+  std::vector<double> values;
+  const std::string origin = args.get("--origin");
+  std::size_t start = 0;
+  for (;;) {
+    const std::size_t comma = origin.find(',', start);
+    SEMMAP_ASSIGN_OR_RETURN(const double v, parseNumber(origin.substr(start, comma - start), "--origin"));
+    values.push_back(v);
+    if (comma == std::string::npos) break;
+    start = comma + 1;
+  }
+  if (values.size() != 2 && values.size() != 3) {
+    return Status::InvalidArgument("--origin: expected LAT,LON or LAT,LON,ALT (degrees, metres), got " +
+                                   std::to_string(values.size()) + " numbers");
+  }
+  v1::Georeference g;
+  g.set_latitude_deg(values[0]);
+  g.set_longitude_deg(values[1]);
+  g.set_altitude_m(values.size() == 3 ? values[2] : 0.0);
+  if (args.has("--heading")) {
+    SEMMAP_ASSIGN_OR_RETURN(const double heading, parseNumber(args.get("--heading"), "--heading"));
+    g.set_x_axis_heading_deg(heading);
+  }
+  return g;
+}
+
+std::string georeferenceText(const v1::MapInfo& m) {
+  if (!m.has_georeference()) return "-";
+  const v1::Georeference& g = m.georeference();
+  char text[96];
+  std::snprintf(text, sizeof text, "%.7f,%.7f,%.2f@%.1f", g.latitude_deg(), g.longitude_deg(), g.altitude_m(),
+                g.x_axis_heading_deg());
+  return text;
+}
+
+int runGeoreference(int argc, char** argv) {
+  auto args = parseArgs(argc, argv, 2, with({"--origin", "--heading"}), {"--clear"});
+  if (!args.ok()) return fail(args.status());
+  if (args->positional.size() != 1) return fail(Status::InvalidArgument("georeference needs one map name"));
+  const bool clear = args->flags.count("--clear") > 0;
+  if (clear == args->has("--origin") || (clear && args->has("--heading"))) {
+    return fail(Status::InvalidArgument("georeference: give --origin LAT,LON[,ALT] [--heading DEG], or --clear"));
+  }
+  std::optional<v1::Georeference> georeference;
+  if (!clear) {
+    auto g = georeferenceFromArgs(*args);
+    if (!g.ok()) return fail(g.status());
+    georeference = *g;
+  }
+  auto connected = connect(*args);
+  if (!connected.ok()) return fail(connected.status());
+  auto info = connected->setGeoreference(args->positional[0], georeference);
+  if (!info.ok()) return fail(info.status());
+  std::printf("map '%s' georeference %s\n", info->name().c_str(),
+              clear ? "removed: a local map" : georeferenceText(*info).c_str());
   return 0;
 }
 
 int runMaps(int argc, char** argv) {
-  auto args = parseArgs(argc, argv, 2, with({}), {"--json"});
+  const std::string command = argv[1];
+  const std::set<std::string> valued = command == "create-map" ? with({"--origin", "--heading"}) : with({});
+  auto args = parseArgs(argc, argv, 2, valued, {"--json"});
   if (!args.ok()) return fail(args.status());
   auto connected = connect(*args);
   if (!connected.ok()) return fail(connected.status());
   const client::Client& client = *connected;
-  const std::string command = argv[1];
   if (command == "create-map" || command == "delete-map") {
     if (args->positional.size() != 1) return fail(Status::InvalidArgument(command + " needs one map name"));
     if (command == "create-map") {
-      auto info = client.createMap(args->positional[0]);
+      std::optional<v1::Georeference> georeference;
+      if (args->has("--origin") || args->has("--heading")) {
+        auto g = georeferenceFromArgs(*args);
+        if (!g.ok()) return fail(g.status());
+        georeference = *g;
+      }
+      auto info = client.createMap(args->positional[0], georeference);
       if (!info.ok()) return fail(info.status());
     } else if (Status s = client.deleteMap(args->positional[0]); !s.ok()) {
       return fail(s);
@@ -690,12 +766,14 @@ int runMaps(int argc, char** argv) {
   }
   // CLOUDS: "loading" while semmapd still reads a reloaded map's point
   // clouds into memory, else "ready".
-  std::printf("%-20s %8s %8s %8s %8s %6s %8s\n", "MAP", "OBJECTS", "FRAMES", "REJECTED", "VERSION", "QUEUE", "CLOUDS");
+  // GEOREFERENCE: LAT,LON,ALT@HEADING of a georeferenced map, "-" for a local one.
+  std::printf("%-20s %8s %8s %8s %8s %6s %8s  %s\n", "MAP", "OBJECTS", "FRAMES", "REJECTED", "VERSION", "QUEUE",
+              "CLOUDS", "GEOREFERENCE");
   for (const v1::MapInfo& m : maps->maps()) {
-    std::printf("%-20s %8llu %8llu %8llu %8llu %6u %8s\n", m.name().c_str(),
+    std::printf("%-20s %8llu %8llu %8llu %8llu %6u %8s  %s\n", m.name().c_str(),
                 static_cast<unsigned long long>(m.object_count()), static_cast<unsigned long long>(m.frames_applied()),
                 static_cast<unsigned long long>(m.frames_rejected()), static_cast<unsigned long long>(m.map_version()),
-                m.queue_depth(), m.loading_point_clouds() ? "loading" : "ready");
+                m.queue_depth(), m.loading_point_clouds() ? "loading" : "ready", georeferenceText(m).c_str());
   }
   return 0;
 }
@@ -703,9 +781,9 @@ int runMaps(int argc, char** argv) {
 }  // namespace
 
 bool isRemoteCommand(const std::string& command) {
-  static const std::set<std::string> kCommands = {"replay",     "objects", "get",    "nearest", "near",
-                                                  "on",         "watch",   "export", "maps",    "create-map",
-                                                  "delete-map", "changes", "robots", "subscriptions", "unsubscribe"};
+  static const std::set<std::string> kCommands = {
+      "replay",     "objects",    "get",     "nearest", "near",          "on",          "watch",       "export", "maps",
+      "create-map", "delete-map", "changes", "robots",  "subscriptions", "unsubscribe", "georeference"};
   return kCommands.count(command) > 0;
 }
 
@@ -722,6 +800,7 @@ int runRemoteCommand(int argc, char** argv) {
   if (command == "changes") return runChanges(argc, argv);
   if (command == "robots") return runRobots(argc, argv);
   if (command == "subscriptions" || command == "unsubscribe") return runSubscriptions(argc, argv);
+  if (command == "georeference") return runGeoreference(argc, argv);
   return runMaps(argc, argv);
 }
 

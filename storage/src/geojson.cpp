@@ -2,23 +2,34 @@
 
 #include <filesystem>
 #include <fstream>
+#include <optional>
 
 namespace semmap::storage {
 namespace {
 
 nlohmann::json point(const Point2& p) { return {p.x, p.y}; }
 
-}  // namespace
+nlohmann::json georeferenceToJson(const Georeference& g) {
+  return {{"latitude_deg", g.latitude_deg},
+          {"longitude_deg", g.longitude_deg},
+          {"altitude_m", g.altitude_m},
+          {"x_axis_heading_deg", g.x_axis_heading_deg}};
+}
 
-nlohmann::json mapToGeoJson(const ObjectMap& map, bool include_tentative) {
-  nlohmann::json features = nlohmann::json::array();
+// The features; `place` gives a footprint vertex's coordinates.
+template <typename Place>
+StatusOr<nlohmann::json> features(const ObjectMap& map, bool include_tentative, Place&& place) {
+  nlohmann::json out = nlohmann::json::array();
   for (const auto& [id, o] : map.objects()) {
     if (!include_tentative && !o.belief.confirmed()) continue;
     nlohmann::json ring = nlohmann::json::array();
-    for (const Point2& p : o.shapes.footprint) ring.push_back(point(p));
-    if (!o.shapes.footprint.empty()) ring.push_back(point(o.shapes.footprint.front()));  // GeoJSON rings are closed
+    for (const Point2& p : o.shapes.footprint) {
+      SEMMAP_ASSIGN_OR_RETURN(nlohmann::json placed, place(p));
+      ring.push_back(std::move(placed));
+    }
+    if (!ring.empty()) ring.push_back(ring.front());  // GeoJSON rings are closed
     const auto& s = o.shapes;
-    features.push_back({
+    out.push_back({
         {"type", "Feature"},
         {"id", id.value},  // RFC 7946's feature identifier: GIS tools key features by it
         {"geometry", {{"type", "Polygon"}, {"coordinates", nlohmann::json::array({ring})}}},
@@ -42,13 +53,34 @@ nlohmann::json mapToGeoJson(const ObjectMap& map, bool include_tentative) {
           {"point_count", s.point_count}}},
     });
   }
+  return out;
+}
+
+}  // namespace
+
+nlohmann::json mapToGeoJson(const ObjectMap& map, bool include_tentative) {
+  StatusOr<nlohmann::json> f =
+      features(map, include_tentative, [](const Point2& p) -> StatusOr<nlohmann::json> { return point(p); });
   // RFC 7946 coordinates are WGS84 longitude / latitude; these are not, and
   // the file says so for whoever opens it in a GIS tool.
   return {{"type", "FeatureCollection"},
           {"frame", "map"},
           {"units", "m"},
           {"coordinates_note", kLocalFrameNote},
-          {"features", features}};
+          {"features", std::move(*f)}};
+}
+
+StatusOr<nlohmann::json> mapToWgs84GeoJson(const ObjectMap& map, const GeoTransform& wgs84, bool include_tentative) {
+  SEMMAP_ASSIGN_OR_RETURN(nlohmann::json f,
+                          features(map, include_tentative, [&](const Point2& p) -> StatusOr<nlohmann::json> {
+                            SEMMAP_ASSIGN_OR_RETURN(const auto lon_lat_h, wgs84.toWgs84(p.x, p.y));
+                            return nlohmann::json::array({lon_lat_h[0], lon_lat_h[1]});
+                          }));
+  return nlohmann::json{{"type", "FeatureCollection"},
+                        {"frame", kWgs84Frame},
+                        {"georeference", georeferenceToJson(wgs84.georeference())},
+                        {"coordinates_note", kWgs84Note},
+                        {"features", std::move(f)}};
 }
 
 Status writeJsonFile(const std::string& path, const nlohmann::json& json) {
@@ -72,6 +104,16 @@ StatusOr<std::vector<MapFeature>> readMapGeoJson(const std::string& path) {
   std::vector<MapFeature> out;
   try {
     const auto j = nlohmann::json::parse(in);
+    // A WGS84 export goes back to the map frame through its georeference.
+    std::optional<GeoTransform> to_map;
+    if (j.value("frame", std::string("map")) == kWgs84Frame) {
+      const auto& g = j.at("georeference");
+      StatusOr<GeoTransform> t =
+          GeoTransform::create({g.at("latitude_deg").get<double>(), g.at("longitude_deg").get<double>(),
+                                g.at("altitude_m").get<double>(), g.at("x_axis_heading_deg").get<double>()});
+      if (!t.ok()) return t.status().withContext(path);
+      to_map.emplace(std::move(*t));
+    }
     for (const auto& f : j.at("features")) {
       MapFeature m;
       const auto& props = f.at("properties");
@@ -80,7 +122,15 @@ StatusOr<std::vector<MapFeature>> readMapGeoJson(const std::string& path) {
       m.likelihood = props.value("likelihood", 0.0);
       m.confirmed = props.value("confirmed", true);
       const auto& ring = f.at("geometry").at("coordinates").at(0);
-      for (const auto& p : ring) m.footprint.push_back({p.at(0).get<double>(), p.at(1).get<double>()});
+      for (const auto& p : ring) {
+        Point2 q{p.at(0).get<double>(), p.at(1).get<double>()};
+        if (to_map) {
+          // 2D positions: on the map's z = 0 plane, at the origin's altitude.
+          SEMMAP_ASSIGN_OR_RETURN(const auto xyz, to_map->toMap(q.x, q.y, to_map->georeference().altitude_m));
+          q = {xyz[0], xyz[1]};
+        }
+        m.footprint.push_back(q);
+      }
       if (m.footprint.size() > 1 && m.footprint.front() == m.footprint.back()) m.footprint.pop_back();
       // The OBB is recomputed from the footprint, so a file from another
       // mapper without an "obb" property is scored the same way.

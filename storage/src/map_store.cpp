@@ -152,6 +152,13 @@ CREATE TABLE transitions (
 CREATE INDEX transitions_by_map_version ON transitions(map, map_version);
 CREATE INDEX transitions_by_subscription ON transitions(map, subscription);
 )sql",
+    // Where the map lies on the Earth (georeference.h); NULL: a local map.
+    R"sql(
+ALTER TABLE maps ADD COLUMN geo_latitude_deg REAL;
+ALTER TABLE maps ADD COLUMN geo_longitude_deg REAL;
+ALTER TABLE maps ADD COLUMN geo_altitude_m REAL;
+ALTER TABLE maps ADD COLUMN geo_x_axis_heading_deg REAL;
+)sql",
 };
 constexpr int kMigrationCount = static_cast<int>(std::size(kMigrations));
 constexpr int kConfirmsSchema = 5;  // the migration that adds changes.confirms
@@ -221,6 +228,7 @@ struct MapStore::State {
       SEMMAP_REQUIRES(mutex);
   Status writeRobots(const std::string& map, const std::map<std::string, RobotCounters>& robots) SEMMAP_REQUIRES(mutex);
   Status writeWalls(const std::string& map, const std::vector<RememberedWall>& walls) SEMMAP_REQUIRES(mutex);
+  Status writeGeoreference(const std::string& map, const std::optional<Georeference>& g) SEMMAP_REQUIRES(mutex);
   Status writeCounters(const std::string& map, const MapCounters& k) SEMMAP_REQUIRES(mutex);
   // Every kTrimEveryCommits commits that logged changes.
   Status trimChangeLog(const std::string& map) SEMMAP_REQUIRES(mutex);
@@ -469,8 +477,9 @@ StatusOr<std::vector<StoredChange>> readChanges(Statement& s) {
 Status readMapRow(Database& db, const std::string& name, const std::string& path, StoredMap& map) {
   SEMMAP_ASSIGN_OR_RETURN(Statement s,
                           db.prepare("SELECT parameters, created_unix_s, map_version, frames_applied, frames_rejected, "
-                                     "next_object_id, last_frame_timestamp_s, last_update_unix_s, walls FROM maps "
-                                     "WHERE name = ?1"));
+                                     "next_object_id, last_frame_timestamp_s, last_update_unix_s, walls, "
+                                     "geo_latitude_deg, geo_longitude_deg, geo_altitude_m, geo_x_axis_heading_deg "
+                                     "FROM maps WHERE name = ?1"));
   s.bind(1, name);
   SEMMAP_ASSIGN_OR_RETURN(const bool found, s.step());
   if (!found) return Status::NotFound("map '" + name + "' is not in " + path);
@@ -491,6 +500,11 @@ Status readMapRow(Database& db, const std::string& name, const std::string& path
     StatusOr<std::vector<RememberedWall>> walls = codec::decodeWalls(s.columnBlob(8));
     if (!walls.ok()) return walls.status().withContext("map '" + name + "' in " + path);
     map.walls = std::move(*walls);
+  }
+  if (!s.columnIsNull(9)) {
+    const Georeference g{s.columnDouble(9), s.columnDouble(10), s.columnDouble(11), s.columnDouble(12)};
+    if (!g.validate().ok()) return Status::DataLoss("map '" + name + "' in " + path + ": " + g.validate().message());
+    map.georeference = g;
   }
   return Status::Ok();
 }
@@ -753,14 +767,38 @@ StatusOr<std::optional<MapStore::VersionedCloud>> MapStore::loadCloudOf(const st
   return std::optional<VersionedCloud>(VersionedCloud{static_cast<std::uint64_t>(read.columnInt(2)), std::move(cloud.second)});
 }
 
-Status MapStore::createMap(const std::string& name, const std::string& parameters, double created_unix_s) {
+Status MapStore::createMap(const std::string& name, const std::string& parameters, double created_unix_s,
+                           const std::optional<Georeference>& georeference) {
   MutexLock lock(state_->mutex);
+  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
   SEMMAP_ASSIGN_OR_RETURN(
       Statement insert,
       state_->db.prepare("INSERT INTO maps (name, parameters, created_unix_s, map_version, frames_applied, "
                          "frames_rejected, next_object_id, last_frame_timestamp_s, last_update_unix_s) VALUES (?1, "
                          "?2, ?3, 0, 0, 0, 1, 0, 0)"));
-  return insert.bind(1, name).bind(2, parameters).bind(3, created_unix_s).run();
+  SEMMAP_RETURN_IF_ERROR(insert.bind(1, name).bind(2, parameters).bind(3, created_unix_s).run());
+  SEMMAP_RETURN_IF_ERROR(state_->writeGeoreference(name, georeference));
+  return t.commit();
+}
+
+Status MapStore::setGeoreference(const std::string& name, const std::optional<Georeference>& georeference) {
+  MutexLock lock(state_->mutex);
+  return state_->writeGeoreference(name, georeference);
+}
+
+Status MapStore::State::writeGeoreference(const std::string& map, const std::optional<Georeference>& g) {
+  if (g) SEMMAP_RETURN_IF_ERROR(g->validate());
+  SEMMAP_ASSIGN_OR_RETURN(Statement s, db.prepare("UPDATE maps SET geo_latitude_deg = ?2, geo_longitude_deg = ?3, "
+                                                  "geo_altitude_m = ?4, geo_x_axis_heading_deg = ?5 WHERE name = ?1"));
+  s.bind(1, map);
+  if (g) {
+    s.bind(2, g->latitude_deg).bind(3, g->longitude_deg).bind(4, g->altitude_m).bind(5, g->x_axis_heading_deg);
+  } else {
+    s.bindNull(2).bindNull(3).bindNull(4).bindNull(5);
+  }
+  SEMMAP_RETURN_IF_ERROR(s.run());
+  if (db.changes() == 0) return Status::NotFound("map '" + map + "' is not in " + path);
+  return Status::Ok();
 }
 
 Status MapStore::deleteMap(const std::string& name) {

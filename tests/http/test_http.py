@@ -53,7 +53,7 @@ def test_unknown_paths_and_wrong_methods_are_json_errors(http: Http) -> None:
     assert r.headers["allow"] == "GET, POST"
     assert error_of(http.request("DELETE", "/healthz"), 405, "INVALID_ARGUMENT")
     # Every endpoint's methods come from the route table.
-    for path, allow in (("/v1/maps/sample", "GET, DELETE"), ("/v1/maps/sample/objects", "GET, POST"),
+    for path, allow in (("/v1/maps/sample", "GET, PATCH, DELETE"), ("/v1/maps/sample/objects", "GET, POST"),
                         ("/v1/maps/sample/nearest", "GET, POST"), ("/v1/maps/sample/export", "GET"),
                         ("/v1/maps/sample/objects/1", "GET"), ("/v1/maps/sample/events", "GET"),
                         ("/metrics", "GET")):
@@ -137,6 +137,35 @@ def test_export_is_the_maps_geojson(http: Http, sample_map: str, stubs) -> None:
     objects = stubs[0].ListObjects(query_pb2.ListObjectsRequest(map=sample_map))
     assert sorted(f["properties"]["id"] for f in geojson["features"]) == sorted(o.id for o in objects.objects)
     error_of(http.get("/v1/maps/nope/export"), 404, "NOT_FOUND")
+
+
+def test_a_map_is_georeferenced_by_post_and_patch_and_exports_wgs84(http: Http, sample_map: str) -> None:
+    origin = {"latitude_deg": 48.137154, "longitude_deg": 11.576124, "altitude_m": 519.25, "x_axis_heading_deg": 30.5}
+    r = http.request("POST", "/v1/maps", body={"name": "http-geo", "georeference": origin})
+    assert r.status == 201, r.body
+    assert r.json()["georeference"] == origin
+    assert http.get_json("/v1/maps/http-geo")["georeference"] == origin
+    assert "x_axis_heading_deg must be in [0, 360)" in error_of(
+        http.request("PATCH", "/v1/maps/http-geo", body={"georeference": dict(origin, x_axis_heading_deg=400)}),
+        400, "INVALID_ARGUMENT")
+    assert "nothing to update" in error_of(http.request("PATCH", "/v1/maps/http-geo", body={}), 400,
+                                           "INVALID_ARGUMENT")
+    assert "the path 'http-geo'" in error_of(
+        http.request("PATCH", "/v1/maps/http-geo", body={"name": "other", "clear_georeference": True}), 400,
+        "INVALID_ARGUMENT")
+    # The sample map placed on the Earth: its export is WGS84, or metres on request.
+    local = http.get(f"/v1/maps/{sample_map}/export").json()
+    r = http.request("PATCH", f"/v1/maps/{sample_map}", body={"georeference": origin})
+    assert r.status == 200 and r.json()["georeference"] == origin
+    wgs84 = http.get(f"/v1/maps/{sample_map}/export").json()
+    assert wgs84["frame"] == "WGS84" and wgs84["georeference"] == origin
+    lon, lat = wgs84["features"][0]["geometry"]["coordinates"][0][0]
+    assert abs(lon - 11.576124) < 1e-3 and abs(lat - 48.137154) < 1e-3, "a few metres from the origin"
+    assert http.get(f"/v1/maps/{sample_map}/export?local_frame=true").json() == local
+    r = http.request("PATCH", f"/v1/maps/{sample_map}", body={"clear_georeference": True})
+    assert r.status == 200 and "georeference" not in r.json()
+    assert http.get(f"/v1/maps/{sample_map}/export").json() == local
+    assert http.request("DELETE", "/v1/maps/http-geo").status == 200
 
 
 # --- Queries: the same answers as gRPC ---

@@ -41,7 +41,7 @@ pid=$semmapd_pid server=$semmapd_grpc
 trap 'kill $pid 2>/dev/null || true' EXIT
 c() { "$ctl" --server "$server" "$@"; }
 c maps > "$out/maps.txt" && grep -q "^default" "$out/maps.txt"
-grep -q "CLOUDS" "$out/maps.txt" && grep -q "^default .* ready$" "$out/maps.txt"
+grep -q "CLOUDS" "$out/maps.txt" && grep -q "^default .* ready  -$" "$out/maps.txt"  # a local map: no georeference
 
 # A watcher started before the replay sees the first objects being created,
 # and a standing query the two mugs the sample puts on the table.
@@ -156,6 +156,29 @@ c export --out "$out/map.geojson" > "$out/export.txt" && grep -q "exported map a
 "$ctl" eval --gt "$data/ground_truth.json" --map "$out/map.geojson" --json > "$out/eval.json"
 /usr/bin/python3 -c "import json; e = json.load(open('$out/eval.json')); assert e['tp'] >= 6, e"
 
+# Placed on the Earth, the map exports WGS84 (and metres on request); eval
+# scores either the same.
+c georeference default --origin 48.137154,11.576124,519.25 --heading 30.5 > "$out/geo.txt"
+grep -q "map 'default' georeference 48.1371540,11.5761240,519.25@30.5" "$out/geo.txt"
+c maps > "$out/maps-geo.txt" && grep -Eq "^default .* 48\.1371540,11\.5761240,519\.25@30\.5$" "$out/maps-geo.txt"
+c export --out "$out/map-wgs84.geojson" | grep -q "(WGS84 longitude/latitude)"
+c export --out "$out/map-local.geojson" --local-frame | grep -q "(map-frame metres)"
+cmp "$out/map.geojson" "$out/map-local.geojson"
+"$ctl" eval --gt "$data/ground_truth.json" --map "$out/map-wgs84.geojson" --json > "$out/eval-wgs84.json"
+/usr/bin/python3 - "$out" <<'PY'
+import json, sys
+out = sys.argv[1]
+local, wgs84 = (json.load(open(f"{out}/{n}")) for n in ("eval.json", "eval-wgs84.json"))
+assert (local["tp"], local["fp"]) == (wgs84["tp"], wgs84["fp"]), (local, wgs84)
+assert abs(local["polygon"]["iou"]["mean"] - wgs84["polygon"]["iou"]["mean"]) < 1e-6
+assert json.load(open(f"{out}/map-wgs84.geojson"))["frame"] == "WGS84"
+PY
+expect_fail 2 "--origin: expected LAT,LON or LAT,LON,ALT" c georeference default --origin 48.1
+expect_fail 2 "georeference.latitude_deg must be in .-90, 90. (got 95)" c georeference default --origin 95,11
+expect_fail 2 "give --origin LAT,LON.,ALT. .--heading DEG., or --clear" c georeference default
+c georeference default --clear | grep -q "removed: a local map"
+c export --out "$out/map-again.geojson" && cmp "$out/map.geojson" "$out/map-again.geojson"
+
 # An online backup of the database serves the same map.
 c export --format sqlite --out "$out/backup.db" > "$out/backup.txt" && grep -q "backed up" "$out/backup.txt"
 start_semmapd "$out/semmapd-backup.log" --grpc 127.0.0.1:0 --http off --db "$out/backup.db"
@@ -165,7 +188,8 @@ kill -TERM $backup_pid && wait $backup_pid
 cmp "$out/objects-1.json" "$out/objects-backup.json"
 
 # Maps can be created and deleted.
-c create-map lab > "$out/create.txt" && grep -q "created lab" "$out/create.txt"
+c create-map lab --origin -33.8568,151.2153 --heading 251 > "$out/create.txt" && grep -q "created lab" "$out/create.txt"
+c maps | grep -Eq "^lab .* -33\.8568000,151\.2153000,0\.00@251\.0$"
 expect_fail 1 "already exists" c create-map lab
 c delete-map lab > "$out/delete.txt" && grep -q "deleted lab" "$out/delete.txt"
 

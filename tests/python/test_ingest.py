@@ -87,7 +87,7 @@ def test_every_depth_encoding_observes_the_synthetic_box(client, encodings):
     assert [c.id for c in results[0].changes.created] == [1]
     assert all(c.id == 1 for i in range(1, len(encodings)) for c in results[i].changes.updated)
 
-    (box,) = client.objects(map=map_name)
+    (box,) = client.objects(map=map_name, include_tentative=True)  # two frames do not confirm it
     assert box.label == "Box" and box.total_observations == len(encodings)
     assert box.robots == ("sim",)
     assert math.dist(box.obb.center, BOX.center[:2]) < SHAPE_TOLERANCE_M

@@ -333,9 +333,11 @@ std::unique_ptr<IngestStream> Client::ingest() const {
   return std::unique_ptr<IngestStream>(new IngestStream(std::move(state)));
 }
 
-StatusOr<v1::MapInfo> Client::createMap(const std::string& name) const {
+StatusOr<v1::MapInfo> Client::createMap(const std::string& name,
+                                        const std::optional<v1::Georeference>& georeference) const {
   v1::CreateMapRequest request;
   request.set_name(name);
+  if (georeference) *request.mutable_georeference() = *georeference;
   grpc::ClientContext context;
   prepare(context);
   v1::MapInfo response;
@@ -403,9 +405,27 @@ Status Client::deleteMap(const std::string& name) const {
   return fromGrpc(maps_->DeleteMap(&context, request, &response), options_.server);
 }
 
-StatusOr<v1::ExportMapResponse> Client::exportMap(const std::string& name) const {
+StatusOr<v1::MapInfo> Client::setGeoreference(const std::string& name,
+                                              const std::optional<v1::Georeference>& georeference) const {
+  v1::UpdateMapRequest request;
+  request.set_name(name);
+  if (georeference) {
+    *request.mutable_georeference() = *georeference;
+  } else {
+    request.set_clear_georeference(true);
+  }
+  grpc::ClientContext context;
+  prepare(context);
+  v1::MapInfo response;
+  Status s = fromGrpc(maps_->UpdateMap(&context, request, &response), options_.server);
+  if (!s.ok()) return s;
+  return response;
+}
+
+StatusOr<v1::ExportMapResponse> Client::exportMap(const std::string& name, bool local_frame) const {
   v1::ExportMapRequest request;
   request.set_name(name);
+  request.set_local_frame(local_frame);
   grpc::ClientContext context;
   prepare(context);
   v1::ExportMapResponse response;

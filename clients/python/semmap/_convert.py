@@ -24,6 +24,7 @@ from .types import (
     FrozenMapping,
     FrameResult,
     Likelihood,
+    Georeference,
     MapInfo,
     Object,
     ObjectChange,
@@ -382,4 +383,16 @@ def map_info_from_proto(m: maps_pb2.MapInfo) -> MapInfo:
             for r in m.robots
         ),
         loading_point_clouds=m.loading_point_clouds,
+        georeference=georeference_from_proto(m.georeference) if m.HasField("georeference") else None,
     )
+
+
+def georeference_from_proto(g: maps_pb2.Georeference) -> Georeference:
+    return Georeference(g.latitude_deg, g.longitude_deg, g.altitude_m, g.x_axis_heading_deg)
+
+
+def georeference_to_proto(g: Georeference) -> maps_pb2.Georeference:
+    if not isinstance(g, Georeference):
+        raise TypeError(f"georeference must be a semmap.Georeference, not {type(g).__name__}")
+    return maps_pb2.Georeference(latitude_deg=g.latitude_deg, longitude_deg=g.longitude_deg,
+                                 altitude_m=g.altitude_m, x_axis_heading_deg=g.x_axis_heading_deg)

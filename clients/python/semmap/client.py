@@ -34,6 +34,7 @@ from .types import (
     Filter,
     Frame,
     FrameResult,
+    Georeference,
     MapInfo,
     Neighbour,
     Object,
@@ -688,11 +689,26 @@ class Client:
         return self._call(self._maps.GetMap, maps_pb2.GetMapRequest(name=self._map(name)), _convert.map_info_from_proto)
 
     @_argument_errors
-    def create_map(self, name: str) -> MapInfo:
+    def create_map(self, name: str, georeference: Optional[Georeference] = None) -> MapInfo:
         """Creates an empty map (1-64 characters of ``[A-Za-z0-9_.-]``);
         :class:`AlreadyExists` if there is one of that name. (Ingesting into a
-        map that does not exist creates it too.)"""
-        return self._call(self._maps.CreateMap, maps_pb2.CreateMapRequest(name=name), _convert.map_info_from_proto)
+        map that does not exist creates it too.) With a
+        :class:`Georeference`, its exports are WGS84."""
+        request = maps_pb2.CreateMapRequest(name=name)
+        if georeference is not None:
+            request.georeference.CopyFrom(_convert.georeference_to_proto(georeference))
+        return self._call(self._maps.CreateMap, request, _convert.map_info_from_proto)
+
+    @_argument_errors
+    def set_georeference(self, georeference: Optional[Georeference], name: Optional[str] = None) -> MapInfo:
+        """Places the map on the Earth (``None``: makes it a local map again);
+        :class:`InvalidArgument` for a position out of range."""
+        request = maps_pb2.UpdateMapRequest(name=self._map(name))
+        if georeference is None:
+            request.clear_georeference = True
+        else:
+            request.georeference.CopyFrom(_convert.georeference_to_proto(georeference))
+        return self._call(self._maps.UpdateMap, request, _convert.map_info_from_proto)
 
     @_argument_errors
     def delete_map(self, name: str) -> None:
@@ -700,12 +716,14 @@ class Client:
         return self._call(self._maps.DeleteMap, maps_pb2.DeleteMapRequest(name=name), _nothing)
 
     @_argument_errors
-    def export_geojson(self, name: Optional[str] = None) -> Dict[str, Any]:
+    def export_geojson(self, name: Optional[str] = None, local_frame: bool = False) -> Dict[str, Any]:
         """The map as a GeoJSON FeatureCollection (parsed), one Feature per
-        object: the format of ``semmapctl replay --save``, readable by
-        ``semmapctl eval`` once written with ``json.dump``."""
-        return self._call(self._maps.ExportMap, maps_pb2.ExportMapRequest(name=self._map(name)),
-                          lambda reply: json.loads(reply.geojson))
+        object, readable by ``semmapctl eval`` once written with
+        ``json.dump``: WGS84 longitude / latitude for a georeferenced map
+        (RFC 7946, ``"frame": "WGS84"``), map-frame metres for a local one or
+        with ``local_frame`` (the format of ``semmapctl replay --save``)."""
+        request = maps_pb2.ExportMapRequest(name=self._map(name), local_frame=local_frame)
+        return self._call(self._maps.ExportMap, request, lambda reply: json.loads(reply.geojson))
 
     def backup(self, path: Union[str, "os.PathLike[str]"]) -> int:
         """Writes a consistent copy of the server's whole database (every map)

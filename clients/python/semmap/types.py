@@ -567,6 +567,18 @@ class RobotStats:
 
 
 @dataclass(frozen=True)
+class Georeference:
+    """Where a map lies on the Earth: its frame is the local east-north-up
+    plane at the origin, turned so that +x points to the heading. With one,
+    :meth:`Client.export_geojson` gives RFC 7946 WGS84 longitude / latitude."""
+
+    latitude_deg: float  # WGS84, [-90, 90]
+    longitude_deg: float  # WGS84, [-180, 180]
+    altitude_m: float = 0.0  # of the map's z = 0 above the WGS84 ellipsoid
+    x_axis_heading_deg: float = 0.0  # compass heading of +x, clockwise from north; [0, 360)
+
+
+@dataclass(frozen=True)
 class MapInfo:
     """A map's counters."""
 
@@ -582,6 +594,7 @@ class MapInfo:
     # Reloaded at start and still reading its point clouds into memory
     # (queries and frames are served meanwhile).
     loading_point_clouds: bool = False
+    georeference: Optional[Georeference] = None  # None: a local map
 
 
 # --- Ingest input --------------------------------------------------------------

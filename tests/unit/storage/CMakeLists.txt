@@ -7,3 +7,7 @@ add_executable(semmap_test_png_depth test_png_depth.cpp)
 target_link_libraries(semmap_test_png_depth PRIVATE semmap::storage PNG::PNG GTest::gtest_main GTest::gmock
                                                     semmap_warnings)
 gtest_discover_tests(semmap_test_png_depth DISCOVERY_TIMEOUT 60)
+
+add_executable(semmap_test_georeference test_georeference.cpp)
+target_link_libraries(semmap_test_georeference PRIVATE semmap::storage GTest::gtest_main GTest::gmock semmap_warnings)
+gtest_discover_tests(semmap_test_georeference DISCOVERY_TIMEOUT 60)

@@ -241,6 +241,34 @@ TEST(MapStore, AMapsRememberedWallsSurviveAReopenExactly) {
   EXPECT_THAT(damaged.status().message(), HasSubstr("damaged walls blob"));
 }
 
+TEST(MapStore, AMapsGeoreferenceIsStoredChangedAndRemoved) {
+  const std::string path = tempPath("geo.db");
+  const Georeference munich{48.137154, 11.576124, 519.25, 30.5};
+  {
+    auto store = MapStore::open(path);
+    ASSERT_TRUE(store.ok()) << store.status();
+    ASSERT_TRUE((*store)->createMap("kitchen", "", 1.7e9, munich).ok());
+    ASSERT_TRUE((*store)->createMap("local", "", 1.7e9).ok());
+    const Georeference out_of_range{91.0, 0.0, 0.0, 0.0};
+    const Status refused = (*store)->createMap("bad", "", 1.7e9, out_of_range);
+    EXPECT_EQ(refused.code(), StatusCode::kInvalidArgument);
+    EXPECT_THAT(refused.message(), HasSubstr("georeference.latitude_deg must be in [-90, 90] (got 91)"));
+    EXPECT_EQ((*store)->loadMap("bad", 0).status().code(), StatusCode::kNotFound) << "a refused map is not stored";
+  }
+  auto store = MapStore::open(path);
+  ASSERT_TRUE(store.ok()) << store.status();
+  EXPECT_EQ((*store)->loadMap("kitchen", 0)->georeference, munich);
+  EXPECT_FALSE((*store)->loadMap("local", 0)->georeference.has_value());
+  const Georeference moved{-33.8568, 151.2153, 3.0, 359.5};
+  ASSERT_TRUE((*store)->setGeoreference("local", moved).ok());
+  ASSERT_TRUE((*store)->setGeoreference("kitchen", std::nullopt).ok());
+  EXPECT_EQ((*store)->loadMap("local", 0)->georeference, moved);
+  EXPECT_FALSE((*store)->loadMap("kitchen", 0)->georeference.has_value());
+  EXPECT_EQ((*store)->setGeoreference("nowhere", moved).code(), StatusCode::kNotFound);
+  EXPECT_EQ((*store)->setGeoreference("local", Georeference{0, 0, 0, 360}).code(), StatusCode::kInvalidArgument);
+  EXPECT_EQ((*store)->loadMap("local", 0)->georeference, moved) << "a refused one leaves the stored one";
+}
+
 // A file written by the first release (schema 1: fixtures/README.md) is
 // upgraded in place at open: its maps, objects and change log are kept, and
 // it takes the new per-robot counters from then on.

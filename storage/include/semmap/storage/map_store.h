@@ -20,6 +20,7 @@
 #include "semmap/core/object_map.h"
 #include "semmap/core/status.h"
 #include "semmap/core/wall_memory.h"
+#include "semmap/storage/georeference.h"
 
 namespace semmap::storage {
 
@@ -27,7 +28,8 @@ namespace semmap::storage {
 // own table. 4: the objects' existence filter state. 5: which changes
 // confirmed their object. 6: the maps' remembered walls. 7: the map version
 // of each object's last change. 8: subscriptions and their transitions.
-inline constexpr int kSchemaVersion = 8;
+// 9: the maps' georeference.
+inline constexpr int kSchemaVersion = 9;
 
 struct StoreOptions {
   static constexpr std::size_t kDefaultChangeLogRetention = 100'000;  // events kept per map
@@ -115,6 +117,7 @@ struct StoredMap {
   bool clouds_deferred = false;       // read with CloudLoading::kLater: the objects' clouds are empty
   std::vector<StoredChange> changes;  // the most recent, oldest first
   std::vector<RememberedWall> walls;  // the mapper's structure memory
+  std::optional<Georeference> georeference;       // unset: a local map
   std::vector<StoredSubscription> subscriptions;  // ascending id
   // The subscriptions' transitions of the map versions `changes` holds,
   // in map-version order.
@@ -170,7 +173,11 @@ class MapStore {
   };
   StatusOr<std::optional<VersionedCloud>> loadCloudOf(const std::string& name, ObjectId id);
 
-  Status createMap(const std::string& name, const std::string& parameters, double created_unix_s);
+  Status createMap(const std::string& name, const std::string& parameters, double created_unix_s,
+                   const std::optional<Georeference>& georeference = std::nullopt);
+  // Sets (or with nullopt removes) the map's georeference; NOT_FOUND if the
+  // map is not stored, INVALID_ARGUMENT if it is out of range.
+  Status setGeoreference(const std::string& name, const std::optional<Georeference>& georeference);
   Status deleteMap(const std::string& name);
   // ALREADY_EXISTS when the map has a subscription of that name or id.
   Status addSubscription(const std::string& map, const StoredSubscription& subscription);

@@ -122,11 +122,17 @@ class Client {
   // Opens an Ingest stream (frames name their own map).
   std::unique_ptr<IngestStream> ingest() const;
 
-  StatusOr<v1::MapInfo> createMap(const std::string& name) const;
+  // With a georeference, the map's exports are WGS84 (maps.proto).
+  StatusOr<v1::MapInfo> createMap(const std::string& name,
+                                  const std::optional<v1::Georeference>& georeference = std::nullopt) const;
   StatusOr<v1::ListMapsResponse> listMaps() const;
   StatusOr<v1::MapInfo> getMap(const std::string& name) const;
+  // Sets (nullopt: removes) the map's georeference.
+  StatusOr<v1::MapInfo> setGeoreference(const std::string& name,
+                                        const std::optional<v1::Georeference>& georeference) const;
   Status deleteMap(const std::string& name) const;
-  StatusOr<v1::ExportMapResponse> exportMap(const std::string& name) const;
+  // local_frame: map-frame metres also for a georeferenced map.
+  StatusOr<v1::ExportMapResponse> exportMap(const std::string& name, bool local_frame = false) const;
   // Writes a consistent copy of the server's whole database to `path`
   // (through a temporary file, renamed when complete); returns its size.
   StatusOr<std::uint64_t> backupDatabase(const std::string& path) const;
