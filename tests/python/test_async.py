@@ -87,3 +87,80 @@ def test_an_async_client_works_again_after_semmapd_restarts(semmapd_binary, tmp_
             server.stop()
     assert all(r.ok for r in results) and len(results) == 6
     assert info.frames_applied == 6, "the map was reloaded and went on"
+
+
+def test_async_reconnecting_streams_follow_the_map_across_a_restart(semmapd_binary, tmp_path, sample):
+    """The async watch and subscribe with reconnect=True: every logged event
+    once, in order, across a restart of semmapd on the same address; idle
+    ticks (None) while nothing happens."""
+    frames = list(sample)
+    half = len(frames) // 2
+    servers = [start_semmapd(semmapd_binary, tmp_path)]
+    address = servers[0].address
+
+    async def main():
+        async with semmap.AsyncClient(address) as client:
+            await client.create_subscription("near-the-box", None, near="Box", within=0.3)
+            events, transitions, ticks = [], [], [0]
+
+            async def follow(stream, into):
+                async for event in stream:
+                    if event is None:
+                        ticks[0] += 1
+                    else:
+                        into.append(event)
+
+            watch = asyncio.ensure_future(follow(client.watch(include_tentative=True, reconnect=True,
+                                                              idle_timeout_s=0.2), events))
+            subscription = asyncio.ensure_future(follow(client.subscribe("near-the-box", reconnect=True,
+                                                                         idle_timeout_s=0.2), transitions))
+            while ticks[0] < 2:
+                await asyncio.sleep(0.05)
+            assert all([r.ok async for r in client.ingest(frames[:half], robot_id="replay")])
+            before = (await client.map_info()).map_version
+            while not (events and events[-1].map_version == before):
+                await asyncio.sleep(0.05)
+            assert servers[0].stop() == 0
+            servers.append(start_semmapd(semmapd_binary, tmp_path, grpc_address=address))
+            await client.wait_for_server(30)
+            assert all([r.ok async for r in client.ingest(frames[half:], robot_id="replay")])
+            final = (await client.map_info()).map_version
+            logged = (await client.changes(after_version=0, include_tentative=True)).events
+            stored = []
+            async for e in client.subscribe("near-the-box", after_version=0, idle_timeout_s=1.0):
+                if e is None:
+                    break
+                stored.append(e)
+            await asyncio.wait_for(_until(lambda: events and events[-1].map_version == final), 60)
+            moved = [e for e in stored if e.kind != semmap.TransitionKind.SYNCED]
+            await asyncio.wait_for(
+                _until(lambda: len([e for e in transitions if e.kind != semmap.TransitionKind.SYNCED]) == len(moved)),
+                60)
+            watch.cancel()
+            subscription.cancel()
+            return events, logged, transitions, moved
+
+    try:
+        events, logged, transitions, moved = asyncio.run(main())
+    finally:
+        for server in servers:
+            server.stop()
+    key = lambda e: (e.map_version, e.object_id, e.kind)  # noqa: E731
+    assert [key(e) for e in events] == [key(e) for e in logged], "every logged event, once, in order"
+    assert moved, "the sample gives near-the-box transitions"
+    assert [(e.kind, e.map_version, e.subject.id) for e in transitions if e.kind != semmap.TransitionKind.SYNCED] \
+        == [(e.kind, e.map_version, e.subject.id) for e in moved]
+
+
+async def _until(condition):
+    while not condition():
+        await asyncio.sleep(0.05)
+
+
+def test_async_idle_timeout_is_checked(server):
+    async def main():
+        async with semmap.AsyncClient(server.address) as client:
+            with pytest.raises(semmap.InvalidArgument, match="idle_timeout_s must be a number of seconds > 0"):
+                client.watch(idle_timeout_s=0)
+
+    asyncio.run(main())

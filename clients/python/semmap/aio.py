@@ -17,6 +17,7 @@ AsyncClient from one event loop.
 
 from __future__ import annotations
 
+import asyncio
 import os
 from typing import Any, AsyncIterator, Callable, Iterable, List, Optional, Tuple, TypeVar, Union
 
@@ -26,7 +27,10 @@ import grpc.aio
 from . import _convert
 from .client import (
     Client,
+    ResumingStream,
     _argument_errors,
+    _check_idle_timeout,
+    _Resumption,
     _version,
 )
 from .errors import Unavailable, from_grpc
@@ -101,6 +105,45 @@ class AsyncClient(Client):
         finally:
             call.cancel()
 
+    async def _resuming(self, start: Callable[[Optional[int]], Any], convert: Callable[[Any], _Reply],
+                        reconnect: bool, idle_timeout_s: Optional[float],
+                        after_version: Callable[[], Any]) -> AsyncIterator[Optional[_Reply]]:
+        """A stream that reconnects as :class:`semmap.ResumingStream` does
+        (same backoff, same resumption) and yields None after idle_timeout_s
+        without an event; the read it waits on survives the tick."""
+        resumption = _Resumption(await after_version())
+        delay = ResumingStream.RECONNECT_FIRST_S
+        while True:
+            call = start(resumption.after_version)
+            resumption.reconnected()
+            read: Optional[asyncio.Future[Any]] = None
+            try:
+                while True:
+                    if read is None:
+                        read = asyncio.ensure_future(call.read())
+                    done, _ = await asyncio.wait({read}, timeout=idle_timeout_s)
+                    if not done:
+                        yield None
+                        continue
+                    message, read = read.result(), None
+                    if message is grpc.aio.EOF:
+                        return  # the server ended it without an error
+                    event = convert(message)
+                    delay = ResumingStream.RECONNECT_FIRST_S
+                    if resumption.accept(event):
+                        yield event
+            except grpc.aio.AioRpcError as e:
+                if self._closed and e.code() == grpc.StatusCode.CANCELLED:
+                    return
+                if not (reconnect and e.code() in (grpc.StatusCode.UNAVAILABLE, grpc.StatusCode.CANCELLED)):
+                    raise from_grpc(e, self.address) from None
+            finally:
+                if read is not None and not read.done():
+                    read.cancel()
+                call.cancel()
+            await asyncio.sleep(delay)
+            delay = min(2 * delay, ResumingStream.RECONNECT_MAX_S)
+
     @_argument_errors
     def watch(  # type: ignore[override]
         self,
@@ -113,13 +156,33 @@ class AsyncClient(Client):
         seen_by: Optional[str] = None,
         include_tentative: bool = False,
         map: Optional[str] = None,  # noqa: A002
-    ) -> AsyncIterator[ChangeEvent]:
+        reconnect: bool = False,
+        idle_timeout_s: Optional[float] = None,
+    ) -> AsyncIterator[Optional[ChangeEvent]]:
         """:meth:`semmap.Client.watch` as an async iterator (``async for``);
-        leaving the loop ends the call."""
+        leaving the loop ends the call. ``reconnect`` and ``idle_timeout_s``
+        as there: it follows the map across a server restart or a dropped
+        connection, resuming after the last version it delivered, and yields
+        None after idle_timeout_s without an event."""
         self._check_open()
+        _check_idle_timeout(idle_timeout_s)
         request = self._watch_request(after_version, label, ids, min_likelihood, region, seen_by, include_tentative,
                                       map)
-        return self._stream(self._query.Watch(request, metadata=self._metadata), _convert.event_from_proto)
+        if not reconnect and idle_timeout_s is None:
+            return self._stream(self._query.Watch(request, metadata=self._metadata), _convert.event_from_proto)
+
+        async def first_version() -> Optional[int]:
+            if reconnect and after_version is None:
+                # Resumable from the first moment (as the blocking watch).
+                request.after_map_version = (await self.map_info(map)).map_version
+            return request.after_map_version if request.HasField("after_map_version") else None
+
+        def start(after: Optional[int]) -> Any:
+            if after is not None:
+                request.after_map_version = after
+            return self._query.Watch(request, metadata=self._metadata)
+
+        return self._resuming(start, _convert.event_from_proto, reconnect, idle_timeout_s, first_version)
 
     @_argument_errors
     def subscribe(  # type: ignore[override]
@@ -129,14 +192,30 @@ class AsyncClient(Client):
         after_version: Optional[int] = None,
         inside: bool = False,
         map: Optional[str] = None,  # noqa: A002
-    ) -> AsyncIterator[SubscriptionEvent]:
-        """:meth:`semmap.Client.subscribe` as an async iterator."""
+        reconnect: bool = False,
+        idle_timeout_s: Optional[float] = None,
+    ) -> AsyncIterator[Optional[SubscriptionEvent]]:
+        """:meth:`semmap.Client.subscribe` as an async iterator; ``reconnect``
+        and ``idle_timeout_s`` as for :meth:`watch`."""
         self._check_open()
+        _check_idle_timeout(idle_timeout_s)
         request = query_pb2.SubscribeRequest(map=self._map(map), name=name, inside=bool(inside))
         if after_version is not None:
             request.after_map_version = _version(after_version, "after_version")
-        return self._stream(self._query.Subscribe(request, metadata=self._metadata),
-                            _convert.subscription_event_from_proto)
+        if not reconnect and idle_timeout_s is None:
+            return self._stream(self._query.Subscribe(request, metadata=self._metadata),
+                                _convert.subscription_event_from_proto)
+
+        async def first_version() -> Optional[int]:
+            return after_version
+
+        def start(after: Optional[int]) -> Any:
+            if after is not None:
+                request.after_map_version = after
+                request.inside = False
+            return self._query.Subscribe(request, metadata=self._metadata)
+
+        return self._resuming(start, _convert.subscription_event_from_proto, reconnect, idle_timeout_s, first_version)
 
     def ingest(  # type: ignore[override]
         self,

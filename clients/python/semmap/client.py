@@ -873,6 +873,54 @@ class SubscriptionStream(_ServerStream[SubscriptionEvent], _CallbackThread):
         super().__init__(client, start, _convert.subscription_event_from_proto)
 
 
+class _Resumption:
+    """What a stream that reconnects has delivered, so that it resumes after
+    the newest map version that has come completely and skips the events of
+    a version cut by the reconnect that came already (the server sends a
+    version's events in the same order)."""
+
+    def __init__(self, after_version: Optional[int]) -> None:
+        self._complete = after_version  # every event up to this version delivered
+        self._partial: Optional[int] = None  # the newest version delivered, perhaps not all of it
+        self._partial_count = 0  # its events delivered
+        self._skip = 0  # of version _partial, still to skip on this connection
+
+    def reconnected(self) -> None:
+        """A new call from after_version: the partial version comes again."""
+        self._skip = self._partial_count
+
+    def accept(self, event: Any) -> bool:
+        """Whether to deliver the event (it is counted if so)."""
+        version = event.map_version
+        if getattr(event, "kind", None) == TransitionKind.SYNCED:
+            if self._partial is not None and version < self._partial:
+                return False  # a resumed stream's start: behind what has come already
+            self._complete, self._partial, self._partial_count = version, None, 0
+            return True
+        if version == self._partial and self._skip > 0:
+            self._skip -= 1
+            return False
+        self._skip = 0
+        if version == self._partial:
+            self._partial_count += 1
+        else:
+            if self._partial is not None:
+                self._complete = self._partial  # a newer version came: the older one is complete
+            self._partial, self._partial_count = version, 1
+        return True
+
+    @property
+    def after_version(self) -> Optional[int]:
+        if self._partial is not None:
+            return self._partial - 1
+        return self._complete
+
+
+def _check_idle_timeout(idle_timeout_s: Optional[float]) -> None:
+    if idle_timeout_s is not None and not (isinstance(idle_timeout_s, (int, float)) and idle_timeout_s > 0):
+        raise InvalidArgument(f"idle_timeout_s must be a number of seconds > 0, got {idle_timeout_s!r}")
+
+
 class ResumingStream(Iterator[Optional[_Event]], _CallbackThread):
     """A Watch or subscription stream read on a thread of its own, that
     reconnects after a server restart or a dropped connection (UNAVAILABLE,
@@ -890,16 +938,13 @@ class ResumingStream(Iterator[Optional[_Event]], _CallbackThread):
 
     def __init__(self, client: Client, start: Callable[[Optional[int]], Any], convert: Callable[[Any], _Event],
                  reconnect: bool, idle_timeout_s: Optional[float], after_version: Optional[int]) -> None:
-        if idle_timeout_s is not None and not (isinstance(idle_timeout_s, (int, float)) and idle_timeout_s > 0):
-            raise InvalidArgument(f"idle_timeout_s must be a number of seconds > 0, got {idle_timeout_s!r}")
+        _check_idle_timeout(idle_timeout_s)
         self._client = client
         self._start = start
         self._convert = convert
         self._reconnect = reconnect
         self._idle_timeout_s = idle_timeout_s
-        self._complete = after_version  # every event up to this version delivered
-        self._partial: Optional[int] = None  # the newest version delivered, perhaps not all of it
-        self._partial_count = 0  # its events delivered
+        self._resumption = _Resumption(after_version)
         self._queue: "queue.Queue[Any]" = queue.Queue()
         self._lock = threading.Lock()
         self._closed = False
@@ -915,22 +960,13 @@ class ResumingStream(Iterator[Optional[_Event]], _CallbackThread):
                 if self._closed:
                     return
                 self._call = self._start(self.after_version)
-            skip = self._partial_count  # of version _partial, delivered before the reconnect
+            self._resumption.reconnected()
             try:
                 for message in self._call:
                     event = self._convert(message)
-                    version = event.map_version  # type: ignore[attr-defined]
                     delay = self.RECONNECT_FIRST_S
-                    if getattr(event, "kind", None) == TransitionKind.SYNCED:
-                        if self._partial is not None and version < self._partial:
-                            continue  # a resumed stream's start: behind what has come already
-                    elif version == self._partial and skip > 0:
-                        skip -= 1
-                        continue
-                    else:
-                        skip = 0
-                    self._delivered(event, version)
-                    self._queue.put(event)
+                    if self._resumption.accept(event):
+                        self._queue.put(event)
                 self._queue.put(self._END)  # the server ended it without an error
                 return
             except grpc.RpcError as e:
@@ -966,23 +1002,11 @@ class ResumingStream(Iterator[Optional[_Event]], _CallbackThread):
             raise item
         return item  # type: ignore[no-any-return]
 
-    def _delivered(self, event: Any, version: int) -> None:
-        if getattr(event, "kind", None) == TransitionKind.SYNCED:  # everything up to it has come
-            self._complete, self._partial, self._partial_count = version, None, 0
-        elif version == self._partial:
-            self._partial_count += 1
-        else:
-            if self._partial is not None:
-                self._complete = self._partial  # a newer version came: the older one is complete
-            self._partial, self._partial_count = version, 1
-
     @property
     def after_version(self) -> Optional[int]:
         """Where a reconnect resumes: after the newest version that has come
         completely (before the one that may not have)."""
-        if self._partial is not None:
-            return self._partial - 1
-        return self._complete
+        return self._resumption.after_version
 
     def close(self) -> None:
         """Ends the stream (and its reconnecting); idempotent."""
