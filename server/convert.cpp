@@ -560,6 +560,12 @@ void mapInfoToProto(const std::string& name, const MapStats& s, v1::MapInfo* out
 }
 
 StatusOr<storage::Georeference> georeferenceFromProto(const v1::Georeference& g, const std::string& field) {
+  // proto3 doubles have no presence: a missing one would be 0, a place.
+  if (!g.has_latitude_deg() || !g.has_longitude_deg()) {
+    return Status::InvalidArgument(field +
+                                   " needs latitude_deg and longitude_deg (altitude_m and "
+                                   "x_axis_heading_deg default to 0)");
+  }
   const storage::Georeference out{g.latitude_deg(), g.longitude_deg(), g.altitude_m(), g.x_axis_heading_deg()};
   SEMMAP_RETURN_IF_ERROR(out.validate(field));
   return out;

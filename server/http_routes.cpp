@@ -791,7 +791,8 @@ HttpResult HttpRoutes::updateMap(const RouteMatch& m) const {
     SEMMAP_RETURN_IF_ERROR(noParams(m));
     SEMMAP_ASSIGN_OR_RETURN(v1::UpdateMapRequest update, fromJsonBody<v1::UpdateMapRequest>(m.request));
     if (!update.name().empty() && update.name() != m.map) {
-      return Status::InvalidArgument("the body names map '" + update.name() + "', the path '" + m.map + "'");
+      return Status::InvalidArgument("the body's map '" + update.name() + "' differs from the path's map '" + m.map +
+                                     "'");
     }
     update.set_name(m.map);
     return api_.updateMap(update, &response);

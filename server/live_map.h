@@ -182,7 +182,9 @@ class LiveMap {
   const std::string& name() const { return name_; }
   const MapperConfig& config() const { return config_; }
   MapStats stats() const;
-  // Stores (nullopt: removes) the map's georeference, then serves it.
+  // Stores (nullopt: removes) the map's georeference, then serves it. Call
+  // it through MapRegistry::setGeoreference (which keeps it from a map
+  // deleted meanwhile).
   Status setGeoreference(const std::optional<storage::Georeference>& georeference);
 
   // Stops taking frames. With `drain`, frames already queued or parked are

@@ -350,8 +350,8 @@ Status MapApi::updateMap(const v1::UpdateMapRequest& request, v1::MapInfo* respo
   if (request.has_georeference()) {
     SEMMAP_ASSIGN_OR_RETURN(georeference, georeferenceFromProto(request.georeference(), "georeference"));
   }
-  SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, existingMap(request.name()));
-  SEMMAP_RETURN_IF_ERROR(map->setGeoreference(georeference));
+  SEMMAP_ASSIGN_OR_RETURN(const std::string name, mapNameFromProto(request.name(), config_.default_map));
+  SEMMAP_ASSIGN_OR_RETURN(std::shared_ptr<LiveMap> map, maps_.setGeoreference(name, georeference));
   mapInfoToProto(map->name(), map->stats(), response);
   return Status::Ok();
 }

@@ -124,6 +124,18 @@ Status MapRegistry::remove(const std::string& name) {
   return Status::Ok();
 }
 
+StatusOr<std::shared_ptr<LiveMap>> MapRegistry::setGeoreference(
+    const std::string& name, const std::optional<storage::Georeference>& georeference) {
+  // Under the registry's lock, which remove() holds while it deletes the
+  // stored map: a map deleted and created anew under this name meanwhile
+  // never gets the old one's change.
+  MutexLock lock(mutex_);
+  auto it = maps_.find(name);
+  if (it == maps_.end()) return notFoundLocked(name);
+  SEMMAP_RETURN_IF_ERROR(it->second->setGeoreference(georeference));
+  return it->second;
+}
+
 std::vector<std::shared_ptr<LiveMap>> MapRegistry::list() const {
   MutexLock lock(mutex_);
   std::vector<std::shared_ptr<LiveMap>> out;

@@ -45,6 +45,9 @@ class MapRegistry {
                                             const std::optional<storage::Georeference>& georeference = std::nullopt);
   // NOT_FOUND naming the existing maps.
   StatusOr<std::shared_ptr<LiveMap>> get(const std::string& name) const;
+  // Sets (nullopt: removes) the georeference of the map now called `name`.
+  StatusOr<std::shared_ptr<LiveMap>> setGeoreference(const std::string& name,
+                                                     const std::optional<storage::Georeference>& georeference);
   // Frames may name a map that does not exist yet: it is created, unless
   // the limits say not to (then NOT_FOUND saying how to create it).
   StatusOr<std::shared_ptr<LiveMap>> getOrCreateForIngest(const std::string& name);

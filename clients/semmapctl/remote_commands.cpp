@@ -651,6 +651,9 @@ int runExport(int argc, char** argv) {
   if (!args->has("--out")) return fail(Status::InvalidArgument("export needs --out FILE"));
   const std::string format = args->get("--format", "geojson");
   if (format == "sqlite") {
+    if (args->flags.count("--local-frame")) {
+      return fail(Status::InvalidArgument("--local-frame is for --format geojson (a backup holds the maps as stored)"));
+    }
     auto connected = connect(*args);
     if (!connected.ok()) return fail(connected.status());
     auto bytes = connected->backupDatabase(args->get("--out"));

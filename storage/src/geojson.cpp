@@ -1,5 +1,7 @@
 #include "semmap/storage/geojson.h"
 
+#include <algorithm>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <optional>
@@ -76,6 +78,21 @@ StatusOr<nlohmann::json> mapToWgs84GeoJson(const ObjectMap& map, const GeoTransf
                             SEMMAP_ASSIGN_OR_RETURN(const auto lon_lat_h, wgs84.toWgs84(p.x, p.y));
                             return nlohmann::json::array({lon_lat_h[0], lon_lat_h[1]});
                           }));
+  // RFC 7946 wants a ring that crosses the antimeridian cut in two; no map
+  // near it has been made yet, so it is refused rather than drawn round the
+  // globe.
+  for (const auto& feature : f) {
+    double lo = 180.0, hi = -180.0;
+    for (const auto& p : feature["geometry"]["coordinates"][0]) {
+      lo = std::min(lo, p[0].get<double>());
+      hi = std::max(hi, p[0].get<double>());
+    }
+    if (hi - lo > 180.0) {
+      return Status::FailedPrecondition("object " + feature["id"].dump() +
+                                        " crosses the antimeridian, which this WGS84 export cannot write yet; "
+                                        "export it in the map frame (local_frame)");
+    }
+  }
   return nlohmann::json{{"type", "FeatureCollection"},
                         {"frame", kWgs84Frame},
                         {"georeference", georeferenceToJson(wgs84.georeference())},
@@ -125,9 +142,14 @@ StatusOr<std::vector<MapFeature>> readMapGeoJson(const std::string& path) {
       for (const auto& p : ring) {
         Point2 q{p.at(0).get<double>(), p.at(1).get<double>()};
         if (to_map) {
+          if (!(std::abs(q.x) <= 180.0 && std::abs(q.y) < 90.0)) {
+            return Status::InvalidArgument(path + ": feature " + f.value("id", nlohmann::json()).dump() +
+                                           " has a position that is no WGS84 longitude / latitude");
+          }
           // 2D positions: on the map's z = 0 plane, at the origin's altitude.
-          SEMMAP_ASSIGN_OR_RETURN(const auto xyz, to_map->toMap(q.x, q.y, to_map->georeference().altitude_m));
-          q = {xyz[0], xyz[1]};
+          StatusOr<std::array<double, 3>> xyz = to_map->toMap(q.x, q.y, to_map->georeference().altitude_m);
+          if (!xyz.ok()) return xyz.status().withContext(path);
+          q = {(*xyz)[0], (*xyz)[1]};
         }
         m.footprint.push_back(q);
       }

@@ -25,7 +25,8 @@ Status Georeference::validate(const std::string& field) const {
   auto bad = [&](const std::string& name, double v, const std::string& range) {
     return Status::InvalidArgument(field + "." + name + " must be " + range + " (got " + number(v) + ")");
   };
-  if (!(latitude_deg >= -90.0 && latitude_deg <= 90.0)) return bad("latitude_deg", latitude_deg, "in [-90, 90]");
+  // At a pole "clockwise from north" means nothing.
+  if (!(latitude_deg > -90.0 && latitude_deg < 90.0)) return bad("latitude_deg", latitude_deg, "in (-90, 90)");
   if (!(longitude_deg >= -180.0 && longitude_deg <= 180.0)) {
     return bad("longitude_deg", longitude_deg, "in [-180, 180]");
   }
@@ -51,6 +52,7 @@ StatusOr<GeoTransform> GeoTransform::create(const Georeference& georeference) {
   auto proj = std::make_unique<Proj>();
   proj->context = proj_context_create();
   if (!proj->context) return Status::Internal("PROJ: cannot create a context");
+  proj_log_level(proj->context, PJ_LOG_NONE);  // errors come back as Status values, not on stderr
   // Degrees in, geocentric on WGS84, then topocentric (ENU) at the origin;
   // none of it needs PROJ's database or grids.
   const std::string pipeline =

@@ -501,10 +501,19 @@ Status readMapRow(Database& db, const std::string& name, const std::string& path
     if (!walls.ok()) return walls.status().withContext("map '" + name + "' in " + path);
     map.walls = std::move(*walls);
   }
-  if (!s.columnIsNull(9)) {
+  int null_columns = 0;
+  for (int c = 9; c <= 12; ++c) null_columns += s.columnIsNull(c) ? 1 : 0;
+  const std::string remedy = "; semmapd cannot serve it: remove the georeference with sqlite3 '" + path +
+                             "' \"UPDATE maps SET geo_latitude_deg = NULL, geo_longitude_deg = NULL, geo_altitude_m "
+                             "= NULL, geo_x_axis_heading_deg = NULL WHERE name = '" +
+                             name + "'\" and set it again";
+  if (null_columns == 0) {
     const Georeference g{s.columnDouble(9), s.columnDouble(10), s.columnDouble(11), s.columnDouble(12)};
-    if (!g.validate().ok()) return Status::DataLoss("map '" + name + "' in " + path + ": " + g.validate().message());
+    const Status valid = g.validate();
+    if (!valid.ok()) return Status::DataLoss("map '" + name + "' in " + path + ": " + valid.message() + remedy);
     map.georeference = g;
+  } else if (null_columns != 4) {
+    return Status::DataLoss("map '" + name + "' in " + path + " has a georeference with missing columns" + remedy);
   }
   return Status::Ok();
 }

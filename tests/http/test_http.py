@@ -150,7 +150,10 @@ def test_a_map_is_georeferenced_by_post_and_patch_and_exports_wgs84(http: Http, 
         400, "INVALID_ARGUMENT")
     assert "nothing to update" in error_of(http.request("PATCH", "/v1/maps/http-geo", body={}), 400,
                                            "INVALID_ARGUMENT")
-    assert "the path 'http-geo'" in error_of(
+    assert "needs latitude_deg and longitude_deg" in error_of(
+        http.request("PATCH", "/v1/maps/http-geo", body={"georeference": {"latitude_deg": 48.1}}), 400,
+        "INVALID_ARGUMENT"), "a missing longitude is no longitude 0"
+    assert "differs from the path's map 'http-geo'" in error_of(
         http.request("PATCH", "/v1/maps/http-geo", body={"name": "other", "clear_georeference": True}), 400,
         "INVALID_ARGUMENT")
     # The sample map placed on the Earth: its export is WGS84, or metres on request.

@@ -65,7 +65,7 @@ def test_a_georeference_is_set_shown_checked_and_removed(client):
     created = client.create_map("geo-set", georeference=munich)
     assert created.georeference == munich
     assert client.map_info("geo-set").georeference == munich
-    with pytest.raises(semmap.InvalidArgument, match=r"georeference.latitude_deg must be in \[-90, 90\] \(got 91\)"):
+    with pytest.raises(semmap.InvalidArgument, match=r"georeference.latitude_deg must be in \(-90, 90\) \(got 91\)"):
         client.set_georeference(semmap.Georeference(91.0, 0.0), name="geo-set")
     with pytest.raises(semmap.InvalidArgument, match="x_axis_heading_deg"):
         client.create_map("geo-bad", georeference=semmap.Georeference(0.0, 0.0, 0.0, 360.0))

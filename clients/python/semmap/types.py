@@ -572,7 +572,7 @@ class Georeference:
     plane at the origin, turned so that +x points to the heading. With one,
     :meth:`Client.export_geojson` gives RFC 7946 WGS84 longitude / latitude."""
 
-    latitude_deg: float  # WGS84, [-90, 90]
+    latitude_deg: float  # WGS84, (-90, 90)
     longitude_deg: float  # WGS84, [-180, 180]
     altitude_m: float = 0.0  # of the map's z = 0 above the WGS84 ellipsoid
     x_axis_heading_deg: float = 0.0  # compass heading of +x, clockwise from north; [0, 360)

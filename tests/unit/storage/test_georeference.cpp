@@ -78,7 +78,7 @@ TEST(Georeference, OutOfRangeValuesAreRefusedNamingTheField) {
   auto refused = [&](Georeference g) { return g.validate("create.georeference").message(); };
   Georeference g = good;
   g.latitude_deg = -90.5;
-  EXPECT_THAT(refused(g), HasSubstr("create.georeference.latitude_deg must be in [-90, 90] (got -90.5)"));
+  EXPECT_THAT(refused(g), HasSubstr("create.georeference.latitude_deg must be in (-90, 90) (got -90.5)"));
   g = good;
   g.longitude_deg = std::nan("");
   EXPECT_THAT(refused(g), HasSubstr("longitude_deg must be in [-180, 180]"));
@@ -122,6 +122,31 @@ TEST(Georeference, AWgs84ExportSaysSoAndEvalReadsItBackInTheMapFrame) {
     EXPECT_NEAR(read->front().footprint[i].x, o.shapes.footprint[i].x, 1e-6);
     EXPECT_NEAR(read->front().footprint[i].y, o.shapes.footprint[i].y, 1e-6);
   }
+  std::filesystem::remove(path);
+}
+
+TEST(Georeference, AFootprintAcrossTheAntimeridianIsRefusedAndAFileOutOfRangeIsAnError) {
+  ObjectMap map;
+  MapObject o;
+  o.label = "Box";
+  o.shapes.footprint = {{-1.0, -1.0}, {1.0, -1.0}, {1.0, 1.0}, {-1.0, 1.0}};
+  map.insert(o);
+  const GeoTransform fiji = transformFor({-17.0, 179.999995, 0.0, 90.0});  // x points east, across 180
+  const StatusOr<nlohmann::json> exported = mapToWgs84GeoJson(map, fiji);
+  EXPECT_EQ(exported.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_THAT(exported.status().message(), HasSubstr("crosses the antimeridian"));
+
+  nlohmann::json file = mapToWgs84GeoJson(map, transformFor({48.1, 11.5, 0.0, 0.0})).value();
+  file["features"][0]["geometry"]["coordinates"][0][0][0] = 400.0;
+  const std::string path = std::string(::testing::TempDir()) + "/wgs84-bad.geojson";
+  ASSERT_TRUE(writeJsonFile(path, file).ok());
+  const auto read = readMapGeoJson(path);
+  EXPECT_EQ(read.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(read.status().message(), HasSubstr("no WGS84 longitude / latitude"));
+  file.erase("georeference");
+  ASSERT_TRUE(writeJsonFile(path, file).ok());
+  EXPECT_EQ(readMapGeoJson(path).status().code(), StatusCode::kInvalidArgument)
+      << "a WGS84 file needs its georeference";
   std::filesystem::remove(path);
 }
 

@@ -252,7 +252,7 @@ TEST(MapStore, AMapsGeoreferenceIsStoredChangedAndRemoved) {
     const Georeference out_of_range{91.0, 0.0, 0.0, 0.0};
     const Status refused = (*store)->createMap("bad", "", 1.7e9, out_of_range);
     EXPECT_EQ(refused.code(), StatusCode::kInvalidArgument);
-    EXPECT_THAT(refused.message(), HasSubstr("georeference.latitude_deg must be in [-90, 90] (got 91)"));
+    EXPECT_THAT(refused.message(), HasSubstr("georeference.latitude_deg must be in (-90, 90) (got 91)"));
     EXPECT_EQ((*store)->loadMap("bad", 0).status().code(), StatusCode::kNotFound) << "a refused map is not stored";
   }
   auto store = MapStore::open(path);
@@ -267,6 +267,15 @@ TEST(MapStore, AMapsGeoreferenceIsStoredChangedAndRemoved) {
   EXPECT_EQ((*store)->setGeoreference("nowhere", moved).code(), StatusCode::kNotFound);
   EXPECT_EQ((*store)->setGeoreference("local", Georeference{0, 0, 0, 360}).code(), StatusCode::kInvalidArgument);
   EXPECT_EQ((*store)->loadMap("local", 0)->georeference, moved) << "a refused one leaves the stored one";
+  {
+    auto db = Database::open(path);
+    ASSERT_TRUE(db.ok());
+    ASSERT_TRUE(db->exec("UPDATE maps SET geo_longitude_deg = NULL WHERE name = 'local'").ok());
+  }
+  const auto damaged = (*store)->loadMap("local", 0);
+  EXPECT_EQ(damaged.status().code(), StatusCode::kDataLoss);
+  EXPECT_THAT(damaged.status().message(), HasSubstr("has a georeference with missing columns"));
+  EXPECT_THAT(damaged.status().message(), HasSubstr("UPDATE maps SET geo_latitude_deg = NULL")) << "says what to do";
 }
 
 // A file written by the first release (schema 1: fixtures/README.md) is

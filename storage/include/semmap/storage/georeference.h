@@ -15,7 +15,7 @@
 namespace semmap::storage {
 
 struct Georeference {
-  double latitude_deg = 0.0;        // WGS84, [-90, 90]
+  double latitude_deg = 0.0;        // WGS84, (-90, 90): at a pole no heading is defined
   double longitude_deg = 0.0;       // WGS84, [-180, 180]
   double altitude_m = 0.0;          // of the map's z = 0 above the WGS84 ellipsoid
   double x_axis_heading_deg = 0.0;  // compass heading of +x, clockwise from north: 0 north, 90 east; [0, 360)
