@@ -679,16 +679,8 @@ int runExport(int argc, char** argv) {
 // --origin LAT,LON[,ALT] and --heading DEG as a georeference.
 StatusOr<v1::Georeference> georeferenceFromArgs(const Args& args) {
   if (!args.has("--origin")) return Status::InvalidArgument("--heading needs --origin LAT,LON[,ALT]");
-  std::vector<double> values;
-  const std::string origin = args.get("--origin");
-  std::size_t start = 0;
-  for (;;) {
-    const std::size_t comma = origin.find(',', start);
-    SEMMAP_ASSIGN_OR_RETURN(const double v, parseNumber(origin.substr(start, comma - start), "--origin"));
-    values.push_back(v);
-    if (comma == std::string::npos) break;
-    start = comma + 1;
-  }
+  SEMMAP_ASSIGN_OR_RETURN(const std::vector<double> values,
+                          text::numbers(args.get("--origin"), "--origin", "LAT,LON or LAT,LON,ALT (degrees, metres)"));
   if (values.size() != 2 && values.size() != 3) {
     return Status::InvalidArgument("--origin: expected LAT,LON or LAT,LON,ALT (degrees, metres), got " +
                                    std::to_string(values.size()) + " numbers");

@@ -15,7 +15,13 @@ std::string_view trim(std::string_view s) {
   return s;
 }
 
-// The comma-separated numbers of `text`.
+void setPoint(double x, double y, v1::Point2* out) {
+  out->set_x(x);
+  out->set_y(y);
+}
+
+}  // namespace
+
 StatusOr<std::vector<double>> numbers(const std::string& text, const std::string& option, const std::string& shape) {
   std::vector<double> values;
   std::size_t start = 0;
@@ -33,13 +39,6 @@ StatusOr<std::vector<double>> numbers(const std::string& text, const std::string
     start = end + 1;
   }
 }
-
-void setPoint(double x, double y, v1::Point2* out) {
-  out->set_x(x);
-  out->set_y(y);
-}
-
-}  // namespace
 
 Status fillRegion(const RegionText& t, v1::ObjectFilter* filter) {
   const std::string p = t.prefix;

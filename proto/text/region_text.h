@@ -7,6 +7,7 @@
 
 #include <optional>
 #include <string>
+#include <vector>
 
 #include "semmap/core/status.h"
 #include "semmap/v1/types.pb.h"
@@ -25,5 +26,9 @@ struct RegionText {
 // a test without a region. The values themselves (finite, min <= max, a
 // simple polygon) are the server's to check.
 Status fillRegion(const RegionText& text, v1::ObjectFilter* filter);
+
+// The comma-separated finite numbers of `text` (spaces around them allowed);
+// INVALID_ARGUMENT "OPTION: expected SHAPE, got "TEXT"" otherwise.
+StatusOr<std::vector<double>> numbers(const std::string& text, const std::string& option, const std::string& shape);
 
 }  // namespace semmap::text
