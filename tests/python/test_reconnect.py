@@ -75,6 +75,9 @@ def test_reconnecting_streams_follow_the_map_across_a_server_restart(semmapd_bin
 
         server = start_semmapd(semmapd_binary, tmp_path, grpc_address=address)  # same database, same address
         with semmap.Client(address) as other:
+            # A new channel to the same address may share the first client's
+            # connection, still backing off from the stopped server.
+            other.wait_for_server(30)
             assert all(r.ok for r in other.ingest(frames[half:], robot_id="replay").results())
             final = other.map_info().map_version
             logged = other.changes(after_version=0, include_tentative=True).events
