@@ -418,6 +418,9 @@ void visitObjectParams(Mapper& m, Rows& param) {
   param("seen_through_margin_m", m.walls.seen_through_margin_m,
         "depth this far beyond a remembered wall sees through it, m");
   param("max_walls", m.walls.max_walls, "walls remembered per map at most; the one found longest ago goes first");
+  param("behind_bands", m.walls.behind_bands,
+        "a wall's points reach this many bands behind it; a cluster with at least half its points on or that "
+        "far behind a remembered wall is a strip of it");
 
   param.section("mapper.evidence");
   param("min_observation_fraction", m.evidence.min_observation_fraction,

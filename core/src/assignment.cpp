@@ -174,6 +174,7 @@ std::vector<Observation> assignDetections(const Frame& frame, const SegmentedPoi
       for (int i : (*source.clusters)[static_cast<std::size_t>(c)]) {
         if (inside(px[i], det, frame.intrinsics)) obs.points.push_back((*source.points)[i]);
       }
+      obs.cluster_ends.push_back(obs.points.size());
     }
     out.push_back(std::move(obs));
   }

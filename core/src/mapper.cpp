@@ -174,6 +174,36 @@ Box2 reachOf(const Frame& frame, double range_m, const Box2& points_box) {
   return box;
 }
 
+// A cluster is a strip of a remembered wall when at least this share of its
+// points lies on or just behind the wall: then it is more wall than anything.
+constexpr double kMinStripShare = 0.5;
+
+// Where the observation's clusters end (one cluster when it says none, or
+// says what cannot be: PreparedFrame comes from the caller).
+std::vector<std::size_t> clusterEnds(const Observation& obs) {
+  const std::vector<std::size_t>& ends = obs.cluster_ends;
+  const bool valid = !ends.empty() && ends.back() == obs.points.size() && std::is_sorted(ends.begin(), ends.end());
+  return valid ? ends : std::vector<std::size_t>{obs.points.size()};
+}
+
+// The observation with the points `keep` marks, its clusters' ends moved
+// along (a cluster left empty is dropped).
+Observation keptPoints(const Observation& obs, const std::vector<bool>& keep) {
+  Observation out = obs;
+  out.points.clear();
+  out.cluster_ends.clear();
+  std::size_t begin = 0;
+  for (const std::size_t end : clusterEnds(obs)) {
+    const std::size_t kept_before = out.points.size();
+    for (std::size_t i = begin; i < end; ++i) {
+      if (keep[i]) out.points.push_back(obs.points[i]);
+    }
+    if (out.points.size() > kept_before) out.cluster_ends.push_back(out.points.size());
+    begin = end;
+  }
+  return out;
+}
+
 }  // namespace
 
 // The bookkeeping of one frame's changes to the map: which objects were
@@ -206,8 +236,10 @@ class Mapper::FrameUpdate {
         return;
       }
     }
-    if (obs.points.size() < static_cast<std::size_t>(config_.assignment.min_observation_points)) {
+    const auto min_points = static_cast<std::size_t>(config_.assignment.min_observation_points);
+    if (obs.points.size() < min_points) {
       pointless_detections_.push_back(obs.detection_index);
+      if (given.points.size() >= min_points) stripped_detections_.insert(obs.detection_index);
       return;
     }
     ObjectShapes shapes = computeShapes(obs.points, kVoxelHullInsetPerLeaf * config_.preprocess.voxel_leaf_m);
@@ -337,25 +369,61 @@ class Mapper::FrameUpdate {
     return keep;
   }
 
-  // Objects observed by two boxes of this frame are two: each remembers
-  // the other (associable ones within the class's size of each other).
+  // Objects that two boxes of this frame stand for are two: each remembers
+  // the other (associable ones within the class's size of each other). A
+  // box stands for the object it observed, and a box whose points were all
+  // remembered structure (a strip of a wall) for an object whose centre it
+  // covers when the other box does not.
   void recordSeenApart() {
-    std::vector<ObjectId> seen;
-    for (const auto& [id, detection_index] : observed_by_) seen.push_back(id);
-    for (std::size_t i = 0; i < seen.size(); ++i) {
+    const CameraProjection camera(frame_);
+    const std::vector<std::pair<ObjectId, std::size_t>> seen = objectsOfTheBoxes(camera);
+    const std::size_t observed = observed_by_.size();
+    for (std::size_t i = 0; i < observed; ++i) {
       for (std::size_t j = i + 1; j < seen.size(); ++j) {
-        const MapObject* a = map_.find(seen[i]);
-        const MapObject* b = map_.find(seen[j]);
+        if (seen[i].second == seen[j].second) continue;
+        const MapObject* a = map_.find(seen[i].first);
+        const MapObject* b = map_.find(seen[j].first);
         if (!a || !b || !config_.labels.canAssociate(a->label, b->label)) continue;
+        if (j >= observed && (centreCovered(frame_.detections[seen[j].second], *a, camera) ||
+                              centreCovered(frame_.detections[seen[i].second], *b, camera))) {
+          continue;
+        }
         const SizeLimit* la = config_.labels.sizeLimit(a->label);
         const SizeLimit* lb = config_.labels.sizeLimit(b->label);
         if (!la && !lb) continue;
         const double reach = std::max(la ? la->max_extent_m : 0.0, lb ? lb->max_extent_m : 0.0);
         if (polygonDistance(a->shapes.footprint, b->shapes.footprint) > reach) continue;
         markApart(*a, b->id);
-        markApart(*map_.find(seen[j]), seen[i]);
+        markApart(*map_.find(seen[j].first), seen[i].first);
       }
     }
+  }
+
+  // (object, detection) for the objects this frame's boxes stand for: the
+  // observed ones first, then those of the stripped boxes.
+  std::vector<std::pair<ObjectId, std::size_t>> objectsOfTheBoxes(const CameraProjection& camera) const {
+    std::vector<std::pair<ObjectId, std::size_t>> seen(observed_by_.begin(), observed_by_.end());
+    for (const std::size_t i : stripped_detections_) {
+      for (const ObjectId id : centresCoveredBy(frame_.detections[i], camera)) {
+        if (!observed_by_.count(id)) seen.emplace_back(id, i);
+      }
+    }
+    return seen;
+  }
+
+  // The objects of the box's class whose centre it covers in the image.
+  std::vector<ObjectId> centresCoveredBy(const Detection& d, const CameraProjection& camera) const {
+    std::vector<ObjectId> out;
+    for (ObjectId id : map_.envelopeIntersects(cameraRangeBox(frame_, config_.preprocess.max_range_m))) {
+      const MapObject& o = *map_.find(id);
+      if (config_.labels.canAssociate(d.label, o.label) && centreCovered(d, o, camera)) out.push_back(id);
+    }
+    return out;
+  }
+
+  static bool centreCovered(const Detection& d, const MapObject& o, const CameraProjection& camera) {
+    const auto centre = camera.project(o.shapes.centroid_3d.cast<float>());
+    return centre && detectionCovers(d, centre->u, centre->v, camera.intrinsics());
   }
 
   void markApart(const MapObject& current, ObjectId other) {
@@ -570,7 +638,7 @@ class Mapper::FrameUpdate {
       Cloud samples = planeSamples(d, s);
       if (samples.size() < static_cast<std::size_t>(config_.assignment.min_observation_points)) continue;
       if (best && best->points.size() >= samples.size()) continue;
-      best = Observation{index, d.label, d.score, std::move(samples), true};
+      best = Observation{index, d.label, d.score, std::move(samples), true, {}};
     }
     return best;
   }
@@ -594,17 +662,36 @@ class Mapper::FrameUpdate {
     return semmap::seesSurface(camera, depth_, p, config_.evidence.surface_tolerance_m);
   }
 
-  // Structure memory: the bands of remembered table tops and walls are
-  // removed from the observation. nullopt when nothing is removed.
+  // Structure memory: strips of remembered walls and the bands of
+  // remembered table tops and walls are removed from the observation.
+  // nullopt when nothing is removed.
   std::optional<Observation> withoutRememberedStructure(const Observation& obs) const {
     if (obs.on_support_plane) return std::nullopt;
-    std::optional<Observation> out = withoutRememberedSupports(obs);
-    const Cloud& points = out ? out->points : obs.points;
-    Cloud kept = walls_.offTheWalls(points);
-    if (kept.size() == points.size()) return out;
-    if (!out) out = obs;
-    out->points = std::move(kept);
-    return out;
+    std::vector<bool> keep = offRememberedWalls(obs);
+    keepOffRememberedSupports(obs, keep);
+    if (std::all_of(keep.begin(), keep.end(), [](bool k) { return k; })) return std::nullopt;
+    return keptPoints(obs, keep);
+  }
+
+  // A cluster with at least kMinStripShare of its points on or just behind
+  // a remembered wall is a strip of it that this frame's RANSAC missed
+  // (beside a television, over a sink): it goes whole, also the points a
+  // wall's band leaves over. Of the other clusters, the points in a wall's
+  // band go.
+  std::vector<bool> offRememberedWalls(const Observation& obs) const {
+    const std::vector<WallMemory::Contact> contact =
+        walls_.contactOf(obs.points, frame_.T_map_camera.block<3, 1>(0, 3).cast<float>());
+    std::vector<bool> keep(obs.points.size());
+    std::size_t begin = 0;
+    for (const std::size_t end : clusterEnds(obs)) {
+      const auto first = contact.begin() + static_cast<std::ptrdiff_t>(begin);
+      const auto last = contact.begin() + static_cast<std::ptrdiff_t>(end);
+      const auto on = (last - first) - std::count(first, last, WallMemory::Contact::kNone);
+      const bool strip = static_cast<double>(on) >= kMinStripShare * static_cast<double>(end - begin);
+      for (std::size_t i = begin; i < end; ++i) keep[i] = !strip && contact[i] != WallMemory::Contact::kInBand;
+      begin = end;
+    }
+    return keep;
   }
 
   // Structure memory for support surfaces: the mapped, confirmed support
@@ -612,13 +699,11 @@ class Mapper::FrameUpdate {
   // a table's top is removed from other observations inside its footprint
   // also in frames whose RANSAC missed the plane (table points leaked into
   // mugs and books there). It follows the map: a table that moves or goes
-  // takes its band along. nullopt when nothing is removed.
-  std::optional<Observation> withoutRememberedSupports(const Observation& obs) const {
-    if (obs.on_support_plane || config_.labels.isSupportClass(obs.label) || obs.points.empty()) {
-      return std::nullopt;
-    }
+  // takes its band along. Clears `keep` for those points.
+  void keepOffRememberedSupports(const Observation& obs, std::vector<bool>& keep) const {
+    if (config_.labels.isSupportClass(obs.label) || obs.points.empty()) return;
     const std::vector<const MapObject*> supports = confirmedSupportsUnder(xyBox(obs.points));
-    if (supports.empty()) return std::nullopt;
+    if (supports.empty()) return;
     const double band = config_.preprocess.planes.distance_threshold_m;
     auto onASupport = [&](const Eigen::Vector3f& p) {
       return std::any_of(supports.begin(), supports.end(), [&](const MapObject* o) {
@@ -626,13 +711,9 @@ class Mapper::FrameUpdate {
                polygonContains(o->shapes.footprint, {p.x(), p.y()});
       });
     };
-    Observation out = obs;
-    out.points.clear();
-    for (const Eigen::Vector3f& p : obs.points) {
-      if (!onASupport(p)) out.points.push_back(p);
+    for (std::size_t i = 0; i < obs.points.size(); ++i) {
+      if (keep[i] && onASupport(obs.points[i])) keep[i] = false;
     }
-    if (out.points.size() == obs.points.size()) return std::nullopt;
-    return out;
   }
 
   std::vector<const MapObject*> confirmedSupportsUnder(const Box2& box) const {
@@ -763,6 +844,7 @@ class Mapper::FrameUpdate {
   std::set<ObjectId> created_, updated_, hit_;
   std::map<ObjectId, std::uint64_t> removed_;
   std::vector<std::size_t> pointless_detections_;  // indices of detections without an observation
+  std::set<std::size_t> stripped_detections_;      // of those, the ones whose points were remembered structure
   std::map<ObjectId, std::size_t> observed_by_;     // object -> the detection that observed it in this frame
   std::set<std::size_t> refused_detections_;        // their points were no object of their class
 };

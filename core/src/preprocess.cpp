@@ -255,6 +255,9 @@ std::optional<WallPlane> wallOf(const Cloud& points, const std::vector<int>& rem
     wall.along_max_m = std::max(wall.along_max_m, s);
     wall.z_min_m = std::min(wall.z_min_m, p.z());
     wall.z_max_m = std::max(wall.z_max_m, p.z());
+    HeightRange& stretch = wall.heights.try_emplace(heightStretchOf(s), HeightRange{p.z(), p.z()}).first->second;
+    stretch.z_min_m = std::min(stretch.z_min_m, p.z());
+    stretch.z_max_m = std::max(stretch.z_max_m, p.z());
   }
   wall.offset_m = offset_sum / static_cast<double>(removed.size());
   return wall;

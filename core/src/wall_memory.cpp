@@ -39,6 +39,9 @@ Status WallMemoryConfig::validate() const {
     return Status::InvalidArgument("walls: seen_through_margin_m must be > 0");
   }
   if (max_walls < 1) return Status::InvalidArgument("walls: max_walls must be >= 1");
+  if (!(behind_bands >= 0.0) || !std::isfinite(behind_bands)) {
+    return Status::InvalidArgument("walls: behind_bands must be >= 0");
+  }
   return Status::Ok();
 }
 
@@ -64,7 +67,9 @@ RememberedWall* WallMemory::continuedBy(const WallPlane& found) {
 }
 
 // Through the wall when a majority of its samples in view measure depth well
-// beyond it; nothing when none is in view.
+// beyond it; nothing when none is in view. The samples cover its extent, not
+// only its heights: the two screens, found as one wall 10-20 cm in front of
+// the TV wall in a few frames, are seen through beside them and forgotten.
 WallMemory::Sight WallMemory::sightOf(const WallPlane& wall, const CameraProjection& camera,
                                       const DepthView& depth) const {
   int in_view = 0, beyond = 0;
@@ -90,6 +95,7 @@ WallMemory::Sight WallMemory::sightOf(const WallPlane& wall, const CameraProject
 // four ends on the new plane's axis.
 void WallMemory::extend(RememberedWall& r, const WallPlane& found) const {
   WallPlane& w = r.plane;
+  const WallPlane before = w;
   const WallPlane g = facing(w, found);
   const Eigen::Vector2d ends[] = {pointOf(w, w.along_min_m), pointOf(w, w.along_max_m), pointOf(g, g.along_min_m),
                                   pointOf(g, g.along_max_m)};
@@ -105,6 +111,25 @@ void WallMemory::extend(RememberedWall& r, const WallPlane& found) const {
   }
   w.z_min_m = std::min(w.z_min_m, g.z_min_m);
   w.z_max_m = std::max(w.z_max_m, g.z_max_m);
+  // A wall without heights (stored before them) has none to add to: it
+  // stays as tall as its extent.
+  if (w.heights.empty()) return;
+  // The turned plane's axis measures along from another point: its own and
+  // the found wall's stretches are filed anew by where their middles are.
+  w.heights.clear();
+  addHeights(w, before);
+  addHeights(w, found);
+}
+
+// Each of the stretches of `from` joins the one of w's that holds its middle.
+void WallMemory::addHeights(WallPlane& w, const WallPlane& from) {
+  for (const auto& [stretch, range] : from.heights) {
+    const Eigen::Vector2d middle = pointOf(from, (stretch + 0.5) * WallPlane::kHeightStretchM);
+    auto [it, added] = w.heights.try_emplace(heightStretchOf(alongOf(w).dot(middle)), range);
+    if (added) continue;
+    it->second.z_min_m = std::min(it->second.z_min_m, range.z_min_m);
+    it->second.z_max_m = std::max(it->second.z_max_m, range.z_max_m);
+  }
 }
 
 void WallMemory::update(const std::vector<WallPlane>& found, const Frame& frame, std::uint64_t frame_number) {
@@ -136,34 +161,58 @@ void WallMemory::update(const std::vector<WallPlane>& found, const Frame& frame,
   }
 }
 
-Cloud WallMemory::offTheWalls(const Cloud& points) const {
-  if (!config_.enabled || walls_.empty() || points.empty()) return points;
+bool WallMemory::covers(const WallPlane& w, double along_m, double z_m) const {
+  if (along_m < w.along_min_m - band_m_ || along_m > w.along_max_m + band_m_) return false;
+  auto within = [&](const HeightRange& h) { return z_m >= h.z_min_m - band_m_ && z_m <= h.z_max_m + band_m_; };
+  if (w.heights.empty()) return within({w.z_min_m, w.z_max_m});
+  // The band reaches into the stretches beside, as it does past the ends.
+  for (const double a : {along_m - band_m_, along_m, along_m + band_m_}) {
+    const auto it = w.heights.find(heightStretchOf(a));
+    if (it != w.heights.end() && within(it->second)) return true;
+  }
+  return false;
+}
+
+// `eye_front`: the eye's signed distance from w's plane. Only behind the wall
+// (seen from the eye) are points the wall's beyond its band: in front of a
+// wall stand objects (a screen 5 cm before it), behind it only the wall's own
+// depth noise can be seen.
+WallMemory::Contact WallMemory::contactWith(const WallPlane& w, const Eigen::Vector3f& p, const Eigen::Vector3f& eye,
+                                            double eye_front) const {
+  const Eigen::Vector2d xy = p.head<2>().cast<double>();
+  const double front = (w.normal.dot(xy) - w.offset_m) * (eye_front >= 0.0 ? 1.0 : -1.0);  // > 0 on the eye's side
+  if (std::abs(front) <= band_m_) return covers(w, alongOf(w).dot(xy), p.z()) ? Contact::kInBand : Contact::kNone;
+  // An eye in the band (a remembered door walked through) has no behind.
+  if (front > 0.0 || front < -config_.behind_bands * band_m_ || std::abs(eye_front) <= band_m_) return Contact::kNone;
+  // Where the line of sight to p crosses the plane.
+  const double t = std::abs(eye_front) / (std::abs(eye_front) - front);
+  const Eigen::Vector3d crossing = eye.cast<double>() + t * (p - eye).cast<double>();
+  return covers(w, alongOf(w).dot(crossing.head<2>()), crossing.z()) ? Contact::kJustBehind : Contact::kNone;
+}
+
+std::vector<WallMemory::Contact> WallMemory::contactOf(const Cloud& points, const Eigen::Vector3f& eye) const {
+  std::vector<Contact> contact(points.size(), Contact::kNone);
+  if (!config_.enabled || walls_.empty() || points.empty()) return contact;
   Eigen::AlignedBox2d box;
   for (const Eigen::Vector3f& p : points) box.extend(p.head<2>().cast<double>());
   std::vector<const WallPlane*> near;
+  const double reach = std::max(1.0, config_.behind_bands) * band_m_;
   for (const RememberedWall& r : walls_) {
     Eigen::AlignedBox2d wall_box;
     wall_box.extend(pointOf(r.plane, r.plane.along_min_m));
     wall_box.extend(pointOf(r.plane, r.plane.along_max_m));
-    const Eigen::Vector2d margin(band_m_, band_m_);
+    const Eigen::Vector2d margin(reach, reach);
     wall_box.extend(wall_box.min() - margin).extend(wall_box.max() + margin);
     if (wall_box.intersects(box)) near.push_back(&r.plane);
   }
-  if (near.empty()) return points;
-  auto onAWall = [&](const Eigen::Vector3f& p) {
-    const Eigen::Vector2d xy = p.head<2>().cast<double>();
-    return std::any_of(near.begin(), near.end(), [&](const WallPlane* w) {
-      const double s = alongOf(*w).dot(xy);
-      return std::abs(w->normal.dot(xy) - w->offset_m) <= band_m_ && s >= w->along_min_m - band_m_ &&
-             s <= w->along_max_m + band_m_ && p.z() >= w->z_min_m - band_m_ && p.z() <= w->z_max_m + band_m_;
-    });
-  };
-  Cloud out;
-  out.reserve(points.size());
-  for (const Eigen::Vector3f& p : points) {
-    if (!onAWall(p)) out.push_back(p);
+  std::vector<double> eye_front;
+  for (const WallPlane* w : near) eye_front.push_back(w->normal.dot(eye.head<2>().cast<double>()) - w->offset_m);
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    for (std::size_t k = 0; k < near.size() && contact[i] != Contact::kInBand; ++k) {
+      contact[i] = std::max(contact[i], contactWith(*near[k], points[i], eye, eye_front[k]));
+    }
   }
-  return out;
+  return contact;
 }
 
 }  // namespace semmap

@@ -159,6 +159,11 @@ ALTER TABLE maps ADD COLUMN geo_longitude_deg REAL;
 ALTER TABLE maps ADD COLUMN geo_altitude_m REAL;
 ALTER TABLE maps ADD COLUMN geo_x_axis_heading_deg REAL;
 )sql",
+    // The remembered walls' heights, appended to the walls blob by the
+    // codec; a blob written before ends without them and is read as walls
+    // as tall as their extent. The version keeps older semmapd from
+    // reading the longer blobs as damaged.
+    "",
 };
 constexpr int kMigrationCount = static_cast<int>(std::size(kMigrations));
 constexpr int kConfirmsSchema = 5;  // the migration that adds changes.confirms

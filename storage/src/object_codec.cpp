@@ -314,8 +314,42 @@ Bytes encodeWalls(const std::vector<RememberedWall>& walls) {
     w.put<std::int32_t>(r.seen_through_in_a_row);
     w.put<std::uint64_t>(r.last_found);
   }
+  // Since schema 10: each wall's heights, after all the walls.
+  for (const RememberedWall& r : walls) {
+    w.put<std::uint32_t>(static_cast<std::uint32_t>(r.plane.heights.size()));
+    for (const auto& [stretch, range] : r.plane.heights) {
+      w.put<std::int32_t>(stretch);
+      w.put(range.z_min_m);
+      w.put(range.z_max_m);
+    }
+  }
   return w.take();
 }
+
+namespace {
+
+bool getHeights(Reader& r, std::map<int, HeightRange>& heights) {
+  constexpr std::size_t kStretchBytes = sizeof(std::int32_t) + 2 * sizeof(double);
+  std::uint32_t n = 0;
+  if (!r.getCount(n, kStretchBytes)) return false;
+  for (std::uint32_t i = 0; i < n; ++i) {
+    std::int32_t stretch = 0;
+    HeightRange range;
+    if (!(r.get(stretch) && r.get(range.z_min_m) && r.get(range.z_max_m))) return false;
+    if (!heights.emplace(stretch, range).second) return false;
+  }
+  return true;
+}
+
+bool possible(const std::map<int, HeightRange>& heights, const WallPlane& p) {
+  return std::all_of(heights.begin(), heights.end(), [&](const auto& stretch) {
+    const HeightRange& h = stretch.second;
+    return std::isfinite(h.z_min_m) && std::isfinite(h.z_max_m) && h.z_min_m <= h.z_max_m && h.z_min_m >= p.z_min_m &&
+           h.z_max_m <= p.z_max_m;
+  });
+}
+
+}  // namespace
 
 StatusOr<std::vector<RememberedWall>> decodeWalls(std::span<const std::uint8_t> bytes) {
   constexpr std::size_t kWallBytes = 7 * sizeof(double) + 2 * sizeof(std::int32_t) + sizeof(std::uint64_t);
@@ -332,6 +366,11 @@ StatusOr<std::vector<RememberedWall>> decodeWalls(std::span<const std::uint8_t> 
              r.get(wall.last_found));
       p.normal = Eigen::Vector2d(nx, ny);
     }
+    if (!r.atEnd()) {  // blobs written before schema 10 end here: walls without heights
+      for (RememberedWall& wall : walls) {
+        if (!getHeights(r, wall.plane.heights)) return Status::DataLoss("damaged walls blob (wall heights)");
+      }
+    }
   }
   SEMMAP_RETURN_IF_ERROR(r.finish());
   for (const RememberedWall& wall : walls) {
@@ -339,7 +378,7 @@ StatusOr<std::vector<RememberedWall>> decodeWalls(std::span<const std::uint8_t> 
     const bool finite = std::isfinite(p.offset_m) && std::isfinite(p.along_min_m) && std::isfinite(p.along_max_m) &&
                         std::isfinite(p.z_min_m) && std::isfinite(p.z_max_m);
     if (!finite || !(std::abs(p.normal.norm() - 1.0) < 1e-6) || p.along_min_m > p.along_max_m ||
-        p.z_min_m > p.z_max_m || wall.times_found < 1 || wall.seen_through_in_a_row < 0) {
+        p.z_min_m > p.z_max_m || wall.times_found < 1 || wall.seen_through_in_a_row < 0 || !possible(p.heights, p)) {
       return Status::DataLoss("damaged walls blob (a wall that cannot be)");
     }
   }

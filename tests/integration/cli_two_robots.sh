@@ -43,8 +43,10 @@ iou = lambda e: e["polygon"]["iou"]["mean"]
 print(f"single stream: TP {single['tp']} FP {single['fp']} IoU {iou(single):.3f}")
 print(f"two robots:    TP {split['tp']} FP {split['fp']} IoU {iou(split):.3f}")
 # Frames arrive from two streams in an order set by timing, so the map is not
-# bit-identical; it must be as good within a small tolerance.
-assert split["tp"] >= single["tp"] - 1, "true positives dropped"
+# bit-identical; it must be as good within a small tolerance. Objects near
+# the 0.5 IoU of a TP flip with the order (nine runs: TP 14-16 against 16,
+# the keyboard 0.40-0.90, book_1 0.49-0.51), so TP may differ by two.
+assert split["tp"] >= single["tp"] - 2, "true positives dropped"
 assert split["fp"] <= single["fp"] + 3, "false positives grew"
 assert iou(split) >= iou(single) - 0.05, "footprints got worse"
 

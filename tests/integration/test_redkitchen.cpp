@@ -139,8 +139,8 @@ TEST(RedkitchenFull, ReplayEvalAndQueries) {
   // (headline: over all matched pairs; beside it over the TPs only); the
   // issue's goals (TP >= 14, IoU >= 0.65, ...) are tracked there.
   EXPECT_GE(r.eval.tp, SEMMAP_REDKITCHEN_MIN_TP) << tools::evalToTable(r.eval);
-  EXPECT_LE(r.eval.fp, 4) << tools::evalToTable(r.eval);
-  EXPECT_GE(r.eval.polygon.iou.mean, 0.64);
+  EXPECT_LE(r.eval.fp, 2) << tools::evalToTable(r.eval);
+  EXPECT_GE(r.eval.polygon.iou.mean, 0.68);
   EXPECT_LE(r.eval.polygon.hausdorff_m.mean, 0.12);
   EXPECT_LE(r.eval.polygon.com_m.mean, 0.06);
   EXPECT_GE(r.eval.polygon_tp.iou.mean, 0.68);
@@ -155,6 +155,13 @@ TEST(RedkitchenFull, ReplayEvalAndQueries) {
   // plane, not those patches, give its footprint (0.38 IoU from the patches,
   // 0.51 from the plane when this was written).
   EXPECT_GE(iouOf(r.eval, "book_1"), 0.45) << tools::evalToTable(r.eval);
+  // Strips of the TV wall that a frame's RANSAC missed go whole with the
+  // remembered wall (tv_2 0.46 without); the keyboard, flush with the
+  // counter front and seen over its edge, stays: the counter front is
+  // remembered as low as it is there (0.63 with the strips behind it, 0.41
+  // when the counter front's wall reached as high as the cabinet beside it).
+  EXPECT_GE(iouOf(r.eval, "tv_2"), 0.5) << tools::evalToTable(r.eval);
+  EXPECT_GE(iouOf(r.eval, "keyboard_1"), 0.8) << tools::evalToTable(r.eval);
 }
 
 TEST(RedkitchenFull, NoisyDetectorStillGivesAUsableMap) {

@@ -318,6 +318,19 @@ TEST(AssignDetections, AnObjectCutInTwoByAnOccluderKeepsBothPieces) {
   }
   EXPECT_GT(left, 50) << "the piece left of the post is missing";
   EXPECT_GT(right, 50) << "the piece right of the post is missing";
+  // Each piece's points are together, and the observation says where each
+  // ends (the mapper tells wall strips from objects per cluster).
+  const std::vector<std::size_t>& ends = obs[0].cluster_ends;
+  ASSERT_EQ(ends.size(), static_cast<std::size_t>(bench_clusters));
+  EXPECT_TRUE(std::is_sorted(ends.begin(), ends.end()));
+  EXPECT_EQ(ends.back(), obs[0].points.size());
+  std::size_t begin = 0;
+  for (const std::size_t end : ends) {
+    ASSERT_GT(end, begin);
+    const bool first_left = obs[0].points[begin].y() > 0.0f;
+    for (std::size_t i = begin; i < end; ++i) EXPECT_EQ(obs[0].points[i].y() > 0.0f, first_left) << i;
+    begin = end;
+  }
 }
 
 }  // namespace

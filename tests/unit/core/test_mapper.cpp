@@ -785,25 +785,115 @@ TEST(Mapper, AnObservationThatWouldMakeAnObjectLargerThanItsClassIsAnotherObject
 namespace semmap {
 namespace {
 
-TEST(Mapper, ObjectsSeenInTwoBoxesOfOneFrameRememberThatTheyAreTwo) {
-  // Two chairs 10 cm apart, each in its own box: never to be joined as
-  // pieces of one chair later (joinPieces), though together they would
-  // still fit a chair's size limit.
-  const ts::SceneBox left = ts::boxOnFloor(2.0, -0.25, kChairSize), right = ts::boxOnFloor(2.0, 0.25, kChairSize);
+// Two chairs 10 cm apart in the room.
+struct TwoChairs {
+  ts::SceneBox left = ts::boxOnFloor(2.0, -0.25, kChairSize), right = ts::boxOnFloor(2.0, 0.25, kChairSize);
   ts::SyntheticScene scene = room();
-  scene.addBox(left).addBox(right);
-  const PinholeIntrinsics k = ts::defaultIntrinsics();
-  Mapper mapper = makeMapper();
-  for (int i = 0; i < 4; ++i) {
-    const Eigen::Matrix4d T = viewFrom(i);
-    applyOk(mapper, ts::makeFrame(scene, T, {ts::detectionOf("Chair", k, T, left), ts::detectionOf("Chair", k, T, right)},
-                                  mapper.framesApplied() + 1));
-  }
+  TwoChairs() { scene.addBox(left).addBox(right); }
+};
+
+// A frame from viewFrom(i) with a "Chair" box over each of `boxes`.
+Frame chairFrame(const Mapper& mapper, const ts::SyntheticScene& scene, int i,
+                 const std::vector<const ts::SceneBox*>& boxes) {
+  const Eigen::Matrix4d T = viewFrom(i);
+  std::vector<Detection> detections;
+  for (const ts::SceneBox* b : boxes) detections.push_back(ts::detectionOf("Chair", ts::defaultIntrinsics(), T, *b));
+  return ts::makeFrame(scene, T, std::move(detections), mapper.framesApplied() + 1);
+}
+
+// The map holds two objects, and each remembers the other as seen apart.
+void expectTwoSeenApart(const Mapper& mapper) {
   ASSERT_EQ(mapper.objects().size(), 2u);
   const ObjectId a = mapper.objects().objects().begin()->first;
   const ObjectId b = std::next(mapper.objects().objects().begin())->first;
   EXPECT_EQ(mapper.objects().find(a)->seen_apart, std::vector<ObjectId>{b});
   EXPECT_EQ(mapper.objects().find(b)->seen_apart, std::vector<ObjectId>{a});
+}
+
+TEST(Mapper, ObjectsSeenInTwoBoxesOfOneFrameRememberThatTheyAreTwo) {
+  // Each chair in its own box: never to be joined as pieces of one chair
+  // later (joinPieces), though together they would still fit a chair's
+  // size limit.
+  const TwoChairs chairs;
+  Mapper mapper = makeMapper();
+  for (int i = 0; i < 4; ++i) applyOk(mapper, chairFrame(mapper, chairs.scene, i, {&chairs.left, &chairs.right}));
+  expectTwoSeenApart(mapper);
+}
+
+// A box whose points were a strip of a remembered wall (what one of the two
+// televisions' boxes yielded in some frames) still says that there is an
+// object of its own: two objects that two boxes of a frame stand for are
+// two, also when one box's observation went with the wall.
+TEST(Mapper, ABoxWhosePointsWereAWallStripStillShowsItsObjectApartFromTheOtherBoxes) {
+  const TwoChairs chairs;
+  Mapper mapper = makeMapper();
+  for (int i = 0; i < 8; ++i) applyOk(mapper, chairFrame(mapper, chairs.scene, i, {&chairs.left}));
+  for (int i = 0; i < 4; ++i) applyOk(mapper, chairFrame(mapper, chairs.scene, i, {&chairs.right}));
+  ASSERT_EQ(mapper.objects().size(), 2u);
+  ASSERT_TRUE(mapper.objects().objects().begin()->second.seen_apart.empty()) << "never in two boxes of one frame yet";
+
+  // The right box's points are a strip of the wall behind, which this
+  // frame's RANSAC missed.
+  const Frame last = chairFrame(mapper, chairs.scene, 0, {&chairs.left, &chairs.right});
+  StatusOr<PreparedFrame> prepared = mapper.prepare(last);
+  ASSERT_TRUE(prepared.ok()) << prepared.status();
+  std::erase_if(prepared->observations, [](const Observation& o) { return o.detection_index == 1; });
+  Observation strip;
+  strip.detection_index = 1;
+  strip.label = "Chair";
+  strip.score = 0.9f;
+  for (double y = 0.2; y <= 0.4; y += 0.02) {
+    for (double z = 0.85; z <= 1.0; z += 0.02) strip.points.emplace_back(kWallX + 0.005f, y, z);
+  }
+  prepared->observations.push_back(strip);
+  prepared->walls.clear();
+  ASSERT_TRUE(mapper.apply(last, std::move(*prepared)).ok());
+  expectTwoSeenApart(mapper);
+}
+
+// A frame whose RANSAC misses a remembered wall leaves strips of it in the
+// observations, some of their points a little behind the wall (depth
+// noise): a cluster that is mostly such a strip goes whole, while the
+// observation's other cluster stays as it is.
+TEST(Mapper, AClusterThatIsAStripOfARememberedWallGoesWhole) {
+  const ts::SceneBox cabinet = ts::boxOnFloor(2.0, 0.0, {0.4, 0.4, 0.6});
+  ts::SyntheticScene scene = room();
+  scene.addBox(cabinet);
+  const Eigen::Matrix4d T = viewFrom(0);
+  Cloud face, strip;  // the cabinet's front and top; a strip of the wall at x = kWallX
+  for (double y = -0.15; y <= 0.15; y += 0.02) {
+    for (double z = 0.1; z <= 0.6; z += 0.02) face.emplace_back(1.8f, static_cast<float>(y), static_cast<float>(z));
+    for (double x = 1.82; x <= 2.2; x += 0.02) face.emplace_back(static_cast<float>(x), static_cast<float>(y), 0.6f);
+  }
+  for (double y = 0.3; y <= 0.5; y += 0.02) {
+    for (double z = 0.9; z <= 1.1; z += 0.02) {
+      for (const double behind : {0.005, 0.03}) {  // in the band; 1.5 bands behind the wall
+        strip.emplace_back(static_cast<float>(kWallX + behind), static_cast<float>(y), static_cast<float>(z));
+      }
+    }
+  }
+  auto mapWithClusters = [&](bool say_clusters) {
+    Mapper mapper = makeMapper();
+    applyOk(mapper, ts::makeFrame(scene, T, {}, 1));  // the wall is found and remembered
+    EXPECT_GE(mapper.walls().size(), 1u);
+    const Frame frame = ts::makeFrame(scene, T, {ts::detectionOf("Cabinet", ts::defaultIntrinsics(), T, cabinet)}, 2);
+    StatusOr<PreparedFrame> prepared = mapper.prepare(frame);
+    EXPECT_TRUE(prepared.ok()) << prepared.status();
+    Observation obs;
+    obs.label = "Cabinet";
+    obs.score = 0.9f;
+    obs.points = face;
+    obs.points.insert(obs.points.end(), strip.begin(), strip.end());
+    if (say_clusters) obs.cluster_ends = {face.size(), face.size() + strip.size()};
+    prepared->observations = {obs};
+    prepared->walls.clear();  // this frame's RANSAC missed the wall
+    EXPECT_TRUE(mapper.apply(frame, std::move(*prepared)).ok());
+    const MapObject* o = onlyObject(mapper);
+    EXPECT_NE(o, nullptr) << mapper.objects().size() << " objects";
+    return o ? o->shapes.z_max_m : 0.0;
+  };
+  EXPECT_LT(mapWithClusters(true), 0.65) << "the strip went whole";
+  EXPECT_GT(mapWithClusters(false), 1.0) << "as one cluster with the face, the strip's points behind the band stay";
 }
 
 }  // namespace

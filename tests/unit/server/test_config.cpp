@@ -157,6 +157,7 @@ TEST(ConfigDefaults, EqualTheNamedConstants) {
   EXPECT_EQ(m.walls.seen_through_frames, WallMemoryConfig::kDefaultSeenThroughFrames);
   EXPECT_EQ(m.walls.seen_through_margin_m, WallMemoryConfig::kDefaultSeenThroughMarginM);
   EXPECT_EQ(m.walls.max_walls, WallMemoryConfig::kDefaultMaxWalls);
+  EXPECT_EQ(m.walls.behind_bands, WallMemoryConfig::kDefaultBehindBands);
   EXPECT_TRUE(m.existence.per_class.empty());
   EXPECT_EQ(m.visibility.occlusion_margin_m, VisibilityConfig::kDefaultOcclusionMarginM);
   EXPECT_EQ(m.visibility.min_visible_fraction, VisibilityConfig::kDefaultMinVisibleFraction);
@@ -200,10 +201,10 @@ TEST(ConfigTable, NamesAreUniqueAndCoverEveryComponent) {
   }
   // Every field of the engine structs MapperConfig holds, counted from the
   // headers: limits 5, preprocess 3 + planes 14 + outliers 4, clustering 3,
-  // assignment 5, association 2, flat objects 3, walls 4, evidence 3,
+  // assignment 5, association 2, flat objects 3, walls 5, evidence 3,
   // refinement 2 + clustering 3, existence 8, visibility 3; plus server 22,
   // query limits 4, auth 1, tls 3 and on 2.
-  EXPECT_EQ(params.size(), 5u + 21u + 3u + 5u + 2u + 3u + 4u + 3u + 5u + 8u + 3u + 22u + 4u + 1u + 3u + 2u);
+  EXPECT_EQ(params.size(), 5u + 21u + 3u + 5u + 2u + 3u + 5u + 3u + 5u + 8u + 3u + 22u + 4u + 1u + 3u + 2u);
 }
 
 // Setting each parameter through the file changes exactly its own value: no

@@ -198,6 +198,7 @@ TEST(MapStore, AMapsRememberedWallsSurviveAReopenExactly) {
   wall.plane.along_max_m = 2.45;
   wall.plane.z_min_m = -0.03;
   wall.plane.z_max_m = 1.92;
+  wall.plane.heights = {{-11, {-0.03, 0.91}}, {-10, {0.0, 0.9012345678}}, {4, {0.02, 1.92}}};
   wall.times_found = 17;
   wall.seen_through_in_a_row = 2;
   wall.last_found = 12345678901ull;
@@ -230,15 +231,32 @@ TEST(MapStore, AMapsRememberedWallsSurviveAReopenExactly) {
   EXPECT_EQ(back.times_found, 17);
   EXPECT_EQ(back.seen_through_in_a_row, 2);
   EXPECT_EQ(back.last_found, 12345678901ull);
-
-  {
-    auto db = Database::open(path);
-    ASSERT_TRUE(db.ok());
-    ASSERT_TRUE(db->exec("UPDATE maps SET walls = x'0100000000'").ok());
+  ASSERT_EQ(back.plane.heights.size(), 3u);
+  for (const auto& [stretch, range] : wall.plane.heights) {
+    EXPECT_EQ(back.plane.heights.at(stretch).z_min_m, range.z_min_m);
+    EXPECT_EQ(back.plane.heights.at(stretch).z_max_m, range.z_max_m);
   }
-  auto damaged = (*store)->loadMap("kitchen", 0);
-  EXPECT_EQ(damaged.status().code(), StatusCode::kDataLoss);
-  EXPECT_THAT(damaged.status().message(), HasSubstr("damaged walls blob"));
+  EXPECT_TRUE(m->walls.back().plane.heights.empty());
+
+  auto walls_become = [&](const std::string& sql_value) {
+    auto db = Database::open(path);
+    return db.ok() && db->exec("UPDATE maps SET walls = " + sql_value).ok();
+  };
+  // Before schema 10 the blob ended after the walls (72 bytes each): walls
+  // as tall as their extent.
+  ASSERT_TRUE(walls_become("substr(walls, 1, 4 + 2 * 72)"));
+  auto before_heights = (*store)->loadMap("kitchen", 0);
+  ASSERT_TRUE(before_heights.ok()) << before_heights.status();
+  ASSERT_EQ(before_heights->walls.size(), 2u);
+  EXPECT_TRUE(before_heights->walls.front().plane.heights.empty());
+  EXPECT_EQ(before_heights->walls.front().plane.z_max_m, wall.plane.z_max_m);
+
+  for (const std::string damage : {"x'0100000000'", "substr(walls, 1, 4 + 2 * 72 + 3)"}) {
+    ASSERT_TRUE(walls_become(damage));
+    auto damaged = (*store)->loadMap("kitchen", 0);
+    EXPECT_EQ(damaged.status().code(), StatusCode::kDataLoss) << damage;
+    EXPECT_THAT(damaged.status().message(), HasSubstr("damaged walls blob")) << damage;
+  }
 }
 
 TEST(MapStore, AMapsGeoreferenceIsStoredChangedAndRemoved) {

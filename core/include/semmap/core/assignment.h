@@ -58,6 +58,9 @@ struct Observation {
   // The points are the box's rays on a support plane (a flat object whose
   // depth cannot be told from the table's), not measured surface points.
   bool on_support_plane = false;
+  // Where the points of each cluster they came from end (ascending, the
+  // last is points.size()). Empty: the points are one cluster.
+  std::vector<std::size_t> cluster_ends;
 };
 
 // Candidate points and their clusters, as produced by stages 2 and 3.

@@ -4,6 +4,9 @@
 // outliers. Pure function; thread-safe for distinct inputs.
 #pragma once
 
+#include <cmath>
+#include <map>
+
 #include "semmap/core/frame.h"
 #include "semmap/core/status.h"
 #include "semmap/core/types.h"
@@ -104,14 +107,37 @@ struct PreprocessTimings {
   double outliers_ms = 0.0;
 };
 
+struct HeightRange {
+  double z_min_m = 0.0, z_max_m = 0.0;
+};
+
 // A wall the frame removed: the vertical plane normal . (x, y) = offset_m
 // (map frame) over the extent of its removed pieces.
 struct WallPlane {
+  // Length of the stretches along a wall that `heights` tells apart: a few
+  // 2 cm voxels more than the narrowest piece a plane keeps as surface
+  // (10 cm, min_piece_width_m), so that a piece found fills the stretches it
+  // spans, and shorter than a cabinet is wide (60 cm), so that a counter
+  // front is not as tall as the cabinet beside it. A stretch no frame found
+  // (behind what stood in front of the wall) is no wall until one does.
+  static constexpr double kHeightStretchM = 0.25;
+
   Eigen::Vector2d normal = Eigen::Vector2d::UnitX();  // unit, horizontal
   double offset_m = 0.0;
   double along_min_m = 0.0, along_max_m = 0.0;  // along (-normal.y(), normal.x())
   double z_min_m = 0.0, z_max_m = 0.0;
+  // The z range of its points in each stretch along it (key: the
+  // stretch's index, floor(along / kHeightStretchM)). A plane through a low
+  // counter front and a tall cabinet front beside it is tall only where
+  // the cabinet is. Empty: as tall as z_min_m..z_max_m everywhere (walls
+  // stored before schema 10).
+  std::map<int, HeightRange> heights;
 };
+
+// The index of the stretch of a wall's `heights` that holds `along_m`.
+inline int heightStretchOf(double along_m) {
+  return static_cast<int>(std::floor(along_m / WallPlane::kHeightStretchM));
+}
 
 struct PreprocessedFrame {
   Cloud object_points;           // map frame, after plane and outlier removal

@@ -6,7 +6,9 @@
 // observation. It follows the scene: a wall that frames see through
 // (measured depth well beyond it where it should be) is forgotten. Stored with the map (remembered(),
 // restore()), so that a map goes on after a restart as it would have
-// without. Not thread-safe.
+// without. A wall is remembered with its height along it (WallPlane::heights),
+// so a counter front found in one plane with a taller cabinet does not
+// reach over what stands on the counter. Not thread-safe.
 #pragma once
 
 #include <cstddef>
@@ -31,11 +33,16 @@ struct WallMemoryConfig {
   // Walls kept at most; the one found longest ago goes first. A building's
   // floor has hundreds.
   static constexpr int kDefaultMaxWalls = 1024;
+  // A wall's points reach this many bands (its half thickness) behind it:
+  // at 3 m the Kinect's depth noise (sigma 1.3 cm, Khoshelham and Elberink
+  // 2012) is 3 sigma, twice the 2 cm band. See contactOf().
+  static constexpr double kDefaultBehindBands = 2.0;
 
   bool enabled = kDefaultEnabled;
   int seen_through_frames = kDefaultSeenThroughFrames;
   double seen_through_margin_m = kDefaultSeenThroughMarginM;
   int max_walls = kDefaultMaxWalls;
+  double behind_bands = kDefaultBehindBands;
 
   Status validate() const;
 };
@@ -61,8 +68,16 @@ class WallMemory {
   // extent grows) or are remembered anew, and walls the frame sees through
   // count towards being forgotten. frame_number orders the frames.
   void update(const std::vector<WallPlane>& found, const Frame& frame, std::uint64_t frame_number);
-  // The points that lie in no remembered wall's band within its extent.
-  Cloud offTheWalls(const Cloud& points) const;
+  // Where each point lies against the remembered walls, seen from `eye`
+  // (the camera's position): in a wall's band within its extent, just
+  // behind a wall (up to behind_bands bands, where the line of sight
+  // crosses the wall within its extent: depth noise, not an object seen
+  // over the wall's top edge), or neither. The mapper takes a cluster with
+  // at least half its points in one or the other for a strip of a wall that
+  // this frame's RANSAC missed. Ordered from none to the closest contact
+  // (contactOf keeps the closest over the walls).
+  enum class Contact : std::uint8_t { kNone, kJustBehind, kInBand };
+  std::vector<Contact> contactOf(const Cloud& points, const Eigen::Vector3f& eye) const;
 
   std::size_t size() const { return walls_.size(); }
   const WallPlane& wall(std::size_t i) const { return walls_[i].plane; }
@@ -76,6 +91,10 @@ class WallMemory {
   enum class Sight { kNothing, kNotThrough, kThrough };
   Sight sightOf(const WallPlane& wall, const CameraProjection& camera, const DepthView& depth) const;
   void extend(RememberedWall& r, const WallPlane& found) const;
+  // Whether the wall covers the point at along_m, z_m of its plane.
+  bool covers(const WallPlane& w, double along_m, double z_m) const;
+  Contact contactWith(const WallPlane& w, const Eigen::Vector3f& p, const Eigen::Vector3f& eye, double eye_front) const;
+  static void addHeights(WallPlane& w, const WallPlane& from);
 
   WallMemoryConfig config_;
   double band_m_;

@@ -28,8 +28,9 @@ namespace semmap::storage {
 // own table. 4: the objects' existence filter state. 5: which changes
 // confirmed their object. 6: the maps' remembered walls. 7: the map version
 // of each object's last change. 8: subscriptions and their transitions.
-// 9: the maps' georeference.
-inline constexpr int kSchemaVersion = 9;
+// 9: the maps' georeference. 10: the remembered walls' heights (in the
+// walls blob; the migration changes no table).
+inline constexpr int kSchemaVersion = 10;
 
 struct StoreOptions {
   static constexpr std::size_t kDefaultChangeLogRetention = 100'000;  // events kept per map
