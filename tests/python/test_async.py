@@ -162,5 +162,8 @@ def test_async_idle_timeout_is_checked(server):
         async with semmap.AsyncClient(server.address) as client:
             with pytest.raises(semmap.InvalidArgument, match="idle_timeout_s must be a number of seconds > 0"):
                 client.watch(idle_timeout_s=0)
+            for reconnect in (False, True):
+                with pytest.raises(semmap.InvalidArgument, match="inside is for a new stream"):
+                    client.subscribe("mugs", after_version=0, inside=True, reconnect=reconnect)
 
     asyncio.run(main())

@@ -197,6 +197,9 @@ def test_subscription_errors_are_clear(server, client):
         next(iter(client.subscribe("nope", map=map_name)))
     with pytest.raises(semmap.OutOfRange, match="in the future"):
         next(iter(client.subscribe("mugs", after_version=99, map=map_name)))
+    for reconnect in (False, True):  # the same answer whether the stream reconnects or not
+        with pytest.raises(semmap.InvalidArgument, match="inside is for a new stream"):
+            client.subscribe("mugs", after_version=0, inside=True, reconnect=reconnect, map=map_name)
 
     # Deleting a subscription ends its streams with NotFound.
     stream = client.subscribe("mugs", map=map_name)

@@ -30,6 +30,7 @@ from .client import (
     ResumingStream,
     _argument_errors,
     _check_idle_timeout,
+    _check_resume,
     _Resumption,
     _version,
 )
@@ -199,6 +200,7 @@ class AsyncClient(Client):
         and ``idle_timeout_s`` as for :meth:`watch`."""
         self._check_open()
         _check_idle_timeout(idle_timeout_s)
+        _check_resume(after_version, inside)
         request = query_pb2.SubscribeRequest(map=self._map(map), name=name, inside=bool(inside))
         if after_version is not None:
             request.after_map_version = _version(after_version, "after_version")

@@ -614,9 +614,11 @@ class Client:
         deleted, :class:`Unavailable` when the server shuts down).
         ``reconnect`` and ``idle_timeout_s`` as for :meth:`watch`: a
         reconnecting stream resumes after the newest ``map_version`` it
-        delivered (no INSIDE events again).
+        delivered (no INSIDE events again). ``inside`` with ``after_version``
+        is :class:`InvalidArgument` (a resumed stream replays transitions).
         """
         self._check_open()
+        _check_resume(after_version, inside)
         request = query_pb2.SubscribeRequest(map=self._map(map), name=name, inside=bool(inside))
         if after_version is not None:
             request.after_map_version = _version(after_version, "after_version")
@@ -914,6 +916,14 @@ class _Resumption:
         if self._partial is not None:
             return self._partial - 1
         return self._complete
+
+
+def _check_resume(after_version: Optional[int], inside: bool) -> None:
+    # As the server answers it, whether or not the stream reconnects (a
+    # reconnecting stream left inside out of its first call before).
+    if inside and after_version is not None:
+        raise InvalidArgument(
+            "subscribe(): inside is for a new stream; a resumed one (after_version) replays the transitions instead")
 
 
 def _check_idle_timeout(idle_timeout_s: Optional[float]) -> None:
