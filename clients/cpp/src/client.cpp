@@ -155,6 +155,18 @@ void Client::prepare(grpc::ClientContext& context) const {
   authorize(context);
 }
 
+template <typename Stub, typename Request, typename Response>
+StatusOr<Response> Client::call(Stub& stub,
+                                grpc::Status (Stub::*method)(grpc::ClientContext*, const Request&, Response*),
+                                const Request& request) const {
+  grpc::ClientContext context;
+  prepare(context);
+  Response response;
+  Status s = fromGrpc((stub.*method)(&context, request, &response), options_.server);
+  if (!s.ok()) return s;
+  return response;
+}
+
 namespace {
 
 void setRepresentations(const std::vector<v1::Representation>& from, google::protobuf::RepeatedField<int>* to) {
@@ -169,12 +181,7 @@ StatusOr<v1::ListObjectsResponse> Client::listObjects(const v1::ObjectFilter& fi
   request.set_map(options_.map);
   *request.mutable_filter() = filter;
   setRepresentations(representations, request.mutable_representations());
-  grpc::ClientContext context;
-  prepare(context);
-  v1::ListObjectsResponse response;
-  Status s = fromGrpc(query_->ListObjects(&context, request, &response), options_.server);
-  if (!s.ok()) return s;
-  return response;
+  return call(*query_, &v1::QueryService::Stub::ListObjects, request);
 }
 
 StatusOr<v1::Object> Client::getObject(std::uint64_t id, const std::vector<v1::Representation>& representations) const {
@@ -182,12 +189,7 @@ StatusOr<v1::Object> Client::getObject(std::uint64_t id, const std::vector<v1::R
   request.set_map(options_.map);
   request.set_id(id);
   setRepresentations(representations, request.mutable_representations());
-  grpc::ClientContext context;
-  prepare(context);
-  v1::Object response;
-  Status s = fromGrpc(query_->GetObject(&context, request, &response), options_.server);
-  if (!s.ok()) return s;
-  return response;
+  return call(*query_, &v1::QueryService::Stub::GetObject, request);
 }
 
 StatusOr<v1::NearestResponse> Client::nearest(double x, double y, std::uint32_t k,
@@ -198,12 +200,7 @@ StatusOr<v1::NearestResponse> Client::nearest(double x, double y, std::uint32_t 
   request.mutable_point()->set_y(y);
   request.set_k(k);
   *request.mutable_filter() = filter;
-  grpc::ClientContext context;
-  prepare(context);
-  v1::NearestResponse response;
-  Status s = fromGrpc(query_->Nearest(&context, request, &response), options_.server);
-  if (!s.ok()) return s;
-  return response;
+  return call(*query_, &v1::QueryService::Stub::Nearest, request);
 }
 
 StatusOr<v1::PairsResponse> Client::near(const v1::ObjectFilter& subject, const v1::ObjectFilter& reference,
@@ -213,12 +210,7 @@ StatusOr<v1::PairsResponse> Client::near(const v1::ObjectFilter& subject, const 
   *request.mutable_subject() = subject;
   *request.mutable_reference() = reference;
   request.set_within_m(within_m);
-  grpc::ClientContext context;
-  prepare(context);
-  v1::PairsResponse response;
-  Status s = fromGrpc(query_->Near(&context, request, &response), options_.server);
-  if (!s.ok()) return s;
-  return response;
+  return call(*query_, &v1::QueryService::Stub::Near, request);
 }
 
 StatusOr<v1::PairsResponse> Client::on(const v1::ObjectFilter& subject, const v1::ObjectFilter& support) const {
@@ -226,12 +218,7 @@ StatusOr<v1::PairsResponse> Client::on(const v1::ObjectFilter& subject, const v1
   request.set_map(options_.map);
   *request.mutable_subject() = subject;
   *request.mutable_support() = support;
-  grpc::ClientContext context;
-  prepare(context);
-  v1::PairsResponse response;
-  Status s = fromGrpc(query_->On(&context, request, &response), options_.server);
-  if (!s.ok()) return s;
-  return response;
+  return call(*query_, &v1::QueryService::Stub::On, request);
 }
 
 namespace {
@@ -284,45 +271,27 @@ StatusOr<v1::Subscription> Client::createSubscription(const std::string& name, c
   request.set_map(options_.map);
   request.mutable_subscription()->set_name(name);
   *request.mutable_subscription()->mutable_query() = query;
-  grpc::ClientContext context;
-  prepare(context);
-  v1::Subscription response;
-  Status s = fromGrpc(query_->CreateSubscription(&context, request, &response), options_.server);
-  if (!s.ok()) return s;
-  return response;
+  return call(*query_, &v1::QueryService::Stub::CreateSubscription, request);
 }
 
 StatusOr<v1::Subscription> Client::getSubscription(const std::string& name) const {
   v1::GetSubscriptionRequest request;
   request.set_map(options_.map);
   request.set_name(name);
-  grpc::ClientContext context;
-  prepare(context);
-  v1::Subscription response;
-  Status s = fromGrpc(query_->GetSubscription(&context, request, &response), options_.server);
-  if (!s.ok()) return s;
-  return response;
+  return call(*query_, &v1::QueryService::Stub::GetSubscription, request);
 }
 
 StatusOr<v1::ListSubscriptionsResponse> Client::listSubscriptions() const {
   v1::ListSubscriptionsRequest request;
   request.set_map(options_.map);
-  grpc::ClientContext context;
-  prepare(context);
-  v1::ListSubscriptionsResponse response;
-  Status s = fromGrpc(query_->ListSubscriptions(&context, request, &response), options_.server);
-  if (!s.ok()) return s;
-  return response;
+  return call(*query_, &v1::QueryService::Stub::ListSubscriptions, request);
 }
 
 Status Client::deleteSubscription(const std::string& name) const {
   v1::DeleteSubscriptionRequest request;
   request.set_map(options_.map);
   request.set_name(name);
-  grpc::ClientContext context;
-  prepare(context);
-  v1::DeleteSubscriptionResponse response;
-  return fromGrpc(query_->DeleteSubscription(&context, request, &response), options_.server);
+  return call(*query_, &v1::QueryService::Stub::DeleteSubscription, request).status();
 }
 
 std::unique_ptr<IngestStream> Client::ingest() const {
@@ -338,71 +307,40 @@ StatusOr<v1::MapInfo> Client::createMap(const std::string& name,
   v1::CreateMapRequest request;
   request.set_name(name);
   if (georeference) *request.mutable_georeference() = *georeference;
-  grpc::ClientContext context;
-  prepare(context);
-  v1::MapInfo response;
-  Status s = fromGrpc(maps_->CreateMap(&context, request, &response), options_.server);
-  if (!s.ok()) return s;
-  return response;
+  return call(*maps_, &v1::MapService::Stub::CreateMap, request);
 }
 
 StatusOr<v1::ListMapsResponse> Client::listMaps() const {
-  grpc::ClientContext context;
-  prepare(context);
-  v1::ListMapsResponse response;
-  Status s = fromGrpc(maps_->ListMaps(&context, {}, &response), options_.server);
-  if (!s.ok()) return s;
-  return response;
+  return call(*maps_, &v1::MapService::Stub::ListMaps, v1::ListMapsRequest{});
 }
-
-namespace {
-StatusOr<v1::ListChangesResponse> listChanges(v1::QueryService::Stub& query, const ClientOptions& options,
-                                              grpc::ClientContext& context, v1::ListChangesRequest request) {
-  request.set_map(options.map);
-  v1::ListChangesResponse response;
-  Status s = fromGrpc(query.ListChanges(&context, request, &response), options.server);
-  if (!s.ok()) return s;
-  return response;
-}
-}  // namespace
 
 StatusOr<v1::ListChangesResponse> Client::changesAfterVersion(std::uint64_t map_version,
                                                               const v1::ObjectFilter& filter) const {
   v1::ListChangesRequest request;
+  request.set_map(options_.map);
   request.set_after_map_version(map_version);
   *request.mutable_filter() = filter;
-  grpc::ClientContext context;
-  prepare(context);
-  return listChanges(*query_, options_, context, std::move(request));
+  return call(*query_, &v1::QueryService::Stub::ListChanges, request);
 }
 
 StatusOr<v1::ListChangesResponse> Client::changesAfterTime(double unix_s, const v1::ObjectFilter& filter) const {
   v1::ListChangesRequest request;
+  request.set_map(options_.map);
   request.set_after_unix_s(unix_s);
   *request.mutable_filter() = filter;
-  grpc::ClientContext context;
-  prepare(context);
-  return listChanges(*query_, options_, context, std::move(request));
+  return call(*query_, &v1::QueryService::Stub::ListChanges, request);
 }
 
 StatusOr<v1::MapInfo> Client::getMap(const std::string& name) const {
   v1::GetMapRequest request;
   request.set_name(name);
-  grpc::ClientContext context;
-  prepare(context);
-  v1::MapInfo response;
-  Status s = fromGrpc(maps_->GetMap(&context, request, &response), options_.server);
-  if (!s.ok()) return s;
-  return response;
+  return call(*maps_, &v1::MapService::Stub::GetMap, request);
 }
 
 Status Client::deleteMap(const std::string& name) const {
   v1::DeleteMapRequest request;
   request.set_name(name);
-  grpc::ClientContext context;
-  prepare(context);
-  v1::DeleteMapResponse response;
-  return fromGrpc(maps_->DeleteMap(&context, request, &response), options_.server);
+  return call(*maps_, &v1::MapService::Stub::DeleteMap, request).status();
 }
 
 StatusOr<v1::MapInfo> Client::setGeoreference(const std::string& name,
@@ -414,24 +352,14 @@ StatusOr<v1::MapInfo> Client::setGeoreference(const std::string& name,
   } else {
     request.set_clear_georeference(true);
   }
-  grpc::ClientContext context;
-  prepare(context);
-  v1::MapInfo response;
-  Status s = fromGrpc(maps_->UpdateMap(&context, request, &response), options_.server);
-  if (!s.ok()) return s;
-  return response;
+  return call(*maps_, &v1::MapService::Stub::UpdateMap, request);
 }
 
 StatusOr<v1::ExportMapResponse> Client::exportMap(const std::string& name, bool local_frame) const {
   v1::ExportMapRequest request;
   request.set_name(name);
   request.set_local_frame(local_frame);
-  grpc::ClientContext context;
-  prepare(context);
-  v1::ExportMapResponse response;
-  Status s = fromGrpc(maps_->ExportMap(&context, request, &response), options_.server);
-  if (!s.ok()) return s;
-  return response;
+  return call(*maps_, &v1::MapService::Stub::ExportMap, request);
 }
 
 StatusOr<std::uint64_t> Client::backupDatabase(const std::string& path) const {

@@ -144,6 +144,10 @@ class Client {
   // The token's metadata; prepare() also sets the unary calls' deadline.
   void authorize(grpc::ClientContext& context) const;
   void prepare(grpc::ClientContext& context) const;
+  // One unary call of `method` on `stub`, prepared as above.
+  template <typename Stub, typename Request, typename Response>
+  StatusOr<Response> call(Stub& stub, grpc::Status (Stub::*method)(grpc::ClientContext*, const Request&, Response*),
+                          const Request& request) const;
 
   ClientOptions options_;
   std::shared_ptr<grpc::Channel> channel_;
