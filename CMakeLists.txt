@@ -69,6 +69,7 @@ find_package(PCL 1.13 REQUIRED COMPONENTS common filters kdtree search sample_co
 find_package(nlohmann_json 3 REQUIRED)
 find_package(PNG REQUIRED)
 find_package(SQLite3 3.40 REQUIRED)
+find_package(PostgreSQL 15 REQUIRED)  # libpq: maps in a PostgreSQL database (--db postgresql://...)
 find_package(PROJ 9 CONFIG REQUIRED)  # the WGS84 export of georeferenced maps
 find_package(Threads REQUIRED)
 find_package(Protobuf REQUIRED)

@@ -302,7 +302,10 @@ void visitServerParams(Config& c, Rows& param) {
   param("watch_history_events", c.watch_history_events, "change events kept per map so that a watcher can resume");
   param("shutdown_grace_s", c.shutdown_grace_s, "time left to frames in flight at SIGINT/SIGTERM, seconds");
   param("default_map", c.default_map, "the map that requests without a map name use");
-  param("db_path", c.db_path, "the SQLite file that holds every map (\"\" = in memory only, lost at exit)");
+  param("db_path", c.db_path,
+        "where every map is stored: an SQLite file, or a PostgreSQL database as postgresql://[user@]host[:port]/db "
+        "(libpq's URL; the password from PGPASSWORD or PGPASSFILE, never the URL) (\"\" = in memory only, lost at "
+        "exit)");
   param("commit_batch_frames", c.commit_batch_frames,
         "most frames per transaction: frames already queued are committed (and acknowledged) together");
   param("frame_threads", c.frame_threads,
@@ -1183,7 +1186,8 @@ std::vector<ParamInfo> listParameters(const ServerConfig& config) {
 
 std::string helpText() {
   std::ostringstream out;
-  out << "Usage: semmapd [--config FILE] [--grpc HOST:PORT] [--http HOST:PORT|off] [--db FILE] [--log-level LEVEL]\n"
+  out << "Usage: semmapd [--config FILE] [--grpc HOST:PORT] [--http HOST:PORT|off] [--db FILE|URL] [--log-level "
+         "LEVEL]\n"
          "               [--NAME=VALUE | --NAME VALUE]...\n"
          "\n"
          "semmapd keeps semantic object maps and serves them over gRPC and HTTP. Settings come from the defaults,\n"
@@ -1194,7 +1198,7 @@ std::string helpText() {
          "  --config FILE      read this TOML file before applying the other flags\n"
          "  --grpc HOST:PORT   same as --server.grpc_address\n"
          "  --http HOST:PORT   same as --server.http_address (\"off\": no HTTP API and dashboard)\n"
-         "  --db FILE          same as --server.db_path\n";
+         "  --db FILE|URL      same as --server.db_path: an SQLite file or a postgresql:// URL\n";
   out << "  --log-level LEVEL  same as --server.log_level (" << logLevelList() << ")\n";
   out << "  --print-config     print the resulting configuration as TOML and exit\n"
          "  --version          print the version and exit\n"

@@ -52,8 +52,8 @@ Status MapRegistry::loadStored() {
     MutexLock lock(mutex_);
     for (auto& [name, map] : loaded) maps_[name] = std::move(map);
   }
-  spdlog::info("loaded maps={} objects={} from db={} in {:.0f} ms (their point clouds follow)", loaded.size(),
-               objects, store_->path(),
+  spdlog::info("loaded maps={} objects={} from db={} in {:.0f} ms (their point clouds follow)", loaded.size(), objects,
+               store_->location(),
                std::chrono::duration<double, std::milli>(std::chrono::steady_clock::now() - started).count());
   return Status::Ok();
 }

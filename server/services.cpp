@@ -486,7 +486,7 @@ class BackupReactor final : public grpc::ServerWriteReactor<v1::BackupChunk> {
       Finish(toGrpc(backed_up));
       return;
     }
-    spdlog::info("backup of db={} started: {} bytes", store.path(), total_);
+    spdlog::info("backup of db={} started: {} bytes", store.location(), total_);
     next();
   }
   void OnWriteDone(bool ok) override {

@@ -6,168 +6,17 @@
 #include <filesystem>
 #include <memory>
 #include <optional>
-#include <set>
 #include <utility>
 #include <vector>
 
 #include "object_codec.h"
+#include "schema.h"
 #include "semmap/core/mutex.h"
-#include "semmap/storage/sqlite.h"
+#include "semmap/storage/sql.h"
 
 namespace semmap::storage {
 namespace {
 
-// Migration i takes the schema from version i to i + 1; never edit one that
-// has shipped, append a new one.
-const char* const kMigrations[] = {
-    R"sql(
-CREATE TABLE maps (
-  name TEXT PRIMARY KEY,
-  parameters TEXT NOT NULL,
-  created_unix_s REAL NOT NULL,
-  map_version INTEGER NOT NULL,
-  frames_applied INTEGER NOT NULL,
-  frames_rejected INTEGER NOT NULL,
-  next_object_id INTEGER NOT NULL,
-  last_frame_timestamp_s REAL NOT NULL,
-  last_update_unix_s REAL NOT NULL
-);
-CREATE TABLE objects (
-  map TEXT NOT NULL REFERENCES maps(name) ON DELETE CASCADE,
-  id INTEGER NOT NULL,
-  label TEXT NOT NULL,
-  version INTEGER NOT NULL,
-  likelihood REAL NOT NULL,
-  existence_window BLOB NOT NULL,
-  label_scores BLOB NOT NULL,
-  merges_since_refinement INTEGER NOT NULL,
-  total_observations INTEGER NOT NULL,
-  first_seen_s REAL NOT NULL,
-  last_seen_s REAL NOT NULL,
-  seen_by BLOB NOT NULL,
-  footprint BLOB NOT NULL,
-  obb_center_x REAL NOT NULL, obb_center_y REAL NOT NULL,
-  obb_length_m REAL NOT NULL, obb_width_m REAL NOT NULL, obb_yaw_rad REAL NOT NULL,
-  centroid_2d_x REAL NOT NULL, centroid_2d_y REAL NOT NULL,
-  centroid_3d_x REAL NOT NULL, centroid_3d_y REAL NOT NULL, centroid_3d_z REAL NOT NULL,
-  z_min_m REAL NOT NULL, z_max_m REAL NOT NULL,
-  point_count INTEGER NOT NULL,
-  cloud BLOB NOT NULL,
-  PRIMARY KEY (map, id)
-) WITHOUT ROWID;
-CREATE TABLE changes (
-  seq INTEGER PRIMARY KEY AUTOINCREMENT,
-  map TEXT NOT NULL REFERENCES maps(name) ON DELETE CASCADE,
-  map_version INTEGER NOT NULL,
-  kind INTEGER NOT NULL,
-  object_id INTEGER NOT NULL,
-  object_version INTEGER NOT NULL,
-  robot_id TEXT NOT NULL,
-  timestamp_s REAL NOT NULL,
-  recorded_unix_s REAL NOT NULL,
-  object BLOB
-);
-CREATE INDEX changes_by_map_version ON changes(map, map_version);
-)sql",
-    R"sql(
-CREATE TABLE robots (
-  map TEXT NOT NULL REFERENCES maps(name) ON DELETE CASCADE,
-  robot_id TEXT NOT NULL,
-  frames_applied INTEGER NOT NULL,
-  frames_rejected INTEGER NOT NULL,
-  last_frame_timestamp_s REAL NOT NULL,
-  last_frame_unix_s REAL NOT NULL,
-  last_t_map_camera BLOB,  -- 16 float64, row-major; NULL = none yet
-  horizontal_fov_rad REAL NOT NULL,
-  PRIMARY KEY (map, robot_id)
-) WITHOUT ROWID;
-)sql",
-    // The clouds apart from the objects: most of a large map's bytes, which
-    // reading the objects alone (semmapd's start) then never touches.
-    R"sql(
-CREATE TABLE object_clouds (
-  map TEXT NOT NULL REFERENCES maps(name) ON DELETE CASCADE,
-  id INTEGER NOT NULL,
-  cloud BLOB NOT NULL,
-  PRIMARY KEY (map, id)
-) WITHOUT ROWID;
-INSERT INTO object_clouds (map, id, cloud) SELECT map, id, cloud FROM objects;
-ALTER TABLE objects DROP COLUMN cloud;
-)sql",
-    // The existence filter's state and the objects seen apart from each
-    // object; NULL for objects stored before them (readObject derives the
-    // state from their likelihood; none were seen apart).
-    R"sql(
-ALTER TABLE objects ADD COLUMN existence_log_odds REAL;
-ALTER TABLE objects ADD COLUMN confirmed INTEGER;
-ALTER TABLE objects ADD COLUMN seen_apart BLOB;
-)sql",
-    // Whether a change confirmed its object (confirmed-only change streams
-    // show it as the object's creation); 0 for changes logged before.
-    R"sql(
-ALTER TABLE changes ADD COLUMN confirms INTEGER NOT NULL DEFAULT 0;
-)sql",
-    // The map's remembered walls (the mapper's structure memory); NULL for
-    // maps stored before: they remember none.
-    R"sql(
-ALTER TABLE maps ADD COLUMN walls BLOB;
-)sql",
-    // The map version of each object's last change; for objects stored
-    // before, that of its last logged creation or update (NULL when the log
-    // no longer holds one).
-    R"sql(
-ALTER TABLE objects ADD COLUMN last_changed_map_version INTEGER;
-UPDATE objects SET last_changed_map_version = last.version
-  FROM (SELECT map, object_id, MAX(map_version) AS version FROM changes WHERE kind IN (1, 2)
-        GROUP BY map, object_id) AS last
-  WHERE last.map = objects.map AND last.object_id = objects.id;
-)sql",
-    // Standing queries, and the transitions recorded for them (kept for the
-    // map versions the change log holds).
-    R"sql(
-CREATE TABLE subscriptions (
-  map TEXT NOT NULL REFERENCES maps(name) ON DELETE CASCADE,
-  id INTEGER NOT NULL,
-  name TEXT NOT NULL,
-  definition BLOB NOT NULL,
-  created_map_version INTEGER NOT NULL,
-  created_unix_s REAL NOT NULL,
-  PRIMARY KEY (map, id),
-  UNIQUE (map, name)
-) WITHOUT ROWID;
-CREATE TABLE transitions (
-  seq INTEGER PRIMARY KEY AUTOINCREMENT,
-  map TEXT NOT NULL REFERENCES maps(name) ON DELETE CASCADE,
-  subscription INTEGER NOT NULL,
-  map_version INTEGER NOT NULL,
-  kind INTEGER NOT NULL,
-  subject_id INTEGER NOT NULL,
-  reference_id INTEGER,
-  robot_id TEXT NOT NULL,
-  timestamp_s REAL NOT NULL,
-  recorded_unix_s REAL NOT NULL,
-  subject BLOB,
-  reference BLOB
-);
-CREATE INDEX transitions_by_map_version ON transitions(map, map_version);
-CREATE INDEX transitions_by_subscription ON transitions(map, subscription);
-)sql",
-    // Where the map lies on the Earth (georeference.h); NULL: a local map.
-    R"sql(
-ALTER TABLE maps ADD COLUMN geo_latitude_deg REAL;
-ALTER TABLE maps ADD COLUMN geo_longitude_deg REAL;
-ALTER TABLE maps ADD COLUMN geo_altitude_m REAL;
-ALTER TABLE maps ADD COLUMN geo_x_axis_heading_deg REAL;
-)sql",
-    // The remembered walls' heights, appended to the walls blob by the
-    // codec; a blob written before ends without them and is read as walls
-    // as tall as their extent. The version keeps older semmapd from
-    // reading the longer blobs as damaged.
-    "",
-};
-constexpr int kMigrationCount = static_cast<int>(std::size(kMigrations));
-constexpr int kConfirmsSchema = 5;  // the migration that adds changes.confirms
-static_assert(kMigrationCount == kSchemaVersion);
 static_assert(std::endian::native == std::endian::little, "stored poses are little-endian float64");
 
 constexpr const char* kObjectColumnsButCloud =
@@ -182,37 +31,42 @@ constexpr const char* kNullableObjectColumns = ", existence_log_odds, confirmed,
 
 std::int64_t asInt(std::uint64_t v) { return static_cast<std::int64_t>(v); }
 
-// Changes logged before schema 5 do not say which confirmed their object.
-// An object stays confirmed once it is, so its first creation or update
-// whose logged state is confirmed did: marked, a confirmed-only stream that
-// replays the old history still shows every object's creation.
-Status markConfirmingChanges(Database& db) {
-  SEMMAP_ASSIGN_OR_RETURN(Statement read,
-                          db.prepare("SELECT seq, map, object_id, object FROM changes WHERE kind IN (1, 2) AND object "
-                                     "IS NOT NULL ORDER BY seq"));
-  std::set<std::pair<std::string, std::int64_t>> confirmed;
-  std::vector<std::int64_t> confirming;
-  for (;;) {
-    SEMMAP_ASSIGN_OR_RETURN(const bool row, read.step());
-    if (!row) break;
-    StatusOr<MapObject> o = codec::decodeObjectWithoutCloud(read.columnBlob(3));
-    if (!o.ok()) return o.status().withContext("change log entry " + std::to_string(read.columnInt(0)));
-    if (o->belief.confirmed() && confirmed.emplace(read.columnText(1), read.columnInt(2)).second) {
-      confirming.push_back(read.columnInt(0));
-    }
+// "a, b, c" as {"a", "b", "c"}.
+std::vector<std::string> columnList(const std::string& comma_separated) {
+  std::vector<std::string> out;
+  std::size_t start = 0;
+  while (start < comma_separated.size()) {
+    std::size_t end = comma_separated.find(',', start);
+    if (end == std::string::npos) end = comma_separated.size();
+    std::string c = comma_separated.substr(start, end - start);
+    c.erase(0, c.find_first_not_of(' '));
+    c.erase(c.find_last_not_of(' ') + 1);
+    if (!c.empty()) out.push_back(c);
+    start = end + 1;
   }
-  SEMMAP_ASSIGN_OR_RETURN(Statement mark, db.prepare("UPDATE changes SET confirms = 1 WHERE seq = ?1"));
-  for (const std::int64_t seq : confirming) {
-    mark.reset();
-    SEMMAP_RETURN_IF_ERROR(mark.bind(1, seq).run());
+  return out;
+}
+
+// An insert that replaces the row with the same `key` (SQLite >= 3.24 and
+// PostgreSQL share the syntax): `columns` are bound to ?1, ?2 ... in order.
+std::string upsertSql(const std::string& table, const std::vector<std::string>& columns, const std::string& key) {
+  const std::vector<std::string> keys = columnList(key);
+  std::string names, values, updates;
+  for (std::size_t i = 0; i < columns.size(); ++i) {
+    const std::string& c = columns[i];
+    names += (i ? ", " : "") + c;
+    values += (i ? ", ?" : "?") + std::to_string(i + 1);
+    if (std::find(keys.begin(), keys.end(), c) == keys.end())
+      updates += (updates.empty() ? "" : ", ") + c + " = excluded." + c;
   }
-  return Status::Ok();
+  return "INSERT INTO " + table + " (" + names + ") VALUES (" + values + ") ON CONFLICT (" + key + ") DO UPDATE SET " +
+         updates;
 }
 
 }  // namespace
 
 struct MapStore::State {
-  State(Database d, const StoreOptions& o) : path(d.path()), options(o), db(std::move(d)) {}
+  State(Database d, const StoreOptions& o) : path(d.location()), options(o), db(std::move(d)) {}
   const std::string path;
   const StoreOptions options;
   Mutex mutex;
@@ -235,6 +89,11 @@ struct MapStore::State {
   Status writeWalls(const std::string& map, const std::vector<RememberedWall>& walls) SEMMAP_REQUIRES(mutex);
   Status writeGeoreference(const std::string& map, const std::optional<Georeference>& g) SEMMAP_REQUIRES(mutex);
   Status writeCounters(const std::string& map, const MapCounters& k) SEMMAP_REQUIRES(mutex);
+  Status writeCommit(const std::string& map, const MapCommit& commit) SEMMAP_REQUIRES(mutex);
+  Status insertMap(const std::string& name, const std::string& parameters, double created_unix_s,
+                   const std::optional<Georeference>& georeference) SEMMAP_REQUIRES(mutex);
+  Status insertSubscription(const std::string& map, const StoredSubscription& subscription) SEMMAP_REQUIRES(mutex);
+  Status copyTo(const std::string& target) SEMMAP_REQUIRES(mutex);
   // Every kTrimEveryCommits commits that logged changes.
   Status trimChangeLog(const std::string& map) SEMMAP_REQUIRES(mutex);
   Status prepareStatements() SEMMAP_REQUIRES(mutex);
@@ -248,75 +107,17 @@ constexpr int kTrimEveryCommits = 64;
 MapStore::MapStore(std::unique_ptr<State> state) : state_(std::move(state)) {}
 MapStore::~MapStore() = default;
 
-const std::string& MapStore::path() const { return state_->path; }
-
-namespace {
-
-// The file at `path` opened as a database in WAL mode with full syncs.
-StatusOr<Database> openDatabase(const std::string& path, const StoreOptions& options) {
-  const std::filesystem::path p(path);
-  std::error_code ec;
-  if (p.has_parent_path() && !std::filesystem::is_directory(p.parent_path(), ec)) {
-    return Status::FailedPrecondition("cannot open the database " + path + ": directory " + p.parent_path().string() +
-                                      " does not exist");
-  }
-  if (std::filesystem::is_directory(p, ec)) {
-    return Status::FailedPrecondition("cannot open the database " + path + ": it is a directory");
-  }
-  SEMMAP_ASSIGN_OR_RETURN(Database db, Database::open(path, Database::Mode::kReadWriteCreate, options.vfs));
-  // Any read fails here on a file that is not a database.
-  SEMMAP_RETURN_IF_ERROR(db.exec("PRAGMA foreign_keys = ON"));
-  {
-    SEMMAP_ASSIGN_OR_RETURN(Statement mode, db.prepare("PRAGMA journal_mode = WAL"));
-    SEMMAP_ASSIGN_OR_RETURN(const bool has_mode, mode.step());
-    if (!has_mode || mode.columnText(0) != "wal") {
-      return Status::FailedPrecondition("cannot switch " + path + " to WAL mode (is it on a network file system?)");
-    }
-  }  // a statement left mid-way would block the commits below
-  SEMMAP_RETURN_IF_ERROR(db.exec("PRAGMA synchronous = FULL"));
-  return db;
-}
-
-// Brings the schema of `db` up to kSchemaVersion in one transaction.
-Status migrate(Database& db, const std::string& path) {
-  SEMMAP_RETURN_IF_ERROR(db.exec("CREATE TABLE IF NOT EXISTS schema_version (version INTEGER NOT NULL)"));
-  int version = 0;
-  {
-    SEMMAP_ASSIGN_OR_RETURN(Statement read_version, db.prepare("SELECT version FROM schema_version"));
-    SEMMAP_ASSIGN_OR_RETURN(const bool has_version, read_version.step());
-    if (has_version) version = static_cast<int>(read_version.columnInt(0));
-  }
-  if (version > kSchemaVersion) {
-    return Status::FailedPrecondition(path + " has schema version " + std::to_string(version) +
-                                      ", written by a newer semmap (this one reads up to " +
-                                      std::to_string(kSchemaVersion) + "); upgrade semmapd or use another --db");
-  }
-  if (version == kSchemaVersion) return Status::Ok();
-  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction migration, db.begin());
-  for (int v = version; v < kSchemaVersion; ++v) {
-    Status s = db.exec(kMigrations[v]);
-    if (s.ok() && v + 1 == kConfirmsSchema) s = markConfirmingChanges(db);
-    if (!s.ok()) return s.withContext("migrating " + path + " to schema version " + std::to_string(v + 1));
-  }
-  SEMMAP_RETURN_IF_ERROR(db.exec("DELETE FROM schema_version"));
-  SEMMAP_ASSIGN_OR_RETURN(Statement set_version, db.prepare("INSERT INTO schema_version (version) VALUES (?1)"));
-  SEMMAP_RETURN_IF_ERROR(set_version.bind(1, std::int64_t{kSchemaVersion}).run());
-  return migration.commit();
-}
-
-}  // namespace
+const std::string& MapStore::location() const { return state_->path; }
 
 // Every write goes through statements prepared here, once.
 Status MapStore::State::prepareStatements() {
   Database& d = db;
   SEMMAP_ASSIGN_OR_RETURN(
       upsert_object,
-      d.prepare(std::string("INSERT OR REPLACE INTO objects (map, ") + kObjectColumnsButCloud + kNullableObjectColumns +
-                ") VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8, ?9, ?10, ?11, ?12, ?13, ?14, ?15, ?16, ?17, ?18, ?19, "
-                "?20, ?21, ?22, ?23, ?24, ?25, ?26, ?27, ?28, ?29, ?30)"));
+      d.prepare(upsertSql("objects", columnList(std::string("map, ") + kObjectColumnsButCloud + kNullableObjectColumns),
+                          "map, id")));
   SEMMAP_ASSIGN_OR_RETURN(delete_object, d.prepare("DELETE FROM objects WHERE map = ?1 AND id = ?2"));
-  SEMMAP_ASSIGN_OR_RETURN(upsert_cloud,
-                          d.prepare("INSERT OR REPLACE INTO object_clouds (map, id, cloud) VALUES (?1, ?2, ?3)"));
+  SEMMAP_ASSIGN_OR_RETURN(upsert_cloud, d.prepare(upsertSql("object_clouds", {"map", "id", "cloud"}, "map, id")));
   SEMMAP_ASSIGN_OR_RETURN(delete_cloud, d.prepare("DELETE FROM object_clouds WHERE map = ?1 AND id = ?2"));
   SEMMAP_ASSIGN_OR_RETURN(
       insert_change,
@@ -343,19 +144,24 @@ Status MapStore::State::prepareStatements() {
       d.prepare("DELETE FROM transitions WHERE map = ?1 AND map_version < COALESCE((SELECT MIN(map_version) FROM "
                 "changes WHERE map = ?1), 0)"));
   SEMMAP_ASSIGN_OR_RETURN(update_walls, d.prepare("UPDATE maps SET walls = ?2 WHERE name = ?1"));
-  SEMMAP_ASSIGN_OR_RETURN(upsert_robot,
-                          d.prepare("INSERT OR REPLACE INTO robots (map, robot_id, frames_applied, frames_rejected, "
-                                    "last_frame_timestamp_s, last_frame_unix_s, last_t_map_camera, horizontal_fov_rad) "
-                                    "VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, ?8)"));
+  SEMMAP_ASSIGN_OR_RETURN(upsert_robot, d.prepare(upsertSql("robots",
+                                                            {"map", "robot_id", "frames_applied", "frames_rejected",
+                                                             "last_frame_timestamp_s", "last_frame_unix_s",
+                                                             "last_t_map_camera", "horizontal_fov_rad"},
+                                                            "map, robot_id")));
   return Status::Ok();
 }
 
 StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, const StoreOptions& options) {
-  SEMMAP_ASSIGN_OR_RETURN(Database db, openDatabase(path, options));
-  SEMMAP_RETURN_IF_ERROR(migrate(db, path));
+  SEMMAP_ASSIGN_OR_RETURN(Database db, openStoreDatabase(path, options));
+  if (db.dialect() == Dialect::kPostgres) SEMMAP_RETURN_IF_ERROR(setUpPostgresSession(db, options.lock_wait_s));
+  SEMMAP_RETURN_IF_ERROR(migrate(db));
   auto state = std::make_unique<State>(std::move(db), options);
   {
     MutexLock lock(state->mutex);  // no other thread has the store yet; for the analysis
+    Database* db_of_state = &state->db;
+    db_of_state->onReconnect(
+        [db_of_state, wait_s = options.lock_wait_s] { return setUpPostgresSession(*db_of_state, wait_s); });
     SEMMAP_RETURN_IF_ERROR(state->prepareStatements());
   }
   return std::unique_ptr<MapStore>(new MapStore(std::move(state)));
@@ -508,8 +314,9 @@ Status readMapRow(Database& db, const std::string& name, const std::string& path
   }
   int null_columns = 0;
   for (int c = 9; c <= 12; ++c) null_columns += s.columnIsNull(c) ? 1 : 0;
-  const std::string remedy = "; semmapd cannot serve it: remove the georeference with sqlite3 '" + path +
-                             "' \"UPDATE maps SET geo_latitude_deg = NULL, geo_longitude_deg = NULL, geo_altitude_m "
+  const std::string shell = db.dialect() == Dialect::kSqlite ? "sqlite3 '" + path + "'" : "psql '" + path + "' -c";
+  const std::string remedy = "; semmapd cannot serve it: remove the georeference with " + shell +
+                             " \"UPDATE maps SET geo_latitude_deg = NULL, geo_longitude_deg = NULL, geo_altitude_m "
                              "= NULL, geo_x_axis_heading_deg = NULL WHERE name = '" +
                              name + "'\" and set it again";
   if (null_columns == 0) {
@@ -604,7 +411,7 @@ StatusOr<std::vector<StoredChange>> readChangeLog(Database& db, const std::strin
       db.prepare(std::string("SELECT ") + kChangeColumns +
                  " FROM changes WHERE map = ?1 AND map_version > COALESCE((SELECT map_version FROM changes WHERE "
                  "map = ?1 ORDER BY map_version DESC, seq DESC LIMIT 1 OFFSET ?2), 0) ORDER BY map_version, seq"));
-  s.bind(1, name).bind(2, asInt(max_changes));
+  s.bind(1, name).bind(2, static_cast<std::int64_t>(std::min<std::size_t>(max_changes, INT64_MAX)));
   StatusOr<std::vector<StoredChange>> changes = readChanges(s);
   if (!changes.ok()) return changes.status().withContext("map '" + name + "' in " + path);
   return changes;
@@ -674,33 +481,49 @@ Status readStandingQueries(Database& db, const std::string& name, const std::str
   return Status::Ok();
 }
 
-}  // namespace
-
-StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_changes, CloudLoading clouds) {
-  MutexLock lock(state_->mutex);
-  Database& db = state_->db;
-  // The map's row, objects, robots and change log as one state of the file.
-  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction read, db.beginRead());
+// Map `name` as stored, read inside the caller's read transaction.
+StatusOr<StoredMap> readMap(Database& db, const std::string& name, const std::string& path, std::size_t max_changes,
+                            CloudLoading clouds) {
   StoredMap map;
-  SEMMAP_RETURN_IF_ERROR(readMapRow(db, name, path(), map));
+  SEMMAP_RETURN_IF_ERROR(readMapRow(db, name, path, map));
   SEMMAP_ASSIGN_OR_RETURN(std::vector<std::shared_ptr<MapObject>> objects_read,
-                          readObjects(db, name, path(), map.counters.next_object_id));
-  if (clouds == CloudLoading::kWithObjects) SEMMAP_RETURN_IF_ERROR(readClouds(db, name, path(), objects_read));
+                          readObjects(db, name, path, map.counters.next_object_id));
+  if (clouds == CloudLoading::kWithObjects) SEMMAP_RETURN_IF_ERROR(readClouds(db, name, path, objects_read));
   std::vector<std::shared_ptr<const MapObject>> objects(std::make_move_iterator(objects_read.begin()),
                                                        std::make_move_iterator(objects_read.end()));
   // Ids are the table's primary key per map, read in ascending order.
   std::optional<ObjectMap> restored = ObjectMap::restored(map.counters.next_object_id, std::move(objects));
-  if (!restored) return Status::DataLoss("map '" + name + "' in " + path() + " has objects with repeated ids");
+  if (!restored) return Status::DataLoss("map '" + name + "' in " + path + " has objects with repeated ids");
   map.objects = std::move(*restored);
   map.clouds_deferred = clouds == CloudLoading::kLater;
-  SEMMAP_ASSIGN_OR_RETURN(map.robots, readRobots(db, name, path()));
-  SEMMAP_ASSIGN_OR_RETURN(map.changes, readChangeLog(db, name, path(), max_changes));
-  SEMMAP_RETURN_IF_ERROR(readStandingQueries(db, name, path(), map));
+  SEMMAP_ASSIGN_OR_RETURN(map.robots, readRobots(db, name, path));
+  SEMMAP_ASSIGN_OR_RETURN(map.changes, readChangeLog(db, name, path, max_changes));
+  SEMMAP_RETURN_IF_ERROR(readStandingQueries(db, name, path, map));
   return map;
+}
+
+StatusOr<std::vector<std::string>> readMapNames(Database& db) {
+  SEMMAP_ASSIGN_OR_RETURN(Statement list, db.prepare("SELECT name FROM maps ORDER BY name"));
+  std::vector<std::string> names;
+  for (;;) {
+    SEMMAP_ASSIGN_OR_RETURN(const bool row, list.step());
+    if (!row) return names;
+    names.push_back(list.columnText(0));
+  }
+}
+
+}  // namespace
+
+StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_changes, CloudLoading clouds) {
+  MutexLock lock(state_->mutex);
+  // The map's row, objects, robots and change log as one state of the database.
+  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction read, state_->db.beginRead());
+  return readMap(state_->db, name, location(), max_changes, clouds);
 }
 
 Status MapStore::setMemoryMapBytes(std::int64_t bytes) {
   MutexLock lock(state_->mutex);
+  if (state_->db.dialect() != Dialect::kSqlite) return Status::Ok();
   return state_->db.exec("PRAGMA mmap_size = " + std::to_string(bytes));
 }
 
@@ -708,12 +531,7 @@ StatusOr<std::vector<StoredMap>> MapStore::loadAll(std::size_t max_changes, Clou
   std::vector<std::string> names;
   {
     MutexLock lock(state_->mutex);
-    SEMMAP_ASSIGN_OR_RETURN(Statement list, state_->db.prepare("SELECT name FROM maps ORDER BY name"));
-    for (;;) {
-      SEMMAP_ASSIGN_OR_RETURN(const bool row, list.step());
-      if (!row) break;
-      names.push_back(list.columnText(0));
-    }
+    SEMMAP_ASSIGN_OR_RETURN(names, readMapNames(state_->db));
   }
   // Reading the whole file through a memory map instead of one pread per
   // page (SQLite's mmap_size); only while loading: through a memory map, a
@@ -747,7 +565,7 @@ StatusOr<MapStore::CloudBatch> MapStore::loadCloudBatch(const std::string& name,
   for (;;) {
     SEMMAP_ASSIGN_OR_RETURN(const bool row, read.step());
     if (!row) return batch;
-    SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read, name, path()));
+    SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read, name, location()));
     batch.push_back(std::move(cloud));
   }
 }
@@ -763,7 +581,7 @@ StatusOr<MapStore::CloudBatch> MapStore::loadCloudsOf(const std::string& name, c
     read.bind(1, name).bind(2, asInt(id.value));
     SEMMAP_ASSIGN_OR_RETURN(const bool row, read.step());
     if (!row) continue;
-    SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read, name, path()));
+    SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read, name, location()));
     found.push_back(std::move(cloud));
   }
   return found;
@@ -777,7 +595,7 @@ StatusOr<std::optional<MapStore::VersionedCloud>> MapStore::loadCloudOf(const st
   read.bind(1, name).bind(2, asInt(id.value));
   SEMMAP_ASSIGN_OR_RETURN(const bool row, read.step());
   if (!row) return std::optional<VersionedCloud>();
-  SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read, name, path()));
+  SEMMAP_ASSIGN_OR_RETURN(CloudBatch::value_type cloud, readCloud(read, name, location()));
   return std::optional<VersionedCloud>(VersionedCloud{static_cast<std::uint64_t>(read.columnInt(2)), std::move(cloud.second)});
 }
 
@@ -785,14 +603,18 @@ Status MapStore::createMap(const std::string& name, const std::string& parameter
                            const std::optional<Georeference>& georeference) {
   MutexLock lock(state_->mutex);
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
+  SEMMAP_RETURN_IF_ERROR(state_->insertMap(name, parameters, created_unix_s, georeference));
+  return t.commit();
+}
+
+Status MapStore::State::insertMap(const std::string& name, const std::string& parameters, double created_unix_s,
+                                  const std::optional<Georeference>& georeference) {
   SEMMAP_ASSIGN_OR_RETURN(
       Statement insert,
-      state_->db.prepare("INSERT INTO maps (name, parameters, created_unix_s, map_version, frames_applied, "
-                         "frames_rejected, next_object_id, last_frame_timestamp_s, last_update_unix_s) VALUES (?1, "
-                         "?2, ?3, 0, 0, 0, 1, 0, 0)"));
+      db.prepare("INSERT INTO maps (name, parameters, created_unix_s, map_version, frames_applied, frames_rejected, "
+                 "next_object_id, last_frame_timestamp_s, last_update_unix_s) VALUES (?1, ?2, ?3, 0, 0, 0, 1, 0, 0)"));
   SEMMAP_RETURN_IF_ERROR(insert.bind(1, name).bind(2, parameters).bind(3, created_unix_s).run());
-  SEMMAP_RETURN_IF_ERROR(state_->writeGeoreference(name, georeference));
-  return t.commit();
+  return writeGeoreference(name, georeference);
 }
 
 Status MapStore::setGeoreference(const std::string& name, const std::optional<Georeference>& georeference) {
@@ -945,30 +767,38 @@ Status MapStore::State::writeCounters(const std::string& map, const MapCounters&
                              .bind(6, k.last_frame_timestamp_s)
                              .bind(7, k.last_update_unix_s)
                              .run());
-  if (db.changes() != 1) return Status::NotFound("map '" + map + "' is not in " + db.path());
+  if (db.changes() != 1) return Status::NotFound("map '" + map + "' is not in " + db.location());
   return Status::Ok();
 }
 
 Status MapStore::commit(const std::string& map, const MapCommit& commit) {
-  State& st = *state_;
-  MutexLock lock(st.mutex);
-  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, st.db.begin());
-  SEMMAP_RETURN_IF_ERROR(st.writeObjects(map, commit));
-  SEMMAP_RETURN_IF_ERROR(st.writeChanges(map, commit.changes));
-  SEMMAP_RETURN_IF_ERROR(st.writeTransitions(map, commit.transitions));
-  SEMMAP_RETURN_IF_ERROR(st.writeRobots(map, commit.robots));
-  if (commit.walls) SEMMAP_RETURN_IF_ERROR(st.writeWalls(map, *commit.walls));
-  SEMMAP_RETURN_IF_ERROR(st.writeCounters(map, commit.counters));
-  if (!commit.changes.empty()) SEMMAP_RETURN_IF_ERROR(st.trimChangeLog(map));
+  MutexLock lock(state_->mutex);
+  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
+  SEMMAP_RETURN_IF_ERROR(state_->writeCommit(map, commit));
   return t.commit();
+}
+
+Status MapStore::State::writeCommit(const std::string& map, const MapCommit& commit) {
+  SEMMAP_RETURN_IF_ERROR(writeObjects(map, commit));
+  SEMMAP_RETURN_IF_ERROR(writeChanges(map, commit.changes));
+  SEMMAP_RETURN_IF_ERROR(writeTransitions(map, commit.transitions));
+  SEMMAP_RETURN_IF_ERROR(writeRobots(map, commit.robots));
+  if (commit.walls) SEMMAP_RETURN_IF_ERROR(writeWalls(map, *commit.walls));
+  SEMMAP_RETURN_IF_ERROR(writeCounters(map, commit.counters));
+  if (!commit.changes.empty()) SEMMAP_RETURN_IF_ERROR(trimChangeLog(map));
+  return Status::Ok();
 }
 
 Status MapStore::addSubscription(const std::string& map, const StoredSubscription& subscription) {
   MutexLock lock(state_->mutex);
+  return state_->insertSubscription(map, subscription);
+}
+
+Status MapStore::State::insertSubscription(const std::string& map, const StoredSubscription& subscription) {
   SEMMAP_ASSIGN_OR_RETURN(
       Statement insert,
-      state_->db.prepare("INSERT INTO subscriptions (map, id, name, definition, created_map_version, created_unix_s) "
-                         "VALUES (?1, ?2, ?3, ?4, ?5, ?6)"));
+      db.prepare("INSERT INTO subscriptions (map, id, name, definition, created_map_version, created_unix_s) VALUES "
+                 "(?1, ?2, ?3, ?4, ?5, ?6)"));
   const std::string& d = subscription.definition;
   return insert.bind(1, map)
       .bind(2, asInt(subscription.id))
@@ -993,9 +823,49 @@ Status MapStore::deleteSubscription(const std::string& map, std::uint64_t id) {
   return t.commit();
 }
 
+Status MapStore::importMap(const StoredMap& map) {
+  if (map.clouds_deferred)
+    return Status::InvalidArgument("importMap: map '" + map.name + "' was read without its clouds");
+  MutexLock lock(state_->mutex);
+  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
+  SEMMAP_RETURN_IF_ERROR(state_->insertMap(map.name, map.parameters, map.created_unix_s, map.georeference));
+  for (const StoredSubscription& s : map.subscriptions) SEMMAP_RETURN_IF_ERROR(state_->insertSubscription(map.name, s));
+  MapCommit all;
+  all.counters = map.counters;
+  for (const auto& [id, object] : map.objects.objects()) all.upserts.push_back(&object);
+  all.changes = map.changes;
+  all.transitions = map.transitions;
+  all.robots = map.robots;
+  all.walls = &map.walls;
+  SEMMAP_RETURN_IF_ERROR(state_->writeCommit(map.name, all));
+  return t.commit();
+}
+
 Status MapStore::backupTo(const std::string& path) {
   MutexLock lock(state_->mutex);
-  return state_->db.backupTo(path);
+  if (state_->db.dialect() == Dialect::kSqlite) return state_->db.backupTo(path);
+  return state_->copyTo(path);
+}
+
+// Every map, read in one REPEATABLE READ transaction, written to a new SQLite
+// file beside `target` that then replaces it.
+Status MapStore::State::copyTo(const std::string& target) {
+  const std::string partial = target + ".partial";
+  std::error_code ec;
+  for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(partial + suffix, ec);
+  {
+    SEMMAP_ASSIGN_OR_RETURN(std::unique_ptr<MapStore> copy, MapStore::open(partial, options));
+    SEMMAP_ASSIGN_OR_RETURN(Database::Transaction read, db.beginRead());
+    SEMMAP_ASSIGN_OR_RETURN(const std::vector<std::string> names, readMapNames(db));
+    for (const std::string& name : names) {
+      SEMMAP_ASSIGN_OR_RETURN(const StoredMap map, readMap(db, name, path, SIZE_MAX, CloudLoading::kWithObjects));
+      const Status copied = copy->importMap(map);
+      if (!copied.ok()) return copied.withContext("copying map '" + name + "' to " + partial);
+    }
+  }
+  std::filesystem::rename(partial, target, ec);
+  if (ec) return Status::FailedPrecondition("cannot move the copy " + partial + " to " + target + ": " + ec.message());
+  return Status::Ok();
 }
 
 }  // namespace semmap::storage

@@ -77,6 +77,7 @@ set_tests_properties(semmapctl_server PROPERTIES LABELS integration TIMEOUT 300)
 # Durable maps: restarts, SIGKILL, bad and full database files.
 add_executable(semmap_test_durability test_durability.cpp)
 target_link_libraries(semmap_test_durability PRIVATE semmap::tools semmap::client semmap::storage semmap_test_support
+  semmap_test_postgres
   semmap_test_server_process GTest::gtest_main GTest::gmock semmap_warnings)
 target_compile_definitions(semmap_test_durability PRIVATE ${integration_defs}
   SEMMAP_SEMMAPD="$<TARGET_FILE:semmapd>"

@@ -3,10 +3,9 @@
 // SIGKILL at any moment loses no acknowledged frame and leaves an intact
 // file; damaged, unreadable, read-only and full databases fail loudly and
 // never start an empty map over the file.
-#include <google/protobuf/util/json_util.h>
 #include <gmock/gmock.h>
+#include <google/protobuf/util/json_util.h>
 #include <gtest/gtest.h>
-
 #include <unistd.h>
 
 #include <atomic>
@@ -21,11 +20,12 @@
 #include <thread>
 
 #include "dataset.h"
+#include "postgres_location.h"
 #include "remote_replay.h"
 #include "semmap/client/client.h"
 #include "semmap/core/mapper.h"
 #include "semmap/storage/map_store.h"
-#include "semmap/storage/sqlite.h"
+#include "semmap/storage/sql.h"
 #include "server_process.h"
 #include "server_test_scenes.h"
 
@@ -45,9 +45,9 @@ fs::path testDir() {
   return dir;
 }
 
-std::unique_ptr<ts::ServerProcess> startServer(const fs::path& dir, const fs::path& db, const std::string& log,
+std::unique_ptr<ts::ServerProcess> startServer(const fs::path& dir, const std::string& db, const std::string& log,
                                                const std::vector<std::string>& wrapper = {}) {
-  auto server = ts::ServerProcess::start(SEMMAP_SEMMAPD, {"--db", db.string()}, (dir / log).string(), wrapper);
+  auto server = ts::ServerProcess::start(SEMMAP_SEMMAPD, {"--db", db}, (dir / log).string(), wrapper);
   EXPECT_TRUE(server.ok()) << server.status();
   return server.ok() ? std::move(*server) : nullptr;
 }
@@ -94,8 +94,40 @@ std::string dumpEverything(const client::Client& c) {
   return out;
 }
 
-TEST(Durability, ARestartServesTheSameMapByteForByteAndContinuesIt) {
-  const fs::path dir = testDir(), db = dir / "semmap.db";
+enum class Backend { kSqlite, kPostgres };
+void PrintTo(Backend b, std::ostream* os) { *os << (b == Backend::kSqlite ? "SQLite" : "PostgreSQL"); }
+
+// The tests that hold for either database semmapd stores maps in: an SQLite
+// file, or PostgreSQL (SEMMAP_TEST_POSTGRES, tests/support/postgres_location.h).
+class DurabilityTest : public ::testing::TestWithParam<Backend> {
+ protected:
+  void SetUp() override {
+    if (!sqlite() && ts::postgresTestUrl().empty()) {
+      GTEST_SKIP() << ts::kPostgresVariable << " is not set: no PostgreSQL to test against (tests/run starts one)";
+    }
+  }
+  bool sqlite() const { return GetParam() == Backend::kSqlite; }
+  // Where the test's semmapd keeps its maps: a new file in `dir`, or a new
+  // schema of the test database.
+  std::string storeIn(const fs::path& dir) const {
+    if (sqlite()) return (dir / "semmap.db").string();
+    auto url = ts::freshPostgresStore(
+        ts::schemaName(std::string("durability_") + ::testing::UnitTest::GetInstance()->current_test_info()->name()));
+    EXPECT_TRUE(url.ok()) << url.status();
+    return url.ok() ? *url : "";
+  }
+  // SQLite's own check of the file; PostgreSQL checks its pages itself.
+  std::string integrityOf(const std::string& db) const;
+};
+
+INSTANTIATE_TEST_SUITE_P(Backends, DurabilityTest, ::testing::Values(Backend::kSqlite, Backend::kPostgres),
+                         [](const ::testing::TestParamInfo<Backend>& info) {
+                           return info.param == Backend::kSqlite ? "Sqlite" : "Postgres";
+                         });
+
+TEST_P(DurabilityTest, ARestartServesTheSameMapByteForByteAndContinuesIt) {
+  const fs::path dir = testDir();
+  const std::string db = storeIn(dir);
   auto dataset = tools::loadDataset(kSample);
   ASSERT_TRUE(dataset.ok()) << dataset.status();
   constexpr std::size_t kFirstPart = 40;
@@ -180,8 +212,11 @@ std::string integrity(const fs::path& db) {
   return result.ok() ? *result : result.status().toString();
 }
 
-TEST(Durability, SigkillAtAnyPointLosesNoAcknowledgedFrame) {
-  const fs::path dir = testDir(), db = dir / "semmap.db";
+std::string DurabilityTest::integrityOf(const std::string& db) const { return sqlite() ? integrity(db) : "ok"; }
+
+TEST_P(DurabilityTest, SigkillAtAnyPointLosesNoAcknowledgedFrame) {
+  const fs::path dir = testDir();
+  const std::string db = storeIn(dir);
   const ts::KitchenScene kitchen;
   const std::vector<v1::Frame> frames = kitchen.frames(30, "", "robot-a", 1);
   std::mt19937 random(20261212);
@@ -227,7 +262,7 @@ TEST(Durability, SigkillAtAnyPointLosesNoAcknowledgedFrame) {
     (void)stream->finish();
     acked_frames += static_cast<std::uint64_t>(acks.load());
     acked_version = std::max(acked_version, round_version.load());
-    EXPECT_EQ(integrity(db), "ok");
+    EXPECT_EQ(integrityOf(db), "ok");
   }
   auto server = startServer(dir, db, "final.log");
   ASSERT_TRUE(server);
@@ -243,8 +278,9 @@ TEST(Durability, SigkillAtAnyPointLosesNoAcknowledgedFrame) {
 // least as many frames applied as were acknowledged durable to it before
 // the kill. SEMMAP_CRASH_KILLS sets the number of kills (default 8; the
 // issue's full run: 20 or more).
-TEST(Durability, FourRobotsSigkilledAtRandomMomentsLoseNoAcknowledgedFrame) {
-  const fs::path dir = testDir(), db = dir / "semmap.db";
+TEST_P(DurabilityTest, FourRobotsSigkilledAtRandomMomentsLoseNoAcknowledgedFrame) {
+  const fs::path dir = testDir();
+  const std::string db = storeIn(dir);
   const ts::KitchenScene kitchen;
   const char* kills_env = std::getenv("SEMMAP_CRASH_KILLS");
   const int kills = kills_env ? std::max(1, std::atoi(kills_env)) : 8;
@@ -272,7 +308,7 @@ TEST(Durability, FourRobotsSigkilledAtRandomMomentsLoseNoAcknowledgedFrame) {
       acknowledged += acked[robot];
       lost += applied < acked[robot] ? acked[robot] - applied : 0;
     }
-    EXPECT_EQ(integrity(db), "ok");
+    EXPECT_EQ(integrityOf(db), "ok");
     if (round > 0) {
       std::printf("%4d | %8d | %28llu | %25llu | %4llu\n", round, after_ms,
                   static_cast<unsigned long long>(acknowledged), static_cast<unsigned long long>(found),

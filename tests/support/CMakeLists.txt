@@ -12,3 +12,8 @@ target_link_libraries(semmap_test_fault_vfs PUBLIC SQLite::SQLite3 PRIVATE semma
 add_library(semmap_test_server_process STATIC server_process.cpp)
 target_include_directories(semmap_test_server_process PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(semmap_test_server_process PUBLIC semmap::core PRIVATE semmap_warnings)
+
+# Fresh store locations in the test PostgreSQL database (SEMMAP_TEST_POSTGRES).
+add_library(semmap_test_postgres STATIC postgres_location.cpp)
+target_include_directories(semmap_test_postgres PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
+target_link_libraries(semmap_test_postgres PUBLIC semmap::storage PRIVATE semmap_warnings)

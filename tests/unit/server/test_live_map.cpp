@@ -3,6 +3,7 @@
 // follow every change, and closing drains or refuses what is queued.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
+#include <sqlite3.h>
 
 #include <condition_variable>
 #include <filesystem>
@@ -12,12 +13,10 @@
 #include <thread>
 #include <tuple>
 
-#include <sqlite3.h>
-
+#include "fault_vfs.h"
 #include "live_map.h"
 #include "map_registry.h"
-#include "fault_vfs.h"
-#include "semmap/storage/sqlite.h"
+#include "semmap/storage/sql.h"
 #include "synthetic_scene.h"
 
 namespace semmap::server {

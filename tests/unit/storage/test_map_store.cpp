@@ -1,19 +1,28 @@
-// The SQLite map store: every part of an object survives a round trip
+// The map store on both backends (SQLite and PostgreSQL, one suite with the
+// backend as its parameter): every part of an object survives a round trip
 // exactly, commits are atomic, the change log is bounded, and bad files are
 // refused with a message that says what to do.
+//
+// The PostgreSQL runs need a server: SEMMAP_TEST_POSTGRES is the URL of a
+// database where each test makes fresh schemas (tests/run starts a
+// throwaway cluster and sets it; tests/support/pg_cluster.sh). Without it
+// they are skipped, saying so.
 #include <gmock/gmock.h>
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <filesystem>
 #include <fstream>
 
+#include "postgres_location.h"
 #include "semmap/storage/map_store.h"
-#include "semmap/storage/sqlite.h"
+#include "semmap/storage/sql.h"
 
 namespace semmap::storage {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 namespace fs = std::filesystem;
 
 std::string tempPath(const std::string& name) {
@@ -23,6 +32,48 @@ std::string tempPath(const std::string& name) {
   const fs::path p = dir / name;
   for (const char* suffix : {"", "-wal", "-shm"}) fs::remove(p.string() + suffix);
   return p.string();
+}
+
+using test_support::postgresTestUrl;
+using test_support::schemaName;
+
+enum class Backend { kSqlite, kPostgres };
+void PrintTo(Backend b, std::ostream* os) { *os << (b == Backend::kSqlite ? "SQLite" : "PostgreSQL"); }
+
+class MapStoreTest : public ::testing::TestWithParam<Backend> {
+ protected:
+  void SetUp() override {
+    if (GetParam() == Backend::kPostgres && postgresTestUrl().empty()) {
+      GTEST_SKIP() << test_support::kPostgresVariable
+                   << " is not set: no PostgreSQL to test against (tests/run starts one)";
+    }
+  }
+  bool sqlite() const { return GetParam() == Backend::kSqlite; }
+
+  // A fresh, empty store location: an SQLite file, or a new schema in the
+  // test database with a URL whose search_path is it.
+  std::string location(const std::string& name) const {
+    if (sqlite()) return tempPath(name);
+    auto url = test_support::freshPostgresStore(schemaOf(name));
+    EXPECT_TRUE(url.ok()) << url.status();
+    return url.ok() ? *url : "";
+  }
+  static std::string schemaOf(const std::string& name) {
+    return schemaName(std::string(::testing::UnitTest::GetInstance()->current_test_info()->name()) + "_" + name);
+  }
+};
+
+INSTANTIATE_TEST_SUITE_P(Backends, MapStoreTest, ::testing::Values(Backend::kSqlite, Backend::kPostgres),
+                         [](const ::testing::TestParamInfo<Backend>& info) {
+                           return info.param == Backend::kSqlite ? "Sqlite" : "Postgres";
+                         });
+
+// Runs `sql` with ?1 bound to `bytes` on the database at `location`.
+bool setBlob(const std::string& location, const std::string& sql, std::vector<std::uint8_t> bytes) {
+  auto db = Database::open(location);
+  if (!db.ok()) return false;
+  auto s = db->prepare(sql);
+  return s.ok() && s->bindBlob(1, bytes).run().ok();
 }
 
 // SQLite's own check of the file at `path`: "ok" or its list of problems.
@@ -123,8 +174,8 @@ std::int64_t rowsOf(const std::string& path, const std::string& table) {
   return row.ok() && *row ? count->columnInt(0) : -1;
 }
 
-TEST(MapStore, AnObjectsFullStateSurvivesAReopenExactly) {
-  const std::string path = tempPath("round-trip.db");
+TEST_P(MapStoreTest, AnObjectsFullStateSurvivesAReopenExactly) {
+  const std::string path = location("round-trip.db");
   const MapObject chair = sampleObject(3, "Chair"), mug = sampleObject(5, "Mug");
   {
     auto store = MapStore::open(path);
@@ -156,11 +207,11 @@ TEST(MapStore, AnObjectsFullStateSurvivesAReopenExactly) {
   EXPECT_EQ(m.changes[1].map_version, 2u);
   ASSERT_TRUE(m.changes[1].object.has_value());
   expectSameObject(*m.changes[1].object, mug, /*with_cloud=*/false);
-  EXPECT_EQ(integrityOf(path), "ok");
+  if (sqlite()) EXPECT_EQ(integrityOf(path), "ok");
 }
 
-TEST(MapStore, PerRobotCountersSurviveAReopen) {
-  const std::string path = tempPath("robots.db");
+TEST_P(MapStoreTest, PerRobotCountersSurviveAReopen) {
+  const std::string path = location("robots.db");
   const std::vector<double> pose = {0, -1, 0, 1.5, 1, 0, 0, -0.25, 0, 0, 1, 1.2, 0, 0, 0, 1};
   {
     auto store = MapStore::open(path);
@@ -189,8 +240,8 @@ TEST(MapStore, PerRobotCountersSurviveAReopen) {
 
 // The mapper's structure memory goes on after a restart as it was: a commit
 // that names the walls replaces them, one that does not keeps them.
-TEST(MapStore, AMapsRememberedWallsSurviveAReopenExactly) {
-  const std::string path = tempPath("walls.db");
+TEST_P(MapStoreTest, AMapsRememberedWallsSurviveAReopenExactly) {
+  const std::string path = location("walls.db");
   RememberedWall wall;
   wall.plane.normal = Eigen::Vector2d(0.6, -0.8);
   wall.plane.offset_m = -3.4312345678;
@@ -251,16 +302,17 @@ TEST(MapStore, AMapsRememberedWallsSurviveAReopenExactly) {
   EXPECT_TRUE(before_heights->walls.front().plane.heights.empty());
   EXPECT_EQ(before_heights->walls.front().plane.z_max_m, wall.plane.z_max_m);
 
-  for (const std::string damage : {"x'0100000000'", "substr(walls, 1, 4 + 2 * 72 + 3)"}) {
-    ASSERT_TRUE(walls_become(damage));
+  ASSERT_TRUE(setBlob(path, "UPDATE maps SET walls = ?1", {1, 0, 0, 0, 0}));
+  for (const std::string damage : {"walls", "substr(walls, 1, 4 + 2 * 72 + 3)"}) {
+    if (damage != "walls") ASSERT_TRUE(walls_become(damage));
     auto damaged = (*store)->loadMap("kitchen", 0);
     EXPECT_EQ(damaged.status().code(), StatusCode::kDataLoss) << damage;
     EXPECT_THAT(damaged.status().message(), HasSubstr("damaged walls blob")) << damage;
   }
 }
 
-TEST(MapStore, AMapsGeoreferenceIsStoredChangedAndRemoved) {
-  const std::string path = tempPath("geo.db");
+TEST_P(MapStoreTest, AMapsGeoreferenceIsStoredChangedAndRemoved) {
+  const std::string path = location("geo.db");
   const Georeference munich{48.137154, 11.576124, 519.25, 30.5};
   {
     auto store = MapStore::open(path);
@@ -359,8 +411,8 @@ TEST(MapStore, MigratingMarksTheChangeThatConfirmedEachObject) {
       << "the mug's first confirmed update, never a removal, never the ghost";
 }
 
-TEST(MapStore, CommitsReplaceAndRemoveObjectsAndTheLogIsBounded) {
-  const std::string path = tempPath("log.db");
+TEST_P(MapStoreTest, CommitsReplaceAndRemoveObjectsAndTheLogIsBounded) {
+  const std::string path = location("log.db");
   StoreOptions options;
   options.change_log_retention = 10;
   auto store = MapStore::open(path, options);
@@ -421,8 +473,8 @@ StoredTransition transition(std::uint64_t subscription, std::uint64_t version, c
   return t;
 }
 
-TEST(MapStore, SubscriptionsAndTheirTransitionsSurviveAReopenAndGoWithTheLogsVersions) {
-  const std::string path = tempPath("subscriptions.db");
+TEST_P(MapStoreTest, SubscriptionsAndTheirTransitionsSurviveAReopenAndGoWithTheLogsVersions) {
+  const std::string path = location("subscriptions.db");
   StoreOptions options;
   options.change_log_retention = 10;
   MapObject mug = sampleObject(1, "Mug"), table = sampleObject(2, "Table");
@@ -475,8 +527,8 @@ TEST(MapStore, SubscriptionsAndTheirTransitionsSurviveAReopenAndGoWithTheLogsVer
   EXPECT_EQ(rowsOf(path, "transitions"), 0);
 }
 
-TEST(MapStore, AFailedCommitStoresNothing) {
-  const std::string path = tempPath("atomic.db");
+TEST_P(MapStoreTest, AFailedCommitStoresNothing) {
+  const std::string path = location("atomic.db");
   auto store = MapStore::open(path);
   ASSERT_TRUE(store.ok());
   ASSERT_TRUE((*store)->createMap("m", "", 0).ok());
@@ -494,8 +546,8 @@ TEST(MapStore, AFailedCommitStoresNothing) {
   EXPECT_TRUE((*store)->loadAll(0)->size() == 1u);
 }
 
-TEST(MapStore, ABackupIsAConsistentCopyThatOpensAsTheSameMap) {
-  const std::string path = tempPath("live.db"), copy = tempPath("backup.db");
+TEST_P(MapStoreTest, ABackupIsAConsistentCopyThatOpensAsTheSameMap) {
+  const std::string path = location("live.db"), copy = tempPath("backup.db");
   auto store = MapStore::open(path);
   ASSERT_TRUE(store.ok());
   ASSERT_TRUE((*store)->createMap("m", "", 0).ok());
@@ -527,8 +579,10 @@ TEST(MapStore, RefusesFilesItCannotUseWithAClearMessage) {
   auto no_dir = MapStore::open("/nonexistent-dir/semmap.db");
   EXPECT_EQ(no_dir.status().code(), StatusCode::kFailedPrecondition);
   EXPECT_THAT(no_dir.status().message(), HasSubstr("directory /nonexistent-dir does not exist"));
+}
 
-  const std::string newer = tempPath("newer.db");
+TEST_P(MapStoreTest, RefusesADatabaseOfANewerSchema) {
+  const std::string newer = location("newer.db");
   ASSERT_TRUE(MapStore::open(newer).ok());
   {
     auto db = Database::open(newer);
@@ -540,8 +594,8 @@ TEST(MapStore, RefusesFilesItCannotUseWithAClearMessage) {
   EXPECT_THAT(too_new.status().message(), HasSubstr("schema version 99, written by a newer semmap"));
 }
 
-TEST(MapStore, ADamagedBlobIsDataLossNotACrash) {
-  const std::string path = tempPath("blob.db");
+TEST_P(MapStoreTest, ADamagedBlobIsDataLossNotACrash) {
+  const std::string path = location("blob.db");
   {
     auto store = MapStore::open(path);
     ASSERT_TRUE(store.ok());
@@ -552,11 +606,7 @@ TEST(MapStore, ADamagedBlobIsDataLossNotACrash) {
     commit.upserts = {&o};
     ASSERT_TRUE((*store)->commit("m", commit).ok());
   }
-  {
-    auto db = Database::open(path);
-    ASSERT_TRUE(db.ok());
-    ASSERT_TRUE(db->exec("UPDATE object_clouds SET cloud = x'0500000001'").ok());
-  }
+  ASSERT_TRUE(setBlob(path, "UPDATE object_clouds SET cloud = ?1", {5, 0, 0, 0, 1}));
   auto store = MapStore::open(path);
   ASSERT_TRUE(store.ok());
   auto loaded = (*store)->loadMap("m", 0);
@@ -592,8 +642,8 @@ std::vector<MapObject> storeSpacedObjects(MapStore& store, const std::string& ma
   return objects;
 }
 
-TEST(MapStore, ObjectsLoadWithoutCloudsAndTheCloudsFollowInBatchesInIdOrder) {
-  auto store = MapStore::open(tempPath("later.db"));
+TEST_P(MapStoreTest, ObjectsLoadWithoutCloudsAndTheCloudsFollowInBatchesInIdOrder) {
+  auto store = MapStore::open(location("later.db"));
   ASSERT_TRUE(store.ok());
   const std::vector<MapObject> stored = storeSpacedObjects(**store, "kitchen", 7);
   storeSpacedObjects(**store, "other", 2);  // another map's objects are not this one's
@@ -633,8 +683,8 @@ TEST(MapStore, ObjectsLoadWithoutCloudsAndTheCloudsFollowInBatchesInIdOrder) {
   }
 }
 
-TEST(MapStore, CloudsAreReadByIdAndInBatchesResumedAfterAnId) {
-  auto store = MapStore::open(tempPath("clouds-of.db"));
+TEST_P(MapStoreTest, CloudsAreReadByIdAndInBatchesResumedAfterAnId) {
+  auto store = MapStore::open(location("clouds-of.db"));
   ASSERT_TRUE(store.ok());
   const std::vector<MapObject> stored = storeSpacedObjects(**store, "kitchen", 5);
   storeSpacedObjects(**store, "other", 2);
@@ -668,18 +718,14 @@ TEST(MapStore, CloudsAreReadByIdAndInBatchesResumedAfterAnId) {
   EXPECT_EQ((*store)->loadCloudBatch("kitchen", ObjectId{0}, 0).status().code(), StatusCode::kInvalidArgument);
 }
 
-TEST(MapStore, ADamagedCloudFoundLaterIsDataLossNamingItsObject) {
-  const std::string path = tempPath("later-blob.db");
+TEST_P(MapStoreTest, ADamagedCloudFoundLaterIsDataLossNamingItsObject) {
+  const std::string path = location("later-blob.db");
   {
     auto store = MapStore::open(path);
     ASSERT_TRUE(store.ok());
     storeSpacedObjects(**store, "m", 4);
   }
-  {
-    auto db = Database::open(path);
-    ASSERT_TRUE(db.ok());
-    ASSERT_TRUE(db->exec("UPDATE object_clouds SET cloud = x'0500000001' WHERE id = 5").ok());
-  }
+  ASSERT_TRUE(setBlob(path, "UPDATE object_clouds SET cloud = ?1 WHERE id = 5", {5, 0, 0, 0, 1}));
   auto store = MapStore::open(path);
   ASSERT_TRUE(store.ok());
   ASSERT_TRUE((*store)->loadMap("m", 0, CloudLoading::kLater).ok()) << "the objects themselves are intact";
@@ -696,6 +742,83 @@ TEST(MapStore, ADamagedCloudFoundLaterIsDataLossNamingItsObject) {
   EXPECT_THAT(loaded.message(), HasSubstr("object 5"));
   EXPECT_THAT(loaded.message(), HasSubstr("damaged point cloud blob"));
   EXPECT_EQ(taken, 2u) << "objects 1 and 3 came before it";
+}
+
+}  // namespace
+}  // namespace semmap::storage
+
+namespace semmap::storage {
+namespace {
+
+// The PostgreSQL backend's own behaviour: what SQLite has no counterpart of.
+class PostgresStoreTest : public MapStoreTest {};
+INSTANTIATE_TEST_SUITE_P(Backends, PostgresStoreTest, ::testing::Values(Backend::kPostgres),
+                         [](const ::testing::TestParamInfo<Backend>&) { return "Postgres"; });
+
+TEST_P(PostgresStoreTest, APasswordInTheUrlIsRefusedAndAnUnreachableServerIsUnavailable) {
+  auto with_password = MapStore::open("postgresql://semmap:secret@127.0.0.1:1/maps");
+  EXPECT_EQ(with_password.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(with_password.status().message(), HasSubstr("PGPASSWORD"));
+  EXPECT_THAT(with_password.status().message(), Not(HasSubstr("secret")));
+  auto as_parameter = MapStore::open("postgresql://127.0.0.1:1/maps?password=secret");
+  EXPECT_EQ(as_parameter.status().code(), StatusCode::kInvalidArgument);
+  auto malformed = MapStore::open("postgresql://127.0.0.1:1/maps?no_such_option=1");
+  EXPECT_EQ(malformed.status().code(), StatusCode::kInvalidArgument);
+  EXPECT_THAT(malformed.status().message(), HasSubstr("no_such_option"));
+  // Port 1 on loopback: nothing listens.
+  auto unreachable = MapStore::open("postgresql://127.0.0.1:1/maps?connect_timeout=2");
+  EXPECT_EQ(unreachable.status().code(), StatusCode::kUnavailable);
+  EXPECT_THAT(unreachable.status().message(),
+              HasSubstr("cannot connect to PostgreSQL at postgresql://127.0.0.1:1/maps"));
+}
+
+TEST_P(PostgresStoreTest, OneStoreWritesADatabaseSchemaAtATime) {
+  const std::string path = location("alone");
+  auto first = MapStore::open(path);
+  ASSERT_TRUE(first.ok()) << first.status();
+  StoreOptions no_wait;
+  no_wait.lock_wait_s = 0.3;
+  const auto started = std::chrono::steady_clock::now();
+  auto second = MapStore::open(path, no_wait);
+  EXPECT_GE(std::chrono::steady_clock::now() - started, std::chrono::milliseconds(200)) << "it waited for the lock";
+  EXPECT_EQ(second.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_THAT(second.status().message(), HasSubstr("in use by another semmapd"));
+  auto elsewhere = MapStore::open(location("other"));
+  EXPECT_TRUE(elsewhere.ok()) << "another schema of the same database is another store: " << elsewhere.status();
+  first->reset();
+  auto after = MapStore::open(path);
+  EXPECT_TRUE(after.ok()) << "the lock goes with its connection: " << after.status();
+}
+
+TEST_P(PostgresStoreTest, ALostConnectionIsUnavailableThenTheStoreReconnectsAndHoldsItsLockAgain) {
+  const std::string path = location("reconnect"), schema = schemaOf("reconnect");
+  auto store = MapStore::open(path);
+  ASSERT_TRUE(store.ok()) << store.status();
+  ASSERT_TRUE((*store)->createMap("m", "", 0).ok());
+  auto admin = Database::open(postgresTestUrl());
+  ASSERT_TRUE(admin.ok());
+  ASSERT_TRUE(
+      admin->exec("SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE application_name = '" + schema + "'")
+          .ok());
+  const MapObject o = sampleObject(1, "Chair");
+  MapCommit commit;
+  commit.counters.map_version = 1;
+  commit.counters.next_object_id = 2;
+  commit.upserts = {&o};
+  const Status lost = (*store)->commit("m", commit);
+  if (!lost.ok()) {
+    EXPECT_EQ(lost.code(), StatusCode::kUnavailable) << lost;
+    EXPECT_THAT(lost.message(), HasSubstr("was lost"));
+  }
+  ASSERT_TRUE((*store)->commit("m", commit).ok()) << "the next call reconnects";
+  auto loaded = (*store)->loadMap("m", 0);
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  EXPECT_EQ(loaded->counters.map_version, 1u);
+  expectSameObject(*loaded->objects.find(ObjectId{1}), o);
+  StoreOptions no_wait;
+  no_wait.lock_wait_s = 0;
+  EXPECT_EQ(MapStore::open(path, no_wait).status().code(), StatusCode::kFailedPrecondition)
+      << "the reconnected store holds the database again";
 }
 
 }  // namespace

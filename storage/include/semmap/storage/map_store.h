@@ -1,13 +1,18 @@
-// Durable maps: every map of a server in one SQLite file (WAL mode), with
-// each object's full state, the map's counters and a bounded change log.
+// Durable maps: every map of a server in one database, with each object's
+// full state, the map's counters and a bounded change log. The database is
+// an SQLite file (WAL mode; the embedded default) or a PostgreSQL database
+// named by a postgresql:// URL (sql.h); both hold the same tables and
+// behave the same.
 //
 // Schema: a schema_version table and forward migrations run by open(); a
-// file written by a newer semmap is refused. Writes are one transaction per
-// commit() (a frame or a batch of frames) through prepared statements; a
-// commit that returned OK is on disk (synchronous = FULL).
+// database written by a newer semmap is refused. Writes are one transaction
+// per commit() (a frame or a batch of frames); a commit that returned OK is
+// on disk (SQLite: synchronous = FULL; PostgreSQL: synchronous_commit on or
+// stricter).
 //
 // Threading: all methods may be called from any thread; they serialize on
-// one connection (SQLite has one writer per file anyway).
+// one connection. One store writes a database: a second semmapd opening the
+// same PostgreSQL database (and schema) is refused while the first lives.
 #pragma once
 
 #include <cstdint>
@@ -36,8 +41,14 @@ struct StoreOptions {
   static constexpr std::size_t kDefaultChangeLogRetention = 100'000;  // events kept per map
   std::size_t change_log_retention = kDefaultChangeLogRetention;
   // The SQLite VFS to open the file with; empty = the default. Tests give
-  // their fault-injecting one (tests/support/fault_vfs.h).
+  // their fault-injecting one (tests/support/fault_vfs.h). Not for PostgreSQL.
   std::string vfs;
+  // PostgreSQL: how long open() waits for another store's lock on the
+  // database (schema) before it is refused. A holder that died (SIGKILL, a
+  // crash) lets go once PostgreSQL sees its connection closed, at once on
+  // one host; a restart right after must not fail on it.
+  static constexpr double kDefaultLockWaitS = 10.0;
+  double lock_wait_s = kDefaultLockWaitS;
 };
 
 // One entry of a map's change log.
@@ -138,14 +149,18 @@ struct MapCommit {
 
 class MapStore {
  public:
-  // Opens (creating if needed) and migrates the file. Errors name the file:
-  // not a database or damaged (DATA_LOSS), written by a newer semmap
-  // (FAILED_PRECONDITION), read-only or missing directory
-  // (FAILED_PRECONDITION), disk full (RESOURCE_EXHAUSTED).
-  static StatusOr<std::unique_ptr<MapStore>> open(const std::string& path, const StoreOptions& options = {});
+  // Opens (creating if needed) and migrates the SQLite file or PostgreSQL
+  // database at `location`. Errors name it: not a database or damaged
+  // (DATA_LOSS), written by a newer semmap (FAILED_PRECONDITION), read-only
+  // or missing directory (FAILED_PRECONDITION), disk full
+  // (RESOURCE_EXHAUSTED), PostgreSQL unreachable (UNAVAILABLE) or in use by
+  // another store (FAILED_PRECONDITION), a password in the URL
+  // (INVALID_ARGUMENT).
+  static StatusOr<std::unique_ptr<MapStore>> open(const std::string& location, const StoreOptions& options = {});
   ~MapStore();
 
-  const std::string& path() const;
+  // The file, or the URL.
+  const std::string& location() const;
 
   // Every map with its objects and its last `max_changes` log entries.
   // kLater leaves the clouds out: most of a large map's bytes, and all a
@@ -189,7 +204,14 @@ class MapStore {
   // to). On error nothing of it is stored.
   Status commit(const std::string& map, const MapCommit& commit);
 
-  // A consistent copy of the whole database at `path` (online backup API).
+  // Stores `map` as another store read it (with its clouds): objects, log,
+  // subscriptions and transitions, robots, walls; one transaction.
+  // ALREADY_EXISTS if a map of that name is stored.
+  Status importMap(const StoredMap& map);
+
+  // A consistent copy of the whole database as an SQLite file at `path`
+  // (SQLite: the online backup API; PostgreSQL: every map read in one
+  // snapshot and imported into a new file, which then replaces `path`).
   Status backupTo(const std::string& path);
 
  private:
