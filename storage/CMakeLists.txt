@@ -10,6 +10,8 @@ add_library(semmap_storage
   src/schema.cpp
   src/object_codec.cpp
   src/map_store.cpp
+  src/map_leases.cpp
+  src/commit_listener.cpp
 )
 add_library(semmap::storage ALIAS semmap_storage)
 target_include_directories(semmap_storage PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)

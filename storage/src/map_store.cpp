@@ -9,6 +9,7 @@
 #include <utility>
 #include <vector>
 
+#include "map_store_state.h"
 #include "object_codec.h"
 #include "schema.h"
 #include "semmap/core/mutex.h"
@@ -65,40 +66,6 @@ std::string upsertSql(const std::string& table, const std::vector<std::string>& 
 
 }  // namespace
 
-struct MapStore::State {
-  State(Database d, const StoreOptions& o) : path(d.location()), options(o), db(std::move(d)) {}
-  const std::string path;
-  const StoreOptions options;
-  Mutex mutex;
-  Database db SEMMAP_GUARDED_BY(mutex);
-  // Prepared once: every write goes through these.
-  std::optional<Statement> upsert_object SEMMAP_GUARDED_BY(mutex), delete_object SEMMAP_GUARDED_BY(mutex),
-      insert_change SEMMAP_GUARDED_BY(mutex), insert_transition SEMMAP_GUARDED_BY(mutex),
-      trim_transitions SEMMAP_GUARDED_BY(mutex), update_counters SEMMAP_GUARDED_BY(mutex),
-      trim_changes SEMMAP_GUARDED_BY(mutex), upsert_robot SEMMAP_GUARDED_BY(mutex);
-  std::optional<Statement> upsert_cloud SEMMAP_GUARDED_BY(mutex), delete_cloud SEMMAP_GUARDED_BY(mutex),
-      update_walls SEMMAP_GUARDED_BY(mutex);
-  std::map<std::string, int> commits_since_trim SEMMAP_GUARDED_BY(mutex);  // per map
-
-  // The writers of a commit, a table each; the caller holds the transaction.
-  Status writeObjects(const std::string& map, const MapCommit& commit) SEMMAP_REQUIRES(mutex);
-  Status writeChanges(const std::string& map, const std::vector<StoredChange>& changes) SEMMAP_REQUIRES(mutex);
-  Status writeTransitions(const std::string& map, const std::vector<StoredTransition>& transitions)
-      SEMMAP_REQUIRES(mutex);
-  Status writeRobots(const std::string& map, const std::map<std::string, RobotCounters>& robots) SEMMAP_REQUIRES(mutex);
-  Status writeWalls(const std::string& map, const std::vector<RememberedWall>& walls) SEMMAP_REQUIRES(mutex);
-  Status writeGeoreference(const std::string& map, const std::optional<Georeference>& g) SEMMAP_REQUIRES(mutex);
-  Status writeCounters(const std::string& map, const MapCounters& k) SEMMAP_REQUIRES(mutex);
-  Status writeCommit(const std::string& map, const MapCommit& commit) SEMMAP_REQUIRES(mutex);
-  Status insertMap(const std::string& name, const std::string& parameters, double created_unix_s,
-                   const std::optional<Georeference>& georeference) SEMMAP_REQUIRES(mutex);
-  Status insertSubscription(const std::string& map, const StoredSubscription& subscription) SEMMAP_REQUIRES(mutex);
-  Status copyTo(const std::string& target) SEMMAP_REQUIRES(mutex);
-  // Every kTrimEveryCommits commits that logged changes.
-  Status trimChangeLog(const std::string& map) SEMMAP_REQUIRES(mutex);
-  Status prepareStatements() SEMMAP_REQUIRES(mutex);
-};
-
 // Trimming scans the retained entries, so it runs every this many commits:
 // a map keeps at least `change_log_retention` entries and at most this many
 // frames' worth more.
@@ -144,6 +111,10 @@ Status MapStore::State::prepareStatements() {
       d.prepare("DELETE FROM transitions WHERE map = ?1 AND map_version < COALESCE((SELECT MIN(map_version) FROM "
                 "changes WHERE map = ?1), 0)"));
   SEMMAP_ASSIGN_OR_RETURN(update_walls, d.prepare("UPDATE maps SET walls = ?2 WHERE name = ?1"));
+  if (shared()) {
+    SEMMAP_ASSIGN_OR_RETURN(notify_commit, d.prepare(std::string("SELECT pg_notify('") + kCommitChannel +
+                                                     "', current_schema() || '/' || ?1)"));
+  }
   SEMMAP_ASSIGN_OR_RETURN(upsert_robot, d.prepare(upsertSql("robots",
                                                             {"map", "robot_id", "frames_applied", "frames_rejected",
                                                              "last_frame_timestamp_s", "last_frame_unix_s",
@@ -154,14 +125,20 @@ Status MapStore::State::prepareStatements() {
 
 StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, const StoreOptions& options) {
   SEMMAP_ASSIGN_OR_RETURN(Database db, openStoreDatabase(path, options));
-  if (db.dialect() == Dialect::kPostgres) SEMMAP_RETURN_IF_ERROR(setUpPostgresSession(db, options.lock_wait_s));
+  if (!options.lease_address.empty() && db.dialect() != Dialect::kPostgres) {
+    return Status::InvalidArgument(path + ": only a PostgreSQL database can be shared by several semmapd");
+  }
+  if (db.dialect() == Dialect::kPostgres) SEMMAP_RETURN_IF_ERROR(setUpPostgresSession(db, options));
   SEMMAP_RETURN_IF_ERROR(migrate(db));
   auto state = std::make_unique<State>(std::move(db), options);
   {
     MutexLock lock(state->mutex);  // no other thread has the store yet; for the analysis
-    Database* db_of_state = &state->db;
-    db_of_state->onReconnect(
-        [db_of_state, wait_s = options.lock_wait_s] { return setUpPostgresSession(*db_of_state, wait_s); });
+    State* st = state.get();
+    st->db.onReconnect([st] {
+      st->mutex.assertHeld();  // the store's calls reconnect, under its lock
+      SEMMAP_RETURN_IF_ERROR(setUpPostgresSession(st->db, st->options));
+      return st->retakeLeases();
+    });
     SEMMAP_RETURN_IF_ERROR(state->prepareStatements());
   }
   return std::unique_ptr<MapStore>(new MapStore(std::move(state)));
@@ -514,6 +491,45 @@ StatusOr<std::vector<std::string>> readMapNames(Database& db) {
 
 }  // namespace
 
+StatusOr<StoredTail> MapStore::loadTail(const std::string& name, std::uint64_t after_version, std::size_t max_changes) {
+  MutexLock lock(state_->mutex);
+  Database& db = state_->db;
+  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction read, db.beginRead());
+  StoredMap row;
+  SEMMAP_RETURN_IF_ERROR(readMapRow(db, name, location(), row));
+  StoredTail tail;
+  tail.counters = row.counters;
+  if (tail.counters.map_version <= after_version) return tail;
+  SEMMAP_ASSIGN_OR_RETURN(tail.robots, readRobots(db, name, location()));
+  SEMMAP_ASSIGN_OR_RETURN(Statement oldest, db.prepare("SELECT MIN(map_version) FROM changes WHERE map = ?1"));
+  oldest.bind(1, name);
+  SEMMAP_ASSIGN_OR_RETURN(const bool has_oldest, oldest.step());
+  if (!has_oldest || oldest.columnIsNull(0) || static_cast<std::uint64_t>(oldest.columnInt(0)) > after_version + 1) {
+    tail.gap = true;
+    return tail;
+  }
+  SEMMAP_ASSIGN_OR_RETURN(Statement s, db.prepare(std::string("SELECT ") + kChangeColumns +
+                                                  " FROM changes WHERE map = ?1 AND map_version > ?2 ORDER BY "
+                                                  "map_version, seq LIMIT ?3"));
+  s.bind(1, name)
+      .bind(2, asInt(after_version))
+      .bind(3, static_cast<std::int64_t>(std::min<std::size_t>(max_changes, INT64_MAX - 1) + 1));
+  StatusOr<std::vector<StoredChange>> changes = readChanges(s);
+  if (!changes.ok()) return changes.status().withContext("map '" + name + "' in " + location());
+  if (changes->size() > max_changes) {
+    tail.gap = true;
+    return tail;
+  }
+  tail.changes = std::move(*changes);
+  SEMMAP_ASSIGN_OR_RETURN(tail.transitions, readTransitions(db, name, after_version + 1));
+  return tail;
+}
+
+StatusOr<std::vector<std::string>> MapStore::mapNames() {
+  MutexLock lock(state_->mutex);
+  return readMapNames(state_->db);
+}
+
 StatusOr<StoredMap> MapStore::loadMap(const std::string& name, std::size_t max_changes, CloudLoading clouds) {
   MutexLock lock(state_->mutex);
   // The map's row, objects, robots and change log as one state of the database.
@@ -602,6 +618,10 @@ StatusOr<std::optional<MapStore::VersionedCloud>> MapStore::loadCloudOf(const st
 Status MapStore::createMap(const std::string& name, const std::string& parameters, double created_unix_s,
                            const std::optional<Georeference>& georeference) {
   MutexLock lock(state_->mutex);
+  if (state_->shared()) {
+    SEMMAP_ASSIGN_OR_RETURN(const bool taken, state_->takeLease(name));
+    if (!taken) return Status::AlreadyExists("map '" + name + "' is being created or written by another semmapd");
+  }
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
   SEMMAP_RETURN_IF_ERROR(state_->insertMap(name, parameters, created_unix_s, georeference));
   return t.commit();
@@ -619,6 +639,7 @@ Status MapStore::State::insertMap(const std::string& name, const std::string& pa
 
 Status MapStore::setGeoreference(const std::string& name, const std::optional<Georeference>& georeference) {
   MutexLock lock(state_->mutex);
+  SEMMAP_RETURN_IF_ERROR(state_->requireLease(name));
   return state_->writeGeoreference(name, georeference);
 }
 
@@ -639,6 +660,7 @@ Status MapStore::State::writeGeoreference(const std::string& map, const std::opt
 
 Status MapStore::deleteMap(const std::string& name) {
   MutexLock lock(state_->mutex);
+  SEMMAP_RETURN_IF_ERROR(state_->requireLease(name));
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
   for (const char* sql : {"DELETE FROM changes WHERE map = ?1", "DELETE FROM transitions WHERE map = ?1",
                           "DELETE FROM subscriptions WHERE map = ?1", "DELETE FROM objects WHERE map = ?1",
@@ -773,8 +795,13 @@ Status MapStore::State::writeCounters(const std::string& map, const MapCounters&
 
 Status MapStore::commit(const std::string& map, const MapCommit& commit) {
   MutexLock lock(state_->mutex);
+  SEMMAP_RETURN_IF_ERROR(state_->requireLease(map));
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
   SEMMAP_RETURN_IF_ERROR(state_->writeCommit(map, commit));
+  if (state_->notify_commit) {  // delivered when the transaction commits
+    state_->notify_commit->reset();
+    SEMMAP_RETURN_IF_ERROR(state_->notify_commit->bind(1, map).run());
+  }
   return t.commit();
 }
 
@@ -791,6 +818,7 @@ Status MapStore::State::writeCommit(const std::string& map, const MapCommit& com
 
 Status MapStore::addSubscription(const std::string& map, const StoredSubscription& subscription) {
   MutexLock lock(state_->mutex);
+  SEMMAP_RETURN_IF_ERROR(state_->requireLease(map));
   return state_->insertSubscription(map, subscription);
 }
 
@@ -811,6 +839,7 @@ Status MapStore::State::insertSubscription(const std::string& map, const StoredS
 
 Status MapStore::deleteSubscription(const std::string& map, std::uint64_t id) {
   MutexLock lock(state_->mutex);
+  SEMMAP_RETURN_IF_ERROR(state_->requireLease(map));
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
   SEMMAP_ASSIGN_OR_RETURN(Statement events,
                           state_->db.prepare("DELETE FROM transitions WHERE map = ?1 AND subscription = ?2"));

@@ -4,6 +4,7 @@
 // it runs a second time, when it is prepared on the server once.
 #include <endian.h>
 #include <libpq-fe.h>
+#include <poll.h>
 
 #include <algorithm>
 #include <bit>
@@ -245,6 +246,26 @@ class PgConnection final : public ConnectionImpl {
   }
   std::int64_t changes() const override { return changes_; }
 
+  StatusOr<std::vector<std::string>> waitForNotifications(const std::string& channel,
+                                                          std::chrono::milliseconds timeout) override {
+    SEMMAP_RETURN_IF_ERROR(ensureConnected());
+    if (listening_generation_ != generation_ || listening_ != channel) {
+      char* quoted = PQescapeIdentifier(conn_, channel.c_str(), channel.size());
+      if (!quoted) return error(nullptr, "quoting the channel " + channel);
+      const std::string listen = std::string("LISTEN ") + quoted;
+      PQfreemem(quoted);
+      SEMMAP_RETURN_IF_ERROR(exec(listen));
+      listening_ = channel;
+      listening_generation_ = generation_;
+    }
+    std::vector<std::string> payloads = takeNotifications();
+    if (!payloads.empty()) return payloads;
+    pollfd socket{PQsocket(conn_), POLLIN, 0};
+    const int ready = ::poll(&socket, 1, static_cast<int>(timeout.count()));
+    if (ready > 0 && !PQconsumeInput(conn_)) return error(nullptr, "waiting for notifications on " + channel);
+    return takeNotifications();
+  }
+
   StatusOr<std::string> integrityCheck() override {
     return Status::FailedPrecondition(location() + ": PostgreSQL checks its own pages; use amcheck or pg_amcheck");
   }
@@ -303,6 +324,17 @@ class PgConnection final : public ConnectionImpl {
   bool session_ready_ = true;  // false from a reconnection until its setup succeeded
   bool setting_up_ = false;
   bool in_transaction_ = false;
+  std::string listening_;  // the channel LISTENed to on connection generation listening_generation_
+  std::uint64_t listening_generation_ = 0;
+
+  std::vector<std::string> takeNotifications() {
+    std::vector<std::string> payloads;
+    while (PGnotify* n = PQnotifies(conn_)) {
+      payloads.emplace_back(n->extra ? n->extra : "");
+      PQfreemem(n);
+    }
+    return payloads;
+  }
 };
 
 PgStatement::~PgStatement() {

@@ -273,6 +273,13 @@ CREATE TABLE transitions (
 );
 CREATE INDEX transitions_by_map_version ON transitions(map, map_version);
 CREATE INDEX transitions_by_subscription ON transitions(map, subscription);
+-- Shared stores: where the writer of each map answers (map_leases.cpp).
+CREATE TABLE map_holders (
+  map TEXT PRIMARY KEY,
+  address TEXT NOT NULL,
+  backend_pid BIGINT NOT NULL,
+  since_unix_s DOUBLE PRECISION NOT NULL
+);
 )sql";
 static_assert(kPostgresBaseSchema == kSchemaVersion, "append the new migration for PostgreSQL too");
 
@@ -345,7 +352,7 @@ StatusOr<Database> openStoreDatabase(const std::string& location, const StoreOpt
   return openSqliteStore(location, options);
 }
 
-Status setUpPostgresSession(Database& db, double lock_wait_s) {
+Status setUpPostgresSession(Database& db, const StoreOptions& options) {
   // `durable` means on disk: a server set to synchronous_commit = off would
   // acknowledge commits it can still lose. Stricter settings (remote_apply
   // and the like) are kept.
@@ -354,9 +361,11 @@ Status setUpPostgresSession(Database& db, double lock_wait_s) {
     SEMMAP_ASSIGN_OR_RETURN(const bool has_setting, setting.step());
     if (!has_setting || setting.columnText(0) == "off") SEMMAP_RETURN_IF_ERROR(db.exec("SET synchronous_commit = on"));
   }
-  // One semmapd per database (schema, with a search_path) until maps have
-  // leases of their own: a session lock, which PostgreSQL releases when the
-  // connection ends, however its holder died.
+  // One semmapd per database (schema, with a search_path) unless they share
+  // it with a lease per map: a session lock, which PostgreSQL releases when
+  // the connection ends, however its holder died.
+  if (!options.lease_address.empty()) return Status::Ok();
+  const double lock_wait_s = options.lock_wait_s;
   SEMMAP_ASSIGN_OR_RETURN(Statement lock,
                           db.prepare("SELECT pg_try_advisory_lock(hashtext('semmap.store.' || current_schema()))"));
   constexpr auto kRetry = std::chrono::milliseconds(100);
@@ -371,7 +380,8 @@ Status setUpPostgresSession(Database& db, double lock_wait_s) {
   return Status::FailedPrecondition(db.location() + " is in use by another semmapd (waited " +
                                     std::to_string(static_cast<int>(lock_wait_s)) +
                                     " s): one instance writes one database (or schema: options=-csearch_path=NAME in "
-                                    "the URL); stop the other or give this one its own");
+                                    "the URL) unless they share it (server.fleet); stop the other or give this one its "
+                                    "own");
 }
 
 // Brings the schema of `db` up to kSchemaVersion in one transaction. On

@@ -13,9 +13,10 @@ namespace semmap::storage {
 // database at `location`.
 StatusOr<Database> openStoreDatabase(const std::string& location, const StoreOptions& options);
 // A store's PostgreSQL session, at open and after a reconnection: commits
-// that wait for the disk, and the store's lock on its database (schema);
-// FAILED_PRECONDITION if another store holds it for `lock_wait_s`.
-Status setUpPostgresSession(Database& db, double lock_wait_s);
+// that wait for the disk, and, unless the store is shared, its lock on its
+// database (schema): FAILED_PRECONDITION if another store holds it for
+// `options.lock_wait_s`.
+Status setUpPostgresSession(Database& db, const StoreOptions& options);
 // Errors name the location: a newer schema is FAILED_PRECONDITION.
 Status migrate(Database& db);
 

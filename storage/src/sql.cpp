@@ -108,6 +108,10 @@ StatusOr<Database::Transaction> Database::beginRead() {
 
 StatusOr<std::string> Database::integrityCheck() { return impl_->integrityCheck(); }
 Status Database::backupTo(const std::string& path) { return impl_->backupTo(path); }
+StatusOr<std::vector<std::string>> Database::waitForNotifications(const std::string& channel,
+                                                                  std::chrono::milliseconds timeout) {
+  return impl_->waitForNotifications(channel, timeout);
+}
 void Database::onReconnect(std::function<Status()> setup) { impl_->onReconnect(std::move(setup)); }
 const std::string& Database::location() const { return impl_->location(); }
 std::int64_t Database::changes() const { return impl_->changes(); }

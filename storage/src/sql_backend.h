@@ -2,12 +2,14 @@
 // (sqlite.cpp) and one PostgreSQL (postgres.cpp).
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <functional>
 #include <memory>
 #include <span>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "semmap/core/status.h"
 #include "semmap/storage/sql.h"
@@ -45,6 +47,8 @@ class ConnectionImpl {
   virtual StatusOr<std::string> integrityCheck() = 0;
   virtual Status backupTo(const std::string& path) = 0;
   virtual std::int64_t changes() const = 0;
+  virtual StatusOr<std::vector<std::string>> waitForNotifications(const std::string& channel,
+                                                                  std::chrono::milliseconds timeout) = 0;
   const std::string& location() const { return location_; }
   void onReconnect(std::function<Status()> setup) { on_reconnect_ = std::move(setup); }
 

@@ -128,6 +128,9 @@ class SqliteConnection final : public ConnectionImpl {
   Status commit() override { return exec("COMMIT"); }
   Status rollback() override { return exec("ROLLBACK"); }
   std::int64_t changes() const override { return sqlite3_changes64(db_); }
+  StatusOr<std::vector<std::string>> waitForNotifications(const std::string&, std::chrono::milliseconds) override {
+    return Status::FailedPrecondition(location() + ": SQLite has no notifications; share maps through PostgreSQL");
+  }
 
   StatusOr<std::string> integrityCheck() override {
     SEMMAP_ASSIGN_OR_RETURN(std::unique_ptr<StatementImpl> check, prepare("PRAGMA integrity_check"));

@@ -13,8 +13,11 @@
 #include <chrono>
 #include <filesystem>
 #include <fstream>
+#include <set>
+#include <thread>
 
 #include "postgres_location.h"
+#include "semmap/storage/commit_listener.h"
 #include "semmap/storage/map_store.h"
 #include "semmap/storage/sql.h"
 
@@ -819,6 +822,114 @@ TEST_P(PostgresStoreTest, ALostConnectionIsUnavailableThenTheStoreReconnectsAndH
   no_wait.lock_wait_s = 0;
   EXPECT_EQ(MapStore::open(path, no_wait).status().code(), StatusCode::kFailedPrecondition)
       << "the reconnected store holds the database again";
+}
+
+StoreOptions sharedAt(const std::string& address) {
+  StoreOptions o;
+  o.lease_address = address;
+  return o;
+}
+
+MapCommit frameCommit(std::uint64_t version, const MapObject& o) {
+  MapCommit c;
+  c.counters.map_version = version;
+  c.counters.frames_applied = version;
+  c.counters.next_object_id = o.id.value + 1;
+  c.upserts = {&o};
+  c.changes = {change(version == 1 ? StoredChange::Kind::kCreated : StoredChange::Kind::kUpdated, version, o)};
+  return c;
+}
+
+TEST_P(PostgresStoreTest, SharedStoresWriteOnlyTheMapsTheyLeaseAndALeaseGoesWithItsHolder) {
+  const std::string path = location("shared");
+  auto a = MapStore::open(path, sharedAt("10.0.0.1:50051"));
+  ASSERT_TRUE(a.ok()) << a.status();
+  auto b = MapStore::open(path, sharedAt("10.0.0.2:50051"));
+  ASSERT_TRUE(b.ok()) << "shared stores open one database together: " << b.status();
+  ASSERT_TRUE((*a)->createMap("kitchen", "", 0).ok());
+  ASSERT_TRUE((*b)->createMap("hall", "", 0).ok());
+  EXPECT_TRUE((*a)->leases("kitchen"));
+  EXPECT_FALSE((*a)->leases("hall"));
+  EXPECT_EQ((*b)->createMap("kitchen", "", 0).code(), StatusCode::kAlreadyExists);
+
+  EXPECT_FALSE(*(*b)->leaseMap("kitchen")) << "a live holder keeps its map";
+  EXPECT_EQ((*b)->leaseHolder("kitchen")->value_or("none"), "10.0.0.1:50051");
+  EXPECT_EQ((*a)->leaseHolder("hall")->value_or("none"), "10.0.0.2:50051");
+  const MapObject o = sampleObject(1, "Chair");
+  const Status refused = (*b)->commit("kitchen", frameCommit(1, o));
+  EXPECT_EQ(refused.code(), StatusCode::kFailedPrecondition);
+  EXPECT_THAT(refused.message(), HasSubstr("does not lease map 'kitchen'"));
+  EXPECT_EQ((*b)->deleteMap("kitchen").code(), StatusCode::kFailedPrecondition);
+  ASSERT_TRUE((*a)->commit("kitchen", frameCommit(1, o)).ok());
+
+  a->reset();  // its connection ends, and its leases with it
+  EXPECT_FALSE((*b)->leaseHolder("kitchen")->has_value()) << "a dead holder's record is not believed";
+  ASSERT_TRUE(*(*b)->leaseMap("kitchen"));
+  EXPECT_EQ((*b)->leaseHolder("kitchen")->value_or("none"), "10.0.0.2:50051");
+  ASSERT_TRUE((*b)->commit("kitchen", frameCommit(2, o)).ok()) << "the new holder goes on";
+  EXPECT_EQ((*b)->loadMap("kitchen", 10)->counters.map_version, 2u);
+  ASSERT_TRUE((*b)->releaseMap("kitchen").ok());
+  EXPECT_FALSE((*b)->leases("kitchen"));
+  EXPECT_FALSE((*b)->leaseHolder("kitchen")->has_value());
+  EXPECT_EQ(MapStore::open(tempPath("alone.db"), sharedAt("x:1")).status().code(), StatusCode::kInvalidArgument)
+      << "an SQLite file is never shared";
+}
+
+TEST_P(PostgresStoreTest, AFollowerReadsTheLogAfterItsVersionAndHearsOfEachCommit) {
+  const std::string path = location("follow");
+  auto writer = MapStore::open(path, sharedAt("w:1"));
+  ASSERT_TRUE(writer.ok()) << writer.status();
+  StoreOptions follower_options = sharedAt("f:1");
+  auto follower = MapStore::open(path, follower_options);
+  ASSERT_TRUE(follower.ok());
+  auto listener = CommitListener::open(path);
+  ASSERT_TRUE(listener.ok()) << listener.status();
+  ASSERT_TRUE((*listener)->wait(std::chrono::milliseconds(0)).ok()) << "listening from now on";
+  ASSERT_TRUE((*writer)->createMap("kitchen", "", 0).ok());
+  MapObject o = sampleObject(1, "Chair");
+  for (std::uint64_t v = 1; v <= 3; ++v) {
+    o.version = v;
+    ASSERT_TRUE((*writer)->commit("kitchen", frameCommit(v, o)).ok());
+  }
+  std::set<std::string> heard;
+  for (int i = 0; i < 20 && heard.empty(); ++i) heard = *(*listener)->wait(std::chrono::milliseconds(100));
+  EXPECT_EQ(heard, std::set<std::string>{"kitchen"});
+
+  auto tail = (*follower)->loadTail("kitchen", 1, 100);
+  ASSERT_TRUE(tail.ok()) << tail.status();
+  EXPECT_FALSE(tail->gap);
+  EXPECT_EQ(tail->counters.map_version, 3u);
+  ASSERT_EQ(tail->changes.size(), 2u);
+  EXPECT_EQ(tail->changes[0].map_version, 2u);
+  EXPECT_EQ(tail->changes[1].object->version, 3u);
+  EXPECT_TRUE((*follower)->loadTail("kitchen", 3, 100)->changes.empty()) << "nothing after the newest";
+  EXPECT_TRUE((*follower)->loadTail("kitchen", 0, 1)->gap) << "more than it may read: load the map instead";
+  EXPECT_EQ((*follower)->loadTail("nowhere", 0, 100).status().code(), StatusCode::kNotFound);
+}
+
+TEST_P(PostgresStoreTest, AHolderWhoseConnectionWasCutLosesTheMapsOthersTookMeanwhile) {
+  const std::string path = location("cut"), schema = schemaOf("cut");
+  auto a = MapStore::open(path, sharedAt("a:1"));
+  ASSERT_TRUE(a.ok());
+  ASSERT_TRUE((*a)->createMap("kitchen", "", 0).ok());
+  ASSERT_TRUE((*a)->createMap("hall", "", 0).ok());
+  auto admin = Database::open(postgresTestUrl());
+  ASSERT_TRUE(admin.ok());
+  ASSERT_TRUE(
+      admin->exec("SELECT pg_terminate_backend(pid) FROM pg_stat_activity WHERE application_name = '" + schema + "'")
+          .ok());
+  auto b = MapStore::open(path, sharedAt("b:1"));
+  ASSERT_TRUE(b.ok());
+  for (int i = 0; i < 50 && !*(*b)->leaseMap("kitchen"); ++i)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  ASSERT_TRUE((*b)->leases("kitchen")) << "the cut holder's session ended";
+  const MapObject o = sampleObject(1, "Chair");
+  Status s = (*a)->commit("hall", frameCommit(1, o));
+  if (!s.ok()) s = (*a)->commit("hall", frameCommit(1, o));  // the first call may find the connection gone
+  EXPECT_TRUE(s.ok()) << "the map nobody took is leased again: " << s;
+  EXPECT_FALSE((*a)->leases("kitchen"));
+  EXPECT_EQ((*a)->commit("kitchen", frameCommit(1, o)).code(), StatusCode::kFailedPrecondition);
+  EXPECT_EQ((*a)->leaseHolder("kitchen")->value_or("none"), "b:1");
 }
 
 }  // namespace

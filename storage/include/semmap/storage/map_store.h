@@ -49,6 +49,11 @@ struct StoreOptions {
   // one host; a restart right after must not fail on it.
   static constexpr double kDefaultLockWaitS = 10.0;
   double lock_wait_s = kDefaultLockWaitS;
+  // PostgreSQL: non-empty, several stores (semmapd instances) share the
+  // database, each map written by the one that leases it (leaseMap), which
+  // answers at this address (host:port, what other instances send clients
+  // to). Empty: this store alone writes the database.
+  std::string lease_address;
 };
 
 // One entry of a map's change log.
@@ -136,6 +141,18 @@ struct StoredMap {
   std::vector<StoredTransition> transitions;
 };
 
+// What a follower needs to catch up on a map: the log after a version, and
+// the map's counters now, read as one state of the database.
+struct StoredTail {
+  MapCounters counters;
+  std::map<std::string, RobotCounters> robots;
+  std::vector<StoredChange> changes;          // map versions after the one asked for, oldest first
+  std::vector<StoredTransition> transitions;  // of those versions
+  // The log no longer holds every version after the one asked for (it was
+  // trimmed): load the whole map instead.
+  bool gap = false;
+};
+
 // What one commit writes for one map.
 struct MapCommit {
   MapCounters counters;
@@ -203,6 +220,31 @@ class MapStore {
   // the log to the retention (transitions go with the versions they belong
   // to). On error nothing of it is stored.
   Status commit(const std::string& map, const MapCommit& commit);
+
+  // The change log of map `name` after `after_version` (at most
+  // `max_changes` entries, whole versions) and its counters now: what a
+  // follower copy applies. NOT_FOUND if the map is not stored.
+  StatusOr<StoredTail> loadTail(const std::string& name, std::uint64_t after_version, std::size_t max_changes);
+
+  // Shared PostgreSQL stores (StoreOptions::lease_address): a map is written
+  // only by the store that leases it. A lease is a PostgreSQL session lock:
+  // it goes when the store's connection does (SIGKILL, a crash, a network
+  // cut once PostgreSQL notices), and a store that reconnects takes its
+  // leases again unless another store took them meanwhile. Writing a map
+  // the store does not lease is FAILED_PRECONDITION; createMap takes the
+  // lease of the new map. Each commit notifies the other stores
+  // (CommitListener).
+  //
+  // Takes map `name` for this store when no live store leases it: true if
+  // it now does (also when it already did).
+  StatusOr<bool> leaseMap(const std::string& name);
+  // The lease_address of the live store that leases map `name`; nullopt if
+  // none does.
+  StatusOr<std::optional<std::string>> leaseHolder(const std::string& name);
+  Status releaseMap(const std::string& name);
+  bool leases(const std::string& name) const;
+  // The names of the stored maps, ascending.
+  StatusOr<std::vector<std::string>> mapNames();
 
   // Stores `map` as another store read it (with its clouds): objects, log,
   // subscriptions and transitions, robots, walls; one transaction.

@@ -13,12 +13,14 @@
 // (the caller serializes); a Statement does not outlive its Database.
 #pragma once
 
+#include <chrono>
 #include <cstdint>
 #include <functional>
 #include <memory>
 #include <span>
 #include <string>
 #include <string_view>
+#include <vector>
 
 #include "semmap/core/status.h"
 
@@ -109,6 +111,12 @@ class Database {
   StatusOr<std::string> integrityCheck();
   // SQLite only: a consistent copy of the whole file (the online backup API).
   Status backupTo(const std::string& path);
+
+  // PostgreSQL: LISTEN on `channel` (from the first call on, and again
+  // after a reconnection), then the payloads of the notifications that came
+  // within `timeout`: empty if none did. SQLite: FAILED_PRECONDITION.
+  StatusOr<std::vector<std::string>> waitForNotifications(const std::string& channel,
+                                                          std::chrono::milliseconds timeout);
 
   // PostgreSQL: run once a connection found broken (outside a transaction)
   // is made again, to set the session up as before; an error fails the
