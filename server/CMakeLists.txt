@@ -3,7 +3,7 @@ add_library(semmap_server_config config.cpp flags.cpp utf8.cpp)
 target_include_directories(semmap_server_config PUBLIC ${CMAKE_CURRENT_SOURCE_DIR})
 target_link_libraries(semmap_server_config
   PUBLIC semmap::core
-  PRIVATE tomlplusplus::tomlplusplus Boost::program_options semmap_warnings)
+  PRIVATE semmap::storage tomlplusplus::tomlplusplus Boost::program_options semmap_warnings)
 
 # The dashboard (clients/web), built into semmapd so that it serves it with no
 # files beside the binary.
@@ -25,8 +25,10 @@ find_package(OpenSSL REQUIRED)  # TLS of the HTTP API (Boost.Asio's ssl) and che
 add_library(semmap_server
   event_log.cpp
   live_map.cpp
+  live_map_follow.cpp
   prepare_pool.cpp
   map_registry.cpp
+  map_registry_fleet.cpp
   convert.cpp
   auth.cpp
   map_api.cpp

@@ -24,6 +24,7 @@
 #include <utility>
 
 #include "flags.h"
+#include "semmap/storage/sql.h"
 #include "utf8.h"
 
 namespace semmap::server {
@@ -322,6 +323,16 @@ void visitServerParams(Config& c, Rows& param) {
         "most robots a map keeps counters for; a frame from one more is RESOURCE_EXHAUSTED");
   param("max_subscriptions_per_map", c.max_subscriptions_per_map,
         "most standing queries (subscriptions) a map keeps; each is evaluated after every frame");
+  param("fleet_address", c.fleet_address,
+        "this semmapd's gRPC address HOST:PORT as clients and the other instances reach it; set, with a "
+        "postgresql:// db_path, several semmapd share the database: each map is written by the instance that leases "
+        "it, the others serve follower copies and name it in their ingest replies (\"\" = this one alone writes the "
+        "database)");
+  param("fleet_maps", c.fleet_maps,
+        "the maps, comma-separated, this instance writes when no other does (\"\" = any: the first instance to "
+        "start, or to find a map without a writer, takes it)");
+  param("fleet_poll_s", c.fleet_poll_s,
+        "how often a follower looks for maps no instance writes and catches up without a notification, seconds");
 
   param.section("query_limits");
   param("max_labels", c.query_limits.max_labels, "most query terms (labels) in one filter");
@@ -985,6 +996,21 @@ LabelPolicy LabelTable::toPolicy() const {
   return policy;
 }
 
+std::vector<std::string> ServerConfig::fleetMaps() const {
+  std::vector<std::string> names;
+  if (fleet_maps.empty()) return names;
+  std::size_t start = 0;
+  for (;;) {
+    const std::size_t comma = fleet_maps.find(',', start);
+    std::string name = fleet_maps.substr(start, comma == std::string::npos ? std::string::npos : comma - start);
+    name.erase(0, name.find_first_not_of(' '));
+    name.erase(name.find_last_not_of(' ') + 1);
+    names.push_back(std::move(name));
+    if (comma == std::string::npos) return names;
+    start = comma + 1;
+  }
+}
+
 Status ServerConfig::validate() const {
   SEMMAP_RETURN_IF_ERROR(checkAddress(grpc_address));
   if (std::find(kLogLevels.begin(), kLogLevels.end(), log_level) == kLogLevels.end()) {
@@ -1025,6 +1051,19 @@ Status ServerConfig::validate() const {
   SEMMAP_RETURN_IF_ERROR(checkNonZero(max_maps, "server.max_maps"));
   SEMMAP_RETURN_IF_ERROR(checkNonZero(max_robots_per_map, "server.max_robots_per_map"));
   SEMMAP_RETURN_IF_ERROR(checkNonZero(max_subscriptions_per_map, "server.max_subscriptions_per_map"));
+  SEMMAP_RETURN_IF_ERROR(checkPositive(fleet_poll_s, "server.fleet_poll_s"));
+  if (!fleet_address.empty()) {
+    SEMMAP_RETURN_IF_ERROR(checkAddress(fleet_address, "server.fleet_address"));
+    if (!storage::isPostgresUrl(db_path)) {
+      return Status::InvalidArgument(
+          "server.fleet_address: instances share maps through PostgreSQL only: set "
+          "server.db_path to a postgresql:// URL (it is " +
+          tomlString(db_path) + ")");
+    }
+  }
+  for (const std::string& name : fleetMaps()) {
+    if (name.empty()) return Status::InvalidArgument("server.fleet_maps: an empty name in " + tomlString(fleet_maps));
+  }
 
   const MapperConfig& m = mapper;
   SEMMAP_RETURN_IF_ERROR(atKey(m.limits.validate(), "mapper.limits"));

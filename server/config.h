@@ -119,6 +119,11 @@ struct ServerConfig {
   static constexpr std::size_t kDefaultMaxRobotsPerMap = 1024;  // robot counters kept (and stored) per map
   // Each is evaluated after every frame: a bound on what clients can add to the writer's work.
   static constexpr std::size_t kDefaultMaxSubscriptionsPerMap = 1000;
+  // Several semmapd on one PostgreSQL database (fleet_address set): a
+  // follower looks this often for maps no instance writes (a takeover is
+  // this long after PostgreSQL ends the dead writer's session) and catches
+  // up on a missed notification.
+  static constexpr double kDefaultFleetPollS = 0.5;
 
   std::string grpc_address = kDefaultGrpcAddress;
   std::string log_level = kDefaultLogLevel;
@@ -142,6 +147,9 @@ struct ServerConfig {
   bool create_maps_on_ingest = kDefaultCreateMapsOnIngest;
   std::size_t max_robots_per_map = kDefaultMaxRobotsPerMap;
   std::size_t max_subscriptions_per_map = kDefaultMaxSubscriptionsPerMap;
+  std::string fleet_address;  // "" = this semmapd alone writes its database
+  std::string fleet_maps;     // comma-separated; "" = any map
+  double fleet_poll_s = kDefaultFleetPollS;
 
   AuthConfig auth;
   TlsConfig tls;
@@ -161,6 +169,8 @@ struct ServerConfig {
   // must be > 0".
   Status validate() const;
   // grpc_memory_bytes, or its default.
+  // fleet_maps as a list; empty: any map.
+  std::vector<std::string> fleetMaps() const;
   std::size_t grpcMemoryBytes() const {
     return grpc_memory_bytes != 0 ? grpc_memory_bytes : kDefaultGrpcMemoryMessages * max_message_bytes;
   }

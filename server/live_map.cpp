@@ -10,6 +10,8 @@
 #include <string_view>
 #include <thread>
 
+#include "stored_events.h"
+
 namespace semmap::server {
 namespace {
 
@@ -61,38 +63,6 @@ auto guarded(const std::string& map, const Frame& frame, Step&& step) -> decltyp
   }
 }
 
-ChangeEvent fromStored(storage::StoredChange c) {
-  ChangeEvent e;
-  e.kind = c.kind == storage::StoredChange::Kind::kCreated   ? ChangeEvent::Kind::kCreated
-           : c.kind == storage::StoredChange::Kind::kUpdated ? ChangeEvent::Kind::kUpdated
-                                                             : ChangeEvent::Kind::kRemoved;
-  e.map_version = c.map_version;
-  e.object_id = c.object_id;
-  e.object_version = c.object_version;
-  e.robot_id = std::move(c.robot_id);
-  e.timestamp_s = c.timestamp_s;
-  e.recorded_unix_s = c.recorded_unix_s;
-  if (c.object) e.object = std::make_shared<const MapObject>(std::move(*c.object));
-  e.confirms = c.confirms;
-  return e;
-}
-
-SubscriptionTransition fromStored(storage::StoredTransition t) {
-  SubscriptionTransition out;
-  out.kind = t.kind == storage::StoredTransition::Kind::kEnter ? SubscriptionTransition::Kind::kEnter
-                                                               : SubscriptionTransition::Kind::kExit;
-  out.subscription = t.subscription;
-  out.map_version = t.map_version;
-  out.subject = t.subject_id;
-  out.reference = t.reference_id;
-  if (t.subject) out.subject_state = std::make_shared<const MapObject>(std::move(*t.subject));
-  if (t.reference) out.reference_state = std::make_shared<const MapObject>(std::move(*t.reference));
-  out.robot_id = std::move(t.robot_id);
-  out.timestamp_s = t.timestamp_s;
-  out.recorded_unix_s = t.recorded_unix_s;
-  return out;
-}
-
 storage::StoredTransition toStored(const SubscriptionTransition& t) {
   storage::StoredTransition out;
   out.kind = t.kind == SubscriptionTransition::Kind::kEnter ? storage::StoredTransition::Kind::kEnter
@@ -140,11 +110,61 @@ std::shared_ptr<MapSnapshot> firstSnapshot(const std::string& name, const Mapper
 
 }  // namespace
 
+ChangeEvent fromStored(storage::StoredChange c) {
+  ChangeEvent e;
+  e.kind = c.kind == storage::StoredChange::Kind::kCreated   ? ChangeEvent::Kind::kCreated
+           : c.kind == storage::StoredChange::Kind::kUpdated ? ChangeEvent::Kind::kUpdated
+                                                             : ChangeEvent::Kind::kRemoved;
+  e.map_version = c.map_version;
+  e.object_id = c.object_id;
+  e.object_version = c.object_version;
+  e.robot_id = std::move(c.robot_id);
+  e.timestamp_s = c.timestamp_s;
+  e.recorded_unix_s = c.recorded_unix_s;
+  if (c.object) e.object = std::make_shared<const MapObject>(std::move(*c.object));
+  e.confirms = c.confirms;
+  return e;
+}
+
+SubscriptionTransition fromStored(storage::StoredTransition t) {
+  SubscriptionTransition out;
+  out.kind = t.kind == storage::StoredTransition::Kind::kEnter ? SubscriptionTransition::Kind::kEnter
+                                                               : SubscriptionTransition::Kind::kExit;
+  out.subscription = t.subscription;
+  out.map_version = t.map_version;
+  out.subject = t.subject_id;
+  out.reference = t.reference_id;
+  if (t.subject) out.subject_state = std::make_shared<const MapObject>(std::move(*t.subject));
+  if (t.reference) out.reference_state = std::make_shared<const MapObject>(std::move(*t.reference));
+  out.robot_id = std::move(t.robot_id);
+  out.timestamp_s = t.timestamp_s;
+  out.recorded_unix_s = t.recorded_unix_s;
+  return out;
+}
+
 StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const MapperConfig& config,
                                                    const LiveMapOptions& options,
                                                    std::shared_ptr<storage::MapStore> store,
                                                    std::optional<storage::StoredMap> stored,
                                                    std::optional<storage::Georeference> georeference) {
+  return make(std::move(name), config, options, std::move(store), std::move(stored), std::move(georeference), false);
+}
+
+StatusOr<std::shared_ptr<LiveMap>> LiveMap::createFollower(std::string name, const MapperConfig& config,
+                                                           const LiveMapOptions& options,
+                                                           std::shared_ptr<storage::MapStore> store,
+                                                           storage::StoredMap stored) {
+  if (!store || !stored.clouds_deferred) {
+    return Status::InvalidArgument("a follower needs its store and the map read without clouds");
+  }
+  return make(std::move(name), config, options, std::move(store), std::move(stored), std::nullopt, true);
+}
+
+StatusOr<std::shared_ptr<LiveMap>> LiveMap::make(std::string name, const MapperConfig& config,
+                                                 const LiveMapOptions& options,
+                                                 std::shared_ptr<storage::MapStore> store,
+                                                 std::optional<storage::StoredMap> stored,
+                                                 std::optional<storage::Georeference> georeference, bool follower) {
   if (options.queue_capacity == 0) return Status::InvalidArgument("queue capacity must be at least 1");
   if (options.commit_batch_frames == 0) return Status::InvalidArgument("commit batch must be at least 1 frame");
   std::optional<Mapper> mapper;
@@ -158,7 +178,7 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
     const storage::MapCounters& c = stored->counters;
     SEMMAP_ASSIGN_OR_RETURN(Mapper restored, Mapper::restore(config, std::move(stored->objects), c.map_version,
                                                              c.frames_applied, std::move(stored->walls)));
-    if (clouds_deferred) {
+    if (clouds_deferred && !follower) {
       // Frames go on meanwhile: each first reads the clouds it can reach.
       restored.deferClouds([store, map_name = name](const std::vector<ObjectId>& ids) {
         return store->loadCloudsOf(map_name, ids);
@@ -178,6 +198,7 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
   }
   std::shared_ptr<LiveMap> map(new LiveMap(std::move(name), config, options, std::move(store), std::move(*mapper)));
   map->writer_.assume();  // its thread starts below
+  map->follower_ = follower;
   stats.object_count = map->mapper_.objects().size();
   stats.view_range_m = config.preprocess.max_range_m;
   {
@@ -190,13 +211,15 @@ StatusOr<std::shared_ptr<LiveMap>> LiveMap::create(std::string name, const Mappe
   SEMMAP_RETURN_IF_ERROR(map->restoreSubscriptions(std::move(subscriptions)));
   {
     MutexLock snapshot_lock(map->snapshot_mutex_);
-    map->clouds_loading_ = clouds_deferred;
+    map->clouds_loading_ = clouds_deferred && !follower;  // a follower reads each cloud when asked for it
     auto first = firstSnapshot(map->name_, map->mapper_, clouds_deferred);
+    if (follower) first->point_clouds = Status::Ok();
     first->subscriptions = map->subscriptionTable();
     map->snapshot_ = std::move(first);
   }
   map->events_.restore(std::move(history), std::move(transitions), map->mapper_.mapVersion());
-  map->writer_thread_ = std::thread([raw = map.get(), clouds_deferred] { raw->writerLoop(clouds_deferred); });
+  map->writer_thread_ =
+      std::thread([raw = map.get(), read_clouds = clouds_deferred && !follower] { raw->writerLoop(read_clouds); });
   return map;
 }
 
@@ -212,6 +235,7 @@ LiveMap::LiveMap(std::string name, const MapperConfig& config, const LiveMapOpti
 LiveMap::~LiveMap() { close(Status::Unavailable("map '" + name_ + "' is closing"), /*drain=*/false); }
 
 StatusOr<LiveMap::Admission> LiveMap::submit(FrameJob job, std::function<void()> on_queued) {
+  if (follower_) return notItsWriter();
   MutexLock lock(queue_mutex_);
   if (closing_) return close_reason_;
   if (queue_.size() < options_.queue_capacity) {

@@ -146,6 +146,15 @@ class LiveMap {
                                                    std::shared_ptr<storage::MapStore> store,
                                                    std::optional<storage::StoredMap> stored = std::nullopt,
                                                    std::optional<storage::Georeference> georeference = std::nullopt);
+  // A follower copy (server.fleet_address): the map as `stored` (read with
+  // CloudLoading::kLater), kept current by follow() from what the map's
+  // writer, another semmapd, commits. Frames are refused with
+  // FAILED_PRECONDITION naming the writer; point clouds are read from the
+  // database when asked for.
+  static StatusOr<std::shared_ptr<LiveMap>> createFollower(std::string name, const MapperConfig& config,
+                                                           const LiveMapOptions& options,
+                                                           std::shared_ptr<storage::MapStore> store,
+                                                           storage::StoredMap stored);
   ~LiveMap();  // close()s with UNAVAILABLE and joins the writer
   LiveMap(const LiveMap&) = delete;
   LiveMap& operator=(const LiveMap&) = delete;
@@ -161,6 +170,18 @@ class LiveMap {
   StatusOr<Admission> submit(FrameJob job, std::function<void()> on_queued);
 
   std::shared_ptr<const MapSnapshot> snapshot() const;
+
+  bool isFollower() const { return follower_; }
+  // A follower's: applies the writer's commits after this copy's version
+  // (changes, transitions, counters) and publishes them like a writer's
+  // frames; runs on the writer thread.
+  Status follow(storage::StoredTail tail);
+  // A follower's: where the map's writer answers (host:port; empty: no
+  // instance writes it now).
+  std::string writerAddress() const;
+  void setWriterAddress(std::string address);
+  // A follower's answer to a frame: FAILED_PRECONDITION naming the writer.
+  Status notItsWriter() const;
 
   // Subscription `name` of `relation` (encoded as `definition`), stored when
   // the map has a database, followed from the next frame on; the one that
@@ -204,7 +225,13 @@ class LiveMap {
     FrameJob job;
     std::function<void()> on_queued;
   };
+  static StatusOr<std::shared_ptr<LiveMap>> make(std::string name, const MapperConfig& config,
+                                                 const LiveMapOptions& options,
+                                                 std::shared_ptr<storage::MapStore> store,
+                                                 std::optional<storage::StoredMap> stored,
+                                                 std::optional<storage::Georeference> georeference, bool follower);
   void writerLoop(bool read_clouds_first);
+  void applyTail(storage::StoredTail& tail) SEMMAP_REQUIRES(writer_);
   // Runs `task` on the writer thread between batches and waits for it; the
   // close reason if the map closes first.
   Status onWriter(const std::function<Status()>& task);
@@ -311,6 +338,9 @@ class LiveMap {
   MapStats stats_ SEMMAP_GUARDED_BY(stats_mutex_);
 
   Mutex close_mutex_;  // serializes close()
+  bool follower_ = false;  // set before the writer thread starts
+  mutable Mutex writer_address_mutex_;
+  std::string writer_address_ SEMMAP_GUARDED_BY(writer_address_mutex_);
   std::thread writer_thread_;
 };
 

@@ -28,11 +28,16 @@ Status validateName(const std::string& name, std::string_view what) {
 Status validateMapName(const std::string& name) { return validateName(name, "map"); }
 
 MapRegistry::MapRegistry(MapperConfig config, LiveMapOptions options, std::shared_ptr<storage::MapStore> store,
-                         MapRegistryLimits limits)
-    : config_(std::move(config)), options_(std::move(options)), store_(std::move(store)), limits_(limits) {}
+                         MapRegistryLimits limits, FleetOptions fleet)
+    : config_(std::move(config)),
+      options_(std::move(options)),
+      store_(std::move(store)),
+      limits_(limits),
+      fleet_(std::move(fleet)) {}
 
 Status MapRegistry::loadStored() {
   if (!store_) return Status::Ok();
+  if (inFleet()) return loadFleet();
   const auto started = std::chrono::steady_clock::now();
   // The clouds, most of a large map's bytes, are read by each map's writer
   // after the server has started: queries are answered meanwhile, and frames
@@ -70,6 +75,12 @@ StatusOr<std::shared_ptr<LiveMap>> MapRegistry::createLocked(const std::string& 
                                      "raise the limit");
   }
   StatusOr<std::shared_ptr<LiveMap>> map = LiveMap::create(name, config_, options_, store_, std::nullopt, georeference);
+  if (!map.ok() && map.status().code() == StatusCode::kAlreadyExists && inFleet()) {
+    // Another instance created it just now: this one follows it.
+    StatusOr<std::shared_ptr<LiveMap>> follower = openFollower(name);
+    if (follower.ok()) maps_.emplace(name, *follower);
+    return map.status();
+  }
   if (!map.ok()) return map.status();
   maps_.emplace(name, *map);
   spdlog::info("map={} created", name);
@@ -150,6 +161,8 @@ void MapRegistry::closeAll(const Status& reason) {
     closed_ = true;
     for (const auto& [n, m] : maps_) maps.push_back(m);
   }
+  fleet_wake_.notify_all();
+  if (fleet_thread_.joinable() && fleet_thread_.get_id() != std::this_thread::get_id()) fleet_thread_.join();
   for (const auto& m : maps) m->close(reason, /*drain=*/true);
 }
 

@@ -51,7 +51,8 @@ struct SemmapServer::State {
                             queueFullPolicy(c.queue_full_policy), c.max_robots_per_map,
                             std::make_shared<PreparePool>(frameThreads(c)), c.max_subscriptions_per_map,
                             subscriptionDecoder(c)},
-             store, MapRegistryLimits{c.max_maps, c.create_maps_on_ingest}),
+             store, MapRegistryLimits{c.max_maps, c.create_maps_on_ingest},
+             FleetOptions{c.fleet_address, c.fleetMaps(), c.fleet_poll_s}),
         api(maps, config),
         auth(config.auth.tokens),
         routes(api, maps, metrics, auth, [this] { return !streams.stopping(); }) {}
@@ -78,6 +79,7 @@ StatusOr<std::unique_ptr<SemmapServer>> SemmapServer::start(const ServerConfig& 
   if (!config.db_path.empty()) {
     storage::StoreOptions options;
     options.change_log_retention = config.change_log_retention;
+    options.lease_address = config.fleet_address;
     SEMMAP_ASSIGN_OR_RETURN(std::unique_ptr<storage::MapStore> opened, storage::MapStore::open(config.db_path, options));
     store = std::move(opened);
   } else {
@@ -91,7 +93,10 @@ StatusOr<std::unique_ptr<SemmapServer>> SemmapServer::start(const ServerConfig& 
   SEMMAP_RETURN_IF_ERROR(state->maps.loadStored());
   if (!state->maps.get(config.default_map).ok()) {
     StatusOr<std::shared_ptr<LiveMap>> default_map = state->maps.create(config.default_map);
-    if (!default_map.ok()) return default_map.status();
+    // In a fleet another instance may have created it meanwhile: this one follows it.
+    const bool created_elsewhere =
+        default_map.status().code() == StatusCode::kAlreadyExists && state->maps.get(config.default_map).ok();
+    if (!default_map.ok() && !created_elsewhere) return default_map.status();
   }
   SEMMAP_ASSIGN_OR_RETURN(state->grpc, GrpcServer::start(state->serviceContext(), tls ? &*tls : nullptr));
   if (config.http_address != "off") {

@@ -154,6 +154,10 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
     StatusOr<std::shared_ptr<LiveMap>> map =
         frame.ok() ? context_.maps.getOrCreateForIngest(*map_name) : context_.maps.get(*map_name);
     if (!map.ok()) return answerAndReadNext(std::move(reply), frame.ok() ? map.status() : frame.status());
+    if ((*map)->isFollower()) {  // written by another instance of the fleet
+      reply.set_writer_address((*map)->writerAddress());
+      return answerAndReadNext(std::move(reply), (*map)->notItsWriter());
+    }
     FrameJob job;
     if (frame.ok()) {
       job.frame = std::move(*frame);

@@ -100,3 +100,13 @@ target_compile_definitions(semmap_test_subscriptions PRIVATE ${integration_defs}
   SEMMAP_TEST_OUTPUT_DIR="${CMAKE_CURRENT_BINARY_DIR}/subscriptions-out")
 add_dependencies(semmap_test_subscriptions semmapd)
 gtest_discover_tests(semmap_test_subscriptions DISCOVERY_TIMEOUT 60 PROPERTIES LABELS integration TIMEOUT 600)
+
+# Several semmapd on one PostgreSQL database: a writer per map, followers, takeover.
+add_executable(semmap_test_fleet test_fleet.cpp)
+target_link_libraries(semmap_test_fleet PRIVATE semmap::tools semmap::client semmap_test_support semmap_test_postgres
+  semmap_test_server_process GTest::gtest_main GTest::gmock semmap_warnings)
+target_compile_definitions(semmap_test_fleet PRIVATE ${integration_defs}
+  SEMMAP_SEMMAPD="$<TARGET_FILE:semmapd>"
+  SEMMAP_TEST_OUTPUT_DIR="${CMAKE_CURRENT_BINARY_DIR}/fleet-out")
+add_dependencies(semmap_test_fleet semmapd)
+gtest_discover_tests(semmap_test_fleet DISCOVERY_TIMEOUT 60 PROPERTIES LABELS integration TIMEOUT 600)

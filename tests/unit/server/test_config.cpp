@@ -202,9 +202,9 @@ TEST(ConfigTable, NamesAreUniqueAndCoverEveryComponent) {
   // Every field of the engine structs MapperConfig holds, counted from the
   // headers: limits 5, preprocess 3 + planes 14 + outliers 4, clustering 3,
   // assignment 5, association 2, flat objects 3, walls 5, evidence 3,
-  // refinement 2 + clustering 3, existence 8, visibility 3; plus server 22,
+  // refinement 2 + clustering 3, existence 8, visibility 3; plus server 25,
   // query limits 4, auth 1, tls 3 and on 2.
-  EXPECT_EQ(params.size(), 5u + 21u + 3u + 5u + 2u + 3u + 5u + 3u + 5u + 8u + 3u + 22u + 4u + 1u + 3u + 2u);
+  EXPECT_EQ(params.size(), 5u + 21u + 3u + 5u + 2u + 3u + 5u + 3u + 5u + 8u + 3u + 25u + 4u + 1u + 3u + 2u);
 }
 
 // Setting each parameter through the file changes exactly its own value: no

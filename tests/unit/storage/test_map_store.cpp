@@ -862,8 +862,13 @@ TEST_P(PostgresStoreTest, SharedStoresWriteOnlyTheMapsTheyLeaseAndALeaseGoesWith
   EXPECT_EQ((*b)->deleteMap("kitchen").code(), StatusCode::kFailedPrecondition);
   ASSERT_TRUE((*a)->commit("kitchen", frameCommit(1, o)).ok());
 
-  a->reset();  // its connection ends, and its leases with it
-  EXPECT_FALSE((*b)->leaseHolder("kitchen")->has_value()) << "a dead holder's record is not believed";
+  a->reset();  // its connection ends, and its leases with it, once its server process has gone
+  bool gone = false;
+  for (int i = 0; i < 250 && !gone; ++i) {
+    gone = !(*b)->leaseHolder("kitchen")->has_value();
+    if (!gone) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_TRUE(gone) << "a dead holder's record is not believed";
   ASSERT_TRUE(*(*b)->leaseMap("kitchen"));
   EXPECT_EQ((*b)->leaseHolder("kitchen")->value_or("none"), "10.0.0.2:50051");
   ASSERT_TRUE((*b)->commit("kitchen", frameCommit(2, o)).ok()) << "the new holder goes on";
