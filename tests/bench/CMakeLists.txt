@@ -16,6 +16,7 @@ add_executable(semmap-bench
   synthetic_map.cpp
   frame_bench.cpp
   ingest_bench.cpp
+  fleet_bench.cpp
   query_bench.cpp
   reload_bench.cpp
   subscription_bench.cpp)

@@ -7,6 +7,7 @@ Checks behaviour only, never speed.
 Usage: bench_smoke.py SEMMAP_BENCH SAMPLE_DATASET_DIR
 """
 import json
+import os
 import subprocess
 import sys
 
@@ -124,6 +125,31 @@ def check_subscriptions(bench, sample):
     assert j["with_subscriptions_ms"]["median"] >= j["frame_ms"]["median"], "subscriptions: the sum is smaller"
 
 
+def fresh_schema(name):
+    """A new schema of the test PostgreSQL database and its URL; None without SEMMAP_TEST_POSTGRES."""
+    base = os.environ.get("SEMMAP_TEST_POSTGRES")
+    if not base:
+        return None
+    subprocess.run(["psql", base, "-qc", f"DROP SCHEMA IF EXISTS {name} CASCADE; CREATE SCHEMA {name}"],
+                   check=True, capture_output=True, timeout=TIMEOUT_S)
+    return base + ("&" if "?" in base else "?") + "options=-csearch_path%3D" + name
+
+
+def check_postgres(bench, sample):
+    url = fresh_schema("bench_smoke_ingest")
+    if url is None:
+        print("bench_smoke: SEMMAP_TEST_POSTGRES is not set: ingest --db and fleet not run (tests/run sets it)")
+        return
+    j = run_json(bench, "ingest", "--data", sample, "--frames", "3", "--streams", "1", "--db", url)
+    assert j["database"] == "postgresql" and j["streams"]["1"]["rejected"] == 0, f"ingest --db: {j}"
+    j = run_json(bench, "fleet", "--data", sample, "--frames", "6", "--kills", "1", "--db", fresh_schema("bench_smoke_fleet"))
+    require(j, {"benchmark", "frames", "window", "poll_s", "staleness_ms", "kills", "takeover_ms",
+                "durable_frames_lost"}, "fleet")
+    require(j["staleness_ms"], SUMMARY_KEYS, "fleet.staleness_ms")
+    require(j["takeover_ms"], SUMMARY_KEYS, "fleet.takeover_ms")
+    assert j["kills"] == 1 and j["takeover_ms"]["count"] == 1 and j["durable_frames_lost"] == 0, f"fleet: {j}"
+
+
 def check_usage_errors(bench):
     for args in (["nonsense"], ["frame", "--frames", "abc"], ["query", "--objects", "0"], ["reload", "--bogus"]):
         code, _, err = run(bench, *args)
@@ -143,6 +169,7 @@ def main():
     check_reload(bench, sample)
     check_ingest(bench, sample)
     check_subscriptions(bench, sample)
+    check_postgres(bench, sample)
     print("bench_smoke: every subcommand ran and reported its keys")
 
 

@@ -103,8 +103,9 @@ StatusOr<BenchReport> runIngestBench(const IngestBenchOptions& options) {
 
   StatusOr<ScratchDir> scratch = ScratchDir::create("ingest");
   if (!scratch.ok()) return scratch.status();
-  StatusOr<std::unique_ptr<test_support::ServerProcess>> server = test_support::ServerProcess::start(
-      options.semmapd, {"--db", scratch->path() + "/ingest.db"}, scratch->path() + "/semmapd.log");
+  const std::string db = options.db.empty() ? scratch->path() + "/ingest.db" : options.db;
+  StatusOr<std::unique_ptr<test_support::ServerProcess>> server =
+      test_support::ServerProcess::start(options.semmapd, {"--db", db}, scratch->path() + "/semmapd.log");
   if (!server.ok()) return server.status().withContext("starting " + options.semmapd);
   client::ClientOptions client_options;
   client_options.server = (*server)->address();
@@ -118,6 +119,7 @@ StatusOr<BenchReport> runIngestBench(const IngestBenchOptions& options) {
   j["frames_per_stream"] = frame_count;
   j["window"] = options.window;
   j["maps"] = options.shared_map ? "shared" : "one per stream";
+  j["database"] = options.db.empty() ? "sqlite" : "postgresql";
   TextTable table({"streams", "frames", "rejected", "seconds", "frames/s", "ack p50 ms", "ack p99 ms",
                    "server pipeline median ms", "server queue median ms", "server commit median ms"});
 
@@ -182,7 +184,8 @@ StatusOr<BenchReport> runIngestBench(const IngestBenchOptions& options) {
   std::ostringstream out;
   out << "ingest over gRPC on loopback: " << frame_count << " frames per stream of " << options.data_dir
       << " (PNG depth), window " << options.window << ", "
-      << (options.shared_map ? "all streams into one map" : "each stream into its own map") << "\n\n"
+      << (options.shared_map ? "all streams into one map" : "each stream into its own map") << ", maps in "
+      << (options.db.empty() ? "SQLite" : "PostgreSQL") << "\n\n"
       << table.render();
   report.table = out.str();
   return report;

@@ -11,7 +11,11 @@
 // latency = send to reply per frame, measured by the client (it includes the
 // wait in the map's queue and the database commit).
 //
+// With --db URL the server keeps its maps in that PostgreSQL database
+// (schema), which should be empty; by default in a fresh SQLite file.
+//
 // JSON: {"benchmark": "ingest", "dataset", "frames_per_stream", "window", "maps": "one per stream" | "shared",
+//        "database": "sqlite" | "postgresql",
 //        "streams": {"<n>": {"frames", "rejected", "seconds", "frames_per_s",
 //                             "ack_latency_ms": {"median", "p95", "p99", ...},
 //                             "server_ms": {"decode" | "queue" | "pipeline" | "commit": {...}}}}}
@@ -34,6 +38,7 @@ struct IngestBenchOptions {
   std::vector<std::size_t> streams = {1, 2, 4};
   std::size_t window = kDefaultWindow;
   bool shared_map = false;
+  std::string db;       // a postgresql:// URL; empty: a fresh SQLite file
   std::string semmapd;  // the binary
 };
 

@@ -9,10 +9,12 @@
 
 #include "bench_common.h"
 #include "cli_args.h"
+#include "fleet_bench.h"
 #include "frame_bench.h"
 #include "ingest_bench.h"
 #include "query_bench.h"
 #include "reload_bench.h"
+#include "semmap/storage/sql.h"
 #include "subscription_bench.h"
 
 namespace {
@@ -36,6 +38,7 @@ std::string usage() {
       "           setup's ceiling) qps and CPU per call over gRPC\n"
       "  reload   bytes per object (with and without clouds) and reload time of a stored map\n"
       "  subscriptions  frame time of a served map with and without standing queries\n"
+      "  fleet    two semmapd on one PostgreSQL database: follower staleness, takeover after SIGKILL\n"
       "\n"
       "frame [--data DIR] [--frames N] [--detections FILE] [--pin-cpu CPU] [--retain-freed-memory]\n"
       "      [--seeds N]\n"
@@ -53,11 +56,12 @@ std::string usage() {
        "                     mapping metrics' spread (default 4; 0 = none), and with every\n"
        "                     outlier removal on, every point its own statistic (N > 0 only)\n"
        "\n"
-       "ingest [--data DIR] [--frames N] [--streams LIST] [--window N] [--shared-map] [--semmapd PATH]\n"
+       "ingest [--data DIR] [--frames N] [--streams LIST] [--window N] [--shared-map] [--db URL] [--semmapd PATH]\n"
        "  --frames N         frames per stream (default 50)\n"
        "  --streams LIST     concurrent stream counts to run (default 1,2,4)\n"
        "  --window N         frames in flight per stream (default 4, as semmapctl replay)\n"
        "  --shared-map       all streams of a run into one map (default: one map per stream)\n"
+       "  --db URL           keep the maps in this empty PostgreSQL database (schema) instead of a fresh SQLite file\n"
        "\n"
        "query [--objects LIST] [--seconds S] [--clients N] [--in-flight N] [--no-grpc] [--semmapd PATH]\n"
        "  --objects LIST     synthetic map sizes (default 1000,10000,100000)\n"
@@ -75,6 +79,11 @@ std::string usage() {
        "  --frames N         first N frames only (default 0 = all)\n"
        "  --objects N        objects of the synthetic map both maps start from (default 1000)\n"
        "  --subscriptions N  standing queries on the second map (default 100)\n"
+       "\n"
+       "fleet --db URL [--data DIR] [--frames N] [--kills N] [--semmapd PATH]\n"
+       "  --db URL           an empty PostgreSQL database (schema) the two instances share\n"
+       "  --frames N         frames to the writer while the follower is polled (default 100)\n"
+       "  --kills N          SIGKILLs of the writer, each timed to the other's takeover (default 10)\n"
        "\n"
        "  --semmapd PATH     the server binary (default ";
   s += kDefaultSemmapd;
@@ -131,6 +140,10 @@ StatusOr<BenchReport> run(const std::string& command, const tools::Args& args, b
     o.data_dir = args.get("--data", kDefaultData);
     o.semmapd = semmapd;
     o.shared_map = args.flags.count("--shared-map") > 0;
+    o.db = args.get("--db");
+    if (!o.db.empty() && !semmap::storage::isPostgresUrl(o.db)) {
+      return Status::InvalidArgument("--db takes a postgresql:// URL (without it: a fresh SQLite file)");
+    }
     std::uint64_t n = 0;
     if (args.has("--frames")) {
       if (!take(tools::parseCount(args.get("--frames"), "--frames"), n, error)) return error;
@@ -209,6 +222,25 @@ StatusOr<BenchReport> run(const std::string& command, const tools::Args& args, b
     usage_error = false;
     return semmap::bench::runReloadBench(o);
   }
+  if (command == "fleet") {
+    semmap::bench::FleetBenchOptions o;
+    o.db = args.get("--db");
+    o.data_dir = args.get("--data", kDefaultData);
+    o.semmapd = semmapd;
+    if (o.db.empty()) return Status::InvalidArgument("fleet needs --db postgresql://... (an empty database or schema)");
+    std::uint64_t n = 0;
+    if (args.has("--frames")) {
+      if (!take(tools::parseCount(args.get("--frames"), "--frames"), n, error)) return error;
+      if (n == 0) return Status::InvalidArgument("--frames needs at least 1");
+      o.frames = n;
+    }
+    if (args.has("--kills")) {
+      if (!take(tools::parseCount(args.get("--kills"), "--kills"), n, error)) return error;
+      o.kills = n;
+    }
+    usage_error = false;
+    return semmap::bench::runFleetBench(o);
+  }
   return Status::InvalidArgument("unknown subcommand '" + command + "'");
 }
 
@@ -219,30 +251,33 @@ struct Accepted {
 const Accepted* acceptedOptions(const std::string& command) {
   static const Accepted frame{{"--data", "--frames", "--detections", "--pin-cpu", "--seeds"},
                               {"--json", "--help", "--retain-freed-memory"}};
-  static const Accepted ingest{{"--data", "--frames", "--streams", "--window", "--semmapd"},
+  static const Accepted ingest{{"--data", "--frames", "--streams", "--window", "--db", "--semmapd"},
                                {"--json", "--help", "--shared-map"}};
   static const Accepted query{{"--objects", "--seconds", "--clients", "--in-flight", "--semmapd"}, {"--json", "--help", "--no-grpc"}};
   static const Accepted reload{{"--objects", "--data", "--semmapd"}, {"--json", "--help", "--no-server"}};
   static const Accepted subscriptions{{"--data", "--frames", "--objects", "--subscriptions"}, {"--json", "--help"}};
+  static const Accepted fleet{{"--db", "--data", "--frames", "--kills", "--semmapd"}, {"--json", "--help"}};
   if (command == "frame") return &frame;
   if (command == "subscriptions") return &subscriptions;
   if (command == "ingest") return &ingest;
   if (command == "query") return &query;
   if (command == "reload") return &reload;
+  if (command == "fleet") return &fleet;
   return nullptr;
 }
 
 }  // namespace
 
 int main(int argc, char** argv) {
-  if (argc < 2) return usageError("missing subcommand (frame, ingest, query or reload)");
+  if (argc < 2) return usageError("missing subcommand (frame, ingest, query, reload, subscriptions or fleet)");
   const std::string command = argv[1];
   if (command == "--help" || command == "-h" || command == "help") {
     std::cout << usage();
     return 0;
   }
   const Accepted* accepted = acceptedOptions(command);
-  if (!accepted) return usageError("unknown subcommand '" + command + "' (frame, ingest, query or reload)");
+  if (!accepted)
+    return usageError("unknown subcommand '" + command + "' (frame, ingest, query, reload, subscriptions or fleet)");
   StatusOr<tools::Args> args = tools::parseArgs(argc, argv, 2, accepted->valued, accepted->flags);
   if (!args.ok()) return usageError(command + ": " + args.status().message());
   if (args->flags.count("--help")) {

@@ -1,6 +1,7 @@
 #!/usr/bin/python3
 """Renders docs/PERFORMANCE.md from the JSON that update_performance_md.sh
-collected (RESULTS_DIR/{frame,frame_retained,ingest,ingest_shared,query,reload,subscriptions}.json, their .run.json with
+collected (RESULTS_DIR/{frame,frame_retained,ingest,ingest_shared,ingest_postgres,ingest_postgres_shared,fleet,query,
+reload,subscriptions}.json, their .run.json with
 command and duration, machine.json). Prints the Markdown on stdout.
 
 Every figure comes from those files; the only numbers written here are the
@@ -182,8 +183,10 @@ def main():
         sys.exit(__doc__)
     d = sys.argv[1]
     machine = load(d, "machine")
-    names = ("frame", "frame_retained", "ingest", "ingest_shared", "query", "reload", "subscriptions")
-    frame, frame_retained, ingest, ingest_shared, query, reload_, subscriptions = (load(d, n) for n in names)
+    names = ("frame", "frame_retained", "ingest", "ingest_shared", "query", "reload", "subscriptions",
+             "ingest_postgres", "ingest_postgres_shared", "fleet")
+    (frame, frame_retained, ingest, ingest_shared, query, reload_, subscriptions, ingest_postgres,
+     ingest_postgres_shared, fleet) = (load(d, n) for n in names)
     runs = {n: load(d, n + ".run") for n in names}
     md = []
     w = md.append
@@ -423,19 +426,41 @@ def main():
           "batch of waiting frames on the cores other maps leave idle, `server.frame_threads`).")
         w("")
         rows = []
-        for run_, maps in ((ingest, "one per stream"), (ingest_shared, "one for all")):
+        for run_, maps, database in ((ingest, "one per stream", "SQLite"), (ingest_shared, "one for all", "SQLite"),
+                                     (ingest_postgres, "one per stream", "PostgreSQL"),
+                                     (ingest_postgres_shared, "one for all", "PostgreSQL")):
             if not run_:
                 continue
             for n, r in sorted(run_["streams"].items(), key=lambda kv: int(kv[0])):
                 s = r["server_ms"]
-                rows.append([maps, n, r["frames"], r["rejected"], f(r["seconds"]), f(r["frames_per_s"]),
+                rows.append([database, maps, n, r["frames"], r["rejected"], f(r["seconds"]), f(r["frames_per_s"]),
                              f(r["ack_latency_ms"]["median"], 1), f(r["ack_latency_ms"]["p99"], 1),
                              f(s["decode"]["median"], 1), f(s["pipeline"]["median"], 1), f(s["queue"]["median"], 1),
                              f(s["commit"]["median"], 1)])
-        w(table(["maps", "streams", "frames", "rejected", "seconds", "frames/s", "ack p50 ms", "ack p99 ms",
-                 "server decode ms", "server pipeline ms", "server queue ms", "server commit ms"], rows))
+        w(table(["database", "maps", "streams", "frames", "rejected", "seconds", "frames/s", "ack p50 ms",
+                 "ack p99 ms", "server decode ms", "server pipeline ms", "server queue ms", "server commit ms"], rows))
         w("")
-        w("(server columns: medians of the per-stage timings semmapd returns with each reply)")
+        w("(server columns: medians of the per-stage timings semmapd returns with each reply; PostgreSQL: a "
+          "throwaway cluster on this machine, `tests/support/pg_cluster.sh`, over its Unix socket, `fsync` on)")
+        w("")
+
+    # ---- fleet ----
+    if fleet:
+        w("## Two semmapd on one PostgreSQL database")
+        w("")
+        w(f"`server.fleet_address` set on both, `server.fleet_poll_s` {fleet['poll_s']:g} (the default), the "
+          f"cluster above. Follower staleness: {fleet['frames']} frames to the writer (window {fleet['window']}); "
+          "a client polls the follower's GetMap back to back; staleness of a version = when the follower first "
+          "answered with it minus when the writer's durable ack for it arrived. Takeover: the writer SIGKILLed "
+          f"{fleet['kills']} times, each time from the kill to the first frame the other instance applies durably "
+          "(probed every 20 ms); the killed one is restarted as the next follower.")
+        w("")
+        st, tk = fleet["staleness_ms"], fleet["takeover_ms"]
+        w(table(["measure", "samples", "median ms", "p95 ms", "max ms"],
+                [["follower staleness", st["count"], f(st["median"], 1), f(st["p95"], 1), f(st["max"], 1)],
+                 ["takeover after SIGKILL", tk["count"], f(tk["median"], 0), f(tk["p95"], 0), f(tk["max"], 0)]]))
+        w("")
+        w(f"Durable frames lost over the kills: {fleet['durable_frames_lost']}.")
         w("")
 
     # ---- queries ----

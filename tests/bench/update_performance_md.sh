@@ -49,8 +49,14 @@ if [[ -n "$keep" ]]; then
   results="$(cd "$keep" && pwd)"
 else
   results="$(mktemp -d "${TMPDIR:-/tmp}/semmap-performance-XXXXXX")"
-  trap 'rm -rf "$results"' EXIT
 fi
+pg_dir=""
+cleanup() {
+  [[ -n "$pg_dir" ]] && { tests/support/pg_cluster.sh stop "$pg_dir" || true; rm -rf "$pg_dir"; }
+  [[ -z "$keep" ]] && rm -rf "$results"
+  return 0
+}
+trap cleanup EXIT
 
 frame_args=(frame)
 [[ -n "$data" ]] && frame_args+=(--data "$data")
@@ -62,13 +68,25 @@ reload_args=(reload)
 [[ -n "$data" ]] && reload_args+=(--data "$data")
 subscription_args=(subscriptions)
 [[ -n "$data" ]] && subscription_args+=(--data "$data")
+fleet_args=(fleet)
+[[ -n "$data" ]] && fleet_args+=(--data "$data")
 if [[ -n "$quick" ]]; then
   [[ -z "$frames" ]] && frame_args+=(--frames 5)
   ingest_args+=(--frames 4)
+  fleet_args+=(--frames 10 --kills 2)
   query_args+=(--objects 1000 --seconds 0.5)
   reload_args+=(--objects 1000)
   subscription_args+=(--frames 5)
 fi
+
+# The PostgreSQL runs use a throwaway cluster (tests/support/pg_cluster.sh),
+# a fresh schema each.
+pg_dir="$(mktemp -d "${TMPDIR:-/tmp}/semmap-bench-pg-XXXXXX")"
+pg_url="$(tests/support/pg_cluster.sh start "$pg_dir")"
+pg_schema() {
+  psql "$pg_url" -qc "CREATE SCHEMA $1" > /dev/null
+  echo "$pg_url&options=-csearch_path%3D$1"
+}
 
 # name, then the semmap-bench arguments; run in this order (the quick ones
 # last, so a slow frame run does not shift their machine state).
@@ -93,6 +111,9 @@ run frame "${frame_args[@]}"
 run frame_retained "${frame_args[@]}" --retain-freed-memory --seeds 0
 run ingest "${ingest_args[@]}"
 run ingest_shared "${ingest_args[@]}" --shared-map
+run ingest_postgres "${ingest_args[@]}" --db "$(pg_schema bench_ingest)"
+run ingest_postgres_shared "${ingest_args[@]}" --shared-map --db "$(pg_schema bench_ingest_shared)"
+run fleet "${fleet_args[@]}" --db "$(pg_schema bench_fleet)"
 run query "${query_args[@]}"
 run reload "${reload_args[@]}"
 run subscriptions "${subscription_args[@]}"
