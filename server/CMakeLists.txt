@@ -29,6 +29,7 @@ add_library(semmap_server
   prepare_pool.cpp
   map_registry.cpp
   map_registry_fleet.cpp
+  forwarder.cpp
   convert.cpp
   auth.cpp
   map_api.cpp

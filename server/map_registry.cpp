@@ -127,6 +127,7 @@ Status MapRegistry::remove(const std::string& name) {
     auto it = maps_.find(name);
     if (it == maps_.end()) return Status::NotFound("map '" + name + "' does not exist");
     if (store_) SEMMAP_RETURN_IF_ERROR(store_->deleteMap(name));
+    if (inFleet()) (void)store_->releaseMap(name);  // the name is free for any instance again
     map = std::move(it->second);
     maps_.erase(it);
   }

@@ -57,7 +57,9 @@ struct SemmapServer::State {
         auth(config.auth.tokens),
         routes(api, maps, metrics, auth, [this] { return !streams.stopping(); }) {}
 
-  ServiceContext serviceContext() { return {maps, config, streams, store, api, metrics, auth}; }
+  ServiceContext serviceContext() {
+    return {maps, config, streams, store, api, metrics, auth, forwarder ? forwarder.get() : nullptr};
+  }
 
   const ServerConfig config;
   std::shared_ptr<storage::MapStore> store;  // null: memory only
@@ -67,6 +69,9 @@ struct SemmapServer::State {
   MapApi api;
   Authorizer auth;
   HttpRoutes routes;
+  // Frames for maps another fleet member writes go on to it (not with TLS:
+  // the members' certificates are not known to each other yet).
+  std::unique_ptr<Forwarder> forwarder;
   std::unique_ptr<GrpcServer> grpc;
   std::unique_ptr<HttpServer> http;
   std::string http_address = "off";
@@ -90,6 +95,7 @@ StatusOr<std::unique_ptr<SemmapServer>> SemmapServer::start(const ServerConfig& 
     SEMMAP_ASSIGN_OR_RETURN(tls, loadTls(config.tls));
   }
   auto state = std::make_unique<State>(config, store);
+  if (!config.fleet_address.empty() && !config.tls.enabled()) state->forwarder = std::make_unique<Forwarder>();
   SEMMAP_RETURN_IF_ERROR(state->maps.loadStored());
   if (!state->maps.get(config.default_map).ok()) {
     StatusOr<std::shared_ptr<LiveMap>> default_map = state->maps.create(config.default_map);
@@ -122,6 +128,7 @@ void SemmapServer::shutdown() {
     s.grpc->setNotServing();
     if (s.http) s.http->stopAccepting();
     s.streams.stopAll();
+    if (s.forwarder) s.forwarder->close();  // frames on their way to other writers: UNAVAILABLE
     s.maps.closeAll(Status::Unavailable("semmapd is shutting down"));
     s.grpc->stop(s.config.shutdown_grace_s);
     // Event streams were told to end with the streams above; what is left

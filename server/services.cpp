@@ -155,7 +155,11 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
         frame.ok() ? context_.maps.getOrCreateForIngest(*map_name) : context_.maps.get(*map_name);
     if (!map.ok()) return answerAndReadNext(std::move(reply), frame.ok() ? map.status() : frame.status());
     if ((*map)->isFollower()) {  // written by another instance of the fleet
-      reply.set_writer_address((*map)->writerAddress());
+      const std::string writer = (*map)->writerAddress();
+      if (context_.forwarder && frame.ok() && !writer.empty() && writer != context_.config.fleet_address) {
+        return forward(*map_name, writer);
+      }
+      reply.set_writer_address(writer);
       return answerAndReadNext(std::move(reply), (*map)->notItsWriter());
     }
     FrameJob job;
@@ -187,6 +191,22 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
       return;
     }
     lock.unlock();
+    readNext();
+  }
+
+  // Sends the frame just read on to its map's writer; the writer's reply is
+  // this frame's.
+  void forward(const std::string& map, const std::string& writer) SEMMAP_EXCLUDES(mutex_) {
+    v1::Frame frame = std::move(*request_.mutable_frame());  // request_ is parsed anew for the next frame
+    frame.set_map(map);
+    std::uint64_t token = 0;
+    {
+      MutexLock lock(mutex_);
+      token = ++next_token_;
+      ++in_flight_;
+    }
+    context_.forwarder->forward(writer, credentialsOf(call_), std::move(frame),
+                                [this, token](v1::IngestReply reply) { frameDone(std::move(reply), token); });
     readNext();
   }
 

@@ -15,6 +15,7 @@
 #include "config.h"
 #include "convert.h"
 #include "event_log.h"
+#include "forwarder.h"
 #include "map_api.h"
 #include "map_registry.h"
 #include "metrics.h"
@@ -50,6 +51,9 @@ struct ServiceContext {
   const MapApi& api;
   Metrics& metrics;
   const Authorizer& auth;
+  // A fleet member's: sends frames for maps another instance writes on to
+  // it; null: they are refused, naming the writer.
+  Forwarder* forwarder = nullptr;
 };
 
 // Ingest reads its messages as bytes and parses them itself: gRPC drops a

@@ -1,8 +1,8 @@
 // Several semmapd on one PostgreSQL database (server.fleet_address), end to
 // end: one instance writes a map and the other serves a follower copy that
-// catches up with it and names the writer to frames sent to it; when the
-// writer is SIGKILLed the other takes the map within seconds with every
-// durably acknowledged frame in it.
+// catches up with it and sends the frames it gets on to the writer; when the
+// writer is SIGKILLed, also under four streaming robots, the other takes the
+// map within a second with every durably acknowledged frame in it.
 #include <arpa/inet.h>
 #include <gmock/gmock.h>
 #include <google/protobuf/util/json_util.h>
@@ -11,10 +11,15 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <chrono>
 #include <csignal>
 #include <cstdio>
+#include <cstdlib>
 #include <filesystem>
+#include <map>
+#include <mutex>
+#include <random>
 #include <thread>
 
 #include "postgres_location.h"
@@ -137,7 +142,21 @@ bool caughtUp(const client::Client& c, std::uint64_t version) {
   return false;
 }
 
-TEST_F(Fleet, OneInstanceWritesAMapTheOtherFollowsItAndNamesTheWriter) {
+// The objects a single semmapd (SQLite) makes of `frames`.
+std::string singleServerObjects(const fs::path& dir, const std::vector<v1::Frame>& frames) {
+  auto alone =
+      ts::ServerProcess::start(SEMMAP_SEMMAPD, {"--db", (dir / "alone.db").string()}, (dir / "alone.log").string());
+  EXPECT_TRUE(alone.ok()) << alone.status();
+  if (!alone.ok()) return "";
+  client::ClientOptions o;
+  o.server = (*alone)->address();
+  const client::Client c(o);
+  EXPECT_TRUE(c.waitForServer(10).ok());
+  EXPECT_EQ(stream(c, frames).durable, frames.size());
+  return objectsOf(c);
+}
+
+TEST_F(Fleet, FramesSentToEitherInstanceMakeOneMapWhichBothServe) {
   auto a = member("a.log");
   ASSERT_TRUE(a);
   auto b = member("b.log");
@@ -145,10 +164,17 @@ TEST_F(Fleet, OneInstanceWritesAMapTheOtherFollowsItAndNamesTheWriter) {
   const client::Client ca = clientOf(*a), cb = clientOf(*b);
   ts::EventCollector watching_writer(ca, v1::WatchRequest{}), watching_follower(cb, v1::WatchRequest{});
   const ts::KitchenScene kitchen;
-  const Sent sent = stream(ca, kitchen.frames(20, "", "robot-a", 1));
-  ASSERT_EQ(sent.durable, 20u) << "the first instance started writes the default map";
-  ASSERT_TRUE(caughtUp(cb, sent.last_version)) << "the follower catches up";
-  EXPECT_EQ(objectsOf(cb), objectsOf(ca)) << "both answer the same objects";
+  const std::vector<v1::Frame> frames = kitchen.frames(20, "", "robot-a", 1);
+  const std::vector<v1::Frame> first(frames.begin(), frames.begin() + 10), second(frames.begin() + 10, frames.end());
+  ASSERT_EQ(stream(ca, first).durable, 10u) << "the first instance started writes the default map";
+  const Sent via_follower = stream(cb, second);
+  ASSERT_EQ(via_follower.durable, 10u) << "the follower sends them on to the writer: "
+                                       << (via_follower.refused.empty() ? ""
+                                                                        : via_follower.refused[0].status().message());
+  ASSERT_TRUE(caughtUp(cb, via_follower.last_version)) << "the follower catches up";
+  const std::string objects = objectsOf(ca);
+  EXPECT_EQ(objectsOf(cb), objects) << "both answer the same objects";
+  EXPECT_EQ(objects, singleServerObjects(dir_, frames)) << "the map a single semmapd makes of the same frames";
   auto info = cb.getMap("");
   ASSERT_TRUE(info.ok());
   EXPECT_EQ(info->frames_applied(), 20u);
@@ -160,14 +186,6 @@ TEST_F(Fleet, OneInstanceWritesAMapTheOtherFollowsItAndNamesTheWriter) {
     EXPECT_EQ(on_follower[i].map_version(), on_writer[i].map_version());
     EXPECT_EQ(on_follower[i].object_id(), on_writer[i].object_id());
   }
-
-  const Sent to_follower = stream(cb, kitchen.frames(2, "", "robot-b", 2));
-  EXPECT_EQ(to_follower.durable, 0u);
-  ASSERT_EQ(to_follower.refused.size(), 2u);
-  EXPECT_EQ(to_follower.refused[0].status().code(), v1::FrameStatus::FAILED_PRECONDITION);
-  EXPECT_EQ(to_follower.refused[0].writer_address(), a->address()) << to_follower.refused[0].status().message();
-  EXPECT_THAT(to_follower.refused[0].status().message(),
-              ::testing::HasSubstr("written by the semmapd at " + a->address()));
 }
 
 TEST_F(Fleet, WhenTheWriterIsKilledTheOtherTakesTheMapWithEveryDurableFrame) {
@@ -214,6 +232,102 @@ TEST_F(Fleet, WhenTheWriterIsKilledTheOtherTakesTheMapWithEveryDurableFrame) {
     ASSERT_TRUE(members[writer]);
     writer = other;
   }
+}
+
+// Four robots stream at once, two to each instance; the writer is SIGKILLed
+// at random moments. After each takeover every robot has at least the frames
+// acknowledged durable to it in the map, and at most those it sent.
+// SEMMAP_FLEET_KILLS sets the number of kills (default 10).
+TEST_F(Fleet, FourRobotsStreamingToBothLoseNoDurableFrameWhenTheWriterIsKilled) {
+  const char* kills_env = std::getenv("SEMMAP_FLEET_KILLS");
+  const int kills = kills_env ? std::max(1, std::atoi(kills_env)) : 10;
+  std::unique_ptr<ts::ServerProcess> members[2] = {member("0-start.log"), member("1-start.log")};
+  ASSERT_TRUE(members[0] && members[1]);
+  const ts::KitchenScene kitchen;
+  const std::vector<std::string> robots = {"robot-a", "robot-b", "robot-c", "robot-d"};
+  const std::vector<v1::Frame> base = kitchen.frames(40, "", "", 1);
+  std::map<std::string, std::uint64_t> acked, sent;
+  std::uint64_t sequence = 0;
+  std::mt19937 random(20261225);
+  std::vector<double> takeovers;
+  std::printf("kill | after ms | takeover ms | frames acknowledged | frames found | lost\n");
+  int writer = 0;
+  for (int kill = 1; kill <= kills; ++kill) {
+    SCOPED_TRACE("kill " + std::to_string(kill));
+    std::mutex mutex;
+    std::vector<std::thread> threads;
+    for (std::size_t r = 0; r < robots.size(); ++r) {
+      std::vector<v1::Frame> frames = base;
+      for (v1::Frame& f : frames) {
+        f.set_robot_id(robots[r]);
+        f.set_sequence(++sequence);
+      }
+      const ts::ServerProcess& to = *members[r % 2];
+      threads.emplace_back([&, robot = robots[r], frames, address = to.address()] {
+        client::ClientOptions o;
+        o.server = address;
+        const client::Client c(o);
+        std::unique_ptr<client::IngestStream> s = c.ingest();
+        std::thread sender([&] {
+          for (const v1::Frame& f : frames) {
+            if (!s->send(f)) break;
+            std::lock_guard lock(mutex);
+            ++sent[robot];
+          }
+          s->closeSend();
+        });
+        while (auto reply = s->receive()) {
+          if (reply->status().code() == v1::FrameStatus::OK && reply->durable()) {
+            std::lock_guard lock(mutex);
+            ++acked[robot];
+          }
+        }
+        sender.join();
+        (void)s->finish();
+      });
+    }
+    const int after_ms = std::uniform_int_distribution<int>(20, 400)(random);
+    std::this_thread::sleep_for(std::chrono::milliseconds(after_ms));
+    members[writer]->stop(SIGKILL);
+    const auto killed = Clock::now();
+    for (std::thread& t : threads) t.join();
+    const int other = 1 - writer;
+    const client::Client c = clientOf(*members[other]);
+    v1::Frame probe = kitchen.frames(1, "", "robot-probe", 3).front();
+    bool taken = false;
+    while (!taken && Clock::now() - killed < std::chrono::seconds(15)) {
+      probe.set_sequence(++sequence);
+      taken = stream(c, {probe}).durable == 1;
+      if (!taken) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+    }
+    const double takeover_ms = std::chrono::duration<double, std::milli>(Clock::now() - killed).count();
+    ASSERT_TRUE(taken) << "no takeover within 15 s";
+    takeovers.push_back(takeover_ms);
+    auto info = c.getMap("");
+    ASSERT_TRUE(info.ok()) << info.status();
+    std::uint64_t found = 0, acknowledged = 0, lost = 0;
+    for (const std::string& robot : robots) {
+      std::uint64_t applied = 0;
+      for (const v1::RobotStats& r : info->robots()) applied = r.robot_id() == robot ? r.frames_applied() : applied;
+      EXPECT_GE(applied, acked[robot]) << robot << ": a durable frame was lost";
+      EXPECT_LE(applied, sent[robot]) << robot << ": more frames applied than sent";
+      found += applied;
+      acknowledged += acked[robot];
+      lost += applied < acked[robot] ? acked[robot] - applied : 0;
+    }
+    std::printf("%4d | %8d | %11.0f | %19llu | %12llu | %4llu\n", kill, after_ms, takeover_ms,
+                static_cast<unsigned long long>(acknowledged), static_cast<unsigned long long>(found),
+                static_cast<unsigned long long>(lost));
+    members[writer] = member(std::to_string(writer) + "-after-kill-" + std::to_string(kill) + ".log");
+    ASSERT_TRUE(members[writer]);
+    writer = other;
+  }
+  std::sort(takeovers.begin(), takeovers.end());
+  std::printf("takeover after SIGKILL: median %.0f ms, max %.0f ms over %zu kills\n", takeovers[takeovers.size() / 2],
+              takeovers.back(), takeovers.size());
+  std::uint64_t total = 0;
+  for (const auto& [robot, n] : acked) total += n;
+  EXPECT_GT(total, 0u) << "the kills let frames through";
 }
 
 }  // namespace
