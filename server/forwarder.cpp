@@ -41,6 +41,8 @@ class Forwarder::Link {
     args.SetInt(GRPC_ARG_MAX_RECONNECT_BACKOFF_MS, kMaxReconnectBackoffMs);
     stub_ = v1::IngestService::NewStub(grpc::CreateCustomChannel(address, grpc::InsecureChannelCredentials(), args));
     if (!credentials.empty()) context_.AddMetadata("authorization", credentials);
+    context_.AddMetadata(kForwardedMetadata, "1");
+    context_.set_initial_metadata_corked(true);  // sent with the first frame: opening the stream does not wait
     stream_ = stub_->Ingest(&context_);
     reader_ = std::thread([this] { readReplies(); });
     sender_ = std::thread([this] { sendFrames(); });

@@ -22,6 +22,12 @@
 
 namespace semmap::server {
 
+// Marks the Ingest streams a forwarder opens: a semmapd that gets a frame on
+// one for a map it does not write answers it (naming the writer) instead of
+// sending it on again, so two followers with stale addresses cannot bounce
+// frames between them.
+inline constexpr const char* kForwardedMetadata = "semmap-forwarded";
+
 class Forwarder {
  public:
   Forwarder();

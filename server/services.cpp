@@ -60,7 +60,8 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
   // that reads no replies.
   static constexpr std::size_t kMaxUnsentReplies = 256;
 
-  IngestReactor(ServiceContext context, grpc::CallbackServerContext* call) : context_(context), call_(call) {
+  IngestReactor(ServiceContext context, grpc::CallbackServerContext* call)
+      : context_(context), call_(call), forwarded_(call->client_metadata().count(kForwardedMetadata) > 0) {
     stopper_ = std::make_shared<Waker>([this] { stop(); });
     context_.streams.add(stopper_);
     if (context_.streams.stopping()) {
@@ -156,7 +157,9 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
     if (!map.ok()) return answerAndReadNext(std::move(reply), frame.ok() ? map.status() : frame.status());
     if ((*map)->isFollower()) {  // written by another instance of the fleet
       const std::string writer = (*map)->writerAddress();
-      if (context_.forwarder && frame.ok() && !writer.empty() && writer != context_.config.fleet_address) {
+      // Not again when another instance sent it on: its idea of the writer was stale.
+      if (context_.forwarder && !forwarded_ && frame.ok() && !writer.empty() &&
+          writer != context_.config.fleet_address) {
         return forward(*map_name, writer);
       }
       reply.set_writer_address(writer);
@@ -348,6 +351,7 @@ class IngestReactor final : public grpc::ServerBidiReactor<grpc::ByteBuffer, grp
 
   ServiceContext context_;
   grpc::CallbackServerContext* call_;
+  const bool forwarded_;  // opened by another semmapd's Forwarder
   std::shared_ptr<Waker> stopper_;
   grpc::ByteBuffer message_;     // touched between StartRead and its OnReadDone only
   v1::IngestRequest request_;    // message_ parsed, the same

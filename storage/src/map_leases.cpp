@@ -12,33 +12,74 @@ constexpr const char* kLeaseKey = "hashtextextended('semmap.map.' || current_sch
 
 }  // namespace
 
-Status MapStore::State::requireLease(const std::string& map) const {
-  if (!shared() || leased.contains(map)) return Status::Ok();
+// Checked in the database, after any reconnection and on the session that
+// then writes: the map_holders row names this session only while it holds
+// the map's lock (a new session took the leases again, or lost them).
+Status MapStore::State::requireLease(const std::string& map) {
+  if (!shared()) return Status::Ok();
+  SEMMAP_ASSIGN_OR_RETURN(const bool held, holdsInSession(map));
+  if (held && leased.contains(map)) return Status::Ok();
+  leased.erase(map);
   return Status::FailedPrecondition("this semmapd (" + options.lease_address + ") does not lease map '" + map +
                                     "' in " + path + ": another instance writes it");
 }
 
+StatusOr<bool> MapStore::State::holdsInSession(const std::string& map) {
+  SEMMAP_ASSIGN_OR_RETURN(Statement held,
+                          db.prepare("SELECT 1 FROM map_holders WHERE map = ?1 AND backend_pid = pg_backend_pid()"));
+  held.bind(1, map);
+  return held.step();
+}
+
 StatusOr<bool> MapStore::State::takeLease(const std::string& map) {
   if (!shared()) return Status::FailedPrecondition(path + " is not shared (StoreOptions::lease_address is empty)");
-  if (leased.contains(map)) return true;
+  // Held already by this session: the lock is not taken twice (it counts).
+  SEMMAP_ASSIGN_OR_RETURN(const bool held, holdsInSession(map));
+  if (held) {
+    leased.insert(map);
+    return true;
+  }
   SEMMAP_ASSIGN_OR_RETURN(Statement lock, db.prepare(std::string("SELECT pg_try_advisory_lock(") + kLeaseKey + ")"));
   lock.bind(1, map);
   SEMMAP_ASSIGN_OR_RETURN(const bool row, lock.step());
   if (!row || lock.columnInt(0) == 0) return false;
+  const Status recorded = recordHolder(map);
+  if (!recorded.ok()) {
+    (void)unlock(map);
+    return recorded;
+  }
+  leased.insert(map);
+  return true;
+}
+
+Status MapStore::State::recordHolder(const std::string& map) {
   SEMMAP_ASSIGN_OR_RETURN(
       Statement record,
       db.prepare("INSERT INTO map_holders (map, address, backend_pid, since_unix_s) VALUES (?1, ?2, pg_backend_pid(), "
                  "EXTRACT(EPOCH FROM clock_timestamp())) ON CONFLICT (map) DO UPDATE SET address = excluded.address, "
                  "backend_pid = excluded.backend_pid, since_unix_s = excluded.since_unix_s"));
-  SEMMAP_RETURN_IF_ERROR(record.bind(1, map).bind(2, options.lease_address).run());
-  leased.insert(map);
-  return true;
+  return record.bind(1, map).bind(2, options.lease_address).run();
 }
 
+Status MapStore::State::unlock(const std::string& map) {
+  SEMMAP_ASSIGN_OR_RETURN(Statement forget,
+                          db.prepare("DELETE FROM map_holders WHERE map = ?1 AND backend_pid = pg_backend_pid()"));
+  SEMMAP_RETURN_IF_ERROR(forget.bind(1, map).run());
+  SEMMAP_ASSIGN_OR_RETURN(Statement unlock, db.prepare(std::string("SELECT pg_advisory_unlock(") + kLeaseKey + ")"));
+  SEMMAP_RETURN_IF_ERROR(unlock.bind(1, map).run());
+  leased.erase(map);
+  return Status::Ok();
+}
+
+// Every map leased before, or still to retake from an attempt that failed
+// part way (the next call of the store tries again).
 Status MapStore::State::retakeLeases() {
-  const std::set<std::string> held = std::move(leased);
+  retaking.insert(leased.begin(), leased.end());
   leased.clear();
-  for (const std::string& map : held) SEMMAP_RETURN_IF_ERROR(takeLease(map).status());
+  for (auto it = retaking.begin(); it != retaking.end();) {
+    SEMMAP_RETURN_IF_ERROR(takeLease(*it).status());
+    it = retaking.erase(it);
+  }
   return Status::Ok();
 }
 

@@ -618,12 +618,21 @@ StatusOr<std::optional<MapStore::VersionedCloud>> MapStore::loadCloudOf(const st
 Status MapStore::createMap(const std::string& name, const std::string& parameters, double created_unix_s,
                            const std::optional<Georeference>& georeference) {
   MutexLock lock(state_->mutex);
-  if (state_->shared()) {
-    SEMMAP_ASSIGN_OR_RETURN(const bool taken, state_->takeLease(name));
+  State& st = *state_;
+  const bool leased_before = st.leased.contains(name);
+  if (st.shared()) {
+    SEMMAP_ASSIGN_OR_RETURN(const bool taken, st.takeLease(name));
     if (!taken) return Status::AlreadyExists("map '" + name + "' is being created or written by another semmapd");
   }
-  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
-  SEMMAP_RETURN_IF_ERROR(state_->insertMap(name, parameters, created_unix_s, georeference));
+  const Status created = st.insertMapAlone(name, parameters, created_unix_s, georeference);
+  if (!created.ok() && st.shared() && !leased_before) (void)st.unlock(name);  // not this store's map after all
+  return created;
+}
+
+Status MapStore::State::insertMapAlone(const std::string& name, const std::string& parameters, double created_unix_s,
+                                       const std::optional<Georeference>& georeference) {
+  SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, db.begin());
+  SEMMAP_RETURN_IF_ERROR(insertMap(name, parameters, created_unix_s, georeference));
   return t.commit();
 }
 
@@ -660,8 +669,8 @@ Status MapStore::State::writeGeoreference(const std::string& map, const std::opt
 
 Status MapStore::deleteMap(const std::string& name) {
   MutexLock lock(state_->mutex);
-  SEMMAP_RETURN_IF_ERROR(state_->requireLease(name));
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
+  SEMMAP_RETURN_IF_ERROR(state_->requireLease(name));
   for (const char* sql : {"DELETE FROM changes WHERE map = ?1", "DELETE FROM transitions WHERE map = ?1",
                           "DELETE FROM subscriptions WHERE map = ?1", "DELETE FROM objects WHERE map = ?1",
                           "DELETE FROM object_clouds WHERE map = ?1", "DELETE FROM robots WHERE map = ?1",
@@ -795,8 +804,8 @@ Status MapStore::State::writeCounters(const std::string& map, const MapCounters&
 
 Status MapStore::commit(const std::string& map, const MapCommit& commit) {
   MutexLock lock(state_->mutex);
-  SEMMAP_RETURN_IF_ERROR(state_->requireLease(map));
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
+  SEMMAP_RETURN_IF_ERROR(state_->requireLease(map));  // in the transaction, on its session
   SEMMAP_RETURN_IF_ERROR(state_->writeCommit(map, commit));
   if (state_->notify_commit) {  // delivered when the transaction commits
     state_->notify_commit->reset();
@@ -839,8 +848,8 @@ Status MapStore::State::insertSubscription(const std::string& map, const StoredS
 
 Status MapStore::deleteSubscription(const std::string& map, std::uint64_t id) {
   MutexLock lock(state_->mutex);
-  SEMMAP_RETURN_IF_ERROR(state_->requireLease(map));
   SEMMAP_ASSIGN_OR_RETURN(Database::Transaction t, state_->db.begin());
+  SEMMAP_RETURN_IF_ERROR(state_->requireLease(map));
   SEMMAP_ASSIGN_OR_RETURN(Statement events,
                           state_->db.prepare("DELETE FROM transitions WHERE map = ?1 AND subscription = ?2"));
   SEMMAP_RETURN_IF_ERROR(events.bind(1, map).bind(2, asInt(id)).run());
@@ -883,7 +892,9 @@ Status MapStore::State::copyTo(const std::string& target) {
   std::error_code ec;
   for (const char* suffix : {"", "-wal", "-shm"}) std::filesystem::remove(partial + suffix, ec);
   {
-    SEMMAP_ASSIGN_OR_RETURN(std::unique_ptr<MapStore> copy, MapStore::open(partial, options));
+    StoreOptions copy_options;  // an SQLite file of its own: neither shared nor through a test's VFS
+    copy_options.change_log_retention = options.change_log_retention;
+    SEMMAP_ASSIGN_OR_RETURN(std::unique_ptr<MapStore> copy, MapStore::open(partial, copy_options));
     SEMMAP_ASSIGN_OR_RETURN(Database::Transaction read, db.beginRead());
     SEMMAP_ASSIGN_OR_RETURN(const std::vector<std::string> names, readMapNames(db));
     for (const std::string& name : names) {

@@ -33,15 +33,21 @@ struct MapStore::State {
   // A shared store (StoreOptions::lease_address): the maps it leases, and
   // the statement that tells other stores of a commit.
   std::set<std::string> leased SEMMAP_GUARDED_BY(mutex);
+  std::set<std::string> retaking SEMMAP_GUARDED_BY(mutex);  // leases a reconnection has yet to take again
   std::optional<Statement> notify_commit SEMMAP_GUARDED_BY(mutex);
 
   bool shared() const { return !options.lease_address.empty(); }
-  // OK when the store may write map `map`: not shared, or it leases the map.
-  Status requireLease(const std::string& map) const SEMMAP_REQUIRES(mutex);
+  // OK when the store may write map `map`: not shared, or this session
+  // holds the map's lease (asked of the database: call it on the session
+  // that writes, after any reconnection).
+  Status requireLease(const std::string& map) SEMMAP_REQUIRES(mutex);
+  StatusOr<bool> holdsInSession(const std::string& map) SEMMAP_REQUIRES(mutex);
   // After a reconnection: the leases again, of those maps no other store
   // took meanwhile (the others are dropped from `leased`).
   Status retakeLeases() SEMMAP_REQUIRES(mutex);
   StatusOr<bool> takeLease(const std::string& map) SEMMAP_REQUIRES(mutex);
+  Status recordHolder(const std::string& map) SEMMAP_REQUIRES(mutex);
+  Status unlock(const std::string& map) SEMMAP_REQUIRES(mutex);
 
   // The writers of a commit, a table each; the caller holds the transaction.
   Status writeObjects(const std::string& map, const MapCommit& commit) SEMMAP_REQUIRES(mutex);
@@ -55,6 +61,9 @@ struct MapStore::State {
   Status writeCommit(const std::string& map, const MapCommit& commit) SEMMAP_REQUIRES(mutex);
   Status insertMap(const std::string& name, const std::string& parameters, double created_unix_s,
                    const std::optional<Georeference>& georeference) SEMMAP_REQUIRES(mutex);
+  // insertMap in a transaction of its own.
+  Status insertMapAlone(const std::string& name, const std::string& parameters, double created_unix_s,
+                        const std::optional<Georeference>& georeference) SEMMAP_REQUIRES(mutex);
   Status insertSubscription(const std::string& map, const StoredSubscription& subscription) SEMMAP_REQUIRES(mutex);
   Status copyTo(const std::string& target) SEMMAP_REQUIRES(mutex);
   // Every kTrimEveryCommits commits that logged changes.

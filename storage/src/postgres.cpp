@@ -237,7 +237,14 @@ class PgConnection final : public ConnectionImpl {
   Status commit() override {
     in_transaction_ = false;
     if (PQstatus(conn_) != CONNECTION_OK) return lostInTransaction();
-    return exec("COMMIT");
+    PGresult* result = PQexec(conn_, "COMMIT");
+    Status s = PQresultStatus(result) == PGRES_COMMAND_OK ? Status::Ok() : error(result, "running \"COMMIT\"");
+    // A transaction that had failed ends in a ROLLBACK, reported as a success.
+    if (s.ok() && std::strcmp(PQcmdStatus(result), "COMMIT") != 0) {
+      s = Status::Internal(location() + ": the transaction had failed and was rolled back, nothing of it is stored");
+    }
+    PQclear(result);
+    return s;
   }
   Status rollback() override {
     in_transaction_ = false;
@@ -285,6 +292,9 @@ class PgConnection final : public ConnectionImpl {
       if (PQstatus(conn_) != CONNECTION_OK) return error(nullptr, "reconnecting");
       ++generation_;
       PQsetNoticeProcessor(conn_, ignoreNotice, nullptr);
+      if (read_only_) {
+        PQclear(PQexec(conn_, "SET default_transaction_read_only = on"));  // a failure shows at the next statement
+      }
     }
     setting_up_ = true;
     const Status set_up = reconnected();
@@ -300,6 +310,10 @@ class PgConnection final : public ConnectionImpl {
     return statusFor(result, conn_, location(), what);
   }
   PGconn* conn() const { return conn_; }
+  Status makeReadOnly() {
+    read_only_ = true;
+    return exec("SET default_transaction_read_only = on");
+  }
 
  private:
   Status begin(const char* sql) {
@@ -324,6 +338,7 @@ class PgConnection final : public ConnectionImpl {
   bool session_ready_ = true;  // false from a reconnection until its setup succeeded
   bool setting_up_ = false;
   bool in_transaction_ = false;
+  bool read_only_ = false;  // Database::Mode::kReadOnly, set again on a new session
   std::string listening_;  // the channel LISTENed to on connection generation listening_generation_
   std::uint64_t listening_generation_ = 0;
 
@@ -426,7 +441,7 @@ StatusOr<std::unique_ptr<ConnectionImpl>> openPostgres(const std::string& url, D
   PQsetNoticeProcessor(conn, ignoreNotice, nullptr);
   auto connection = std::make_unique<PgConnection>(conn, url);
   if (mode == Database::Mode::kReadOnly) {
-    SEMMAP_RETURN_IF_ERROR(connection->exec("SET default_transaction_read_only = on"));
+    SEMMAP_RETURN_IF_ERROR(connection->makeReadOnly());
   }
   return std::unique_ptr<ConnectionImpl>(std::move(connection));
 }

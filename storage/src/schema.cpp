@@ -363,11 +363,13 @@ Status setUpPostgresSession(Database& db, const StoreOptions& options) {
   }
   // One semmapd per database (schema, with a search_path) unless they share
   // it with a lease per map: a session lock, which PostgreSQL releases when
-  // the connection ends, however its holder died.
-  if (!options.lease_address.empty()) return Status::Ok();
+  // the connection ends, however its holder died. Sharing stores hold it
+  // shared, so that neither kind opens the other's database.
+  const bool shared = !options.lease_address.empty();
   const double lock_wait_s = options.lock_wait_s;
-  SEMMAP_ASSIGN_OR_RETURN(Statement lock,
-                          db.prepare("SELECT pg_try_advisory_lock(hashtext('semmap.store.' || current_schema()))"));
+  SEMMAP_ASSIGN_OR_RETURN(Statement lock, db.prepare(std::string("SELECT ") +
+                                                     (shared ? "pg_try_advisory_lock_shared" : "pg_try_advisory_lock") +
+                                                     "(hashtext('semmap.store.' || current_schema()))"));
   constexpr auto kRetry = std::chrono::milliseconds(100);
   const auto deadline = std::chrono::steady_clock::now() + std::chrono::duration<double>(lock_wait_s);
   for (;;) {
@@ -377,11 +379,12 @@ Status setUpPostgresSession(Database& db, const StoreOptions& options) {
     if (std::chrono::steady_clock::now() + kRetry > deadline) break;
     std::this_thread::sleep_for(kRetry);
   }
-  return Status::FailedPrecondition(db.location() + " is in use by another semmapd (waited " +
-                                    std::to_string(static_cast<int>(lock_wait_s)) +
-                                    " s): one instance writes one database (or schema: options=-csearch_path=NAME in "
-                                    "the URL) unless they share it (server.fleet); stop the other or give this one its "
-                                    "own");
+  return Status::FailedPrecondition(
+      db.location() + " is in use by another semmapd (waited " + std::to_string(static_cast<int>(lock_wait_s)) +
+      " s): " +
+      (shared ? "one that writes it alone (without server.fleet_address); stop it or give the fleet another database"
+              : "one instance writes one database (or schema: options=-csearch_path=NAME in the URL) unless all "
+                "share it (server.fleet_address); stop the other or give this one its own"));
 }
 
 // Brings the schema of `db` up to kSchemaVersion in one transaction. On

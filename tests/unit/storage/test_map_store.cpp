@@ -929,12 +929,62 @@ TEST_P(PostgresStoreTest, AHolderWhoseConnectionWasCutLosesTheMapsOthersTookMean
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
   ASSERT_TRUE((*b)->leases("kitchen")) << "the cut holder's session ended";
   const MapObject o = sampleObject(1, "Chair");
-  Status s = (*a)->commit("hall", frameCommit(1, o));
-  if (!s.ok()) s = (*a)->commit("hall", frameCommit(1, o));  // the first call may find the connection gone
-  EXPECT_TRUE(s.ok()) << "the map nobody took is leased again: " << s;
+  // The taken map first: the call that finds the connection gone and the
+  // one that reconnects must both be refused, never written.
+  for (int attempt = 0; attempt < 2; ++attempt) {
+    const Status s = (*a)->commit("kitchen", frameCommit(1, o));
+    EXPECT_FALSE(s.ok()) << "attempt " << attempt << ": the cut holder wrote a map another store leases";
+    if (attempt == 1) EXPECT_EQ(s.code(), StatusCode::kFailedPrecondition) << s;
+  }
   EXPECT_FALSE((*a)->leases("kitchen"));
-  EXPECT_EQ((*a)->commit("kitchen", frameCommit(1, o)).code(), StatusCode::kFailedPrecondition);
+  EXPECT_EQ((*b)->loadMap("kitchen", 0)->counters.map_version, 0u) << "nothing of the refused commits is stored";
+  const Status s = (*a)->commit("hall", frameCommit(1, o));
+  EXPECT_TRUE(s.ok()) << "the map nobody took is leased again: " << s;
   EXPECT_EQ((*a)->leaseHolder("kitchen")->value_or("none"), "b:1");
+}
+
+TEST_P(PostgresStoreTest, ASharedAndAnUnsharedStoreRefuseEachOthersDatabase) {
+  const std::string fleet = location("fleet"), alone = location("alone");
+  StoreOptions quick = sharedAt("a:1");
+  quick.lock_wait_s = 0;
+  auto member = MapStore::open(fleet, quick);
+  ASSERT_TRUE(member.ok()) << member.status();
+  StoreOptions unshared;
+  unshared.lock_wait_s = 0;
+  auto intruder = MapStore::open(fleet, unshared);
+  EXPECT_EQ(intruder.status().code(), StatusCode::kFailedPrecondition);
+  auto single = MapStore::open(alone, unshared);
+  ASSERT_TRUE(single.ok()) << single.status();
+  auto joiner = MapStore::open(alone, quick);
+  EXPECT_EQ(joiner.status().code(), StatusCode::kFailedPrecondition);
+  EXPECT_THAT(joiner.status().message(), HasSubstr("writes it alone"));
+}
+
+TEST_P(PostgresStoreTest, ASharedStoreBacksUpAndACreateThatFailsLeavesNoLease) {
+  const std::string path = location("backup");
+  auto a = MapStore::open(path, sharedAt("a:1"));
+  ASSERT_TRUE(a.ok());
+  ASSERT_TRUE((*a)->createMap("kitchen", "", 0).ok());
+  const MapObject o = sampleObject(1, "Chair");
+  ASSERT_TRUE((*a)->commit("kitchen", frameCommit(1, o)).ok());
+  const std::string copy = tempPath("fleet-backup.db");
+  ASSERT_TRUE((*a)->backupTo(copy).ok()) << "a fleet member backs up like any store";
+  auto backup = MapStore::open(copy);
+  ASSERT_TRUE(backup.ok()) << backup.status();
+  EXPECT_EQ((*backup)->loadMap("kitchen", 0)->counters.map_version, 1u);
+
+  a->reset();
+  auto b = MapStore::open(path, sharedAt("b:1"));
+  ASSERT_TRUE(b.ok());
+  Status created = Status::Ok();
+  for (int i = 0; i < 250; ++i) {  // until a's session is gone: then the lease is free but the map exists
+    created = (*b)->createMap("kitchen", "", 0);
+    if (created.message().find("being created or written") == std::string::npos) break;
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  EXPECT_EQ(created.code(), StatusCode::kAlreadyExists) << created;
+  EXPECT_FALSE((*b)->leases("kitchen")) << "the lease a failed create took is given back";
+  EXPECT_FALSE((*b)->leaseHolder("kitchen")->has_value());
 }
 
 }  // namespace
