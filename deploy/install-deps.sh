@@ -13,13 +13,13 @@ set -euo pipefail
 # the dashboard's browser test (Chromium), the fuzz targets (clang and its
 # libFuzzer runtime, tests/fuzz), PROJ for the WGS84 export of georeferenced
 # maps and GDAL's ogrinfo, which reads that export back in a test, libpq for
-# maps in PostgreSQL and the PostgreSQL server the tests start a throwaway
-# cluster of (tests/support/pg_cluster.sh).
+# maps in PostgreSQL and the PostgreSQL server (with PostGIS) the tests start
+# a throwaway cluster of (tests/support/pg_cluster.sh).
 packages=(
   build-essential cmake ninja-build ccache pkg-config git
   libpcl-dev libeigen3-dev libboost-dev libboost-program-options-dev
   libgrpc++-dev libabsl-dev libprotobuf-dev protobuf-compiler protobuf-compiler-grpc
-  libspdlog-dev libtomlplusplus-dev libsqlite3-dev libpq-dev postgresql
+  libspdlog-dev libtomlplusplus-dev libsqlite3-dev libpq-dev postgresql postgresql-15-postgis-3
   libgtest-dev libgmock-dev
   nlohmann-json3-dev libpng-dev libssl-dev openssl
   libproj-dev gdal-bin

@@ -11,6 +11,7 @@ add_library(semmap_storage
   src/object_codec.cpp
   src/map_store.cpp
   src/map_leases.cpp
+  src/postgis.cpp
   src/commit_listener.cpp
 )
 add_library(semmap::storage ALIAS semmap_storage)

@@ -11,6 +11,7 @@
 
 #include "map_store_state.h"
 #include "object_codec.h"
+#include "postgis.h"
 #include "schema.h"
 #include "semmap/core/mutex.h"
 #include "semmap/storage/sql.h"
@@ -111,6 +112,10 @@ Status MapStore::State::prepareStatements() {
       d.prepare("DELETE FROM transitions WHERE map = ?1 AND map_version < COALESCE((SELECT MIN(map_version) FROM "
                 "changes WHERE map = ?1), 0)"));
   SEMMAP_ASSIGN_OR_RETURN(update_walls, d.prepare("UPDATE maps SET walls = ?2 WHERE name = ?1"));
+  if (postgis) {
+    SEMMAP_ASSIGN_OR_RETURN(upsert_footprint, d.prepare(upsertFootprintSql(*postgis)));
+    SEMMAP_ASSIGN_OR_RETURN(delete_footprint, d.prepare("DELETE FROM object_footprints WHERE map = ?1 AND id = ?2"));
+  }
   if (shared()) {
     SEMMAP_ASSIGN_OR_RETURN(notify_commit, d.prepare(std::string("SELECT pg_notify('") + kCommitChannel +
                                                      "', current_schema() || '/' || ?1)"));
@@ -130,7 +135,13 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
   }
   if (db.dialect() == Dialect::kPostgres) SEMMAP_RETURN_IF_ERROR(setUpPostgresSession(db, options));
   SEMMAP_RETURN_IF_ERROR(migrate(db));
+  std::optional<std::string> postgis;
+  if (db.dialect() == Dialect::kPostgres) {
+    SEMMAP_ASSIGN_OR_RETURN(postgis, postgisSchema(db));
+    if (postgis) SEMMAP_RETURN_IF_ERROR(ensureFootprints(db, *postgis).withContext("PostGIS footprints"));
+  }
   auto state = std::make_unique<State>(std::move(db), options);
+  state->postgis = std::move(postgis);
   {
     MutexLock lock(state->mutex);  // no other thread has the store yet; for the analysis
     State* st = state.get();
@@ -689,14 +700,32 @@ Status MapStore::State::writeObjects(const std::string& map, const MapCommit& co
     upsert_cloud->reset();
     SEMMAP_RETURN_IF_ERROR(
         upsert_cloud->bind(1, map).bind(2, asInt(o->id.value)).bindBlob(3, codec::encodeCloud(o->cloud)).run());
+    if (upsert_footprint) SEMMAP_RETURN_IF_ERROR(writeFootprint(map, *o));
   }
   for (ObjectId id : commit.removed) {
     delete_object->reset();
     SEMMAP_RETURN_IF_ERROR(delete_object->bind(1, map).bind(2, asInt(id.value)).run());
     delete_cloud->reset();
     SEMMAP_RETURN_IF_ERROR(delete_cloud->bind(1, map).bind(2, asInt(id.value)).run());
+    if (delete_footprint) {
+      delete_footprint->reset();
+      SEMMAP_RETURN_IF_ERROR(delete_footprint->bind(1, map).bind(2, asInt(id.value)).run());
+    }
   }
   return Status::Ok();
+}
+
+Status MapStore::State::writeFootprint(const std::string& map, const MapObject& o) {
+  Statement& s = *upsert_footprint;
+  s.reset();
+  s.bind(1, map).bind(2, asInt(o.id.value)).bind(3, o.label).bind(4, asInt(o.version)).bind(5, o.likelihood);
+  const std::string wkt = footprintWkt(o.shapes.footprint);
+  if (wkt.empty()) {
+    s.bindNull(6);
+  } else {
+    s.bind(6, wkt);
+  }
+  return s.run();
 }
 
 Status MapStore::State::writeChanges(const std::string& map, const std::vector<StoredChange>& changes) {

@@ -35,6 +35,9 @@ struct MapStore::State {
   std::set<std::string> leased SEMMAP_GUARDED_BY(mutex);
   std::set<std::string> retaking SEMMAP_GUARDED_BY(mutex);  // leases a reconnection has yet to take again
   std::optional<Statement> notify_commit SEMMAP_GUARDED_BY(mutex);
+  // PostGIS installed (postgis.h): its quoted schema, and the footprints' writers.
+  std::optional<std::string> postgis;
+  std::optional<Statement> upsert_footprint SEMMAP_GUARDED_BY(mutex), delete_footprint SEMMAP_GUARDED_BY(mutex);
 
   bool shared() const { return !options.lease_address.empty(); }
   // OK when the store may write map `map`: not shared, or this session
@@ -59,6 +62,7 @@ struct MapStore::State {
   Status writeGeoreference(const std::string& map, const std::optional<Georeference>& g) SEMMAP_REQUIRES(mutex);
   Status writeCounters(const std::string& map, const MapCounters& k) SEMMAP_REQUIRES(mutex);
   Status writeCommit(const std::string& map, const MapCommit& commit) SEMMAP_REQUIRES(mutex);
+  Status writeFootprint(const std::string& map, const MapObject& o) SEMMAP_REQUIRES(mutex);
   Status insertMap(const std::string& name, const std::string& parameters, double created_unix_s,
                    const std::optional<Georeference>& georeference) SEMMAP_REQUIRES(mutex);
   // insertMap in a transaction of its own.

@@ -987,5 +987,87 @@ TEST_P(PostgresStoreTest, ASharedStoreBacksUpAndACreateThatFailsLeavesNoLease) {
   EXPECT_FALSE((*b)->leaseHolder("kitchen")->has_value());
 }
 
+// A fresh schema in semmap_postgis, a database of the test cluster with the
+// postgis extension (made on first use); NOT_FOUND when the cluster has no
+// PostGIS to install (deploy/install-deps.sh installs it).
+StatusOr<std::string> postgisLocation(const std::string& schema) {
+  const std::string base = postgresTestUrl();
+  SEMMAP_ASSIGN_OR_RETURN(Database admin, Database::open(base));
+  SEMMAP_ASSIGN_OR_RETURN(Statement available,
+                          admin.prepare("SELECT 1 FROM pg_available_extensions WHERE name = 'postgis'"));
+  SEMMAP_ASSIGN_OR_RETURN(const bool has_postgis, available.step());
+  if (!has_postgis) return Status::NotFound("the test cluster has no PostGIS (postgresql-15-postgis-3)");
+  SEMMAP_ASSIGN_OR_RETURN(Statement exists,
+                          admin.prepare("SELECT 1 FROM pg_database WHERE datname = 'semmap_postgis'"));
+  SEMMAP_ASSIGN_OR_RETURN(const bool made, exists.step());
+  if (!made) SEMMAP_RETURN_IF_ERROR(admin.exec("CREATE DATABASE semmap_postgis"));
+  const std::string database = base + (base.find('?') == std::string::npos ? "?" : "&") + "dbname=semmap_postgis";
+  SEMMAP_ASSIGN_OR_RETURN(Database gis, Database::open(database));
+  SEMMAP_RETURN_IF_ERROR(gis.exec("CREATE EXTENSION IF NOT EXISTS postgis SCHEMA public; DROP SCHEMA IF EXISTS " +
+                                  schema + " CASCADE; CREATE SCHEMA " + schema));
+  return database + "&options=-csearch_path%3D" + schema;
+}
+
+// The rows of object_footprints, "id label WKT" each, in id order.
+std::vector<std::string> footprintRows(const std::string& location) {
+  std::vector<std::string> rows;
+  auto db = Database::open(location);
+  if (!db.ok()) return {db.status().toString()};
+  auto s = db->prepare("SELECT id, label, public.ST_AsText(footprint) FROM object_footprints ORDER BY id");
+  if (!s.ok()) return {s.status().toString()};
+  while (*s->step()) rows.push_back(std::to_string(s->columnInt(0)) + " " + s->columnText(1) + " " + s->columnText(2));
+  return rows;
+}
+
+TEST_P(PostgresStoreTest, WithPostgisTheFootprintsAreGeometryWithASpatialIndex) {
+  auto path = postgisLocation(schemaOf("postgis"));
+  if (!path.ok() && path.status().code() == StatusCode::kNotFound) GTEST_SKIP() << path.status();
+  ASSERT_TRUE(path.ok()) << path.status();
+  MapObject chair = sampleObject(1, "Chair"), mug = sampleObject(5, "Mug");
+  mug.shapes.footprint = {{1.5, 2.0}, {1.6, 2.0}, {1.5, 2.1}};
+  MapObject line = sampleObject(7, "Cable");
+  line.shapes.footprint = {{0.0, 0.0}, {1.0, 0.0}};  // too few vertices for a polygon: no geometry
+  {
+    auto store = MapStore::open(*path);
+    ASSERT_TRUE(store.ok()) << store.status();
+    ASSERT_TRUE((*store)->createMap("kitchen", "", 0).ok());
+    MapCommit commit;
+    commit.counters.map_version = 1;
+    commit.counters.next_object_id = 8;
+    commit.upserts = {&chair, &mug, &line};
+    ASSERT_TRUE((*store)->commit("kitchen", commit).ok());
+  }
+  const std::vector<std::string> expected = {"1 Chair POLYGON((1 2,1.1 2,1 2.1,1 2))",
+                                             "5 Mug POLYGON((1.5 2,1.6 2,1.5 2.1,1.5 2))", "7 Cable "};
+  EXPECT_EQ(footprintRows(*path), expected);
+  auto db = Database::open(*path);
+  ASSERT_TRUE(db.ok());
+  {
+    auto index = db->prepare(
+        "SELECT indexdef FROM pg_indexes WHERE tablename = 'object_footprints' AND indexname = "
+        "'object_footprints_footprint'");
+    ASSERT_TRUE(index.ok() && *index->step());
+    EXPECT_THAT(index->columnText(0), HasSubstr("USING gist (footprint)"));
+    auto near = db->prepare(
+        "SELECT a.label, b.label FROM object_footprints a JOIN object_footprints b ON a.id < b.id "
+        "WHERE public.ST_DWithin(a.footprint, b.footprint, 0.5)");
+    ASSERT_TRUE(near.ok() && *near->step()) << "the mug is within 0.5 m of the chair, in SQL";
+    EXPECT_EQ(near->columnText(0) + " " + near->columnText(1), "Chair Mug");
+  }
+  // A table dropped (or a database that gained PostGIS) is filled from the objects at open.
+  ASSERT_TRUE(db->exec("DROP TABLE object_footprints").ok());
+  auto store = MapStore::open(*path);
+  ASSERT_TRUE(store.ok()) << store.status();
+  EXPECT_EQ(footprintRows(*path), expected);
+  MapCommit removal;
+  removal.counters.map_version = 2;
+  removal.counters.next_object_id = 8;
+  removal.removed = {ObjectId{5}};
+  ASSERT_TRUE((*store)->commit("kitchen", removal).ok());
+  EXPECT_EQ(footprintRows(*path).size(), 2u) << "a removed object's footprint goes with it";
+  ASSERT_TRUE((*store)->deleteMap("kitchen").ok());
+  EXPECT_TRUE(footprintRows(*path).empty()) << "and a deleted map's";
+}
+
 }  // namespace
 }  // namespace semmap::storage
