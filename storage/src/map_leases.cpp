@@ -105,15 +105,8 @@ StatusOr<std::optional<std::string>> MapStore::leaseHolder(const std::string& na
 
 Status MapStore::releaseMap(const std::string& name) {
   MutexLock lock(state_->mutex);
-  State& st = *state_;
-  if (!st.leased.contains(name)) return Status::Ok();
-  SEMMAP_ASSIGN_OR_RETURN(Statement forget,
-                          st.db.prepare("DELETE FROM map_holders WHERE map = ?1 AND backend_pid = pg_backend_pid()"));
-  SEMMAP_RETURN_IF_ERROR(forget.bind(1, name).run());
-  SEMMAP_ASSIGN_OR_RETURN(Statement unlock, st.db.prepare(std::string("SELECT pg_advisory_unlock(") + kLeaseKey + ")"));
-  SEMMAP_RETURN_IF_ERROR(unlock.bind(1, name).run());
-  st.leased.erase(name);
-  return Status::Ok();
+  if (!state_->leased.contains(name)) return Status::Ok();
+  return state_->unlock(name);
 }
 
 bool MapStore::leases(const std::string& name) const {

@@ -144,8 +144,7 @@ StatusOr<std::unique_ptr<MapStore>> MapStore::open(const std::string& path, cons
   state->postgis = std::move(postgis);
   {
     MutexLock lock(state->mutex);  // no other thread has the store yet; for the analysis
-    State* st = state.get();
-    st->db.onReconnect([st] {
+    state->db.onReconnect([st = state.get()] {
       st->mutex.assertHeld();  // the store's calls reconnect, under its lock
       SEMMAP_RETURN_IF_ERROR(setUpPostgresSession(st->db, st->options));
       return st->retakeLeases();
@@ -629,14 +628,14 @@ StatusOr<std::optional<MapStore::VersionedCloud>> MapStore::loadCloudOf(const st
 Status MapStore::createMap(const std::string& name, const std::string& parameters, double created_unix_s,
                            const std::optional<Georeference>& georeference) {
   MutexLock lock(state_->mutex);
-  State& st = *state_;
-  const bool leased_before = st.leased.contains(name);
-  if (st.shared()) {
-    SEMMAP_ASSIGN_OR_RETURN(const bool taken, st.takeLease(name));
+  const bool leased_before = state_->leased.contains(name);
+  if (state_->shared()) {
+    SEMMAP_ASSIGN_OR_RETURN(const bool taken, state_->takeLease(name));
     if (!taken) return Status::AlreadyExists("map '" + name + "' is being created or written by another semmapd");
   }
-  const Status created = st.insertMapAlone(name, parameters, created_unix_s, georeference);
-  if (!created.ok() && st.shared() && !leased_before) (void)st.unlock(name);  // not this store's map after all
+  const Status created = state_->insertMapAlone(name, parameters, created_unix_s, georeference);
+  if (!created.ok() && state_->shared() && !leased_before)
+    (void)state_->unlock(name);  // not this store's map after all
   return created;
 }
 

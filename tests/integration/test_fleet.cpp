@@ -234,6 +234,38 @@ TEST_F(Fleet, WhenTheWriterIsKilledTheOtherTakesTheMapWithEveryDurableFrame) {
   }
 }
 
+// A client given both instances (gRPC's "ipv4:A,B" target: the first that
+// answers) goes on by itself when the one it talks to dies.
+TEST_F(Fleet, AClientGivenBothInstancesGoesOnWhenOneDies) {
+  auto a = member("a.log");
+  ASSERT_TRUE(a);
+  auto b = member("b.log");
+  ASSERT_TRUE(b);
+  client::ClientOptions o;
+  o.server = "ipv4:" + a->address() + "," + b->address();
+  const client::Client c(o);
+  ASSERT_TRUE(c.waitForServer(10).ok());
+  const ts::KitchenScene kitchen;
+  std::uint64_t acked = stream(c, kitchen.frames(5, "", "robot-a", 1)).durable;
+  ASSERT_EQ(acked, 5u);
+  a->stop(SIGKILL);
+  const auto killed = Clock::now();
+  bool going_on = false;
+  std::uint64_t sequence = 100;
+  while (!going_on && Clock::now() - killed < std::chrono::seconds(15)) {
+    v1::Frame f = kitchen.frames(1, "", "robot-a", 2).front();
+    f.set_sequence(++sequence);
+    const std::uint64_t durable = stream(c, {f}).durable;
+    acked += durable;
+    going_on = durable == 1;
+    if (!going_on) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  ASSERT_TRUE(going_on) << "the client's frames did not reach the other instance within 15 s";
+  auto info = c.getMap("");
+  ASSERT_TRUE(info.ok()) << info.status();
+  EXPECT_EQ(info->frames_applied(), acked);
+}
+
 // Four robots stream at once, two to each instance; the writer is SIGKILLed
 // at random moments. After each takeover every robot has at least the frames
 // acknowledged durable to it in the map, and at most those it sent.
