@@ -335,6 +335,11 @@ StatusOr<Database> openSqliteStore(const std::string& path, const StoreOptions& 
   return db;
 }
 
+// A shared store's session is ended by the server after this long without
+// an answer from its host (idle + interval x count: 5 s), which frees its
+// leases for a takeover.
+constexpr int kLeaseKeepaliveIdleS = 2, kLeaseKeepaliveIntervalS = 1, kLeaseKeepaliveCount = 3;
+
 // Migration m of the dialect's list brings the schema to versionAfter(m).
 std::vector<const char*> migrationsOf(Dialect dialect) {
   if (dialect == Dialect::kPostgres) return {kPostgresBaseline};
@@ -360,6 +365,17 @@ Status setUpPostgresSession(Database& db, const StoreOptions& options) {
     SEMMAP_ASSIGN_OR_RETURN(Statement setting, db.prepare("SELECT current_setting('synchronous_commit')"));
     SEMMAP_ASSIGN_OR_RETURN(const bool has_setting, setting.step());
     if (!has_setting || setting.columnText(0) == "off") SEMMAP_RETURN_IF_ERROR(db.exec("SET synchronous_commit = on"));
+  }
+  // A shared store's leases are session locks: the server must notice a
+  // holder whose network went away (no FIN, no RST) within seconds, not
+  // after the kernel's two hours of TCP keepalive. (No effect over a Unix
+  // socket, where a dead holder's connection closes at once.)
+  if (!options.lease_address.empty()) {
+    SEMMAP_RETURN_IF_ERROR(
+        db.exec("SET tcp_keepalives_idle = " + std::to_string(kLeaseKeepaliveIdleS) +
+                "; SET tcp_keepalives_interval = " + std::to_string(kLeaseKeepaliveIntervalS) +
+                "; SET tcp_keepalives_count = " + std::to_string(kLeaseKeepaliveCount) + "; SET tcp_user_timeout = " +
+                std::to_string(1000 * (kLeaseKeepaliveIdleS + kLeaseKeepaliveIntervalS * kLeaseKeepaliveCount))));
   }
   // One semmapd per database (schema, with a search_path) unless they share
   // it with a lease per map: a session lock, which PostgreSQL releases when
