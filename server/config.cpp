@@ -1011,6 +1011,23 @@ std::vector<std::string> ServerConfig::fleetMaps() const {
   }
 }
 
+Status ServerConfig::validateFleet() const {
+  SEMMAP_RETURN_IF_ERROR(checkPositive(fleet_poll_s, "server.fleet_poll_s"));
+  if (!fleet_address.empty()) {
+    SEMMAP_RETURN_IF_ERROR(checkAddress(fleet_address, "server.fleet_address"));
+    if (!storage::isPostgresUrl(db_path)) {
+      return Status::InvalidArgument(
+          "server.fleet_address: instances share maps through PostgreSQL only: set "
+          "server.db_path to a postgresql:// URL (it is " +
+          tomlString(db_path) + ")");
+    }
+  }
+  for (const std::string& name : fleetMaps()) {
+    if (name.empty()) return Status::InvalidArgument("server.fleet_maps: an empty name in " + tomlString(fleet_maps));
+  }
+  return Status::Ok();
+}
+
 Status ServerConfig::validate() const {
   SEMMAP_RETURN_IF_ERROR(checkAddress(grpc_address));
   if (std::find(kLogLevels.begin(), kLogLevels.end(), log_level) == kLogLevels.end()) {
@@ -1051,19 +1068,7 @@ Status ServerConfig::validate() const {
   SEMMAP_RETURN_IF_ERROR(checkNonZero(max_maps, "server.max_maps"));
   SEMMAP_RETURN_IF_ERROR(checkNonZero(max_robots_per_map, "server.max_robots_per_map"));
   SEMMAP_RETURN_IF_ERROR(checkNonZero(max_subscriptions_per_map, "server.max_subscriptions_per_map"));
-  SEMMAP_RETURN_IF_ERROR(checkPositive(fleet_poll_s, "server.fleet_poll_s"));
-  if (!fleet_address.empty()) {
-    SEMMAP_RETURN_IF_ERROR(checkAddress(fleet_address, "server.fleet_address"));
-    if (!storage::isPostgresUrl(db_path)) {
-      return Status::InvalidArgument(
-          "server.fleet_address: instances share maps through PostgreSQL only: set "
-          "server.db_path to a postgresql:// URL (it is " +
-          tomlString(db_path) + ")");
-    }
-  }
-  for (const std::string& name : fleetMaps()) {
-    if (name.empty()) return Status::InvalidArgument("server.fleet_maps: an empty name in " + tomlString(fleet_maps));
-  }
+  SEMMAP_RETURN_IF_ERROR(validateFleet());
 
   const MapperConfig& m = mapper;
   SEMMAP_RETURN_IF_ERROR(atKey(m.limits.validate(), "mapper.limits"));

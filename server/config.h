@@ -169,6 +169,8 @@ struct ServerConfig {
   // must be > 0".
   Status validate() const;
   // grpc_memory_bytes, or its default.
+  // The fleet_* fields (part of validate()).
+  Status validateFleet() const;
   // fleet_maps as a list; empty: any map.
   std::vector<std::string> fleetMaps() const;
   std::size_t grpcMemoryBytes() const {

@@ -1,10 +1,5 @@
 #include "fleet_bench.h"
 
-#include <arpa/inet.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
-#include <unistd.h>
-
 #include <atomic>
 #include <chrono>
 #include <condition_variable>
@@ -29,22 +24,8 @@ constexpr auto kProbeEvery = std::chrono::milliseconds(20);
 constexpr auto kTakeoverGiveUp = std::chrono::seconds(30);
 constexpr std::size_t kFramesBeforeKill = 5;
 
-// A loopback port nothing listens on now: a member's address is given to it
-// before it starts.
-int freePort() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t size = sizeof(a);
-  (void)::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a));
-  (void)::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &size);
-  ::close(fd);
-  return ntohs(a.sin_port);
-}
-
 StatusOr<std::unique_ptr<test_support::ServerProcess>> member(const FleetBenchOptions& o, const std::string& log) {
-  const std::string address = "127.0.0.1:" + std::to_string(freePort());
+  const std::string address = "127.0.0.1:" + std::to_string(test_support::freeLoopbackPort());
   return test_support::ServerProcess::start(
       o.semmapd, {"--db", o.db, "--grpc", address, "--server.fleet_address", address, "--http", "off"}, log);
 }

@@ -3,13 +3,9 @@
 // catches up with it and sends the frames it gets on to the writer; when the
 // writer is SIGKILLed, also under four streaming robots, the other takes the
 // map within a second with every durably acknowledged frame in it.
-#include <arpa/inet.h>
 #include <gmock/gmock.h>
 #include <google/protobuf/util/json_util.h>
 #include <gtest/gtest.h>
-#include <netinet/in.h>
-#include <sys/socket.h>
-#include <unistd.h>
 
 #include <algorithm>
 #include <chrono>
@@ -19,6 +15,7 @@
 #include <filesystem>
 #include <map>
 #include <mutex>
+#include <optional>
 #include <random>
 #include <thread>
 
@@ -42,20 +39,6 @@ fs::path testDir() {
   return dir;
 }
 
-// A loopback port nothing listens on now: a fleet member's address must be
-// known before it starts (the others send clients there).
-int freePort() {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in a{};
-  a.sin_family = AF_INET;
-  a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  socklen_t size = sizeof(a);
-  ::bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a));
-  ::getsockname(fd, reinterpret_cast<sockaddr*>(&a), &size);
-  ::close(fd);
-  return ntohs(a.sin_port);
-}
-
 class Fleet : public ::testing::Test {
  protected:
   void SetUp() override {
@@ -71,7 +54,7 @@ class Fleet : public ::testing::Test {
 
   // A member of the fleet on its own port; `log` names its log file.
   std::unique_ptr<ts::ServerProcess> member(const std::string& log) {
-    const std::string address = "127.0.0.1:" + std::to_string(freePort());
+    const std::string address = "127.0.0.1:" + std::to_string(ts::freeLoopbackPort());
     auto server = ts::ServerProcess::start(
         SEMMAP_SEMMAPD,
         {"--db", url_, "--grpc", address, "--server.fleet_address", address, "--server.fleet_poll_s", "0.2"},
@@ -130,6 +113,21 @@ std::string objectsOf(const client::Client& c) {
   std::string out;
   (void)google::protobuf::util::MessageToJsonString(*listed, &out);
   return out;
+}
+
+// Sends `frame` (numbered from `sequence` on) to `c` every 20 ms until one
+// is applied durably, the map written again, or 15 s after `killed`: the ms
+// from `killed` to that frame; nullopt if none was.
+std::optional<double> durableAgain(const client::Client& c, v1::Frame frame, std::uint64_t& sequence,
+                                   Clock::time_point killed) {
+  while (Clock::now() - killed < std::chrono::seconds(15)) {
+    frame.set_sequence(++sequence);
+    if (stream(c, {frame}).durable == 1) {
+      return std::chrono::duration<double, std::milli>(Clock::now() - killed).count();
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  }
+  return std::nullopt;
 }
 
 // Waits until `c` serves map version `version` or later; false after 10 s.
@@ -209,17 +207,11 @@ TEST_F(Fleet, WhenTheWriterIsKilledTheOtherTakesTheMapWithEveryDurableFrame) {
     const int other = 1 - writer;
     const client::Client c = clientOf(*members[other]);
     // The other takes the map once PostgreSQL ends the dead writer's session.
-    v1::Frame probe = kitchen.frames(1, "", "robot-probe", 3).front();
-    bool taken = false;
-    while (!taken && Clock::now() - killed < std::chrono::seconds(15)) {
-      probe.set_sequence(++sequence);
-      const Sent tried = stream(c, {probe});
-      taken = tried.durable == 1;
-      acked += tried.durable;
-      if (!taken) std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    const double takeover_ms = std::chrono::duration<double, std::milli>(Clock::now() - killed).count();
+    const std::optional<double> taken =
+        durableAgain(c, kitchen.frames(1, "", "robot-probe", 3).front(), sequence, killed);
     ASSERT_TRUE(taken) << "no takeover within 15 s";
+    ++acked;  // the probe
+    const double takeover_ms = *taken;
     auto info = c.getMap("");
     ASSERT_TRUE(info.ok());
     EXPECT_GT(info->map_version(), acked_version);
@@ -250,17 +242,10 @@ TEST_F(Fleet, AClientGivenBothInstancesGoesOnWhenOneDies) {
   ASSERT_EQ(acked, 5u);
   a->stop(SIGKILL);
   const auto killed = Clock::now();
-  bool going_on = false;
   std::uint64_t sequence = 100;
-  while (!going_on && Clock::now() - killed < std::chrono::seconds(15)) {
-    v1::Frame f = kitchen.frames(1, "", "robot-a", 2).front();
-    f.set_sequence(++sequence);
-    const std::uint64_t durable = stream(c, {f}).durable;
-    acked += durable;
-    going_on = durable == 1;
-    if (!going_on) std::this_thread::sleep_for(std::chrono::milliseconds(20));
-  }
-  ASSERT_TRUE(going_on) << "the client's frames did not reach the other instance within 15 s";
+  ASSERT_TRUE(durableAgain(c, kitchen.frames(1, "", "robot-a", 2).front(), sequence, killed))
+      << "the client's frames did not reach the other instance within 15 s";
+  ++acked;
   auto info = c.getMap("");
   ASSERT_TRUE(info.ok()) << info.status();
   EXPECT_EQ(info->frames_applied(), acked);
@@ -325,15 +310,10 @@ TEST_F(Fleet, FourRobotsStreamingToBothLoseNoDurableFrameWhenTheWriterIsKilled) 
     for (std::thread& t : threads) t.join();
     const int other = 1 - writer;
     const client::Client c = clientOf(*members[other]);
-    v1::Frame probe = kitchen.frames(1, "", "robot-probe", 3).front();
-    bool taken = false;
-    while (!taken && Clock::now() - killed < std::chrono::seconds(15)) {
-      probe.set_sequence(++sequence);
-      taken = stream(c, {probe}).durable == 1;
-      if (!taken) std::this_thread::sleep_for(std::chrono::milliseconds(20));
-    }
-    const double takeover_ms = std::chrono::duration<double, std::milli>(Clock::now() - killed).count();
+    const std::optional<double> taken =
+        durableAgain(c, kitchen.frames(1, "", "robot-probe", 3).front(), sequence, killed);
     ASSERT_TRUE(taken) << "no takeover within 15 s";
+    const double takeover_ms = *taken;
     takeovers.push_back(takeover_ms);
     auto info = c.getMap("");
     ASSERT_TRUE(info.ok()) << info.status();

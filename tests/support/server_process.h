@@ -13,6 +13,10 @@
 
 namespace semmap::test_support {
 
+// A loopback TCP port nothing listens on at the moment, for a server whose
+// address must be known before it starts (a fleet member's).
+int freeLoopbackPort();
+
 class ServerProcess {
  public:
   // `binary` is semmapd; `args` are added after `--grpc 127.0.0.1:0 --http
